@@ -1,0 +1,29 @@
+"""Errors that the CLI turns into a message and an exit code, never a traceback (unless --debug)."""
+
+from __future__ import annotations
+
+
+class LeafusdError(Exception):
+    """Base class. ``exit_code`` is what the CLI returns."""
+
+    exit_code = 2
+
+
+class InputError(LeafusdError):
+    """Bad usage or bad input: a missing file, a file that is not what it claims, a bad option."""
+
+    exit_code = 2
+
+
+class ValidationFailed(LeafusdError):
+    """An artefact was read correctly but failed a check."""
+
+    exit_code = 1
+
+
+def check_choice(name: str, value: str, choices: dict | list | tuple) -> str:
+    """Return ``value`` if it is one of ``choices``, else raise with the valid choices listed."""
+    if value not in choices:
+        valid = ", ".join(sorted(choices))
+        raise InputError(f"{name} must be one of {valid}; got {value!r}")
+    return value

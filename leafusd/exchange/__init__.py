@@ -1,0 +1,1 @@
+"""File formats, one module per format. Loaders return plain arrays and dicts."""

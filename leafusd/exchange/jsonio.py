@@ -1,0 +1,121 @@
+"""JSON documents of leafusd: validated against ``schemas/`` on read and on write, written atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from ..errors import InputError
+
+SCHEMA_DIR = Path(__file__).resolve().parent.parent.parent / "schemas"
+
+# format name -> (schema file, current version)
+FORMATS = {
+    "leafusd.features": ("features.schema.json", 1),
+    "leafusd.capture": ("capture.schema.json", 1),
+}
+
+
+@cache
+def load_schema(name: str) -> dict:
+    path = SCHEMA_DIR / name
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
+def _first_error(doc: Any, schema: dict) -> jsonschema.ValidationError | None:
+    validator = jsonschema.Draft202012Validator(schema)
+    return jsonschema.exceptions.best_match(validator.iter_errors(doc))
+
+
+def validate(doc: Any, fmt: str, *, source: str = "<document>") -> None:
+    """Raise :class:`InputError` naming ``source`` and the first problem if ``doc`` breaks its schema."""
+    schema_file, version = FORMATS[fmt]
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise InputError(f"{source}: not a {fmt} file (format is {found!r})")
+    if doc.get("version") != version:
+        raise InputError(
+            f"{source}: {fmt} version {doc.get('version')!r} is not supported (this leafusd reads {version})"
+        )
+    err = _first_error(doc, load_schema(schema_file))
+    if err is not None:
+        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
+        raise InputError(f"{source}: {where}: {err.message}")
+
+
+def _reject_nonfinite(obj: Any, path: str = "") -> None:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ValueError(f"non-finite number at {path or '(top level)'}")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _reject_nonfinite(v, f"{path}/{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _reject_nonfinite(v, f"{path}/{i}")
+
+
+def read(path: str | os.PathLike, fmt: str) -> dict:
+    """Read and validate a leafusd JSON file. Errors name the file and the problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, expected a {fmt} JSON file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file (expected {fmt} JSON)") from None
+    if not text.strip():
+        raise InputError(f"{path}: the file is empty")
+
+    def no_constants(name: str) -> float:
+        raise InputError(f"{path}: contains {name}, which is not a valid feature value")
+
+    try:
+        doc = json.loads(text, parse_constant=no_constants)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    validate(doc, fmt, source=str(path))
+    return doc
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def finish_temp(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Give a temporary file the permissions of a normally created one and rename it into place."""
+    os.chmod(tmp, _umask_mode())
+    os.replace(tmp, path)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        finish_temp(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write(path: str | os.PathLike, doc: dict, fmt: str) -> None:
+    """Validate ``doc`` against its schema, then write it atomically."""
+    _reject_nonfinite(doc)
+    validate(doc, fmt, source=str(path))
+    text = json.dumps(doc, indent=1, allow_nan=False)
+    atomic_write_bytes(path, (text + "\n").encode("utf-8"))

@@ -1,0 +1,175 @@
+"""Video and frame-folder I/O. Frames are normalised here, once: RGB, uint8, (t, h, w, 3).
+
+Reading tries OpenCV first and falls back to imageio (its ffmpeg plugin) for what OpenCV cannot open.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from .jsonio import finish_temp
+
+VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
+
+#: codec name -> (OpenCV fourcc, file suffix). FFV1 is lossless; the others are lossy.
+CODECS = {"ffv1": ("FFV1", ".mkv"), "mjpg": ("MJPG", ".avi"), "mp4v": ("mp4v", ".mp4")}
+
+
+@dataclass
+class Clip:
+    """Decoded frames of one input.
+
+    frames : (t, h, w, 3) uint8, RGB
+    """
+
+    source: str
+    frames: np.ndarray
+    fps: float | None
+    declared_frames: int | None  # what the container header claims, when it says
+
+
+def _frame_number(name: str) -> int | None:
+    m = re.search(r"(\d+)(?!.*\d)", Path(name).stem)
+    return int(m.group(1)) if m else None
+
+
+def list_inputs(inputs: list[str | os.PathLike]) -> list[Path]:
+    """Expand the INPUT arguments of ``extract``: video files, folders of videos, folders of frames.
+
+    A folder that holds image files is one clip (its numbered frames); a folder that holds videos gives each
+    video. Raises :class:`InputError` for a path that does not exist.
+    """
+    out: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if not p.exists():
+            raise InputError(f"{p}: no such file or folder")
+        if p.is_file():
+            out.append(p)
+            continue
+        entries = sorted(p.iterdir())
+        images = [e for e in entries if e.suffix.lower() in IMAGE_SUFFIXES]
+        videos = [e for e in entries if e.suffix.lower() in VIDEO_SUFFIXES]
+        subdirs = [e for e in entries if e.is_dir() and any(
+            c.suffix.lower() in IMAGE_SUFFIXES for c in e.iterdir())]
+        if images and not videos:
+            out.append(p)
+        else:
+            out.extend(videos + subdirs)
+        if not (images or videos or subdirs):
+            raise InputError(f"{p}: folder holds no videos and no image frames")
+    return out
+
+
+def _read_frame_folder(folder: Path) -> Clip:
+    files = [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES]
+    numbered = [(n, e) for e in files if (n := _frame_number(e.name)) is not None]
+    if len(numbered) != len(files):
+        raise InputError(f"{folder}: every frame file needs a number in its name (e.g. frame_0001.png)")
+    numbered.sort()
+    frames = []
+    for _, f in numbered:
+        im = cv2.imread(str(f), cv2.IMREAD_COLOR)
+        if im is None:
+            raise InputError(f"{f}: not a readable image")
+        frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2RGB))
+    if frames and any(fr.shape != frames[0].shape for fr in frames):
+        raise InputError(f"{folder}: frames differ in size")
+    arr = np.stack(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
+    return Clip(folder.name, arr, None, len(frames))
+
+
+def _read_with_opencv(path: Path) -> Clip | None:
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        return None
+    fps = cap.get(cv2.CAP_PROP_FPS) or None
+    declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    frames = []
+    while True:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    cap.release()
+    if not frames and declared <= 0:
+        return None
+    arr = np.stack(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
+    return Clip(path.name, arr, fps, declared if declared > 0 else None)
+
+
+def _read_with_imageio(path: Path) -> Clip | None:
+    try:
+        import imageio.v3 as iio
+
+        arr = iio.imread(path)
+        meta = iio.immeta(path)
+    except Exception:
+        return None
+    arr = np.asarray(arr)
+    if arr.ndim == 3:  # a single image is not a clip
+        return None
+    if arr.ndim != 4:
+        return None
+    if arr.shape[-1] == 4:
+        arr = arr[..., :3]
+    return Clip(path.name, np.ascontiguousarray(arr.astype(np.uint8)), meta.get("fps"), None)
+
+
+def read_clip(path: str | os.PathLike) -> Clip:
+    """Decode a video file or a folder of numbered frames.
+
+    Raises
+    ------
+    InputError
+        The path is missing, or neither OpenCV nor imageio can decode it.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file or folder")
+    if p.is_dir():
+        return _read_frame_folder(p)
+    if p.stat().st_size == 0:
+        raise InputError(f"{p}: the file is empty")
+    clip = _read_with_opencv(p)
+    if clip is None or len(clip.frames) == 0:
+        clip2 = _read_with_imageio(p)
+        if clip2 is not None and len(clip2.frames):
+            return clip2
+    if clip is None:
+        raise InputError(f"{p}: not a readable video (neither OpenCV nor imageio can decode it)")
+    return clip
+
+
+def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "ffv1") -> None:
+    """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename)."""
+    if codec not in CODECS:
+        raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
+    fourcc, suffix = CODECS[codec]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t, h, w, _ = frames.shape
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
+        if not writer.isOpened():
+            raise InputError(f"{path}: OpenCV cannot write {codec} video here")
+        if codec == "mjpg":
+            writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
+        for fr in frames:
+            writer.write(cv2.cvtColor(fr, cv2.COLOR_RGB2BGR))
+        writer.release()
+        finish_temp(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
