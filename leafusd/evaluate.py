@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Above this ratio of principal moments the principal axis is well defined and theta is compared.
-ELONGATED = 1.3
+ELONGATED = 1.5
 COMPARED = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
 
 

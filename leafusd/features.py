@@ -17,6 +17,11 @@ FEATURES = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2
 
+#: Coverage level whose isoline gives the extents l1, l2 of a soft mask. Below 0.5 because pixel area and
+#: motion blur round a convex tip, so the 0.5 isoline falls short of it; 0.42 balances that against the
+#: outward shift on straight edges (calibrated on synthesized footage, bench/extract_accuracy.py).
+EXTENT_LEVEL = 0.42
+
 
 def polygon_moments(poly: np.ndarray) -> tuple[float, float, float, float, float, float]:
     """Area, centroid and second central moments of a simple polygon.
@@ -132,8 +137,8 @@ def isoline_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
 def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0)) -> dict[str, float]:
     """Features of one frame from a soft coverage mask.
 
-    Moments weight each pixel by its coverage; the extents come from the 0.5 isoline, so they are
-    sub-pixel and do not depend on the pixel grid.
+    Moments weight each pixel by its coverage; the extents come from the ``EXTENT_LEVEL`` isoline, so they
+    are sub-pixel and do not depend on the pixel grid.
 
     Parameters
     ----------
@@ -156,7 +161,7 @@ def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0
     mu02 = row @ (dys * dys)
     mu11 = dys @ a @ dxs
     theta = principal_angle(mu20, mu11, mu02)
-    pts = isoline_points(a)
+    pts = isoline_points(a, EXTENT_LEVEL)
     l1, l2 = axis_extents(pts, theta) if len(pts) else (0.0, 0.0)
     return {
         "cx": float(cx + origin[0]), "cy": float(cy + origin[1]), "theta": theta,
@@ -200,7 +205,8 @@ def sequence_record(
     """Assemble one ``sequences[]`` entry of a features document from per-frame arrays.
 
     ``per_frame`` holds ``cx, cy, theta, l1, l2`` (and optionally ``elongation``) arrays of one sequence, in
-    frame order; theta is unwrapped here and ``dx, dy`` are derived. Values are rounded to 1e-4 px (or degree), far below any measurement error.
+    frame order; theta is unwrapped here and ``dx, dy`` are derived. Values are rounded to 1e-4 px (or
+    degree), far below any measurement error.
     """
     cx, cy = np.asarray(per_frame["cx"]), np.asarray(per_frame["cy"])
     cols = {

@@ -15,6 +15,7 @@ With the paper's fitted constants, I* ≈ 0.5–1.1 flutters and I* ≳ 1.3 tumb
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,21 +26,21 @@ C_T, C_R, A_DRAG, B_DRAG, MU1, MU2 = 1.2, np.pi, 1.4, 1.0, 0.2, 0.2
 
 def apw_rhs(t: float, s: np.ndarray, inertia: float) -> list[float]:
     """Right-hand side of the model for the state ``[u, v, omega, theta, x, y]``."""
-    u, v, w, th = s[0], s[1], s[2], s[3]
-    speed = np.hypot(u, v)
+    u, v, w, th = float(s[0]), float(s[1]), float(s[2]), float(s[3])  # scalar math is ~4x faster
+    speed = math.hypot(u, v)
     if speed < 1e-9:  # at rest the aerodynamic terms vanish; avoid 0/0
-        gamma, fu, fv = 2.0 / np.pi * C_R * w, 0.0, 0.0
+        gamma, fu, fv = 2.0 / math.pi * C_R * w, 0.0, 0.0
     else:
-        gamma = 2.0 / np.pi * (-C_T * u * v / speed + C_R * w)
-        k = (A_DRAG - B_DRAG * (u * u - v * v) / (speed * speed)) * speed / np.pi
+        gamma = 2.0 / math.pi * (-C_T * u * v / speed + C_R * w)
+        k = (A_DRAG - B_DRAG * (u * u - v * v) / (speed * speed)) * speed / math.pi
         fu, fv = k * u, k * v
     tau = (MU1 + MU2 * abs(w)) * w
     i = inertia
-    du = ((i + 1.0) * w * v - gamma * v - np.sin(th) - fu) / i
-    dv = (-i * w * u + gamma * u - np.cos(th) - fv) / (i + 1.0)
+    c, sn = math.cos(th), math.sin(th)
+    du = ((i + 1.0) * w * v - gamma * v - sn - fu) / i
+    dv = (-i * w * u + gamma * u - c - fv) / (i + 1.0)
     dw = 4.0 / (i + 0.5) * (-u * v - tau)
-    c, s_ = np.cos(th), np.sin(th)
-    return [du, dv, dw, w, u * c - v * s_, u * s_ + v * c]
+    return [du, dv, dw, w, u * c - v * sn, u * sn + v * c]
 
 
 @dataclass(frozen=True)

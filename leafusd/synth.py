@@ -17,6 +17,7 @@ Ground truth (``truth.json``) comes from the exact projected outline at each fra
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
@@ -34,10 +35,13 @@ SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 #: Horizontal focal length in px for a 480 px wide frame (about 19° of view); scales with the width.
 FOCAL_PX_480 = 1400.0
 SUPERSAMPLE = 4
-EXPOSURE = 0.3  # fraction of the frame interval the shutter is open
+EXPOSURE = 0.2  # fraction of the frame interval the shutter is open (1/625 s at 125 fps)
 EXPOSURE_SAMPLES = 5
 MIN_FACING = 0.3
 MARGIN_PX = 6  # the object stays this far from the frame border
+#: The centroid travels at least this many object sizes over a clip, so that no pixel is covered in most
+#: frames (a per-clip median background needs that, and so does any camera set-up of the paper's kind).
+MIN_TRAVEL = 2.2
 T_SETTLE = (60.0, 100.0)  # dimensionless start times: past the release transient, in periodic flutter
 
 
@@ -51,9 +55,9 @@ class Kind:
 
 
 KINDS = {
-    "leaf": Kind((0.5, 0.85), (0.08, 0.10), 1.6, (64, 80, 100), (3.0, 4.2)),
-    "petal": Kind((0.45, 0.75), (0.022, 0.028), 0.55, (38, 62, 50), (3.0, 4.2)),
-    "paper": Kind((0.6, 0.95), (0.07, 0.09), 1.7, (52, 58, 70), (3.0, 4.2)),
+    "leaf": Kind((0.5, 0.85), (0.075, 0.095), 1.6, (64, 80, 100), (3.5, 5.0)),
+    "petal": Kind((0.45, 0.75), (0.022, 0.028), 0.55, (38, 62, 50), (3.5, 5.0)),
+    "paper": Kind((0.6, 0.95), (0.07, 0.09), 1.7, (52, 58, 70), (3.5, 5.0)),
 }
 
 
@@ -287,7 +291,10 @@ def design_clip(
         polys = project(hs, model.outline)
         lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
         inside = (lo >= MARGIN_PX).all() and (hi <= np.array([cam.width, cam.height]) - MARGIN_PX).all()
-        if inside and facing.min() >= MIN_FACING:
+        centres = polys.mean(axis=1)
+        size = np.max(polys.max(axis=1) - polys.min(axis=1))
+        travel = np.sum(np.linalg.norm(np.diff(centres, axis=0), axis=1))
+        if inside and facing.min() >= MIN_FACING and travel >= MIN_TRAVEL * size:
             return p, fall
     raise InputError(
         f"cannot fit a {kind} clip in a {cam.width}x{cam.height} frame; use a larger --size")
@@ -389,9 +396,25 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _make_clip(job: tuple) -> tuple[dict, dict]:
+    """Design, render and write clip ``i``; returns its truth sequence and its parameters."""
+    out, i, seed, kind, cam, fps, codec = job
+    rng = np.random.default_rng([seed, i])
+    name = f"clip_{i:03d}"
+    file = name + video.CODECS[codec][1]
+    model = object_model(kind, rng)
+    p, fall = design_clip(name, kind, model, cam, fps, rng)
+    frames, outlines = render_clip(p, fall, model, kind, cam, fps, rng)
+    video.write_video(out / file, frames, fps, codec=codec)
+    feats = [polygon_features(o) for o in outlines]
+    per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
+    seq = sequence_record(name, file, (cam.width, cam.height), np.arange(p.frames), per_frame)
+    return seq, {**asdict(p), "offset_m": list(p.offset_m)}
+
+
 def synthesize(
     out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
-    kind: str = "leaf", codec: str = "ffv1", progress: Callable[[int, int], None] | None = None,
+    kind: str = "leaf", codec: str = "ffv1", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
 
@@ -414,21 +437,21 @@ def synthesize(
         raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
     width, height = size
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
-    suffix = video.CODECS[codec][1]
-    sequences, params = [], []
-    for i in range(clips):
-        rng = np.random.default_rng([seed, i])
-        name = f"clip_{i:03d}"
-        model = object_model(kind, rng)
-        p, fall = design_clip(name, kind, model, cam, fps, rng)
-        frames, outlines = render_clip(p, fall, model, kind, cam, fps, rng)
-        video.write_video(out / f"{name}{suffix}", frames, fps, codec=codec)
-        feats = [polygon_features(o) for o in outlines]
-        per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
-        sequences.append(sequence_record(name, f"{name}{suffix}", (width, height), np.arange(p.frames), per_frame))
-        params.append({**asdict(p), "offset_m": list(p.offset_m)})
-        if progress:
-            progress(i + 1, clips)
+    work = [(out, i, seed, kind, cam, fps, codec) for i in range(clips)]
+    results = []
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for n, r in enumerate(pool.map(_make_clip, work), 1):
+                results.append(r)
+                if progress:
+                    progress(n, clips)
+    else:
+        for n, w in enumerate(work, 1):
+            results.append(_make_clip(w))
+            if progress:
+                progress(n, clips)
+    sequences = [r[0] for r in results]
+    params = [r[1] for r in results]
     pixel_size = KINDS[kind].distance_m / cam.focal
     truth = {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": pixel_size,
              "generator": f"leafusd synth {__version__}", "sequences": sequences}

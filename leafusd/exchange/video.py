@@ -20,8 +20,10 @@ from .jsonio import finish_temp
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
-#: codec name -> (OpenCV fourcc, file suffix). FFV1 is lossless; the others are lossy.
-CODECS = {"ffv1": ("FFV1", ".mkv"), "mjpg": ("MJPG", ".avi"), "mp4v": ("mp4v", ".mp4")}
+#: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
+#: FFV1 is lossless; h264 (CRF 12, 4:2:0, plays everywhere) is about 100x smaller and lossy.
+CODECS = {"ffv1": ("FFV1", ".mkv"), "h264": (None, ".mp4"), "mjpg": ("MJPG", ".avi")}
+H264_CRF = 12
 
 
 @dataclass
@@ -161,6 +163,10 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
+        if fourcc is None:
+            _write_h264(tmp, frames, fps)
+            finish_temp(tmp, path)
+            return
         writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
         if not writer.isOpened():
             raise InputError(f"{path}: OpenCV cannot write {codec} video here")
@@ -173,3 +179,19 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _write_h264(path: str, frames: np.ndarray, fps: float) -> None:
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise InputError("h264 needs imageio-ffmpeg: pip install imageio-ffmpeg") from None
+    t, h, w, _ = frames.shape
+    writer = imageio_ffmpeg.write_frames(
+        path, (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
+        output_params=["-crf", str(H264_CRF), "-preset", "medium", "-threads", "1"], ffmpeg_log_level="error",
+    )
+    writer.send(None)
+    for fr in frames:
+        writer.send(np.ascontiguousarray(fr))
+    writer.close()

@@ -1,0 +1,207 @@
+"""The ``leafusd`` command: a thin layer over the Python API.
+
+Exit codes: 0 ok, 1 validation failed, 2 bad usage or bad input. Errors name the file and the problem;
+``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import sys
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from . import __version__
+from .errors import InputError, LeafusdError
+
+EXAMPLES = {
+    "synth": "leafusd synth footage/ --clips 70 --seed 1",
+    "extract": "leafusd extract footage/ -o features.json",
+    "compare": "leafusd compare features.json footage/truth.json",
+}
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a suggestion for a mistyped subcommand or option."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        hint = ""
+        words = [w for w in message.replace("'", " ").replace(",", " ").split() if w]
+        choices = []
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                choices += list(action.choices)
+            choices += list(action.option_strings)
+        for w in words:
+            close = difflib.get_close_matches(w, choices, n=1, cutoff=0.6)
+            if close and close[0] != w:
+                hint = f" (did you mean {close[0]!r}?)"
+                break
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}{hint}\n")
+
+
+@contextmanager
+def progress_bar(label: str, enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A rich progress bar on stderr when it is a terminal and not --quiet; otherwise nothing."""
+    if not enabled or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    with Progress("[bold]" + label, BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  transient=True) as bar:
+        task = bar.add_task(label, total=None)
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield update
+
+
+def say(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+# ---------------------------------------------------------------------------------------------- commands
+def cmd_synth(args: argparse.Namespace) -> int:
+    from .synth import parse_size, synthesize
+
+    with progress_bar("synth", not args.quiet) as bar:
+        truth = synthesize(args.out_dir, clips=args.clips, seed=args.seed, fps=args.fps,
+                           size=parse_size(args.size), kind=args.kind, codec=args.codec,
+                           jobs=args.jobs, progress=bar)
+    frames = sum(len(s["frames"]) for s in truth["sequences"])
+    say(args, f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {args.out_dir}")
+    return 0
+
+
+def cmd_extract(args: argparse.Namespace) -> int:
+    from .exchange import jsonio
+    from .extract import extract
+
+    with progress_bar("extract", not args.quiet) as bar:
+        doc = extract(args.inputs, fps=args.fps, pixel_size=args.pixel_size, background=args.background,
+                      samples=args.samples, min_area=args.min_area, jobs=args.jobs, progress=bar)
+    for r in doc["rejected"]:
+        print(f"{r['source']}: {r['reason']}", file=sys.stderr)
+    if not doc["sequences"]:
+        raise InputError("no input gave a usable sequence; nothing written")
+    jsonio.write(args.output, doc, "leafusd.features")
+    frames = sum(len(s["frames"]) for s in doc["sequences"])
+    split = sum(1 for c in doc["clips"] if c["gaps"])
+    say(args, f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
+              f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
+              + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))
+    return 2 if doc["rejected"] else 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .evaluate import summary
+    from .exchange import jsonio
+
+    got = jsonio.read(args.features, "leafusd.features")
+    want = jsonio.read(args.truth, "leafusd.features")
+    table = summary(got, want)
+    if args.json:
+        print(json.dumps(table, indent=1))
+    else:
+        print(f"{'feature':8} {'median':>9} {'p95':>9} {'frames':>7}")
+        for k, v in table.items():
+            if k != "tracked":
+                print(f"{k:8} {v['median']:9.4f} {v['p95']:9.4f} {v['n']:7d}")
+        t = table["tracked"]
+        print(f"tracked  {100 * t['fraction']:.2f}% of {t['frames']} frames")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- parser
+def build_parser() -> Parser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    common.add_argument("--quiet", action="store_true", help="no progress bars, no summary")
+
+    top = Parser(prog="leafusd", parents=[common], formatter_class=argparse.RawDescriptionHelpFormatter,
+                 description="Learn how flat objects fall from video and ship new falling motion as assets.",
+                 epilog="examples:\n" + "\n".join(f"  {v}" for v in EXAMPLES.values()))
+    top.add_argument("--version", action="version", version=f"leafusd {__version__}")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+
+    def add(name: str, helptext: str) -> Parser:
+        return sub.add_parser(name, parents=[common], help=helptext, description=helptext,
+                              epilog=f"example:\n  {EXAMPLES[name]}",
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    from .exchange.video import CODECS
+    from .extract import BACKGROUNDS
+    from .synth import KINDS
+
+    p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
+    p.add_argument("out_dir", metavar="OUT_DIR")
+    p.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
+    p.add_argument("--size", default="480x420", help="WIDTHxHEIGHT in px (default 480x420)")
+    p.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
+    p.add_argument("--codec", default="ffv1", choices=sorted(CODECS),
+                   help="ffv1 is lossless (default); h264 is small and lossy")
+    p.add_argument("--jobs", type=int, default=1, help="clips rendered in parallel processes (default 1)")
+    p.set_defaults(func=cmd_synth)
+
+    p = add("extract", "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders.")
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="video files, folders of videos, frame folders")
+    p.add_argument("-o", "--output", required=True, help="features JSON to write")
+    p.add_argument("--fps", type=float, help="frame rate, for frame folders (videos carry theirs)")
+    p.add_argument("--pixel-size", type=float, help="metres per pixel, kept in the output for later stages")
+    p.add_argument("--background", default="median", choices=sorted(BACKGROUNDS),
+                   help="background model (default median: the most accurate measured)")
+    p.add_argument("--samples", type=int, default=25, help="frames in the median background (default 25)")
+    p.add_argument("--min-area", type=int, default=40, help="smallest object region in px (default 40)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="threads; 2 decodes the next clip while this one is segmented (default 1)")
+    p.set_defaults(func=cmd_extract)
+
+    p = add("compare", "Compare extracted features with ground truth: median and 95th-percentile errors.")
+    p.add_argument("features")
+    p.add_argument("truth")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_compare)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except LeafusdError as e:
+        if args.debug:
+            traceback.print_exc()
+        print(f"leafusd {args.command}: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except OSError as e:  # e.g. an output folder that cannot be written
+        if args.debug:
+            traceback.print_exc()
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"leafusd {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if args.debug:
+            raise
+        print(f"leafusd {args.command}: internal error: {type(e).__name__}: {e} "
+              "(this is a bug; --debug shows the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
