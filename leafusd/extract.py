@@ -6,8 +6,9 @@ The background of a clip is the per-pixel median of up to ``samples`` frames spr
 object covers any pixel in only a few of them). The difference from it, ``D = gray(|I - B|)``, is linear in the
 object's coverage of a pixel, so a soft coverage ``alpha = (D - d0) / (M - d0)`` follows, with ``d0`` the noise
 floor and ``M`` the object's contrast nearby (a 7x7 maximum of D). Pixels well inside the thresholded, hole-filled
-region count as fully covered. Moments are weighted by alpha and the extents come from its 0.5 isoline, so every
-feature is sub-pixel. Static marks on the background are part of the median and vanish from D.
+region count as fully covered. Moments are weighted by alpha and the extents come from a sub-pixel isoline of it
+(:data:`leafusd.features.EXTENT_LEVEL`), so every feature is sub-pixel. Static marks on the background are part
+of the median and vanish from D.
 
 Frames where the object is missing, touches the border, is one of several moving regions, or has merged with
 something else (its area jumps above ``MERGE_RATIO`` times the clip's median) are left out, and the clip is split

@@ -18,9 +18,9 @@ FEATURES = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
 MIN_SEQUENCE = 2
 
 #: Coverage level whose isoline gives the extents l1, l2 of a soft mask. Below 0.5 because pixel area and
-#: motion blur round a convex tip, so the 0.5 isoline falls short of it; 0.42 balances that against the
-#: outward shift on straight edges (calibrated on synthesized footage, bench/extract_accuracy.py).
-EXTENT_LEVEL = 0.42
+#: motion blur blunt a convex tip: the 0.5 isoline falls short of the tip by 0.3-0.5 px, while a straight edge
+#: moves out by only 0.5 - level. The value is calibrated on synthesized footage (bench/extract_accuracy.py).
+EXTENT_LEVEL = 0.33
 
 
 def polygon_moments(poly: np.ndarray) -> tuple[float, float, float, float, float, float]:
@@ -106,8 +106,14 @@ def polygon_features(poly: np.ndarray) -> dict[str, float]:
     }
 
 
-def isoline_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
-    """Sub-pixel points where ``alpha`` crosses ``level`` between 4-neighbours (marching-squares vertices).
+def edge_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
+    """Sub-pixel points of the ``level`` isoline of a coverage mask, one per pair of 4-neighbours across it.
+
+    Between pixel centres ``c0 < c1`` with coverages ``a0 >= level > a1`` the point lies at
+    ``c0 + a0 + a1 - level`` (mirrored when the object is on the other side). For a sharp straight edge at
+    ``e`` the pixels' coverage is ``clip(e - x + 0.5, 0, 1)`` and that point is ``e + 0.5 - level`` exactly
+    (the edge itself at level 0.5), where linear interpolation between the centres is not exact, because
+    coverage saturates within one pixel of the edge. On a blurred edge both agree.
 
     Parameters
     ----------
@@ -116,29 +122,29 @@ def isoline_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
 
     Returns
     -------
-    points : (n, 2) float64
-        x, y of each crossing, by linear interpolation between the two pixel centres.
+    points : (n, 2) float64, x and y of each edge point
     """
     a = np.asarray(alpha, dtype=np.float64)
     out = []
     for axis in (1, 0):
         a0 = a[:, :-1] if axis == 1 else a[:-1, :]
         a1 = a[:, 1:] if axis == 1 else a[1:, :]
-        cross = (a0 - level) * (a1 - level) < 0
-        i, j = np.nonzero(cross)
-        t = (level - a0[i, j]) / (a1[i, j] - a0[i, j])
+        i, j = np.nonzero((a0 >= level) != (a1 >= level))
+        s = a0[i, j] + a1[i, j]
+        c0 = (j if axis == 1 else i) + 0.5
+        t = np.where(a0[i, j] > a1[i, j], s - level, 1.0 + level - s)  # offset from c0, in [0, 1]
         if axis == 1:
-            out.append(np.stack([j + 0.5 + t, i + 0.5], axis=1))
+            out.append(np.stack([c0 + t, i + 0.5], axis=1))
         else:
-            out.append(np.stack([j + 0.5, i + 0.5 + t], axis=1))
+            out.append(np.stack([j + 0.5, c0 + t], axis=1))
     return np.concatenate(out, axis=0)
 
 
 def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0)) -> dict[str, float]:
     """Features of one frame from a soft coverage mask.
 
-    Moments weight each pixel by its coverage; the extents come from the ``EXTENT_LEVEL`` isoline, so they
-    are sub-pixel and do not depend on the pixel grid.
+    Moments weight each pixel by its coverage; the extents come from sub-pixel edge points
+    (:func:`edge_points`), so they do not depend on the pixel grid.
 
     Parameters
     ----------
@@ -161,7 +167,7 @@ def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0
     mu02 = row @ (dys * dys)
     mu11 = dys @ a @ dxs
     theta = principal_angle(mu20, mu11, mu02)
-    pts = isoline_points(a, EXTENT_LEVEL)
+    pts = edge_points(a, EXTENT_LEVEL)
     l1, l2 = axis_extents(pts, theta) if len(pts) else (0.0, 0.0)
     return {
         "cx": float(cx + origin[0]), "cy": float(cy + origin[1]), "theta": theta,

@@ -7,7 +7,7 @@ slightly above (elevation ε), so the silhouette rotates in the image and foresh
 camera sees the plate's face: parameters whose plate turns nearly edge-on (projected area below
 ``MIN_FACING`` of its face-on area) are drawn again.
 
-Frames look like a camera's: the outline's coverage is rasterised with 4×4 supersampling (anti-aliased edges),
+Frames look like a camera's: the outline's exact area coverage of each pixel is rasterised (anti-aliased edges),
 averaged over a short exposure (motion blur), shaded, lit unevenly (gradient and vignette), with static marks
 on the monochrome background and signal-dependent Gaussian sensor noise.
 
@@ -34,7 +34,7 @@ SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 
 #: Horizontal focal length in px for a 480 px wide frame (about 19° of view); scales with the width.
 FOCAL_PX_480 = 1400.0
-SUPERSAMPLE = 4
+SUPERSAMPLE = 16  # strips per pixel row in the coverage rasteriser
 EXPOSURE = 0.2  # fraction of the frame interval the shutter is open (1/625 s at 125 fps)
 EXPOSURE_SAMPLES = 5
 MIN_FACING = 0.3
@@ -324,21 +324,55 @@ def background_plate(kind: str, width: int, height: int, light: np.ndarray, rng:
     return plate * light[..., None]
 
 
+def polygon_coverage(poly: np.ndarray, w: int, h: int, *, rows: int = SUPERSAMPLE) -> np.ndarray:
+    """Fraction of each pixel's area inside a polygon (even-odd rule), for a (h, w) grid at the origin.
+
+    Each pixel row is cut into ``rows`` strips; a strip's mid-line crosses the polygon in intervals whose
+    overlap with every pixel column is exact. The midpoint rule is exact for straight edges, so the only error
+    is in strips that hold a vertex. (OpenCV's fillPoly includes both boundary rows and columns, which biases
+    the area outward by half a sample: not usable for ground truth.)
+
+    Parameters
+    ----------
+    poly : (k, 2) float, image px relative to the grid's top-left corner
+    """
+    p = np.asarray(poly, dtype=np.float64)
+    a, b = p, np.roll(p, -1, axis=0)
+    ys = (np.arange(h * rows) + 0.5) / rows
+    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    # crossings of every strip mid-line with every edge (half-open in y, so a vertex counts once)
+    hit = (ys[None, :] >= lo[:, None]) & (ys[None, :] < hi[:, None])
+    e, r = np.nonzero(hit)
+    t = (ys[r] - a[e, 1]) / (b[e, 1] - a[e, 1])
+    x = a[e, 0] + t * (b[e, 0] - a[e, 0])
+    order = np.lexsort((x, r))
+    r, x = r[order], x[order]
+    row = r // rows
+    sign = np.where(np.arange(len(x)) % 2 == 0, -1.0, 1.0)  # each interval adds R(xb - j) - R(xa - j)
+    # R(x - j) = clip(x - j, 0, 1) is 1 left of floor(x), frac(x) at floor(x) and 0 right of it: three steps
+    # in a difference array along the row, summed up by one cumsum
+    x = np.clip(x, 0.0, float(w))
+    fl = np.floor(x).astype(np.int64)
+    frac = x - fl
+    steps = np.zeros((h, w + 2), np.float64)
+    np.add.at(steps, (row, np.zeros_like(fl)), sign)
+    np.add.at(steps, (row, fl), sign * (frac - 1.0))
+    np.add.at(steps, (row, fl + 1), -sign * frac)
+    out = np.cumsum(steps, axis=1)[:, :w]
+    return out / rows
+
+
 def coverage(polys: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
     """Mean coverage of (n, k, 2) polygons over a (h, w) crop at (x0, y0): anti-aliased and motion-blurred.
 
-    Each polygon is filled on a 4x4 supersampled grid with 4 bits of sub-sample precision, and the grid is
-    box-filtered down, so a pixel's value is the fraction of its area inside (to 1/16 px).
+    Returns
+    -------
+    (h, w) float32 in [0, 1]
     """
-    s = SUPERSAMPLE
-    acc = np.zeros((h * s, w * s), np.float32)
-    mask = np.empty((h * s, w * s), np.uint8)
+    acc = np.zeros((h, w), np.float64)
     for poly in polys:
-        mask.fill(0)
-        pts = np.round(((poly - [x0, y0]) * s - 0.5) * 16).astype(np.int32)
-        cv2.fillPoly(mask, [pts], 1, cv2.LINE_8, shift=4)
-        acc += mask
-    return cv2.resize(acc, (w, h), interpolation=cv2.INTER_AREA) / len(polys)
+        acc += polygon_coverage(np.asarray(poly) - [x0, y0], w, h)
+    return (acc / len(polys)).astype(np.float32)
 
 
 def render_clip(

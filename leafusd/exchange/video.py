@@ -21,8 +21,9 @@ VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpe
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
 #: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
-#: FFV1 is lossless; h264 (CRF 12, 4:2:0, plays everywhere) is about 100x smaller and lossy.
-CODECS = {"ffv1": ("FFV1", ".mkv"), "h264": (None, ".mp4"), "mjpg": ("MJPG", ".avi")}
+#: FFV1 is lossless (in AVI: Matroska would stamp a random segment id, so bytes would differ run to run);
+#: h264 (CRF 12, 4:2:0, plays everywhere) is about 100x smaller and lossy.
+CODECS = {"ffv1": ("FFV1", ".avi"), "h264": (None, ".mp4"), "mjpg": ("MJPG", ".avi")}
 H264_CRF = 12
 
 
@@ -103,8 +104,6 @@ def _read_with_opencv(path: Path) -> Clip | None:
             break
         frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
     cap.release()
-    if not frames and declared <= 0:
-        return None
     arr = np.stack(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
     return Clip(path.name, arr, fps, declared if declared > 0 else None)
 
@@ -148,7 +147,8 @@ def read_clip(path: str | os.PathLike) -> Clip:
         if clip2 is not None and len(clip2.frames):
             return clip2
     if clip is None:
-        raise InputError(f"{p}: not a readable video (neither OpenCV nor imageio can decode it)")
+        raise InputError(f"{p}: not a readable video (neither OpenCV nor imageio can decode it; "
+                         "it is not a video, or it is cut short before its index)")
     return clip
 
 

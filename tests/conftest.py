@@ -1,0 +1,34 @@
+"""Shared fixtures. Test footage uses seed 1234; the accuracy benchmark uses another seed."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from leafusd import synth
+
+TEST_SEED = 1234
+
+
+@pytest.fixture(scope="session")
+def footage(tmp_path_factory) -> Path:
+    """Three synthesized leaf clips (lossless) with truth.json and capture.json."""
+    out = tmp_path_factory.mktemp("footage")
+    synth.synthesize(out, clips=3, seed=TEST_SEED)
+    return out
+
+
+@pytest.fixture(scope="session")
+def extracted(footage, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("features") / "features.json"
+    r = run_cli("extract", str(footage), "-o", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    """Run the installed CLI as a user would (a separate process, so exit codes are real)."""
+    return subprocess.run([sys.executable, "-m", "leafusd.cli", *args], capture_output=True, text=True)
