@@ -32,8 +32,10 @@ class Parser(argparse.ArgumentParser):
         words = [w for w in message.replace("'", " ").replace(",", " ").split() if w]
         choices = []
         for action in self._actions:
-            if isinstance(action, argparse._SubParsersAction):
+            if isinstance(action, argparse._SubParsersAction):  # top level: commands and their options
                 choices += list(action.choices)
+                for sub in action.choices.values():
+                    choices += [o for a in sub._actions for o in a.option_strings]
             choices += list(action.option_strings)
         for w in words:
             close = difflib.get_close_matches(w, choices, n=1, cutoff=0.6)

@@ -263,6 +263,7 @@ def extract(
     """Extract features from videos or frame folders; return a leafusd.features document.
 
     Inputs that fail (unreadable, truncated, no object...) are listed under ``rejected``; the rest are kept.
+    When no input gives a sequence, ``fps`` may be None and the document is not writable.
 
     Raises
     ------
@@ -298,9 +299,9 @@ def extract(
         if len(rates) > 1:
             raise InputError(f"the clips have different frame rates ({sorted(rates)}); extract them separately")
         fps = rates.pop() if rates else (side["fps"] if side else None)
-    if fps is None:
+    if fps is None and doc["sequences"]:
         raise InputError("the frame rate is unknown (frame folders carry none); pass --fps")
-    doc["fps"] = float(fps)
+    doc["fps"] = float(fps) if fps else None  # None only when nothing was usable: nothing is written then
     if pixel_size is None and side:
         pixel_size = side["pixel_size"]
     if pixel_size is not None:

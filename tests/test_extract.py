@@ -1,0 +1,217 @@
+"""Feature extraction: accuracy on synthesized footage, the documented splits, and bad input."""
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from leafusd import evaluate, extract
+from leafusd.exchange import jsonio, video
+from leafusd.synth import polygon_coverage
+
+from .conftest import run_cli
+
+W, H = 240, 200
+
+
+def ellipse(cx, cy, a, b, deg, n=48):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    r = np.radians(deg)
+    x, y = a * np.cos(t), b * np.sin(t)
+    return np.c_[cx + x * np.cos(r) + y * np.sin(r), cy - x * np.sin(r) + y * np.cos(r)]
+
+
+def make_frames(n, shapes_at, *, seed=0, marks=False):
+    """(n, H, W, 3) uint8 frames: a grey wall with noise and the polygons ``shapes_at(k)`` in yellow."""
+    rng = np.random.default_rng(seed)
+    wall = np.array([70.0, 85.0, 100.0])
+    frames = np.empty((n, H, W, 3), np.uint8)
+    for k in range(n):
+        img = np.ones((H, W, 3)) * wall
+        if marks:
+            img[40:46, 30:36] *= 0.5  # a static mark on the wall
+        for poly in shapes_at(k):
+            a = polygon_coverage(poly, W, H)[..., None]
+            img = img * (1 - a) + np.array([210.0, 180.0, 40.0]) * a
+        img += rng.normal(0, 1.5, img.shape)
+        frames[k] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    return frames
+
+
+def falling(k, x0=120.0, speed=2.5):
+    return [ellipse(x0 + 15 * np.sin(k / 6), 30 + speed * k, 18, 8, 20 + 2 * k)]
+
+
+def write(path, frames):
+    video.write_video(path, frames, 125.0, codec="ffv1")
+    return path
+
+
+# ------------------------------------------------------------------------------------------- accuracy
+def test_accuracy_on_synthesized_footage_meets_the_targets(footage, extracted):
+    table = evaluate.summary(jsonio.read(extracted, "leafusd.features"),
+                             jsonio.read(footage / "truth.json", "leafusd.features"))
+    # the issue's targets, medians: theta 0.3 deg, l1/l2 0.7 px, cx/cy 0.3 px, dx/dy 0.15 px, 99% tracked
+    assert table["theta"]["median"] <= 0.3
+    assert table["l1"]["median"] <= 0.7 and table["l2"]["median"] <= 0.7
+    assert table["cx"]["median"] <= 0.3 and table["cy"]["median"] <= 0.3
+    assert table["dx"]["median"] <= 0.15 and table["dy"]["median"] <= 0.15
+    assert table["tracked"]["fraction"] >= 0.99
+
+
+def test_output_is_consistent(extracted, footage):
+    doc = jsonio.read(extracted, "leafusd.features")
+    assert doc["fps"] == 125.0
+    assert doc["pixel_size"] == json.loads((footage / "capture.json").read_text())["pixel_size"]
+    assert [c["source"] for c in doc["clips"]] == [f"clip_{i:03d}.avi" for i in range(3)]
+    for s in doc["sequences"]:
+        n = len(s["frames"])
+        assert all(len(s[k]) == n for k in ("cx", "cy", "theta", "l1", "l2", "dx", "dy"))
+        assert np.all(np.diff(s["frames"]) == 1)
+        assert np.all(np.abs(np.diff(s["theta"])) < 90)
+        np.testing.assert_allclose(s["dx"][1:], np.diff(s["cx"]), atol=2e-4)
+        assert s["dx"][0] == s["dx"][1] and s["dy"][0] == s["dy"][1]
+
+
+def test_same_input_same_bytes_and_threads_do_not_change_it(footage, extracted, tmp_path):
+    out = tmp_path / "again.json"
+    assert run_cli("extract", str(footage), "-o", str(out), "--jobs", "2", "--quiet").returncode == 0
+    assert out.read_bytes() == extracted.read_bytes()
+
+
+def test_frame_folder_gives_the_same_features_as_the_video(footage, tmp_path):
+    clip = video.read_clip(footage / "clip_001.avi")
+    folder = tmp_path / "clip_001"
+    folder.mkdir()
+    for i, f in enumerate(clip.frames):
+        cv2.imwrite(str(folder / f"frame_{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    a = extract.extract([footage / "clip_001.avi"])["sequences"]
+    b = extract.extract([folder], fps=125.0)["sequences"]
+    assert [{**s, "source": ""} for s in a] == [{**s, "source": ""} for s in b]
+
+
+def test_frame_folder_without_a_frame_rate_is_refused(tmp_path):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, f in enumerate(make_frames(20, falling)):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), f)
+    with pytest.raises(Exception, match="frame rate is unknown.*--fps"):
+        extract.extract([folder])
+
+
+def test_static_marks_are_ignored(tmp_path):
+    doc = extract.extract([write(tmp_path / "marks.avi", make_frames(50, falling, marks=True))])
+    assert len(doc["sequences"]) == 1 and doc["clips"][0]["gaps"] == []
+
+
+@pytest.mark.parametrize("background", sorted(extract.BACKGROUNDS))
+def test_every_background_model_runs(tmp_path, background):
+    doc = extract.extract([write(tmp_path / "b.avi", make_frames(50, falling))], background=background)
+    assert doc["sequences"] and not doc["rejected"]
+
+
+# ------------------------------------------------------------------------------------------- splits
+def test_object_leaving_the_frame_splits_at_the_border(tmp_path):
+    frames = make_frames(80, lambda k: falling(k, speed=3.0))  # reaches the bottom edge around frame 55
+    doc = extract.extract([write(tmp_path / "exit.avi", frames)])
+    (clip,) = doc["clips"]
+    assert [s["id"] for s in doc["sequences"]] == ["exit#0"]
+    reasons = [g["reason"] for g in clip["gaps"]]
+    assert reasons == ["border", "missing"]
+    seq = doc["sequences"][0]
+    assert seq["frames"][0] == 0 and seq["frames"][-1] + 1 == clip["gaps"][0]["start"]
+    assert clip["gaps"][-1]["end"] == 79
+
+
+def test_hidden_object_splits_the_clip_without_inventing_values(tmp_path):
+    frames = make_frames(60, lambda k: [] if 25 <= k < 30 else falling(k))
+    doc = extract.extract([write(tmp_path / "gap.avi", frames)])
+    assert [s["id"] for s in doc["sequences"]] == ["gap#0", "gap#1"]
+    assert doc["clips"][0]["gaps"] == [{"start": 25, "end": 29, "reason": "missing"}]
+    assert doc["sequences"][1]["frames"][0] == 30
+
+
+def test_merged_region_is_left_out(tmp_path):
+    def shapes(k):
+        s = falling(k)
+        if 30 <= k < 36:  # something joins the object for a few frames
+            c = s[0].mean(axis=0)
+            s.append(ellipse(c[0] + 22, c[1], 16, 10, 0))
+        return s
+
+    doc = extract.extract([write(tmp_path / "merge.avi", make_frames(60, shapes))])
+    assert {"start": 30, "end": 35, "reason": "merged"} in doc["clips"][0]["gaps"]
+
+
+# ------------------------------------------------------------------------------------------- bad input
+def test_missing_file(tmp_path):
+    r = run_cli("extract", str(tmp_path / "nope.avi"), "-o", str(tmp_path / "f.json"))
+    assert r.returncode == 2
+    assert "nope.avi: no such file" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_not_a_video(tmp_path):
+    bad = tmp_path / "notes.avi"
+    bad.write_text("these are my notes, not a video\n" * 50)
+    r = run_cli("extract", str(bad), "-o", str(tmp_path / "f.json"))
+    assert r.returncode == 2
+    assert "notes.avi: not a readable video" in r.stderr
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_truncated_video(tmp_path):
+    good = write(tmp_path / "full.avi", make_frames(60, falling))
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    doc = extract.extract([cut])
+    assert doc["sequences"] == []
+    assert "truncated: the stream ends after" in doc["rejected"][0]["reason"]
+    assert "of the 60 frames its header declares" in doc["rejected"][0]["reason"]
+
+
+def test_video_with_zero_frames(tmp_path):
+    path = tmp_path / "empty.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 125.0, (W, H))
+    w.release()
+    doc = extract.extract([path])
+    assert doc["rejected"] == [{"source": str(path), "reason": "the video has no frames"}]
+
+
+def test_clip_with_no_moving_object(tmp_path):
+    doc = extract.extract([write(tmp_path / "still.avi", make_frames(40, lambda k: []))])
+    assert doc["rejected"][0]["reason"].startswith("no moving object found in 40 of 40 frames")
+
+
+def test_clip_with_two_objects(tmp_path):
+    frames = make_frames(50, lambda k: falling(k, x0=60.0) + falling(k, x0=180.0))
+    doc = extract.extract([write(tmp_path / "two.avi", frames)])
+    assert doc["rejected"][0]["reason"].startswith("more than one moving object in 50 of 50 frames")
+
+
+def test_batch_with_one_bad_clip_keeps_the_good_ones(tmp_path, footage):
+    folder = tmp_path / "batch"
+    folder.mkdir()
+    shutil.copy(footage / "clip_000.avi", folder / "good.avi")
+    write(folder / "still.avi", make_frames(40, lambda k: []))
+    out = tmp_path / "f.json"
+    r = run_cli("extract", str(folder), "-o", str(out))
+    assert r.returncode == 2
+    assert "still.avi: no moving object found" in r.stderr
+    doc = jsonio.read(out, "leafusd.features")
+    assert [s["id"] for s in doc["sequences"]] == ["good"]
+    assert [x["source"] for x in doc["rejected"]] == [str(folder / "still.avi")]
+
+
+def test_nothing_usable_writes_nothing(tmp_path):
+    path = write(tmp_path / "still.avi", make_frames(40, lambda k: []))
+    out = tmp_path / "f.json"
+    r = run_cli("extract", str(path), "-o", str(out))
+    assert r.returncode == 2 and "nothing written" in r.stderr and not out.exists()
+
+
+def test_bad_options(tmp_path):
+    with pytest.raises(Exception, match="--background must be one of cnt, gsoc, median, mog2"):
+        extract.extract([tmp_path], background="mean")
