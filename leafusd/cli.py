@@ -161,10 +161,10 @@ def build_parser() -> Parser:
     p.add_argument("--pixel-size", type=float, help="metres per pixel, kept in the output for later stages")
     p.add_argument("--background", default="median", choices=sorted(BACKGROUNDS),
                    help="background model (default median: the most accurate measured)")
-    p.add_argument("--samples", type=int, default=25, help="frames in the median background (default 25)")
+    p.add_argument("--samples", type=int, default=15, help="frames in the median background (default 15)")
     p.add_argument("--min-area", type=int, default=40, help="smallest object region in px (default 40)")
     p.add_argument("--jobs", type=int, default=1,
-                   help="threads; 2 decodes the next clip while this one is segmented (default 1)")
+                   help="parallel processes: one clip decodes while another is segmented (default 1)")
     p.set_defaults(func=cmd_extract)
 
     p = add("compare", "Compare extracted features with ground truth: median and 95th-percentile errors.")

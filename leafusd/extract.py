@@ -18,8 +18,9 @@ into sequences around them. Nothing is interpolated.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import cv2
@@ -34,8 +35,43 @@ MERGE_RATIO = 1.6
 NOISE_SIGMAS = 8.0
 
 
-def median_background(frames: np.ndarray, *, samples: int = 25) -> np.ndarray:
+def _batcher_pairs(n: int) -> list[tuple[int, int]]:
+    """Comparators of Batcher's odd-even merge sort for ``n`` (a power of two) inputs."""
+    pairs = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return pairs
+
+
+@cache
+def median_network(k: int) -> tuple[int, int, list[tuple[int, int]]]:
+    """A sorting network pruned to the comparators that the median of ``k`` inputs depends on.
+
+    Returns the padded width (a power of two), how many pads are 0 (the others are 255) and the comparators.
+    """
+    n = 1 << max(k - 1, 1).bit_length()
+    zeros = (n - k) // 2
+    need, kept = {k // 2 + zeros}, []
+    for i, j in reversed(_batcher_pairs(n)):
+        if i in need or j in need:
+            kept.append((i, j))
+            need |= {i, j}
+    return n, zeros, kept[::-1]
+
+
+def median_background(frames: np.ndarray, *, samples: int = 15) -> np.ndarray:
     """Per-pixel median of up to ``samples`` evenly spaced frames.
+
+    A sorting network of whole-frame ``cv2.min`` / ``cv2.max`` gives the exact median about 20 times faster
+    than ``np.partition`` along the frame axis (and releases the GIL).
 
     Parameters
     ----------
@@ -47,13 +83,20 @@ def median_background(frames: np.ndarray, *, samples: int = 25) -> np.ndarray:
     """
     t = len(frames)
     idx = np.unique(np.linspace(0, t - 1, min(t, samples)).round().astype(int))
-    stack = frames[idx]
-    k = len(idx) // 2
-    return np.partition(stack, k, axis=0)[k]
+    if len(idx) % 2 == 0:  # an odd count has one middle value
+        idx = idx[:-1]
+    k = len(idx)
+    n, zeros, pairs = median_network(k)
+    shape = frames.shape[1:]
+    a = [np.ascontiguousarray(frames[i]).reshape(shape[0], -1) for i in idx]
+    a += [np.zeros_like(a[0])] * zeros + [np.full_like(a[0], 255)] * (n - k - zeros)
+    for i, j in pairs:
+        a[i], a[j] = cv2.min(a[i], a[j]), cv2.max(a[i], a[j])
+    return a[k // 2 + zeros].reshape(shape)
 
 
 def _opencv_background(factory: Callable[[], object]) -> Callable[..., np.ndarray]:
-    def model(frames: np.ndarray, *, samples: int = 25) -> np.ndarray:
+    def model(frames: np.ndarray, *, samples: int = 15) -> np.ndarray:
         sub = factory()
         for fr in frames:
             sub.apply(fr)
@@ -102,6 +145,8 @@ class Segmenter:
     Parameters
     ----------
     background : (h, w, 3) uint8
+    sample_frame : (h, w, 3) uint8
+        A frame of the clip, for the noise floor of the difference.
     min_area : int
         Regions smaller than this (px) are noise.
     """
@@ -109,44 +154,47 @@ class Segmenter:
     def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40):
         self.background = background
         self.min_area = min_area
-        d = self.difference(sample_frame)
-        self.d0, sigma = noise_floor(d)
-        self.threshold = self.d0 + NOISE_SIGMAS * sigma + 3.0
         self.h, self.w = background.shape[:2]
+        self.d0, sigma = noise_floor(self.difference(sample_frame))
+        self.threshold = self.d0 + NOISE_SIGMAS * sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
+        """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
         return cv2.cvtColor(cv2.absdiff(frame, self.background), cv2.COLOR_RGB2GRAY)
 
     def __call__(self, frame: np.ndarray) -> FrameResult:
         d = self.difference(frame)
         binary = cv2.threshold(d, self.threshold, 255, cv2.THRESH_BINARY)[1]
         grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
-        big = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= self.min_area]
+        # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
+        # find than labelled connected components.
+        contours = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+        big = [c for c in contours if _pixel_area(c) >= self.min_area]
         if not big:
             return FrameResult("missing")
         if len(big) > 1:
             return FrameResult("several")
-        i = big[0]
-        x, y, w, h = stats[i, :4]
+        x, y, w, h = cv2.boundingRect(big[0])
         if x <= 0 or y <= 0 or x + w >= self.w or y + h >= self.h:
             return FrameResult("border")
-        m = 3  # margin for the soft edge
+        m = 3  # room for the soft edge
         x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, self.w), min(y + h + m, self.h)
-        comp = ((labels[y0:y1, x0:x1] == i) & (binary[y0:y1, x0:x1] > 0)).astype(np.uint8)
-        contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        filled = np.zeros_like(comp)
-        cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
-        core = cv2.erode(filled, self._grow, iterations=2)
-        band = cv2.dilate(filled, self._grow, iterations=2)
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [big[0] - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        core = cv2.erode(filled, self._grow, iterations=3)
+        band = cv2.dilate(filled, self._grow)
         dr = d[y0:y1, x0:x1].astype(np.float32) - self.d0
         contrast = np.maximum(cv2.dilate(dr, np.ones((7, 7), np.uint8)), self.threshold - self.d0)
         alpha = np.clip(dr / contrast, 0.0, 1.0)
         alpha[core > 0] = 1.0
         alpha[band == 0] = 0.0
-        feats = alpha_features(alpha, origin=(float(x0), float(y0)))
-        return FrameResult("ok", feats)
+        return FrameResult("ok", alpha_features(alpha, origin=(float(x0), float(y0))))
+
+
+def _pixel_area(contour: np.ndarray) -> float:
+    """Pixels in the region a pixel-centre contour encloses (its polygon area plus the half-pixel rim)."""
+    return cv2.contourArea(contour) + 0.5 * cv2.arcLength(contour, True) + 1.0
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -157,7 +205,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def extract_clip(
-    clip: video.Clip, *, name: str | None = None, background: str = "median", samples: int = 25,
+    clip: video.Clip, *, name: str | None = None, background: str = "median", samples: int = 15,
     min_area: int = 40,
 ) -> ClipResult:
     """Segment one decoded clip and split it into sequences of tracked frames.
@@ -233,31 +281,34 @@ def _capture_sidecar(paths: list[Path]) -> dict | None:
     return None
 
 
-def _decode(path: Path) -> video.Clip | str:
+_BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
+
+
+def _extract_path(job: tuple[Path, str, dict]) -> tuple[ClipResult | str, float | None]:
+    """Decode and segment one input; returns its result (or why it was rejected) and its frame rate."""
+    path, name, options = job
     try:
-        return video.read_clip(path)
+        clip = video.read_clip(path, buffer=_BUFFER[0])
     except InputError as e:
-        return str(e).split(": ", 1)[-1]
+        return str(e).split(": ", 1)[-1], None
+    if clip.frames.base is not None:
+        _BUFFER[0] = clip.frames.base
+    return extract_clip(clip, name=name, **options), clip.fps
 
 
-def _decoded(paths: list[Path], jobs: int) -> Iterator[tuple[Path, video.Clip | str]]:
-    """Decode clips in order; with ``jobs > 1`` the next clip decodes on another thread meanwhile."""
-    if jobs <= 1:
-        for p in paths:
-            yield p, _decode(p)
+def _results(jobs: list[tuple[Path, str, dict]], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
+    """Results in input order; with ``workers > 1`` clips are decoded and segmented in parallel processes, so
+    one clip's decoding overlaps another's segmentation on the other core."""
+    if workers <= 1 or len(jobs) <= 1:
+        yield from map(_extract_path, jobs)
         return
-    with ThreadPoolExecutor(max_workers=jobs - 1) as pool:
-        futures = [pool.submit(_decode, p) for p in paths[: jobs - 1]]
-        for i, p in enumerate(paths):
-            nxt = i + jobs - 1
-            if nxt < len(paths):
-                futures.append(pool.submit(_decode, paths[nxt]))
-            yield p, futures[i].result()
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        yield from pool.map(_extract_path, jobs)
 
 
 def extract(
     inputs: list[str | Path], *, fps: float | None = None, pixel_size: float | None = None,
-    background: str = "median", samples: int = 25, min_area: int = 40, jobs: int = 1,
+    background: str = "median", samples: int = 15, min_area: int = 40, jobs: int = 1,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Extract features from videos or frame folders; return a leafusd.features document.
@@ -279,20 +330,18 @@ def extract(
            "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [], "rejected": []}
     rates = set()
     names = clip_names(paths)
-    for n, (path, clip) in enumerate(_decoded(paths, jobs), 1):
-        if isinstance(clip, str):
-            doc["rejected"].append({"source": str(path), "reason": clip})
+    options = {"background": background, "samples": samples, "min_area": min_area}
+    work = [(p, names[p], options) for p in paths]
+    for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):
+        reason = r if isinstance(r, str) else r.rejected
+        if reason:
+            doc["rejected"].append({"source": str(path), "reason": reason})
         else:
-            r = extract_clip(clip, name=names[path], background=background, samples=samples,
-                             min_area=min_area)
-            if r.rejected:
-                doc["rejected"].append({"source": str(path), "reason": r.rejected})
-            else:
-                doc["sequences"].extend(r.sequences)
-                doc["clips"].append({"source": r.source, "frames": r.frames,
-                                     "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
-                if clip.fps:
-                    rates.add(round(float(clip.fps), 3))
+            doc["sequences"].extend(r.sequences)
+            doc["clips"].append({"source": r.source, "frames": r.frames,
+                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
+            if clip_fps:
+                rates.add(round(float(clip_fps), 3))
         if progress:
             progress(n, len(paths))
     if fps is None:

@@ -23,6 +23,9 @@ Schedules (:func:`schedule`), both exponential decays that hit their end values 
 so ``alpha`` runs from ``alpha0`` to ``alpha_end`` and ``sigma_k`` (in neurons) from ``sigma0_k`` to
 ``sigma0_k * sigma_ratio``. With ``T = 1`` the single step uses the start values.
 
+The neighbourhood covers the whole line. The compiled kernel only takes values of ``alpha * h`` below
+1e-300 as zero (they underflow to subnormals, which are slow and move no weight larger than ~1e-284).
+
 All randomness comes from ``np.random.default_rng(seed)``: the initial weights (first) and the ``(K, T)``
 sample indices (second) are drawn in numpy and handed to the kernel, which draws nothing, so one seed gives
 bit-identical weights. :func:`train_networks_numpy` is the plain numpy reference (vectorised across the ``K``
@@ -141,13 +144,21 @@ def _check_sigma0(sigma0: float | np.ndarray, k: int) -> np.ndarray:
         s = np.full(k, float(s))
     if s.shape != (k,):
         raise ValueError(f"sigma0 must be a scalar or one value per network, shape ({k},); got {s.shape}")
-    if not np.all(np.isfinite(s)) or np.any(s <= 0):
-        raise ValueError(f"sigma0 must be finite and > 0; got {sigma0!r}")
+    bad = ~np.isfinite(s) | (s <= 0)
+    if bad.any():
+        j = int(np.argmax(bad))
+        where = "" if np.ndim(sigma0) == 0 else f" (network {j})"
+        raise ValueError(f"sigma0 must be finite and > 0; got {s[j]}{where}")
     return s
 
 
 def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed):
-    """Validate, then draw everything random: returns (samples, init weights, sample rows, alpha, sigma)."""
+    """Validate, then draw everything random (init weights first, then sample indices) in numpy.
+
+    Returns ``samples`` (n, d), initial ``weights`` (K, N, d), ``rows`` (T, K) int64 global sample rows per
+    step, ``alpha`` (T,), ``sig_u`` (U, T): the sigma schedule of each distinct ``sigma0``, and ``group`` (K,)
+    int64: which of those each network follows.
+    """
     samples = _check_samples(samples)
     sets = _check_sets(sets, samples.shape[0])
     neurons = _check_int("neurons", neurons, 2)
@@ -166,72 +177,158 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     weights = lo[:, None, :] + rng.random((k, neurons, d)) * (hi - lo)[:, None, :]
     sizes = np.array([len(s) for s in sets], dtype=np.int64)
     local = rng.integers(0, sizes[:, None], size=(k, steps))  # (K, T) positions within each set
-    # Map to global sample rows once, so the kernel indexes ``samples`` directly.
-    rows = np.empty((k, steps), dtype=np.int64)
+    # Global sample rows, step-major: the kernel walks them t by t and indexes ``samples`` directly.
+    rows = np.empty((steps, k), dtype=np.int64)
     for j, s in enumerate(sets):
-        rows[j] = s[local[j]]
+        rows[:, j] = s[local[j]]
     alpha = schedule(alpha0, alpha_end, steps)  # (T,)
-    sigma = schedule(sig0, sig0 * sigma_ratio, steps)  # (K, T)
-    return samples, np.ascontiguousarray(weights), rows, alpha, np.ascontiguousarray(sigma)
+    # Networks that share a sigma0 share the neighbourhood table at every step: compute it once per step.
+    uniq, group = np.unique(sig0, return_inverse=True)
+    sig_u = np.ascontiguousarray(schedule(uniq, uniq * sigma_ratio, steps))  # (U, T)
+    return samples, weights, rows, alpha, sig_u, group.astype(np.int64)
 
 
 # --------------------------------------------------------------------------------------------- kernels
 
 
-def _train_numpy(samples, weights, rows, alpha, sigma):
+def _train_numpy(samples, weights, rows, alpha, sig_u, group):
     """Reference trainer, vectorised over the K networks at each step; updates ``weights`` in place."""
     n = weights.shape[1]
     line = np.arange(n, dtype=np.float64)
-    for t in range(rows.shape[1]):
-        x = samples[rows[:, t]]  # (K, d)
+    inv = 1.0 / (2.0 * sig_u[group] ** 2)  # (K, T), the same expression as the kernel's
+    for t in range(rows.shape[0]):
+        x = samples[rows[t]]  # (K, d)
         diff = x[:, None, :] - weights  # (K, N, d)
         c = np.argmin(np.sum(diff * diff, axis=2), axis=1)  # first minimum: ties -> lowest index
-        dist = line[None, :] - c[:, None].astype(np.float64)  # (K, N) distance on the line
-        h = alpha[t] * np.exp(-(dist * dist) / (2.0 * sigma[:, t, None] ** 2))
+        dist = line[None, :] - c[:, None]  # (K, N) distance on the line
+        h = alpha[t] * np.exp(-(dist * dist) * inv[:, t, None])
         weights += h[:, :, None] * diff
     return weights
 
 
+def _train_compiled(samples, weights, rows, alpha, sig_u, group):
+    """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line."""
+    w_t = np.ascontiguousarray(weights.transpose(0, 2, 1))
+    _train_kernel(samples, w_t, rows, alpha, sig_u, group)
+    return np.ascontiguousarray(w_t.transpose(0, 2, 1))
+
+
 if njit is not None:
 
+    @njit(cache=True, inline="always")
+    def _argmin(row, n):  # pragma: no cover - compiled
+        """First index of the minimum: four independent lanes, so the compare chain is not one long dependency."""
+        b0 = row[0]
+        b1 = b0
+        b2 = b0
+        b3 = b0
+        c0 = 0
+        c1 = 0
+        c2 = 0
+        c3 = 0
+        m = n - n % 4
+        for i in range(0, m, 4):
+            v = row[i]
+            if v < b0:
+                b0 = v
+                c0 = i
+            v = row[i + 1]
+            if v < b1:
+                b1 = v
+                c1 = i + 1
+            v = row[i + 2]
+            if v < b2:
+                b2 = v
+                c2 = i + 2
+            v = row[i + 3]
+            if v < b3:
+                b3 = v
+                c3 = i + 3
+        for i in range(m, n):
+            v = row[i]
+            if v < b0:
+                b0 = v
+                c0 = i
+        # Each lane holds its own first minimum; merge by value, ties to the lower index.
+        if b1 < b0 or (b1 == b0 and c1 < c0):
+            b0 = b1
+            c0 = c1
+        if b2 < b0 or (b2 == b0 and c2 < c0):
+            b0 = b2
+            c0 = c2
+        if b3 < b0 or (b3 == b0 and c3 < c0):
+            c0 = c3
+        return c0
+
     @njit(cache=True)
-    def _train_kernel(samples, weights, rows, alpha, sigma):  # pragma: no cover - compiled
-        """All K networks in lockstep: for t, for k: winner, then Gaussian update. In place, float64."""
-        k_nets, n, d = weights.shape
-        steps = rows.shape[1]
-        g = np.empty(n)  # alpha * h as a function of |c - i|, rebuilt per (t, k)
+    def _train_kernel(samples, w_t, rows, alpha, sig_u, group):  # pragma: no cover - compiled
+        """All K networks in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N), float64.
+
+        ``table[u, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
+        step and sigma group, so network k's neighbourhood around winner c is the contiguous slice starting at
+        N - 1 - c. The table is filled by the exact recurrence h(o + 1) = h(o) * q**(2o + 1), q = exp(-1 / (2
+        sigma**2)) (multiplies instead of N calls to exp; agrees with exp to ~1e-14 relative). The pass that
+        updates network k also accumulates its squared distances to the sample of step t + 1 (the same
+        arithmetic as a separate pass, one sweep over the weights instead of two). No fastmath: reassociation
+        would break run-to-run and kernel-to-reference agreement, and the loops vectorise without it.
+        """
+        k_nets, d, n = w_t.shape
+        steps = rows.shape[0]
+        n_sig = sig_u.shape[0]
+        table = np.zeros((n_sig, 2 * n - 1))
+        dist2 = np.zeros((k_nets, n))
+        for k in range(k_nets):
+            s = rows[0, k]
+            acc = dist2[k]
+            for j in range(d):
+                xj = samples[s, j]
+                row = w_t[k, j]
+                for i in range(n):
+                    diff = xj - row[i]
+                    acc[i] += diff * diff
         for t in range(steps):
             a = alpha[t]
-            for k in range(k_nets):
-                s = rows[k, t]
-                best = np.inf
-                c = 0
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(d):
-                        diff = samples[s, j] - weights[k, i, j]
-                        acc += diff * diff
-                    if acc < best:  # strict: ties keep the lowest index
-                        best = acc
-                        c = i
-                sg = sigma[k, t]
+            for u in range(n_sig):
+                sg = sig_u[u, t]
                 inv = 1.0 / (2.0 * sg * sg)
-                # Only offsets that occur on this line from c; stop where h underflows (see _TINY).
-                reach = max(c, n - 1 - c)
-                cut = reach
-                for off in range(reach + 1):
-                    v = a * np.exp(-(off * off) * inv)
-                    if v < _TINY:
-                        cut = off - 1
-                        break
-                    g[off] = v
-                lo = max(c - cut, 0)
-                hi = min(c + cut, n - 1)
-                for i in range(lo, hi + 1):
-                    gi = g[abs(i - c)]
+                tab = table[u]
+                q = np.exp(-inv)
+                q2 = q * q
+                r = q  # q ** (2 * off + 1): the ratio of neighbouring table entries
+                v = a
+                for off in range(n):
+                    if v < _TINY:  # flush: subnormal products are very slow and change nothing
+                        v = 0.0
+                    tab[n - 1 + off] = v
+                    tab[n - 1 - off] = v
+                    v *= r
+                    r = r * q2 if r > _TINY else 0.0
+            last = t == steps - 1
+            for k in range(k_nets):
+                acc = dist2[k]
+                c = _argmin(acc, n)
+                h = table[group[k], n - 1 - c : 2 * n - 1 - c]
+                s = rows[t, k]
+                if last:
                     for j in range(d):
-                        weights[k, i, j] += gi * (samples[s, j] - weights[k, i, j])
-        return weights
+                        xj = samples[s, j]
+                        row = w_t[k, j]
+                        for i in range(n):
+                            row[i] += h[i] * (xj - row[i])
+                else:
+                    s_next = rows[t + 1, k]
+                    for i in range(n):
+                        acc[i] = 0.0
+                    for j in range(d):
+                        xj = samples[s, j]
+                        xn = samples[s_next, j]
+                        row = w_t[k, j]
+                        for i in range(n):
+                            m = row[i] + h[i] * (xj - row[i])
+                            row[i] = m
+                            diff = xn - m
+                            acc[i] += diff * diff
+        return w_t
 
 else:  # pragma: no cover
     _train_kernel = None
@@ -252,7 +349,19 @@ def _warn_no_numba() -> None:
 # --------------------------------------------------------------------------------------------- public API
 
 
-_TRAIN_DOC = """
+def train_networks(
+    samples: np.ndarray,
+    sets: list[np.ndarray],
+    *,
+    neurons: int,
+    steps: int,
+    alpha0: float = 0.5,
+    alpha_end: float = 0.01,
+    sigma0: float | np.ndarray,
+    sigma_ratio: float = 0.25,
+    seed: int,
+) -> np.ndarray:
+    """Train K 1-D SOMs in lockstep with the compiled (numba) kernel.
 
     Parameters
     ----------
@@ -283,31 +392,17 @@ _TRAIN_DOC = """
     ------
     ValueError
         On a bad option (the message names it), an empty or out-of-range set, or non-finite samples.
-"""
 
-
-def train_networks(
-    samples: np.ndarray,
-    sets: list[np.ndarray],
-    *,
-    neurons: int,
-    steps: int,
-    alpha0: float = 0.5,
-    alpha_end: float = 0.01,
-    sigma0: float | np.ndarray,
-    sigma_ratio: float = 0.25,
-    seed: int,
-) -> np.ndarray:
-    samples, weights, rows, alpha, sigma = _prepare(
-        samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed
-    )
+    Warns
+    -----
+    RuntimeWarning
+        Once per process when numba is missing and the numpy implementation is used instead.
+    """
+    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed)
     if _train_kernel is None:
         _warn_no_numba()
-        return _train_numpy(samples, weights, rows, alpha, sigma)
-    return _train_kernel(samples, weights, rows, alpha, sigma)
-
-
-train_networks.__doc__ = "Train K 1-D SOMs in lockstep with the compiled (numba) kernel." + _TRAIN_DOC
+        return _train_numpy(*prepared)
+    return _train_compiled(*prepared)
 
 
 def train_networks_numpy(
@@ -322,16 +417,29 @@ def train_networks_numpy(
     sigma_ratio: float = 0.25,
     seed: int,
 ) -> np.ndarray:
-    samples, weights, rows, alpha, sigma = _prepare(
-        samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed
-    )
-    return _train_numpy(samples, weights, rows, alpha, sigma)
+    """Reference implementation of :func:`train_networks` in plain numpy, vectorised across the K networks.
 
+    Same parameters, same random draws and the same algorithm as :func:`train_networks`; the weights agree
+    with the compiled kernel's to rounding (about 1e-15). About 15x slower; also the fallback without numba.
 
-train_networks_numpy.__doc__ = (
-    "Reference implementation of :func:`train_networks` in plain numpy (same draws, same result within "
-    "rounding), vectorised across the K networks at each step." + _TRAIN_DOC
-)
+    Parameters
+    ----------
+    samples : ndarray, shape (n, d), float64
+    sets : list of ndarray of int
+    neurons, steps : int
+    alpha0, alpha_end : float
+    sigma0 : float or ndarray, shape (K,), float64
+    sigma_ratio : float
+    seed : int
+        As for :func:`train_networks`.
+
+    Returns
+    -------
+    ndarray, shape (K, N, d), float64
+        The trained weights.
+    """
+    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed)
+    return _train_numpy(*prepared)
 
 
 def quantization_error(weights: np.ndarray, samples: np.ndarray, sets: list[np.ndarray]) -> np.ndarray:
@@ -355,11 +463,13 @@ def quantization_error(weights: np.ndarray, samples: np.ndarray, sets: list[np.n
     sets = _check_sets(sets, samples.shape[0])
     weights = np.asarray(weights, dtype=np.float64)
     if weights.ndim != 3 or weights.shape[0] != len(sets) or weights.shape[2] != samples.shape[1]:
-        raise ValueError(
-            f"weights must have shape (K={len(sets)}, N, d={samples.shape[1]}); got {weights.shape}"
-        )
+        raise ValueError(f"weights must have shape (K={len(sets)}, N, d={samples.shape[1]}); got {weights.shape}")
     qe = np.empty(len(sets))
+    chunk = max(1, 2**22 // (weights.shape[1] * weights.shape[2]))  # rows per block: bounds the (rows, N, d) temp
     for k, s in enumerate(sets):
-        diff = samples[s][:, None, :] - weights[k][None, :, :]  # (n_k, N, d); exact, no |a|^2-2ab+|b|^2
-        qe[k] = np.sqrt(np.min(np.sum(diff * diff, axis=2), axis=1)).mean()
+        total = 0.0
+        for start in range(0, len(s), chunk):
+            diff = samples[s[start : start + chunk], None, :] - weights[k][None, :, :]  # direct, no |a|^2-2ab+|b|^2
+            total += np.sqrt(np.min(np.sum(diff * diff, axis=2), axis=1)).sum()
+        qe[k] = total / len(s)
     return qe

@@ -112,6 +112,15 @@ def test_every_background_model_runs(tmp_path, background):
     assert doc["sequences"] and not doc["rejected"]
 
 
+@pytest.mark.parametrize("t", [1, 2, 7, 24, 25, 90])
+def test_median_background_is_the_exact_median(t):
+    frames = np.random.default_rng(t).integers(0, 256, (t, 6, 5, 3), dtype=np.uint8)
+    idx = np.unique(np.linspace(0, t - 1, min(t, 15)).round().astype(int))
+    idx = idx[:-1] if len(idx) % 2 == 0 else idx
+    want = np.median(frames[idx].astype(np.float64), axis=0)
+    np.testing.assert_array_equal(extract.median_background(frames), want)
+
+
 # ------------------------------------------------------------------------------------------- splits
 def test_object_leaving_the_frame_splits_at_the_border(tmp_path):
     frames = make_frames(80, lambda k: falling(k, speed=3.0))  # reaches the bottom edge around frame 55

@@ -91,21 +91,35 @@ def _read_frame_folder(folder: Path) -> Clip:
     return Clip(folder.name, arr, None, len(frames))
 
 
-def _read_with_opencv(path: Path) -> Clip | None:
+def _read_with_opencv(path: Path, buffer: np.ndarray | None) -> Clip | None:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         return None
     fps = cap.get(cv2.CAP_PROP_FPS) or None
     declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    frames = []
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    # Decode straight into one array, converting in place; reusing the caller's array spares the page faults
+    # of fresh memory, which cost more than the decoding of a small frame.
+    if buffer is not None and buffer.shape[1:] == (h, w, 3) and buffer.dtype == np.uint8:
+        frames = buffer
+    else:
+        frames = np.empty((max(declared, 1), h, w, 3), np.uint8)
+    spare = np.empty((h, w, 3), np.uint8)
+    n = 0
     while True:
-        ok, bgr = cap.read()
+        ok, bgr = cap.read(frames[n] if n < len(frames) else spare)
         if not ok:
             break
-        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+        if bgr.shape != (h, w, 3):
+            cap.release()
+            raise InputError(f"{path}: frame {n} is {bgr.shape[1]}x{bgr.shape[0]}, not {w}x{h}")
+        if n == len(frames):  # the header under-counted
+            frames = np.concatenate([frames, np.empty_like(frames)])
+            frames[n] = bgr
+        cv2.cvtColor(frames[n], cv2.COLOR_BGR2RGB, dst=frames[n])
+        n += 1
     cap.release()
-    arr = np.stack(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
-    return Clip(path.name, arr, fps, declared if declared > 0 else None)
+    return Clip(path.name, frames[:n], fps, declared if declared > 0 else None)
 
 
 def _read_with_imageio(path: Path) -> Clip | None:
@@ -126,8 +140,11 @@ def _read_with_imageio(path: Path) -> Clip | None:
     return Clip(path.name, np.ascontiguousarray(arr.astype(np.uint8)), meta.get("fps"), None)
 
 
-def read_clip(path: str | os.PathLike) -> Clip:
+def read_clip(path: str | os.PathLike, *, buffer: np.ndarray | None = None) -> Clip:
     """Decode a video file or a folder of numbered frames.
+
+    ``buffer`` ((n, h, w, 3) uint8), when given and of the frame size, receives the frames (the returned
+    ``frames`` is then a view of it); it is outgrown into a new array if the clip is longer.
 
     Raises
     ------
@@ -141,7 +158,7 @@ def read_clip(path: str | os.PathLike) -> Clip:
         return _read_frame_folder(p)
     if p.stat().st_size == 0:
         raise InputError(f"{p}: the file is empty")
-    clip = _read_with_opencv(p)
+    clip = _read_with_opencv(p, buffer)
     if clip is None or len(clip.frames) == 0:
         clip2 = _read_with_imageio(p)
         if clip2 is not None and len(clip2.frames):

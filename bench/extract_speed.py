@@ -1,0 +1,110 @@
+"""Speed of `leafusd extract` against decoding alone, on the same clips in the same run.
+
+Prints frames per second of: decoding alone (OpenCV into one reused buffer, the floor), pinned to one core;
+leafusd's reader (decode, RGB, one array a clip); extraction pinned to one core; extraction with --jobs 2 on two
+cores, where one clip decodes while another is segmented; and the naive approach, a per-pixel float median of
+every frame, for context. Ratios are against one-core decoding; each figure is the median of --repeat runs.
+Targets: extraction at least 0.5x decode speed on one core, at least 0.9x with decoding overlapped.
+
+    python bench/extract_speed.py [--clips 12] [--codec ffv1|h264|both] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from leafusd import extract, synth
+from leafusd.exchange import video
+
+
+def timed(fn, repeat: int) -> float:
+    runs = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t)
+    return statistics.median(runs)
+
+
+def decode_only(paths: list[Path]) -> int:
+    """The floor: OpenCV decoding into one reused BGR buffer, no conversion, nothing kept."""
+    n = 0
+    for p in paths:
+        cap = cv2.VideoCapture(str(p))
+        buf = None
+        while True:
+            ok, buf = cap.read(buf)
+            if not ok:
+                break
+            n += 1
+        cap.release()
+    return n
+
+
+def naive(paths: list[Path]) -> None:
+    for p in paths:
+        frames = video.read_clip(p).frames
+        bg = np.median(frames.astype(np.float32), axis=0).astype(np.uint8)
+        seg = extract.Segmenter(bg, frames[len(frames) // 2])
+        for f in frames:
+            seg(f)
+
+
+def on_cores(cores: set[int], fn):
+    """Run ``fn`` with this process (and the decoder threads it starts) pinned to ``cores``."""
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, cores)
+    try:
+        return fn()
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def bench(folder: Path, repeat: int) -> None:
+    paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
+    frames = sum(len(video.read_clip(p).frames) for p in paths)  # also warms the file cache
+    one_core, two_cores = {0}, {0, 1}
+    decode = on_cores(one_core, lambda: timed(lambda: decode_only(paths), repeat))
+    decode2 = on_cores(two_cores, lambda: timed(lambda: decode_only(paths), repeat))
+    reader = on_cores(one_core, lambda: timed(lambda: [video.read_clip(p) for p in paths], repeat))
+    one = on_cores(one_core, lambda: timed(lambda: extract.extract(paths, jobs=1), repeat))
+    two = on_cores(two_cores, lambda: timed(lambda: extract.extract(paths, jobs=2), repeat))
+    slow = on_cores(one_core, lambda: timed(lambda: naive(paths[:3]), 1)) * len(paths) / 3
+    fps = {k: frames / v for k, v in {"decode": decode, "one": one, "two": two, "naive": slow}.items()}
+    print(f"\n{folder.name}: {len(paths)} clips, {frames} frames of 480x420")
+    print(f"  decode only, one core       {fps['decode']:8.1f} fps")
+    print(f"  decode only, two cores      {frames / decode2:8.1f} fps  (the decoder's own threads)")
+    print(f"  leafusd reader, one core    {frames / reader:8.1f} fps  (decode, RGB, one array a clip)")
+    print(f"  extract, one core           {fps['one']:8.1f} fps  {fps['one'] / fps['decode']:.2f}x decode "
+          "(target 0.5x)")
+    print(f"  extract, --jobs 2           {fps['two']:8.1f} fps  {fps['two'] / fps['decode']:.2f}x decode "
+          "(target 0.9x; two cores, --jobs 2)")
+    print(f"  naive float median          {fps['naive']:8.1f} fps  {fps['naive'] / fps['decode']:.2f}x decode "
+          "(one core)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--clips", type=int, default=12)
+    ap.add_argument("--codec", default="both", choices=["ffv1", "h264", "both"])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=777)
+    args = ap.parse_args()
+    codecs = ["ffv1", "h264"] if args.codec == "both" else [args.codec]
+    with tempfile.TemporaryDirectory() as tmp:
+        for codec in codecs:
+            folder = Path(tmp) / codec
+            synth.synthesize(folder, clips=args.clips, seed=args.seed, codec=codec, jobs=2)
+            bench(folder, args.repeat)
+
+
+if __name__ == "__main__":
+    main()

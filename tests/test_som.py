@@ -1,0 +1,199 @@
+"""The 1-D SOM trainer: determinism, the compiled kernel against the numpy reference, what a trained map is,
+the paper's claim about the neighbourhood radius, and option checks."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from leafusd import som
+
+D = 5
+
+
+def curve_samples(n=400, seed=0):
+    """Noisy points along a smooth open 1-D curve in 5-D, with the curve parameter of each point."""
+    rng = np.random.default_rng(seed)
+    s = np.sort(rng.random(n))
+    pts = np.stack([np.cos(np.pi * s), np.sin(np.pi * s), s, s**2, 0.3 * np.sin(2 * np.pi * s)], axis=1)
+    return pts + rng.normal(0.0, 0.01, pts.shape), s
+
+
+def motion_sequences(n_seq=12, seed=0):
+    """Sinusoid-like 5-D sequences (theta, l1, l2, dx, dy stand-ins) of 50-70 frames, each with its own phase,
+    amplitude and offsets, plus sensor-like noise. Returns the stacked vectors and each sequence's row range."""
+    rng = np.random.default_rng(seed)
+    seqs = []
+    for _ in range(n_seq):
+        ang = np.linspace(0.0, 1.5 * np.pi, int(rng.integers(50, 71))) + rng.uniform(0.0, 2 * np.pi)
+        amp, size, drift = rng.uniform(0.5, 1.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)
+        f = np.stack(
+            [
+                amp * np.sin(ang),
+                size + 0.3 * amp * np.cos(ang),
+                -size + 0.2 * np.sin(2 * ang),
+                amp * np.cos(ang) + drift,
+                drift + 0.3 * np.sin(2 * ang + 1.0),
+            ],
+            axis=1,
+        )
+        seqs.append(f + rng.normal(0.0, 0.03, f.shape))
+    bounds = np.cumsum([0] + [len(f) for f in seqs])
+    return np.concatenate(seqs), [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def subsets(ranges, networks, per_net=3, seed=5):
+    """Each network's training set: the rows of ``per_net`` distinct random sequences."""
+    rng = np.random.default_rng(seed)
+    return [
+        np.concatenate([ranges[i] for i in rng.choice(len(ranges), per_net, replace=False)]) for _ in range(networks)
+    ]
+
+
+def pattern_distance(a, b):
+    """Mean neuron-wise distance of two maps read along the line; a 1-D map has no preferred direction, so the
+    better of the two orientations counts."""
+    return min(np.linalg.norm(a - b, axis=1).mean(), np.linalg.norm(a - b[::-1], axis=1).mean())
+
+
+def align(maps):
+    """The maps, each turned to read in the direction closest to the first one."""
+    flip = [np.linalg.norm(m[::-1] - maps[0], axis=1).mean() < np.linalg.norm(m - maps[0], axis=1).mean() for m in maps]
+    return np.array([m[::-1] if f else m for m, f in zip(maps, flip, strict=True)])
+
+
+@pytest.fixture(scope="module")
+def small():
+    """A small problem: 4 networks on overlapping random subsets of 300 vectors."""
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(300, D))
+    sets = [rng.choice(300, size, replace=False) for size in (40, 80, 120, 17)]
+    return x, sets
+
+
+KW = dict(neurons=12, steps=1500, sigma0=4.0)
+
+
+def test_same_seed_same_weights_and_other_seed_differs(small):
+    x, sets = small
+    a = som.train_networks(x, sets, **KW, seed=11)
+    b = som.train_networks(x, sets, **KW, seed=11)
+    c = som.train_networks(x, sets, **KW, seed=12)
+    assert a.shape == (4, 12, D) and a.dtype == np.float64
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+@pytest.mark.parametrize("sigma0", [4.0, np.array([0.7, 2.0, 6.0, 2.0])], ids=["shared", "per-network"])
+def test_kernel_matches_numpy_reference(small, sigma0):
+    x, sets = small
+    kw = dict(KW, sigma0=sigma0)
+    fast = som.train_networks(x, sets, **kw, seed=3)
+    ref = som.train_networks_numpy(x, sets, **kw, seed=3)
+    assert np.max(np.abs(fast - ref)) < 1e-9
+
+
+def test_numpy_fallback_warns_once_and_gives_the_same_weights(small, monkeypatch):
+    x, sets = small
+    monkeypatch.setattr(som, "_train_kernel", None)
+    monkeypatch.setattr(som, "_warned_no_numba", False)
+    with pytest.warns(RuntimeWarning, match="pip install numba"):
+        a = som.train_networks(x, sets, **KW, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        som.train_networks(x, sets, **KW, seed=3)
+    assert np.array_equal(a, som.train_networks_numpy(x, sets, **KW, seed=3))
+
+
+def test_schedule_is_exponential_between_its_end_points():
+    a = som.schedule(0.5, 0.01, 101)
+    assert a.shape == (101,)
+    assert a[0] == 0.5 and a[-1] == pytest.approx(0.01, rel=1e-12)
+    assert np.allclose(a[1:] / a[:-1], (0.01 / 0.5) ** (1 / 100))  # a constant factor per step
+    s = som.schedule(np.array([8.0, 2.0]), np.array([2.0, 0.5]), 5)
+    assert s.shape == (2, 5)
+    assert np.allclose(s[:, -1], [2.0, 0.5]) and np.allclose(s[:, 0], [8.0, 2.0])
+    assert np.array_equal(som.schedule(3.0, 1.0, 1), [3.0])
+
+
+def test_quantization_error_is_mean_distance_to_best_matching_neuron():
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [4.0, 0.0]])
+    w = np.array([[[0.0, 0.0], [3.0, 0.0]]])
+    qe = som.quantization_error(w, x, [np.array([0, 1, 2])])
+    assert qe.shape == (1,)
+    assert qe[0] == pytest.approx((0.0 + 1.0 + 1.0) / 3)
+
+
+def test_trained_map_approximates_its_data_and_is_topologically_ordered():
+    x, s = curve_samples()
+    sets = [np.arange(len(x))]
+    kw = dict(neurons=30, steps=6000, sigma0=5.0, seed=2)
+    w = som.train_networks(x, sets, **kw)
+    init = som._prepare(x, sets, kw["neurons"], kw["steps"], 0.5, 0.01, kw["sigma0"], 0.25, kw["seed"])[1]
+    qe, qe0 = som.quantization_error(w, x, sets)[0], som.quantization_error(init, x, sets)[0]
+    assert qe < 0.2 * qe0, (qe, qe0)
+
+    # Read along the line, the map walks the curve in one direction: the curve parameter of each neuron's
+    # nearest data point is monotonic.
+    pos = s[np.argmin(np.linalg.norm(w[0][:, None, :] - x[None, :, :], axis=2), axis=1)]
+    steps = np.diff(pos)
+    assert np.all(steps > 0) or np.all(steps < 0), pos
+    # Neighbouring neurons are closer to each other than neurons further apart on the line.
+    gap = [np.linalg.norm(w[0][j:] - w[0][:-j], axis=1).mean() for j in (1, 2, 5, 10)]
+    assert gap[0] < gap[1] < gap[2] < gap[3], gap
+
+
+def test_large_sigma_gives_similar_average_patterns_small_sigma_diverse_close_fits():
+    """The paper's claim: a wide neighbourhood pulls every map towards the average motion, so patterns from
+    different training subsets look alike; a narrow one follows each subset's own vectors, so they differ."""
+    x, ranges = motion_sequences()
+    sets = subsets(ranges, networks=20)
+    stats = {}
+    for name, sigma0 in (("large", 30.0), ("small", 1.5)):
+        w = som.train_networks(x, sets, neurons=30, steps=3000, sigma0=sigma0, seed=4)
+        aligned = align(w)
+        average = aligned.mean(axis=0)
+        stats[name] = dict(
+            spread=np.mean([pattern_distance(w[a], w[b]) for a in range(20) for b in range(a + 1, 20)]),
+            to_average=np.linalg.norm(aligned - average, axis=2).mean(),
+            qe=som.quantization_error(w, x, sets).mean(),
+        )
+    large, small = stats["large"], stats["small"]
+    assert large["spread"] < 0.75 * small["spread"], stats
+    assert large["to_average"] < 0.75 * small["to_average"], stats
+    assert small["qe"] < 0.5 * large["qe"], stats
+
+
+@pytest.mark.parametrize(
+    ("change", "name"),
+    [
+        (dict(neurons=1), "neurons"),
+        (dict(steps=0), "steps"),
+        (dict(steps=-5), "steps"),
+        (dict(sigma0=0.0), "sigma0"),
+        (dict(sigma0=np.array([1.0, -1.0, 1.0, 1.0])), "sigma0"),
+        (dict(sigma0=np.array([1.0, 2.0])), "sigma0"),
+        (dict(sigma_ratio=0.0), "sigma_ratio"),
+        (dict(alpha0=0.0), "alpha0"),
+        (dict(alpha_end=-0.1), "alpha_end"),
+    ],
+)
+def test_bad_options_raise_value_error_naming_the_option(small, change, name):
+    x, sets = small
+    kw = dict(KW, seed=1) | change
+    with pytest.raises(ValueError, match=name):
+        som.train_networks(x, sets, **kw)
+
+
+def test_bad_sets_and_samples_raise_value_error(small):
+    x, sets = small
+    with pytest.raises(ValueError, match=r"sets\[1\] is empty"):
+        som.train_networks(x, [sets[0], np.array([], dtype=int)], **KW, seed=1)
+    with pytest.raises(ValueError, match=r"sets\[0\].*out of range"):
+        som.train_networks(x, [np.array([0, 300])], **KW, seed=1)
+    with pytest.raises(ValueError, match="sets"):
+        som.train_networks(x, [], **KW, seed=1)
+    bad = x.copy()
+    bad[5, 2] = np.nan
+    with pytest.raises(ValueError, match="samples must be finite"):
+        som.train_networks(bad, sets, **KW, seed=1)
