@@ -6,7 +6,7 @@ cores, where one clip decodes while another is segmented; and the naive approach
 every frame, for context. Ratios are against one-core decoding; each figure is the median of --repeat runs.
 Targets: extraction at least 0.5x decode speed on one core, at least 0.9x with decoding overlapped.
 
-    python bench/extract_speed.py [--clips 12] [--codec ffv1|h264|both] [--repeat 3]
+    python bench/extract_speed.py [--clips 24] [--codec ffv1|h264|both] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def bench(folder: Path, repeat: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--clips", type=int, default=12)
+    ap.add_argument("--clips", type=int, default=24)
     ap.add_argument("--codec", default="both", choices=["ffv1", "h264", "both"])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=777)

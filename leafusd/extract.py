@@ -149,10 +149,14 @@ class Segmenter:
         A frame of the clip, for the noise floor of the difference.
     min_area : int
         Regions smaller than this (px) are noise.
+    order : "rgb" or "bgr"
+        Channel order of the frames and background (the features do not depend on it).
     """
 
-    def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40):
+    def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
+                 order: str = "rgb"):
         self.background = background
+        self._gray = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[order]
         self.min_area = min_area
         self.h, self.w = background.shape[:2]
         self.d0, sigma = noise_floor(self.difference(sample_frame))
@@ -161,7 +165,7 @@ class Segmenter:
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
         """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
-        return cv2.cvtColor(cv2.absdiff(frame, self.background), cv2.COLOR_RGB2GRAY)
+        return cv2.cvtColor(cv2.absdiff(frame, self.background), self._gray)
 
     def __call__(self, frame: np.ndarray) -> FrameResult:
         d = self.difference(frame)
@@ -225,7 +229,7 @@ def extract_clip(
         res.rejected = f"only {len(frames)} frame; a sequence needs at least {MIN_SEQUENCE}"
         return res
     bg = BACKGROUNDS[background](frames, samples=samples)
-    seg = Segmenter(bg, frames[len(frames) // 2], min_area=min_area)
+    seg = Segmenter(bg, frames[len(frames) // 2], min_area=min_area, order=clip.order)
     results = [seg(f) for f in frames]
     status = np.array([r.status for r in results], dtype=object)
     ok = status == "ok"
@@ -284,11 +288,12 @@ def _capture_sidecar(paths: list[Path]) -> dict | None:
 _BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
 
 
-def _extract_path(job: tuple[Path, str, dict]) -> tuple[ClipResult | str, float | None]:
+def _extract_path(job: tuple[Path, str, dict, int]) -> tuple[ClipResult | str, float | None]:
     """Decode and segment one input; returns its result (or why it was rejected) and its frame rate."""
-    path, name, options = job
+    path, name, options, threads = job
     try:
-        clip = video.read_clip(path, buffer=_BUFFER[0])
+        # channel order does not matter to the features, so the frames stay as the decoder gives them
+        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
     except InputError as e:
         return str(e).split(": ", 1)[-1], None
     if clip.frames.base is not None:
@@ -296,7 +301,7 @@ def _extract_path(job: tuple[Path, str, dict]) -> tuple[ClipResult | str, float 
     return extract_clip(clip, name=name, **options), clip.fps
 
 
-def _results(jobs: list[tuple[Path, str, dict]], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
+def _results(jobs: list[tuple[Path, str, dict, int]], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
     """Results in input order; with ``workers > 1`` clips are decoded and segmented in parallel processes, so
     one clip's decoding overlaps another's segmentation on the other core."""
     if workers <= 1 or len(jobs) <= 1:
@@ -331,7 +336,8 @@ def extract(
     rates = set()
     names = clip_names(paths)
     options = {"background": background, "samples": samples, "min_area": min_area}
-    work = [(p, names[p], options) for p in paths]
+    # With several processes the cores are taken; a decoder's own threads would only contend for them.
+    work = [(p, names[p], options, 1 if jobs > 1 else 0) for p in paths]
     for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):
         reason = r if isinstance(r, str) else r.rejected
         if reason:

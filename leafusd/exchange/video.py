@@ -31,13 +31,14 @@ H264_CRF = 12
 class Clip:
     """Decoded frames of one input.
 
-    frames : (t, h, w, 3) uint8, RGB
+    frames : (t, h, w, 3) uint8, RGB (``order`` says otherwise only when ``read_clip(..., rgb=False)``)
     """
 
     source: str
     frames: np.ndarray
     fps: float | None
     declared_frames: int | None  # what the container header claims, when it says
+    order: str = "rgb"  # channel order of ``frames``: "rgb", or "bgr" when the caller asked for raw frames
 
 
 def _frame_number(name: str) -> int | None:
@@ -91,8 +92,9 @@ def _read_frame_folder(folder: Path) -> Clip:
     return Clip(folder.name, arr, None, len(frames))
 
 
-def _read_with_opencv(path: Path, buffer: np.ndarray | None) -> Clip | None:
-    cap = cv2.VideoCapture(str(path))
+def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads: int) -> Clip | None:
+    params = [cv2.CAP_PROP_N_THREADS, threads] if threads > 0 else []
+    cap = cv2.VideoCapture(str(path), cv2.CAP_ANY, params)
     if not cap.isOpened():
         return None
     fps = cap.get(cv2.CAP_PROP_FPS) or None
@@ -116,10 +118,11 @@ def _read_with_opencv(path: Path, buffer: np.ndarray | None) -> Clip | None:
         if n == len(frames):  # the header under-counted
             frames = np.concatenate([frames, np.empty_like(frames)])
             frames[n] = bgr
-        cv2.cvtColor(frames[n], cv2.COLOR_BGR2RGB, dst=frames[n])
+        if rgb:
+            cv2.cvtColor(frames[n], cv2.COLOR_BGR2RGB, dst=frames[n])
         n += 1
     cap.release()
-    return Clip(path.name, frames[:n], fps, declared if declared > 0 else None)
+    return Clip(path.name, frames[:n], fps, declared if declared > 0 else None, "rgb" if rgb else "bgr")
 
 
 def _read_with_imageio(path: Path) -> Clip | None:
@@ -140,8 +143,14 @@ def _read_with_imageio(path: Path) -> Clip | None:
     return Clip(path.name, np.ascontiguousarray(arr.astype(np.uint8)), meta.get("fps"), None)
 
 
-def read_clip(path: str | os.PathLike, *, buffer: np.ndarray | None = None) -> Clip:
+def read_clip(
+    path: str | os.PathLike, *, buffer: np.ndarray | None = None, rgb: bool = True, threads: int = 0
+) -> Clip:
     """Decode a video file or a folder of numbered frames.
+
+    ``rgb=False`` lets OpenCV's frames stay BGR (``Clip.order`` says which), for a consumer that does not care
+    about channel order and would rather skip a pass over every frame. ``threads`` caps the decoder's threads
+    (0: the decoder's choice).
 
     ``buffer`` ((n, h, w, 3) uint8), when given and of the frame size, receives the frames (the returned
     ``frames`` is then a view of it); it is outgrown into a new array if the clip is longer.
@@ -158,7 +167,7 @@ def read_clip(path: str | os.PathLike, *, buffer: np.ndarray | None = None) -> C
         return _read_frame_folder(p)
     if p.stat().st_size == 0:
         raise InputError(f"{p}: the file is empty")
-    clip = _read_with_opencv(p, buffer)
+    clip = _read_with_opencv(p, buffer, rgb, threads)
     if clip is None or len(clip.frames) == 0:
         clip2 = _read_with_imageio(p)
         if clip2 is not None and len(clip2.frames):
