@@ -15,20 +15,23 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 lint: $(STAMP)
-	$(PY) -m ruff check leafusd tests bench
+	$(PY) -m ruff check leafusd tests bench docs
 
 test: $(STAMP) lint
 	$(PY) -m pytest -q
 
-# Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, then extract features.
+# Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, extract its features,
+# and compare them with the exact truth.
 demo: $(STAMP)
-	$(VENV)/bin/leafusd synth $(DEMO)/footage --clips 12 --seed 1
-	$(VENV)/bin/leafusd extract $(DEMO)/footage -o $(DEMO)/features.json
-	$(VENV)/bin/leafusd check-features $(DEMO)/features.json --truth $(DEMO)/footage/truth.json
+	$(VENV)/bin/leafusd synth $(DEMO)/footage --clips 12 --seed 1 --jobs 2
+	$(VENV)/bin/leafusd extract $(DEMO)/footage -o $(DEMO)/features.json --jobs 2
+	$(VENV)/bin/leafusd compare $(DEMO)/features.json $(DEMO)/footage/truth.json
 
 bench: $(STAMP)
+	$(PY) -m pip install -q -e '.[dev,bench]'
 	$(PY) bench/extract_accuracy.py
 	$(PY) bench/extract_speed.py
+	$(PY) bench/learn_speed.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache

@@ -2,8 +2,8 @@
 
 Synthesizes footage with a seed the tests do not use, extracts it, and prints the median and 95th-percentile
 error of each feature against truth.json (theta modulo 180, only where the outline is elongated), and the
-fraction of frames tracked. Then compares the background models on a subset, which is how the default was chosen,
-and the lossless default codec with H.264.
+fraction of frames tracked, on the default footage (H.264). Then compares the background models on a subset,
+which is how the default was chosen, and the same subset written losslessly (FFV1).
 
     python bench/extract_accuracy.py [--clips 70] [--seed 20261212] [--subset 12]
 """
@@ -41,17 +41,17 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         t0 = time.perf_counter()
-        truth = synth.synthesize(root / "ffv1", clips=args.clips, seed=args.seed, jobs=args.jobs)
+        truth = synth.synthesize(root / "h264", clips=args.clips, seed=args.seed, jobs=args.jobs)
         t1 = time.perf_counter()
-        doc = extract.extract([root / "ffv1"], jobs=2)
+        doc = extract.extract([root / "h264"], jobs=2)
         t2 = time.perf_counter()
         print(f"{args.clips} clips, seed {args.seed}: synthesized in {t1 - t0:.1f} s, extracted in {t2 - t1:.1f} s")
         print(f"units: theta in degrees, the rest in px (dx, dy in px per frame); ELONGATED = {evaluate.ELONGATED}")
-        table("median background (default), lossless FFV1", evaluate.summary(doc, truth))
+        table("median background (default), H.264 footage (default)", evaluate.summary(doc, truth))
         if doc["rejected"]:
             print("  rejected:", doc["rejected"])
 
-        sub = sorted((root / "ffv1").glob("clip_*.avi"))[: args.subset]
+        sub = sorted((root / "h264").glob("clip_*.mp4"))[: args.subset]
         names = {p.name for p in sub}
         sub_truth = {**truth, "sequences": [s for s in truth["sequences"] if s["source"] in names]}
         print(f"\nbackground models on {len(sub)} clips (median error; tracked)")
@@ -61,14 +61,14 @@ def main() -> None:
             print(f"  {name:8}" + "".join(f"{s[k]['median']:8.3f}" for k in TARGETS)
                   + f"{100 * s['tracked']['fraction']:8.1f}%")
 
-        synth.synthesize(root / "h264", clips=len(sub), seed=args.seed, codec="h264", jobs=args.jobs)
-        h = extract.extract([root / "h264"])
-        for s in h["sequences"]:
-            s["source"] = s["source"].replace(".mp4", ".avi")
-        size = sum(p.stat().st_size for p in (root / "h264").glob("*.mp4"))
-        lossless = sum(p.stat().st_size for p in sub)
-        table(f"H.264 CRF 12 on the same {len(sub)} clips ({size / len(sub) / 1e6:.2f} MB a clip, "
-              f"FFV1 {lossless / len(sub) / 1e6:.1f} MB)", evaluate.summary(h, sub_truth))
+        synth.synthesize(root / "ffv1", clips=len(sub), seed=args.seed, codec="ffv1", jobs=args.jobs)
+        lossless = extract.extract([root / "ffv1"])
+        for s in lossless["sequences"]:
+            s["source"] = s["source"].replace(".avi", ".mp4")
+        mb = sum(p.stat().st_size for p in (root / "ffv1").glob("*.avi")) / len(sub) / 1e6
+        mb264 = sum(p.stat().st_size for p in sub) / len(sub) / 1e6
+        table(f"lossless FFV1 on the same {len(sub)} clips ({mb:.1f} MB a clip; H.264 {mb264:.2f} MB)",
+              evaluate.summary(lossless, sub_truth))
 
 
 if __name__ == "__main__":

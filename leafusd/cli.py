@@ -149,8 +149,8 @@ def build_parser() -> Parser:
     p.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
     p.add_argument("--size", default="480x420", help="WIDTHxHEIGHT in px (default 480x420)")
     p.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
-    p.add_argument("--codec", default="ffv1", choices=sorted(CODECS),
-                   help="ffv1 is lossless (default); h264 is small and lossy")
+    p.add_argument("--codec", default="h264", choices=sorted(CODECS),
+                   help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
     p.add_argument("--jobs", type=int, default=1, help="clips rendered in parallel processes (default 1)")
     p.set_defaults(func=cmd_synth)
 

@@ -448,7 +448,7 @@ def _make_clip(job: tuple) -> tuple[dict, dict]:
 
 def synthesize(
     out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
-    kind: str = "leaf", codec: str = "ffv1", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+    kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
 

@@ -65,7 +65,7 @@ def test_output_is_consistent(extracted, footage):
     doc = jsonio.read(extracted, "leafusd.features")
     assert doc["fps"] == 125.0
     assert doc["pixel_size"] == json.loads((footage / "capture.json").read_text())["pixel_size"]
-    assert [c["source"] for c in doc["clips"]] == [f"clip_{i:03d}.avi" for i in range(3)]
+    assert [c["source"] for c in doc["clips"]] == [f"clip_{i:03d}.mp4" for i in range(3)]
     for s in doc["sequences"]:
         n = len(s["frames"])
         assert all(len(s[k]) == n for k in ("cx", "cy", "theta", "l1", "l2", "dx", "dy"))
@@ -82,12 +82,12 @@ def test_same_input_same_bytes_and_threads_do_not_change_it(footage, extracted, 
 
 
 def test_frame_folder_gives_the_same_features_as_the_video(footage, tmp_path):
-    clip = video.read_clip(footage / "clip_001.avi")
+    clip = video.read_clip(footage / "clip_001.mp4")
     folder = tmp_path / "clip_001"
     folder.mkdir()
     for i, f in enumerate(clip.frames):
         cv2.imwrite(str(folder / f"frame_{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    a = extract.extract([footage / "clip_001.avi"])["sequences"]
+    a = extract.extract([footage / "clip_001.mp4"])["sequences"]
     b = extract.extract([folder], fps=125.0)["sequences"]
     assert [{**s, "source": ""} for s in a] == [{**s, "source": ""} for s in b]
 
@@ -203,7 +203,7 @@ def test_clip_with_two_objects(tmp_path):
 def test_batch_with_one_bad_clip_keeps_the_good_ones(tmp_path, footage):
     folder = tmp_path / "batch"
     folder.mkdir()
-    shutil.copy(footage / "clip_000.avi", folder / "good.avi")
+    shutil.copy(footage / "clip_000.mp4", folder / "good.mp4")
     write(folder / "still.avi", make_frames(40, lambda k: []))
     out = tmp_path / "f.json"
     r = run_cli("extract", str(folder), "-o", str(out))

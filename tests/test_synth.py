@@ -53,7 +53,7 @@ def test_silhouette_rotates_and_foreshortens(footage):
 
 def test_same_seed_same_bytes_and_clips_do_not_depend_on_count(footage, tmp_path):
     synth.synthesize(tmp_path, clips=1, seed=1234)
-    assert (tmp_path / "clip_000.avi").read_bytes() == (footage / "clip_000.avi").read_bytes()
+    assert (tmp_path / "clip_000.mp4").read_bytes() == (footage / "clip_000.mp4").read_bytes()
     t1 = json.loads((tmp_path / "truth.json").read_text())["sequences"][0]
     t0 = json.loads((footage / "truth.json").read_text())["sequences"][0]
     assert t1 == t0
@@ -62,21 +62,21 @@ def test_same_seed_same_bytes_and_clips_do_not_depend_on_count(footage, tmp_path
 def test_parallel_synthesis_gives_the_same_bytes(footage, tmp_path):
     synth.synthesize(tmp_path, clips=2, seed=1234, jobs=2)
     for i in range(2):
-        assert (tmp_path / f"clip_{i:03d}.avi").read_bytes() == (footage / f"clip_{i:03d}.avi").read_bytes()
+        assert (tmp_path / f"clip_{i:03d}.mp4").read_bytes() == (footage / f"clip_{i:03d}.mp4").read_bytes()
 
 
 def test_other_seed_other_footage(tmp_path, footage):
     synth.synthesize(tmp_path, clips=1, seed=99)
-    assert (tmp_path / "clip_000.avi").read_bytes() != (footage / "clip_000.avi").read_bytes()
+    assert (tmp_path / "clip_000.mp4").read_bytes() != (footage / "clip_000.mp4").read_bytes()
 
 
 def test_frames_look_like_a_camera(footage):
     truth = json.loads((footage / "truth.json").read_text())
     seq = truth["sequences"][0]
     frames = video.read_clip(footage / seq["source"]).frames.astype(np.float64)
-    # sensor noise: consecutive frames differ on the static background, by about the model's 1-2 DN
+    # sensor noise: consecutive frames differ on the static wall; H.264 keeps most of the model's 1-2 DN
     bg_diff = (frames[1] - frames[0])[:40, :40]
-    assert 1.0 < bg_diff.std() / np.sqrt(2) < 3.0
+    assert 0.6 < bg_diff.std() / np.sqrt(2) < 3.0
     # uneven light: the median background is darker in the corners than in the middle (vignette)
     med = np.median(frames[::5], axis=0).mean(axis=2)
     assert med[200:220, 230:250].mean() - med[:20, :20].mean() > 1.5
@@ -87,6 +87,13 @@ def test_frames_look_like_a_camera(footage):
     obj = np.percentile(crop, 99)
     partial = np.sum((crop > 0.2 * obj) & (crop < 0.8 * obj))
     assert partial > 0.5 * (seq["l1"][k] + seq["l2"][k])
+
+
+def test_lossless_footage_keeps_the_full_sensor_noise(tmp_path):
+    synth.synthesize(tmp_path, clips=1, seed=8, codec="ffv1")
+    frames = video.read_clip(tmp_path / "clip_000.avi").frames.astype(np.float64)
+    noise = (frames[1] - frames[0])[:40, :40].std() / np.sqrt(2)
+    assert 1.0 < noise < 1.8  # sqrt(0.8 + 0.012 * I) DN for a wall of I = 50..100
 
 
 def test_motion_blur_widens_edges_along_the_motion():
@@ -122,11 +129,11 @@ def test_other_kinds(kind, tmp_path):
     assert 50 <= len(seq["frames"]) <= 90 and np.mean(seq["dy"]) > 0
 
 
-def test_h264_codec_writes_small_playable_mp4(tmp_path):
-    synth.synthesize(tmp_path, clips=1, seed=5, codec="h264")
-    clip = video.read_clip(tmp_path / "clip_000.mp4")
-    assert len(clip.frames) == clip.declared_frames > 0
-    assert (tmp_path / "clip_000.mp4").stat().st_size < 2_000_000
+def test_default_h264_clips_are_small_and_complete(footage):
+    for f in sorted(footage.glob("clip_*.mp4")):
+        clip = video.read_clip(f)
+        assert len(clip.frames) == clip.declared_frames > 0
+        assert f.stat().st_size < 3_000_000
 
 
 def test_bad_options_are_clear():

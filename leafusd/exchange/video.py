@@ -21,10 +21,10 @@ VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpe
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
 #: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
-#: FFV1 is lossless (in AVI: Matroska would stamp a random segment id, so bytes would differ run to run);
-#: h264 (CRF 12, 4:2:0, plays everywhere) is about 100x smaller and lossy.
-CODECS = {"ffv1": ("FFV1", ".avi"), "h264": (None, ".mp4"), "mjpg": ("MJPG", ".avi")}
-H264_CRF = 12
+#: h264 (CRF 10, tuned to keep grain, 4:2:0: plays everywhere) keeps most of the sensor noise at ~1 MB a clip;
+#: FFV1 is lossless at ~17 MB a clip (in AVI: Matroska stamps a random segment id, so bytes would differ).
+CODECS = {"h264": (None, ".mp4"), "ffv1": ("FFV1", ".avi"), "mjpg": ("MJPG", ".avi")}
+H264_CRF = 10
 
 
 @dataclass
@@ -178,7 +178,7 @@ def read_clip(
     return clip
 
 
-def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "ffv1") -> None:
+def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264") -> None:
     """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename)."""
     if codec not in CODECS:
         raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
@@ -215,7 +215,8 @@ def _write_h264(path: str, frames: np.ndarray, fps: float) -> None:
     t, h, w, _ = frames.shape
     writer = imageio_ffmpeg.write_frames(
         path, (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
-        output_params=["-crf", str(H264_CRF), "-preset", "medium", "-threads", "1"], ffmpeg_log_level="error",
+        output_params=["-crf", str(H264_CRF), "-tune", "grain", "-preset", "medium", "-threads", "1"],
+        ffmpeg_log_level="error",
     )
     writer.send(None)
     for fr in frames:

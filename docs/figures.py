@@ -1,0 +1,44 @@
+"""Regenerate the README's pictures from synthesized footage: python docs/figures.py"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from leafusd import extract, synth
+from leafusd.exchange import video
+
+HERE = Path(__file__).resolve().parent
+
+
+def footage_strip(out: Path, *, seed: int = 3) -> None:
+    """Four frames of one synthesized clip, with the extracted centroid path and principal-axis rectangle."""
+    with tempfile.TemporaryDirectory() as tmp:
+        synth.synthesize(tmp, clips=1, seed=seed)
+        clip = video.read_clip(Path(tmp) / "clip_000.avi")
+        seq = extract.extract([Path(tmp)])["sequences"][0]
+    n = len(seq["frames"])
+    picks = np.linspace(0, n - 1, 4).round().astype(int)
+    tiles = []
+    for k in picks:
+        img = cv2.cvtColor(clip.frames[seq["frames"][k]], cv2.COLOR_RGB2BGR).copy()
+        path = np.c_[seq["cx"][: k + 1], seq["cy"][: k + 1]]
+        cv2.polylines(img, [np.round(path * 4).astype(np.int32)], False, (90, 220, 255), 1, cv2.LINE_AA, shift=2)
+        t = np.radians(seq["theta"][k])
+        box = cv2.boxPoints(((seq["cx"][k] - 0.5, seq["cy"][k] - 0.5), (seq["l1"][k], seq["l2"][k]),
+                             -np.degrees(t)))
+        cv2.polylines(img, [np.round(box * 4).astype(np.int32)], True, (255, 255, 255), 1, cv2.LINE_AA, shift=2)
+        cv2.putText(img, f"frame {seq['frames'][k]}  theta {seq['theta'][k]:.1f}", (8, 20),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        tiles.append(img)
+    strip = np.concatenate(tiles, axis=1)
+    strip = cv2.resize(strip, (strip.shape[1] // 2, strip.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(out), strip)
+
+
+if __name__ == "__main__":
+    (HERE / "images").mkdir(exist_ok=True)
+    footage_strip(HERE / "images" / "footage.png")
