@@ -21,6 +21,8 @@ EXAMPLES = {
     "synth": "leafusd synth footage/ --clips 70 --seed 1",
     "extract": "leafusd extract footage/ -o features.json",
     "compare": "leafusd compare features.json footage/truth.json",
+    "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
+    "plot": "leafusd plot patterns.json -o patterns.png --samples features.json",
 }
 
 
@@ -121,6 +123,28 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_learn(args: argparse.Namespace) -> int:
+    from .exchange import jsonio
+    from .learn import learn, parse_sigma
+
+    features = jsonio.read(args.features, "leafusd.features")
+    doc = learn(features, networks=args.networks, neurons=args.neurons, sigma=parse_sigma(args.sigma),
+                alpha0=args.alpha, steps=args.steps, subset=args.subset, seed=args.seed,
+                source=str(args.features))
+    jsonio.write(args.output, doc, "leafusd.patterns")
+    say(args, f"wrote {len(doc['patterns'])} patterns of {args.neurons} neurons, learned from "
+              f"{len(features['sequences'])} sequences, to {args.output}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plot import plot_file
+
+    plot_file(args.file, args.output, samples=args.samples, limit=args.limit)
+    say(args, f"wrote {args.output}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------- parser
 def build_parser() -> Parser:
     common = argparse.ArgumentParser(add_help=False)
@@ -172,6 +196,26 @@ def build_parser() -> Parser:
     p.add_argument("truth")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_compare)
+
+    p = add("learn", "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns.")
+    p.add_argument("features", metavar="FEATURES", help="features JSON (from leafusd extract)")
+    p.add_argument("-o", "--output", required=True, help="patterns JSON to write")
+    p.add_argument("--networks", type=int, default=50, help="networks, one pattern each (default 50)")
+    p.add_argument("--neurons", type=int, default=70, help="neurons per network (default 70)")
+    p.add_argument("--sigma", default="3:15",
+                   help="start radius of the neighbourhood in neurons: S, or A:B drawn per network (default 3:15)")
+    p.add_argument("--alpha", type=float, default=0.5, help="start learning rate, decays to 0.01 (default 0.5)")
+    p.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
+    p.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(func=cmd_learn)
+
+    p = add("plot", "Plot a features or patterns file: the five feature curves and the (θ, L1, L2) space.")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("-o", "--output", required=True, help="PNG to write")
+    p.add_argument("--samples", help="features file to show under a patterns file's feature space")
+    p.add_argument("--limit", type=int, default=8, help="sequences or patterns drawn (default 8)")
+    p.set_defaults(func=cmd_plot)
     return top
 
 

@@ -59,7 +59,7 @@ class Fall:
 
 def simulate(
     *, inertia: float, t_end: float, theta0: float = np.pi / 4, u0: float = 0.1, v0: float = 0.1,
-    omega0: float = 0.1, rtol: float = 1e-9, atol: float = 1e-11,
+    omega0: float = 0.1, rtol: float = 1e-8, atol: float = 1e-10,
 ) -> Fall:
     """Integrate the model from rest-like initial conditions up to ``t_end`` with a dense solution."""
     if inertia <= 0:

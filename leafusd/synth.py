@@ -247,55 +247,62 @@ def _exposure_offsets(fps: float) -> np.ndarray:
 
 def design_clip(
     name: str, kind: str, model: ObjectModel, cam: Camera, fps: float, rng: np.random.Generator,
-    *, max_tries: int = 200,
+    *, max_falls: int = 40, views_per_fall: int = 8,
 ) -> tuple[ClipParams, physics.Fall]:
-    """Draw parameters until the whole clip stays inside the frame and the plate never turns edge-on."""
+    """Draw parameters until the whole clip stays inside the frame and the plate never turns edge-on.
+
+    Each fall (inertia, release angle) is integrated once and tried with several views (start time, length,
+    size, speed, yaw, elevation, outline orientation) before another fall is drawn.
+    """
     spec = KINDS[kind]
     focal_scale = cam.width / 480.0
-    for _ in range(max_tries):
+    t_end = T_SETTLE[1] + 60.0
+    tt = np.linspace(T_SETTLE[0], t_end, 2000)
+    frame = np.array([cam.width, cam.height], dtype=np.float64)
+    for _ in range(max_falls):
         inertia = float(rng.uniform(*spec.inertia))
         theta0 = float(rng.uniform(-0.8, 0.8))
-        fall = physics.simulate(inertia=inertia, t_end=T_SETTLE[1] + 60.0, theta0=theta0)
-        t_start = float(rng.uniform(*T_SETTLE))
-        n = int(rng.integers(50, 91))
-        size_m = float(rng.uniform(*spec.size_m))
-        px_per_unit = cam.focal * size_m / 2.0 / spec.distance_m
-        # Mean descent over the periodic regime sets the time scale, so the clip falls at the kind's speed.
-        tt = np.linspace(T_SETTLE[0], T_SETTLE[1] + 60.0, 2000)
+        fall = physics.simulate(inertia=inertia, t_end=t_end, theta0=theta0)
         y = fall.at(tt)["y"]
-        descent_nd = -(y[-1] - y[0]) / (tt[-1] - tt[0])
+        descent_nd = -(y[-1] - y[0]) / (tt[-1] - tt[0])  # mean descent over the periodic regime
         if descent_nd <= 0:
             continue
-        descent_px = float(rng.uniform(*spec.descent_px)) * focal_scale * 125.0 / fps
-        rate = descent_px * fps / (descent_nd * px_per_unit)
-        p = ClipParams(
-            name=name, frames=n, inertia=inertia, theta0_rad=theta0, t_start=t_start, rate=rate,
-            yaw_deg=float(rng.uniform(-20, 20)), precession_deg_s=float(rng.uniform(-15, 15)),
-            elevation_deg=float(rng.uniform(30, 42)), phi_deg=float(rng.uniform(0, 360)),
-            size_m=size_m, distance_m=spec.distance_m, shape=model.name, offset_m=(0.0, 0.0),
-        )
-        cam_p = Camera(cam.focal, cam.width, cam.height, np.radians(p.elevation_deg))
-        times = (np.arange(n)[:, None] / fps + _exposure_offsets(fps)[None]).ravel()
-        for _centre in range(2):  # perspective makes one shift approximate; a second one settles it
-            hs, facing = plate_homographies(fall, p, cam_p, times)
-            polys = project(hs, model.outline)
-            lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
-            shift_px = np.array([cam.width, cam.height]) / 2.0 - (lo + hi) / 2.0
-            jitter = rng.uniform(-0.5, 0.5, 2) * np.maximum(
-                np.array([cam.width, cam.height]) - (hi - lo) - 2 * MARGIN_PX, 0.0)
-            shift_px = shift_px + (jitter if _centre == 0 else 0.0)
-            per_px = p.distance_m / cam.focal
-            p = ClipParams(**{**asdict(p), "offset_m": (
-                p.offset_m[0] + shift_px[0] * per_px, p.offset_m[1] - shift_px[1] * per_px)})
-        hs, facing = plate_homographies(fall, p, cam_p, times)
-        polys = project(hs, model.outline)
-        lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
-        inside = (lo >= MARGIN_PX).all() and (hi <= np.array([cam.width, cam.height]) - MARGIN_PX).all()
-        centres = polys.mean(axis=1)
-        size = np.max(polys.max(axis=1) - polys.min(axis=1))
-        travel = np.sum(np.linalg.norm(np.diff(centres, axis=0), axis=1))
-        if inside and facing.min() >= MIN_FACING and travel >= MIN_TRAVEL * size:
-            return p, fall
+        for _view in range(views_per_fall):
+            n = int(rng.integers(50, 91))
+            size_m = float(rng.uniform(*spec.size_m))
+            px_per_unit = cam.focal * size_m / 2.0 / spec.distance_m
+            # the time scale makes the clip fall at the kind's speed
+            descent_px = float(rng.uniform(*spec.descent_px)) * focal_scale * 125.0 / fps
+            rate = descent_px * fps / (descent_nd * px_per_unit)
+            p = ClipParams(
+                name=name, frames=n, inertia=inertia, theta0_rad=theta0, t_start=float(rng.uniform(*T_SETTLE)),
+                rate=rate, yaw_deg=float(rng.uniform(-20, 20)), precession_deg_s=float(rng.uniform(-15, 15)),
+                elevation_deg=float(rng.uniform(30, 42)), phi_deg=float(rng.uniform(0, 360)),
+                size_m=size_m, distance_m=spec.distance_m, shape=model.name, offset_m=(0.0, 0.0),
+            )
+            if p.t_start + rate * n / fps > t_end:
+                continue
+            cam_p = Camera(cam.focal, cam.width, cam.height, np.radians(p.elevation_deg))
+            times = (np.arange(n)[:, None] / fps + _exposure_offsets(fps)[None]).ravel()
+            jitter = rng.uniform(-0.5, 0.5, 2)
+            for centring in range(3):  # perspective makes one shift approximate; later ones settle it
+                hs, facing = plate_homographies(fall, p, cam_p, times)
+                polys = project(hs, model.outline)
+                lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
+                if centring == 2:
+                    break
+                shift = frame / 2.0 - (lo + hi) / 2.0
+                if centring == 0:  # place the fall at random where it fits
+                    shift += jitter * np.maximum(frame - (hi - lo) - 2 * MARGIN_PX, 0.0)
+                per_px = p.distance_m / cam.focal
+                p = ClipParams(**{**asdict(p), "offset_m": (
+                    p.offset_m[0] + shift[0] * per_px, p.offset_m[1] - shift[1] * per_px)})
+            inside = (lo >= MARGIN_PX).all() and (hi <= frame - MARGIN_PX).all()
+            centres = polys.mean(axis=1)
+            size = np.max(polys.max(axis=1) - polys.min(axis=1))
+            travel = np.sum(np.linalg.norm(np.diff(centres, axis=0), axis=1))
+            if inside and facing.min() >= MIN_FACING and travel >= MIN_TRAVEL * size:
+                return p, fall
     raise InputError(
         f"cannot fit a {kind} clip in a {cam.width}x{cam.height} frame; use a larger --size")
 
@@ -444,6 +451,31 @@ def _make_clip(job: tuple) -> tuple[dict, dict]:
     per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
     seq = sequence_record(name, file, (cam.width, cam.height), np.arange(p.frames), per_frame)
     return seq, {**asdict(p), "offset_m": list(p.offset_m)}
+
+
+def truth_features(
+    *, clips: int, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420), kind: str = "leaf"
+) -> dict:
+    """The truth document that :func:`synthesize` would write, without rendering or encoding any frame.
+
+    Fast (the falling-plate model and the outline only), for tests and benchmarks of the later stages.
+    """
+    check_choice("--kind", kind, KINDS)
+    width, height = size
+    cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
+    sequences = []
+    for i in range(clips):
+        rng = np.random.default_rng([seed, i])
+        name = f"clip_{i:03d}"
+        model = object_model(kind, rng)
+        p, fall = design_clip(name, kind, model, cam, fps, rng)
+        cam_p = Camera(cam.focal, width, height, np.radians(p.elevation_deg))
+        hs, _ = plate_homographies(fall, p, cam_p, np.arange(p.frames) / fps)
+        feats = [polygon_features(o) for o in project(hs, model.outline)]
+        per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
+        sequences.append(sequence_record(name, name, size, np.arange(p.frames), per_frame))
+    return {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": KINDS[kind].distance_m / cam.focal,
+            "generator": f"leafusd synth {__version__} (truth only)", "sequences": sequences}
 
 
 def synthesize(

@@ -20,6 +20,7 @@ SCHEMA_DIR = Path(__file__).resolve().parent.parent.parent / "schemas"
 FORMATS = {
     "leafusd.features": ("features.schema.json", 1),
     "leafusd.capture": ("capture.schema.json", 1),
+    "leafusd.patterns": ("patterns.schema.json", 1),
 }
 
 

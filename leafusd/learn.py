@@ -1,0 +1,234 @@
+"""Pattern generation with many 1-D self-organizing maps (the paper's section 3).
+
+Training data
+-------------
+Every frame of every sequence is a 5-D sample ``[theta, l1, l2, dx, dy]``. theta is an axis angle (period 180°)
+that arrives unwrapped within each sequence; each sequence is first shifted by a multiple of 180° so that its
+mean lies in (-90°, 90°], so that sequences that started on different branches are comparable. Each dimension
+is then normalised by its mean and standard deviation over all frames; patterns are restored to feature units.
+
+Networks
+--------
+Network ``k`` trains on the frames of ``subset`` sequences drawn at random without replacement. Its start
+radius ``sigma`` (in neurons) is fixed, or drawn uniformly from ``A:B`` per network. The schedules are
+:mod:`leafusd.som`'s: ``alpha`` decays exponentially from ``alpha0`` to ``alpha_end``; ``sigma_t`` decays
+exponentially from ``sigma`` to ``sigma * sigma_ratio`` at the last step.
+
+Direction and pace
+------------------
+A 1-D map has no direction of its own. Consecutive frames of a training sequence have best-matching neurons
+``c_t`` and ``c_t+1``; every step of at most a quarter of the line votes with its sign (longer steps are where a
+periodic motion wraps around the map), and a map whose vote is negative is reversed, so the pattern runs
+forward in time as its samples did. The mean step length is also how many neurons the samples advance per
+capture frame; its inverse is kept as ``frames_per_neuron``, the pace at which a later stage plays the pattern.
+(A falling object's pattern has mean dy > 0 either way; reversing only reorders the neurons.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import __version__, som
+from .errors import InputError
+
+DIMS = ("theta", "l1", "l2", "dx", "dy")
+
+
+def parse_sigma(text: str | float | tuple[float, float]) -> float | tuple[float, float]:
+    """``"4"`` -> 4.0; ``"2:12"`` -> (2.0, 12.0). Both ends must be > 0, and A <= B."""
+    if isinstance(text, int | float):
+        value: float | tuple[float, float] = float(text)
+    elif isinstance(text, tuple):
+        value = (float(text[0]), float(text[1]))
+    else:
+        try:
+            parts = [float(p) for p in str(text).split(":")]
+        except ValueError:
+            raise InputError(f"--sigma must be a number or A:B; got {text!r}") from None
+        if len(parts) not in (1, 2):
+            raise InputError(f"--sigma must be a number or A:B; got {text!r}")
+        value = parts[0] if len(parts) == 1 else (parts[0], parts[1])
+    ends = value if isinstance(value, tuple) else (value,)
+    if not all(np.isfinite(e) and e > 0 for e in ends):
+        raise InputError(f"--sigma must be > 0; got {text!r}")
+    if isinstance(value, tuple) and value[0] > value[1]:
+        raise InputError(f"--sigma A:B needs A <= B; got {text!r}")
+    return value
+
+
+def check_features(doc: dict, source: str = "features") -> None:
+    """Checks a features document beyond its schema: equal lengths, at least two frames, finite values."""
+    if not doc["sequences"]:
+        raise InputError(f"{source}: holds no sequences; nothing to learn from")
+    for s in doc["sequences"]:
+        n = len(s["frames"])
+        for k in ("cx", "cy", *DIMS):
+            if len(s[k]) != n:
+                raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
+            if not np.all(np.isfinite(s[k])):
+                raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
+        if n < 2:
+            raise InputError(f"{source}: sequence {s['id']!r} has {n} frame; a sequence needs at least 2")
+
+
+def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Samples of every frame and where they came from.
+
+    Returns
+    -------
+    samples : (n, 5) float64
+        theta (re-centred per sequence), l1, l2, dx, dy.
+    sequence : (n,) int
+        Index of each row's sequence.
+    time : (n,) float64
+        Each row's time within its sequence, 0 at the first frame and 1 at the last.
+    rest : (2,) float64
+        The objects' rest size in px: the 95th percentile of l1 and of l2 over all frames (near face-on).
+    """
+    rows, seq, time = [], [], []
+    for i, s in enumerate(doc["sequences"]):
+        theta = np.asarray(s["theta"], dtype=np.float64)
+        theta = theta - 180.0 * np.ceil((theta.mean() - 90.0) / 180.0)  # mean into (-90, 90]
+        rows.append(np.c_[theta, s["l1"], s["l2"], s["dx"], s["dy"]])
+        seq.append(np.full(len(theta), i))
+        time.append(np.linspace(0.0, 1.0, len(theta)))
+    samples = np.concatenate(rows).astype(np.float64)
+    rest = np.percentile(samples[:, 1:3], 95, axis=0)
+    return samples, np.concatenate(seq), np.concatenate(time), rest
+
+
+def bmu_steps(weights: np.ndarray, samples: np.ndarray, seq: np.ndarray) -> np.ndarray:
+    """Steps of the best-matching neuron between consecutive frames of the same sequence.
+
+    Parameters
+    ----------
+    weights : (N, d) float64, one map
+    samples : (m, d) float64, its training frames in time order within each sequence
+    seq : (m,) int, the sequence of each frame
+    """
+    bmu = np.argmin(((samples[:, None, :] - weights[None]) ** 2).sum(axis=2), axis=1)
+    same = seq[1:] == seq[:-1]
+    return np.diff(bmu)[same]
+
+
+def orient(weights: np.ndarray, samples: np.ndarray, seq: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Point a map forward in time, and measure how fast its samples move along it.
+
+    Consecutive frames of a training sequence have best-matching neurons ``c_t, c_t+1``. Steps of at most a
+    quarter of the line (longer ones are the jump back where a periodic motion wraps around the map) vote for
+    a direction with their sign; if the vote is negative the map is reversed.
+
+    Returns
+    -------
+    weights : (N, d), forward in time
+    direction : float in [-1, 1], the vote after orientation (1: every step runs forward)
+    frames_per_neuron : float, capture frames the samples spend per neuron (1 / the mean step length)
+    """
+    steps = bmu_steps(weights, samples, seq)
+    local = steps[np.abs(steps) <= max(1, weights.shape[0] // 4)]
+    moving = local[local != 0]
+    vote = float(np.mean(np.sign(moving))) if moving.size else 0.0
+    rate = float(np.mean(np.abs(local))) if local.size else 0.0
+    per_neuron = 1.0 / rate if rate > 0 else 1.0
+    if vote < 0:
+        return weights[::-1].copy(), -vote, per_neuron
+    return weights, vote, per_neuron
+
+
+def learn(
+    features: dict, *, networks: int = 50, neurons: int = 70, sigma: float | tuple[float, float] = (3.0, 15.0),
+    alpha0: float = 0.5, alpha_end: float = 0.01, sigma_ratio: float = 0.25, steps: int = 10_000,
+    subset: int = 3, seed: int = 0, source: str = "features",
+) -> dict:
+    """Train ``networks`` 1-D SOMs on random subsets of the sequences; return a leafusd.patterns document.
+
+    Raises
+    ------
+    InputError
+        A bad option (named), or a features document that cannot be learned from.
+    """
+    check_features(features, source)
+    for name, value, low in (("--networks", networks, 1), ("--neurons", neurons, 2), ("--steps", steps, 1),
+                             ("--subset", subset, 1)):
+        if not isinstance(value, int | np.integer) or value < low:
+            raise InputError(f"{name} must be an integer >= {low}; got {value!r}")
+    for name, value in (("--alpha", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
+        if not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be > 0; got {value!r}")
+    sigma = parse_sigma(sigma)
+    count = len(features["sequences"])
+    if subset > count:
+        raise InputError(f"--subset {subset} is larger than the {count} sequences in {source}")
+    samples, seq, _, rest = training_matrix(features)
+    mean, std = samples.mean(axis=0), samples.std(axis=0)
+    std[std == 0] = 1.0  # a constant feature stays constant
+    norm = (samples - mean) / std
+    rng = np.random.default_rng([seed, 1])  # the SOM kernel draws from its own stream, seeded below
+    chosen = [np.sort(rng.choice(count, size=subset, replace=False)) for _ in range(networks)]
+    sets = [np.flatnonzero(np.isin(seq, c)) for c in chosen]
+    sigmas = (np.full(networks, sigma) if isinstance(sigma, float)
+              else rng.uniform(sigma[0], sigma[1], networks))
+    weights = som.train_networks(norm, sets, neurons=neurons, steps=steps, alpha0=alpha0, alpha_end=alpha_end,
+                                 sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed)
+    qe = som.quantization_error(weights, norm, sets)
+    ids = [s["id"] for s in features["sequences"]]
+    patterns = []
+    for k in range(networks):
+        w, direction, per_neuron = orient(weights[k], norm[sets[k]], seq[sets[k]])
+        values = w * std + mean
+        rec = {"id": f"pattern_{k:04d}", "sigma": round(float(sigmas[k]), 6), "neurons": neurons,
+               "sources": [ids[i] for i in chosen[k]], "quantization_error": round(float(qe[k]), 6),
+               "direction": round(direction, 6), "frames_per_neuron": round(per_neuron, 6)}
+        for j, name in enumerate(DIMS):
+            rec[name] = [round(float(v), 4) for v in values[:, j]]
+        patterns.append(rec)
+    first = features["sequences"][0]
+    doc = {
+        "format": "leafusd.patterns", "version": 1, "fps": features["fps"], "frame_size": first["frame_size"],
+        "rest_size": [round(float(rest[0]), 4), round(float(rest[1]), 4)],
+        "generator": f"leafusd learn {__version__}",
+        "training": {"source": source, "networks": networks, "neurons": neurons,
+                     "sigma": list(sigma) if isinstance(sigma, tuple) else sigma, "sigma_ratio": sigma_ratio,
+                     "alpha0": alpha0, "alpha_end": alpha_end, "steps": steps, "subset": subset, "seed": seed,
+                     "mean": [round(float(v), 6) for v in mean], "std": [round(float(v), 6) for v in std]},
+        "patterns": patterns,
+    }
+    if "pixel_size" in features:
+        doc["pixel_size"] = features["pixel_size"]
+    return doc
+
+
+def pattern_array(pattern: dict) -> np.ndarray:
+    """(N, 5) float64 of one pattern (or sequence): theta, l1, l2, dx, dy."""
+    return np.stack([np.asarray(pattern[k], dtype=np.float64) for k in DIMS], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------- the σ claim
+def sigma_metrics(patterns: list[np.ndarray], training: list[np.ndarray], scale: np.ndarray,
+                  centre: np.ndarray) -> dict[str, float]:
+    """The metrics behind the paper's claim about sigma, in normalised feature units (per-dimension std).
+
+    Parameters
+    ----------
+    patterns : list of (N, 5) float64, oriented patterns of equal length
+    training : list of (m, 5) float64, each pattern's own training frames
+    scale, centre : (5,) float64, the normalisation (the samples' std and mean)
+
+    Returns
+    -------
+    spread
+        Mean over pairs of patterns of their mean neuron-by-neuron distance: how much the generated motions
+        differ from each other, frame by frame.
+    to_average
+        Mean distance of the patterns' neurons from the samples' average feature vector.
+    follow
+        Mean distance from each pattern's neurons to the nearest frame of its own training sequences: how
+        closely a pattern follows (parts of) individual samples.
+    """
+    p = [(x - centre) / scale for x in patterns]
+    t = [(x - centre) / scale for x in training]
+    pairs = [np.linalg.norm(p[i] - p[j], axis=1).mean() for i in range(len(p)) for j in range(i + 1, len(p))]
+    follow = [np.sqrt(((a[:, None] - b[None]) ** 2).sum(axis=2)).min(axis=1).mean() for a, b in zip(p, t, strict=True)]
+    return {"spread": float(np.mean(pairs)) if pairs else 0.0,
+            "to_average": float(np.mean([np.linalg.norm(x, axis=1).mean() for x in p])),
+            "follow": float(np.mean(follow))}

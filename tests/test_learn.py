@@ -1,0 +1,148 @@
+"""Pattern generation: the paper's SOM training, orientation, the sigma claim, determinism, bad input."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from leafusd import learn, synth
+from leafusd.exchange import jsonio
+
+from .conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def samples() -> dict:
+    """Exact features of 12 synthesized falls (no frames rendered)."""
+    return synth.truth_features(clips=12, seed=4321)
+
+
+@pytest.fixture(scope="module")
+def features_file(samples, tmp_path_factory):
+    path = tmp_path_factory.mktemp("learn") / "features.json"
+    jsonio.write(path, samples, "leafusd.features")
+    return path
+
+
+def test_patterns_validate_and_keep_what_later_stages_need(samples):
+    doc = learn.learn(samples, networks=12, neurons=40, steps=3000, subset=3, sigma=(2.0, 8.0), seed=1)
+    jsonio.validate(doc, "leafusd.patterns")
+    assert doc["fps"] == 125.0 and doc["frame_size"] == [480, 420]
+    assert doc["pixel_size"] == samples["pixel_size"]
+    ids = {s["id"] for s in samples["sequences"]}
+    for p in doc["patterns"]:
+        assert len(p["sources"]) == 3 and set(p["sources"]) <= ids
+        assert 2.0 <= p["sigma"] <= 8.0
+        assert all(len(p[k]) == 40 for k in learn.DIMS)
+        assert np.mean(p["dy"]) > 0  # a falling object
+        assert p["direction"] >= 0 and p["frames_per_neuron"] > 0
+    # patterns are in feature units: within the range of the samples they learned from
+    all_l1 = np.concatenate([s["l1"] for s in samples["sequences"]])
+    for p in doc["patterns"]:
+        assert all_l1.min() - 1 <= min(p["l1"]) and max(p["l1"]) <= all_l1.max() + 1
+    rest = doc["rest_size"]
+    assert np.percentile(all_l1, 90) <= rest[0] <= all_l1.max()
+
+
+def test_more_patterns_than_samples_and_all_different(samples):
+    doc = learn.learn(samples, networks=30, neurons=30, steps=2000, seed=2)
+    arrays = [learn.pattern_array(p) for p in doc["patterns"]]
+    assert len(arrays) > len(samples["sequences"])
+    dists = [np.abs(a - b).max() for i, a in enumerate(arrays) for b in arrays[i + 1:]]
+    assert min(dists) > 1e-3
+
+
+def test_same_seed_same_bytes_other_seed_other_patterns(features_file, tmp_path):
+    outs = []
+    for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
+        out = tmp_path / f"{name}.json"
+        r = run_cli("learn", str(features_file), "-o", str(out), "--networks", "6", "--neurons", "30",
+                    "--steps", "2000", "--seed", seed, "--quiet")
+        assert r.returncode == 0, r.stderr
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] and outs[0] != outs[2]
+
+
+def test_orientation_runs_forward_in_time():
+    # Sequences whose features all ramp up in time: a forward pattern ramps up along its neurons.
+    rng = np.random.default_rng(0)
+    seqs = []
+    for i in range(6):
+        t = np.linspace(0, 1, 60)
+        v = {k: (10 + 20 * t + rng.normal(0, 0.3, 60)).tolist() for k in ("theta", "l1", "l2")}
+        cx = np.cumsum(1 + t)
+        cy = np.cumsum(2 + 3 * t)
+        seqs.append({"id": f"s{i}", "source": "x", "frame_size": [480, 420], "frames": list(range(60)),
+                     "cx": cx.tolist(), "cy": cy.tolist(), **v, "dx": np.gradient(cx).tolist(),
+                     "dy": np.gradient(cy).tolist()})
+    doc = {"format": "leafusd.features", "version": 1, "fps": 125.0, "sequences": seqs}
+    out = learn.learn(doc, networks=10, neurons=20, steps=3000, sigma=3.0, seed=3)
+    for p in out["patterns"]:
+        assert p["l1"][-1] > p["l1"][0] and np.mean(np.diff(p["theta"])) > 0
+        assert p["direction"] > 0.5
+
+
+def test_sigma_claim(samples):
+    """Large sigma: patterns near the average and alike. Small sigma: patterns follow their own samples."""
+    train, _, _, _ = learn.training_matrix(samples)
+    centre, scale = train.mean(axis=0), train.std(axis=0)
+    metrics = {}
+    for sigma in (1.5, 40.0):  # start radius: a few neurons, or the whole 40-neuron line
+        doc = learn.learn(samples, networks=16, neurons=40, steps=4000, sigma=sigma, seed=7)
+        by_id = {s["id"]: s for s in samples["sequences"]}
+        patterns = [learn.pattern_array(p) for p in doc["patterns"]]
+        own = [learn.training_matrix({"sequences": [by_id[i] for i in p["sources"]]})[0] for p in doc["patterns"]]
+        metrics[sigma] = learn.sigma_metrics(patterns, own, scale, centre)
+    small, large = metrics[1.5], metrics[40.0]
+    assert large["spread"] < 0.7 * small["spread"]
+    assert large["to_average"] < 0.7 * small["to_average"]
+    assert small["follow"] < 0.7 * large["follow"]
+
+
+def test_plot_draws_features_and_patterns(features_file, tmp_path):
+    patterns = tmp_path / "p.json"
+    assert run_cli("learn", str(features_file), "-o", str(patterns), "--networks", "4", "--neurons", "20",
+                   "--steps", "500", "--quiet").returncode == 0
+    for src, extra in ((features_file, []), (patterns, ["--samples", str(features_file)])):
+        png = tmp_path / f"{src.stem}.png"
+        r = run_cli("plot", str(src), "-o", str(png), *extra)
+        assert r.returncode == 0, r.stderr
+        img = cv2.imread(str(png))
+        assert img is not None and img.shape[0] >= 600 and img.std() > 10
+
+
+# ------------------------------------------------------------------------------------------- bad input
+def _doc(**seq_changes):
+    s = {"id": "a", "source": "a.mp4", "frame_size": [480, 420], "frames": [0, 1, 2], "cx": [1, 2, 3],
+         "cy": [1, 3, 5], "theta": [0, 1, 2], "l1": [9, 9, 9], "l2": [4, 4, 4], "dx": [1, 1, 1], "dy": [2, 2, 2]}
+    s.update(seq_changes)
+    return {"format": "leafusd.features", "version": 1, "fps": 125.0, "sequences": [s]}
+
+
+@pytest.mark.parametrize("content, args, message", [
+    ({"format": "leafusd.features", "version": 1, "fps": 125.0, "sequences": []}, [], "holds no sequences"),
+    (_doc(frames=[0], cx=[1], cy=[1], theta=[0], l1=[9], l2=[4], dx=[1], dy=[1]), [], "too short"),
+    (_doc(l1=[9, 9]), [], "l1 has 2 values for 3 frames"),
+    ("NaN", [], "NaN"),
+    (_doc(), ["--neurons", "1"], "--neurons must be an integer >= 2"),
+    (_doc(), ["--sigma", "0"], "--sigma must be > 0"),
+    (_doc(), ["--sigma=-1:3"], "--sigma must be > 0"),
+    (_doc(), ["--sigma", "5:2"], "A <= B"),
+    (_doc(), ["--steps", "0"], "--steps must be an integer >= 1"),
+    (_doc(), ["--subset", "3"], "--subset 3 is larger than the 1 sequences"),
+    ({"format": "leafusd.patterns", "version": 1}, [], "not a leafusd.features file"),
+    ({"format": "leafusd.features", "version": 2, "fps": 1, "sequences": []}, [], "version 2 is not supported"),
+])
+def test_bad_input_is_named_and_explained(tmp_path, content, args, message):
+    f = tmp_path / "features.json"
+    if content == "NaN":
+        doc = _doc()
+        f.write_text(json.dumps(doc).replace('"l1": [9, 9, 9]', '"l1": [9, NaN, 9]'))
+    else:
+        f.write_text(json.dumps(content))
+    out = tmp_path / "patterns.json"
+    r = run_cli("learn", str(f), "-o", str(out), "--subset", "1", *args)
+    assert r.returncode == 2, r.stdout
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
