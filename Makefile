@@ -21,16 +21,19 @@ test: $(STAMP) lint
 	$(PY) -m pytest -q
 
 # Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, extract its features,
-# and compare them with the exact truth.
+# compare them with the exact truth, learn patterns and plot them.
 demo: $(STAMP)
 	$(VENV)/bin/leafusd synth $(DEMO)/footage --clips 12 --seed 1 --jobs 2
 	$(VENV)/bin/leafusd extract $(DEMO)/footage -o $(DEMO)/features.json --jobs 2
 	$(VENV)/bin/leafusd compare $(DEMO)/features.json $(DEMO)/footage/truth.json
+	$(VENV)/bin/leafusd learn $(DEMO)/features.json -o $(DEMO)/patterns.json --networks 50 --seed 1
+	$(VENV)/bin/leafusd plot $(DEMO)/patterns.json -o $(DEMO)/patterns.png --samples $(DEMO)/features.json
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[dev,bench]'
 	$(PY) bench/extract_accuracy.py
 	$(PY) bench/extract_speed.py
+	$(PY) bench/learn_quality.py
 	$(PY) bench/learn_speed.py
 
 clean:

@@ -18,7 +18,7 @@ def footage_strip(out: Path, *, seed: int = 3) -> None:
     """Four frames of one synthesized clip, with the extracted centroid path and principal-axis rectangle."""
     with tempfile.TemporaryDirectory() as tmp:
         synth.synthesize(tmp, clips=1, seed=seed)
-        clip = video.read_clip(Path(tmp) / "clip_000.avi")
+        clip = video.read_clip(Path(tmp) / "clip_000.mp4")
         seq = extract.extract([Path(tmp)])["sequences"][0]
     n = len(seq["frames"])
     picks = np.linspace(0, n - 1, 4).round().astype(int)
@@ -39,6 +39,20 @@ def footage_strip(out: Path, *, seed: int = 3) -> None:
     cv2.imwrite(str(out), strip)
 
 
+def patterns_figure(out: Path, *, seed: int = 5) -> None:
+    """Patterns learned from 30 synthesized falls, over their samples (the README's Fig. 5/6 picture)."""
+    from leafusd import learn
+    from leafusd.exchange import jsonio
+    from leafusd.plot import plot_file
+
+    with tempfile.TemporaryDirectory() as tmp:
+        features = synth.truth_features(clips=30, seed=seed)
+        jsonio.write(Path(tmp) / "features.json", features, "leafusd.features")
+        jsonio.write(Path(tmp) / "patterns.json", learn.learn(features, seed=seed), "leafusd.patterns")
+        plot_file(Path(tmp) / "patterns.json", out, samples=Path(tmp) / "features.json", limit=8)
+
+
 if __name__ == "__main__":
     (HERE / "images").mkdir(exist_ok=True)
     footage_strip(HERE / "images" / "footage.png")
+    patterns_figure(HERE / "images" / "patterns.png")
