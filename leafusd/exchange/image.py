@@ -1,0 +1,59 @@
+"""Image files: sprites and plates. Arrays are RGB(A), uint8, (h, w, c), normalised here once."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from .jsonio import finish_temp
+
+
+def read_rgba(path: str | os.PathLike) -> np.ndarray:
+    """Read an image as (h, w, 4) uint8 RGBA (opaque alpha when the file has none).
+
+    Raises
+    ------
+    InputError
+        The file is missing or is not an image OpenCV can decode.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such image file")
+    im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if im is None or im.ndim not in (2, 3):
+        raise InputError(f"{p}: not an image (OpenCV cannot decode it)")
+    if im.dtype == np.uint16:
+        im = (im // 257).astype(np.uint8)
+    if im.ndim == 2:
+        im = cv2.cvtColor(im, cv2.COLOR_GRAY2BGRA)
+    elif im.shape[2] == 3:
+        im = cv2.cvtColor(im, cv2.COLOR_BGR2BGRA)
+    return cv2.cvtColor(im, cv2.COLOR_BGRA2RGBA)
+
+
+def read_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Read an image as (h, w, 3) uint8 RGB."""
+    return read_rgba(path)[..., :3].copy()
+
+
+def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
+    """Write (h, w, 3|4) uint8 RGB(A) as PNG, atomically."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    code = cv2.COLOR_RGBA2BGRA if image.shape[-1] == 4 else cv2.COLOR_RGB2BGR
+    ok, data = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code))
+    if not ok:
+        raise InputError(f"{p}: could not encode PNG")
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.tobytes())
+        finish_temp(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,510 @@
+"""Scene synthesis: from generated patterns to many falling leaves (the paper's sections 4 and 5).
+
+Arrays in, arrays out: :func:`build_tracks` turns a patterns document and a :class:`SceneConfig` into per-leaf
+animation tracks in world units over the output frame rate. Both exporters and the compositor consume them.
+
+World and camera
+----------------
+The world is Y-up, in metres. The camera stands at ``(0, camera.height, 0)`` and looks along -Z with a vertical
+field of view ``camera.fov``. Layer ``k`` lies at depth ``d_k`` in front of it (``z = -d_k``); its part of the frame
+spans ``camera.height ± d_k·tan(fov/2)`` vertically and ``aspect`` times that horizontally.
+
+Units and time
+--------------
+Pattern values are capture pixels per capture frame. ``pixel_size`` (metres per capture pixel) turns pixels into
+metres; the capture fps turns frames into seconds. Image y grows downwards, world Y upwards. Output frame ``f`` is
+at time ``f / fps``; one second of capture is ``slow_motion`` seconds of animation. A pattern plays at its own
+pace (``frames_per_neuron``): it is first resampled from neurons to capture frames.
+
+Layers
+------
+Each leaf lies on one layer. The card size and the motion of a leaf on layer ``k`` are multiplied by its
+coefficient ``c_k``; by default ``c_k = d_0 / d_k``. A species' ``speed`` multiplies the motion too, and its
+``size`` the card.
+
+Long falls
+----------
+Patterns are chained. At each join the next pattern is drawn among the ``CANDIDATES`` that have a run of ``w``
+frames, early in them, nearest (normalised feature space) to the current pattern's last ``w`` frames; it is entered
+there, and the ``w`` frames are cross-faded (smoothstep weights), so velocity and angle change no faster than
+between consecutive frames of the samples. A leaf lands on
+the ground plane and rests there still, or is removed, as ``ground.landing`` says.
+
+Sides
+-----
+In ``sprite`` mode the card is rotated by theta about the view axis and resized by ``l1 / rest_l1`` and
+``l2 / rest_l2``; its front and back swap wherever the sign of its own horizontal motion (the swing, without wind)
+changes between output frames, as in the paper. In ``tilt`` mode the card is not squashed across: it tilts about its
+principal axis by ``arccos(l2 / rest_l2)``, past 90° while its back is shown, so it turns over physically; the turn
+is spread over ``FLIP_FRAMES`` output frames so the angle never jumps.
+
+Wind
+----
+A constant wind plus raised-cosine gusts is added to the motion linearly, scaled by the layer coefficient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from .errors import InputError
+from .learn import pattern_array
+
+CANDIDATES = 4  # next patterns drawn among the nearest this many
+BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
+FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
+
+
+@dataclass
+class Species:
+    name: str
+    sprite: Path | None
+    sprite_back: Path | None = None
+    size: float = 1.0
+    speed: float = 1.0
+    weight: float = 1.0
+    aspect: float = 0.75  # card width over length, from the sprite
+
+
+@dataclass
+class SceneConfig:
+    """A scene with every default filled in (see schemas/scene.schema.json)."""
+
+    name: str = "leaffall"
+    seed: int = 0
+    fps: float = 30.0
+    duration: float = 10.0
+    leaves: int = 100
+    mode: str = "sprite"
+    slow_motion: float = 1.0
+    pixel_size: float | None = None
+    camera_height: float = 1.5
+    fov: float = 40.0
+    aspect: float = 16.0 / 9.0
+    ground: float = 0.0
+    landing: str = "rest"
+    depths: list[float] = field(default_factory=lambda: list(np.linspace(4.0, 9.0, 5)))
+    coefficients: list[float] | None = None
+    at_start: float = 0.3
+    appear_window: float = 0.8
+    wind: tuple[float, float] = (0.0, 0.0)
+    gusts: int = 0
+    gust_velocity: tuple[float, float] = (1.5, 0.0)
+    gust_duration: float = 1.5
+    background: Path | None = None
+    species: list[Species] = field(default_factory=list)
+
+    @property
+    def frames(self) -> int:
+        return max(1, int(round(self.duration * self.fps)))
+
+    @property
+    def layer_coefficients(self) -> np.ndarray:
+        if self.coefficients is not None:
+            return np.asarray(self.coefficients, dtype=np.float64)
+        d = np.asarray(self.depths, dtype=np.float64)
+        return d[0] / d
+
+
+@dataclass
+class Tracks:
+    """Per-leaf animation over output frames. Shapes: L leaves, F frames.
+
+    position : (L, F, 3) float64, metres, world Y up
+    orientation : (L, F, 4) float64, unit quaternions (w, x, y, z)
+    scale : (L, F, 3) float64, of the species' card (length along local X, width along local Y, normal +Z)
+    velocity : (L, F, 3) float64, m/s
+    swing : (L, F) float64, the leaf's own horizontal velocity without wind, m/s (its sign picks the side)
+    visible : (L, F) bool, appeared and not removed
+    front : (L, F) bool, the front sprite is shown (sprite mode; in tilt mode the side facing the camera)
+    """
+
+    fps: float
+    mode: str
+    ids: list[str]
+    species: np.ndarray  # (L,) int, index into SceneConfig.species
+    layer: np.ndarray  # (L,) int
+    coefficient: np.ndarray  # (L,) float
+    appear: np.ndarray  # (L,) int, first visible frame
+    land: np.ndarray  # (L,) int, frame it reached the ground, -1 if it did not in the shot
+    patterns: list[list[str]]
+    position: np.ndarray
+    orientation: np.ndarray
+    scale: np.ndarray
+    velocity: np.ndarray
+    swing: np.ndarray
+    visible: np.ndarray
+    front: np.ndarray
+    card: np.ndarray  # (S, 2) float, length and width of each species' card, metres
+    camera: dict
+    depths: np.ndarray
+    coefficients: np.ndarray
+
+    @property
+    def frames(self) -> int:
+        return self.position.shape[1]
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(self.frames) / self.fps
+
+
+# ---------------------------------------------------------------------------------------------- patterns
+@dataclass
+class PatternSet:
+    """Patterns resampled to capture frames, with the join table of the chain.
+
+    segments : list of (n_p, 5) float64, theta re-centred, at capture frames
+    """
+
+    ids: list[str]
+    segments: list[np.ndarray]
+    candidates: np.ndarray  # (P, C) int, the patterns that can follow each, nearest first
+    entry: np.ndarray  # (P, C) int, the frame of the candidate at which the cross-fade starts
+    blend: int
+    scale: np.ndarray  # (5,) per-dimension std used for the join distance
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.array([len(s) for s in self.segments])
+
+
+def paced(pattern: dict) -> np.ndarray:
+    """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
+    a = pattern_array(pattern)
+    a[:, 0] -= 180.0 * np.ceil((a[:, 0].mean() - 90.0) / 180.0)
+    per_neuron = float(pattern.get("frames_per_neuron", 1.0))
+    pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
+    grid = np.arange(len(a))
+    return np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
+
+
+def prepare_patterns(doc: dict) -> PatternSet:
+    """Pace every pattern and find, for each, the patterns (and the frames of them) that follow it most smoothly.
+
+    The last ``w`` frames of pattern ``p`` are compared with every window of ``w`` frames in the first half of
+    pattern ``q`` (normalised units, theta modulo 180); the best window is where ``q`` is entered.
+    """
+    segments = [paced(p) for p in doc["patterns"]]
+    shortest = min(len(s) for s in segments)
+    if shortest < 4:
+        raise InputError("patterns: every pattern must span at least 4 capture frames at its pace")
+    w = max(1, min(BLEND, (shortest - 2) // 3))
+    scale = np.concatenate(segments).std(axis=0)
+    scale[scale == 0] = 1.0
+    n_p = len(segments)
+    tails = np.stack([s[-w:] for s in segments]) / scale  # (P, w, 5)
+    dist = np.full((n_p, n_p), np.inf)
+    entry = np.zeros((n_p, n_p), dtype=np.int64)
+    for q, seg in enumerate(segments):
+        last = len(seg) - 2 * w - 1  # leave at least one core frame after the cross-fade
+        windows = np.lib.stride_tricks.sliding_window_view(seg[: last + w] / scale, (w, 5))[:, 0]  # (O, w, 5)
+        shift = 180.0 / scale[0] * np.round((tails[:, None, -1, 0] - windows[None, :, 0, 0]) * scale[0] / 180.0)
+        cand = windows[None].repeat(n_p, axis=0)
+        cand[..., 0] += shift[..., None]
+        d = np.linalg.norm(tails[:, None] - cand, axis=3).mean(axis=2)  # (P, O)
+        entry[:, q] = np.argmin(d, axis=1)
+        dist[:, q] = d[np.arange(n_p), entry[:, q]]
+    k = min(CANDIDATES, n_p)
+    candidates = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    return PatternSet([p["id"] for p in doc["patterns"]], segments, candidates,
+                      np.take_along_axis(entry, candidates, axis=1), w, scale)
+
+
+@dataclass
+class _Atlas:
+    """Every piece a chain is made of, end to end: pattern heads, and for every candidate join its cross-fade and
+    the rest of the next pattern up to its own tail."""
+
+    values: np.ndarray  # (A, 5) features per capture frame
+    cum: np.ndarray  # (A, 2) exclusive cumulative dx, dy within the piece
+    start: np.ndarray  # (pieces,) first row in values
+    length: np.ndarray  # (pieces,)
+    total: np.ndarray  # (pieces, 2) summed dx, dy of the piece
+    theta_shift: np.ndarray  # (pieces,) what a join adds to theta from then on
+    head: np.ndarray  # (P,) piece id of pattern p's head
+    join: np.ndarray  # (P, C) piece id of the cross-fade from p into its c-th candidate
+    core: np.ndarray  # (P, C) piece id of the rest of that candidate after the cross-fade
+
+
+def _atlas(ps: PatternSet) -> _Atlas:
+    w = ps.blend
+    pieces, shifts = [], []
+    s = np.arange(1, w + 1) / (w + 1)
+    fade = (s * s * (3 - 2 * s))[:, None]  # smoothstep
+    head = []
+    for seg in ps.segments:
+        head.append(len(pieces))
+        pieces.append(seg[: len(seg) - w])
+        shifts.append(0.0)
+    join = np.zeros(ps.candidates.shape, dtype=np.int64)
+    core = np.zeros(ps.candidates.shape, dtype=np.int64)
+    for p, seg in enumerate(ps.segments):
+        tail = seg[len(seg) - w:]
+        for c, (q, o) in enumerate(zip(ps.candidates[p], ps.entry[p], strict=True)):
+            nxt = ps.segments[q]
+            window = nxt[o: o + w].copy()
+            shift = 180.0 * np.round((tail[-1, 0] - window[0, 0]) / 180.0)
+            window[:, 0] += shift
+            join[p, c] = len(pieces)
+            pieces.append(tail * (1 - fade) + window * fade)
+            shifts.append(shift)
+            core[p, c] = len(pieces)
+            pieces.append(nxt[o + w: len(nxt) - w])
+            shifts.append(0.0)
+    length = np.array([len(x) for x in pieces])
+    start = np.concatenate([[0], np.cumsum(length)[:-1]])
+    values = np.concatenate(pieces)
+    cum = np.concatenate([np.concatenate([np.zeros((1, 2)), np.cumsum(x[:-1, 3:5], axis=0)]) for x in pieces])
+    total = np.array([x[:, 3:5].sum(axis=0) for x in pieces])
+    return _Atlas(values, cum, start, length, total, np.array(shifts), np.array(head), join, core)
+
+
+def chain(ps: PatternSet, first: np.ndarray, joins: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Draw the chain of every leaf: the pattern after each join, and the pieces end to end.
+
+    Returns
+    -------
+    order : (L, joins + 1) int, pattern indices
+    pieces : (L, 2 * joins + 1) int, piece ids: head, then cross-fade and rest for each join
+    """
+    atlas = _atlas_cache(ps)
+    n = len(first)
+    order = np.empty((n, joins + 1), dtype=np.int64)
+    order[:, 0] = first
+    pieces = np.empty((n, 2 * joins + 1), dtype=np.int64)
+    pieces[:, 0] = atlas.head[first]
+    pick = rng.integers(0, ps.candidates.shape[1], size=(n, joins))
+    for j in range(joins):
+        cur = order[:, j]
+        order[:, j + 1] = ps.candidates[cur, pick[:, j]]
+        pieces[:, 2 * j + 1] = atlas.join[cur, pick[:, j]]
+        pieces[:, 2 * j + 2] = atlas.core[cur, pick[:, j]]
+    return order, pieces
+
+
+_ATLASES: dict[int, tuple[PatternSet, _Atlas]] = {}
+
+
+def _atlas_cache(ps: PatternSet) -> _Atlas:
+    hit = _ATLASES.get(id(ps))
+    if hit is None or hit[0] is not ps:
+        _ATLASES.clear()
+        hit = (ps, _atlas(ps))
+        _ATLASES[id(ps)] = hit
+    return hit[1]
+
+
+def sample_chains(ps: PatternSet, pieces: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Features and integrated motion of each leaf's chain at fractional capture frames ``tau``.
+
+    Parameters
+    ----------
+    pieces : (L, K) int, from :func:`chain`
+    tau : (L, F) float, capture frames from the start of each chain (clipped to its length)
+
+    Returns
+    -------
+    values : (L, F, 5) float64, theta (with the joins' shifts), l1, l2, dx, dy
+    position : (L, F, 2) float64, the sum of dx, dy up to ``tau``, px
+    """
+    atlas = _atlas_cache(ps)
+    length = atlas.length[pieces]  # (L, K)
+    ends = np.cumsum(length, axis=1)
+    starts = ends - length
+    base = np.cumsum(atlas.total[pieces], axis=1) - atlas.total[pieces]  # (L, K, 2)
+    # theta offset of each piece: the shifts of the joins before it (a blend already holds its own)
+    shift = np.cumsum(atlas.theta_shift[pieces], axis=1) - atlas.theta_shift[pieces]  # (L, K)
+    top = ends[:, -1:].astype(np.float64) - 1.0
+    tau = np.clip(tau, 0.0, top)
+    lo = np.floor(tau).astype(np.int64)
+    frac = tau - lo
+    hi = np.minimum(lo + 1, top.astype(np.int64))
+
+    def at(index: np.ndarray):
+        k = np.empty(index.shape, dtype=np.int64)
+        for i in range(index.shape[0]):  # per leaf: which piece holds each frame
+            k[i] = np.searchsorted(ends[i], index[i], side="right")
+        rows = np.arange(index.shape[0])[:, None]
+        piece = pieces[rows, k]
+        local = index - starts[rows, k]
+        row = atlas.start[piece] + local
+        v = atlas.values[row].copy()
+        v[..., 0] += shift[rows, k]
+        pos = base[rows, k] + atlas.cum[row]
+        return v, pos
+
+    v0, p0 = at(lo)
+    v1, p1 = at(hi)
+    f = frac[..., None]
+    values = v0 * (1 - f) + v1 * f
+    # motion within a frame: the position moves by that frame's dx, dy
+    position = p0 + f * (p1 - p0 + (hi == lo)[..., None] * v0[..., 3:5])
+    return values, position
+
+
+# ---------------------------------------------------------------------------------------------- the scene
+def wind_field(cfg: SceneConfig, times: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Wind velocity at ``times`` (s): (F, 2) m/s, the constant wind plus raised-cosine gusts at random times."""
+    w = np.tile(np.asarray(cfg.wind, dtype=np.float64), (len(times), 1))
+    if cfg.gusts:
+        centres = rng.uniform(0.0, cfg.duration, cfg.gusts)
+        for c in centres:
+            u = np.clip((times - c) / cfg.gust_duration, -0.5, 0.5)
+            w += np.asarray(cfg.gust_velocity)[None] * (0.5 + 0.5 * np.cos(2 * np.pi * u))[:, None]
+    return w
+
+
+def quat_z(theta_deg: np.ndarray) -> np.ndarray:
+    """Quaternions (w, x, y, z) of rotations by ``theta`` degrees about +Z. (..., 4)"""
+    h = np.radians(theta_deg) / 2.0
+    z = np.zeros_like(h)
+    return np.stack([np.cos(h), z, z, np.sin(h)], axis=-1)
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions, broadcast."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def frame_extent(cfg: SceneConfig, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half width and half height (m) of the camera's frame at ``depth``."""
+    half_h = depth * np.tan(np.radians(cfg.fov) / 2.0)
+    return half_h * cfg.aspect, half_h
+
+
+def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
+    """The scene's per-leaf tracks. The same patterns, config and seed give identical tracks.
+
+    Raises
+    ------
+    InputError
+        The patterns cannot fill the shot (they do not fall), or the scale is unknown.
+    """
+    pixel_size = cfg.pixel_size or patterns.get("pixel_size")
+    if not pixel_size:
+        raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "
+                         "in the scene (metres per capture pixel)")
+    if not cfg.species:
+        raise InputError("species: the scene has no species")
+    depths = np.asarray(cfg.depths, dtype=np.float64)
+    coeff = cfg.layer_coefficients
+    if len(coeff) != len(depths):
+        raise InputError(f"layers.coefficients: {len(coeff)} values for {len(depths)} layers")
+    ps = prepare_patterns(patterns)
+    descent = np.array([s[:, 4].mean() for s in ps.segments])
+    if descent.mean() <= 0:
+        raise InputError("duration: these patterns do not fall (mean dy <= 0), so no chain of them can fill "
+                         f"a {cfg.duration} s shot or reach the ground")
+    rng = np.random.default_rng([cfg.seed, 4])
+    n, frames = cfg.leaves, cfg.frames
+    times = np.arange(frames) / cfg.fps
+    capture_fps = float(patterns["fps"])
+    rest = np.asarray(patterns["rest_size"], dtype=np.float64)
+
+    weights = np.array([s.weight for s in cfg.species])
+    species = rng.choice(len(cfg.species), size=n, p=weights / weights.sum())
+    layer = rng.integers(0, len(depths), size=n)
+    c = coeff[layer]
+    speed = np.array([s.speed for s in cfg.species])[species]
+    depth = depths[layer] + rng.uniform(-0.1, 0.1, n) * np.diff(np.r_[depths, depths[-1] + 1.0]).min()
+    half_w, half_h = frame_extent(cfg, depth)
+    top = cfg.camera_height + half_h
+    bottom = np.maximum(cfg.camera_height - half_h, cfg.ground)
+    starts_inside = rng.random(n) < cfg.at_start
+    appear = np.where(starts_inside, 0, np.floor(rng.uniform(0, cfg.appear_window, n) * frames)).astype(np.int64)
+    card_len = np.array([s.size for s in cfg.species]) * rest[0] * pixel_size
+    card = np.stack([card_len, card_len * np.array([s.aspect for s in cfg.species])], axis=1)
+    margin = card_len[species] * c
+    x0 = rng.uniform(-1.1, 1.1, n) * half_w
+    y0 = np.where(starts_inside, rng.uniform(bottom, top), top + margin)
+
+    # chains long enough for the rest of the shot
+    per_output = capture_fps / (cfg.fps * cfg.slow_motion)  # capture frames per output frame
+    needed = (frames - appear) * per_output + 2.0
+    first = rng.integers(0, len(ps.segments), size=n)
+    offset = rng.uniform(0.0, 1.0, n) * (ps.lengths[first] - ps.blend - 1)  # start mid-pattern
+    atlas = _atlas_cache(ps)
+    step_min = int((atlas.length[atlas.join] + atlas.length[atlas.core]).min())  # frames a join adds, at least
+    joins = int(np.ceil((needed.max() + offset.max()) / step_min)) + 1
+    order, pieces = chain(ps, first, joins, rng)
+    f = np.arange(frames)[None, :]
+    tau = offset[:, None] + np.maximum(f - appear[:, None], 0) * per_output
+    values, moved = sample_chains(ps, pieces, tau)
+    start_moved = sample_chains(ps, pieces, offset[:, None])[1]
+    moved -= start_moved
+
+    # world motion: pixels to metres, image y down to world Y up, scaled by layer and species
+    k = (c * speed * pixel_size)[:, None]
+    wind = wind_field(cfg, times, rng)
+    wind_cum = np.concatenate([np.zeros((1, 2)), np.cumsum(wind[:-1], axis=0) / cfg.fps])  # ∫ wind dt at frames
+    since = wind_cum[None] - wind_cum[appear][:, None]  # (L, F, 2) wind travel since appearing
+    alive = f >= appear[:, None]
+    x = x0[:, None] + k * moved[..., 0] + c[:, None] * since[..., 0] * alive
+    y = y0[:, None] - k * moved[..., 1] + c[:, None] * since[..., 1] * alive
+    to_mps = k * capture_fps / cfg.slow_motion
+    swing = to_mps * values[..., 3] * alive
+    vx = swing + c[:, None] * wind[None, :, 0] * alive
+    vy = (-to_mps * values[..., 4] + c[:, None] * wind[None, :, 1]) * alive
+
+    # the ground: the first frame at or below it, then still
+    below = (y <= cfg.ground) & alive
+    land = np.where(below.any(axis=1), below.argmax(axis=1), -1)
+    landed = (land[:, None] >= 0) & (f >= land[:, None])
+    hold = np.where(land >= 0, land, frames - 1)
+    rows = np.arange(n)[:, None]
+    x = np.where(landed, x[rows, hold[:, None]], x)
+    y = np.where(landed, cfg.ground, y)
+    values = np.where(landed[..., None], values[rows, hold[:, None]], values)
+    vx = np.where(landed, 0.0, vx)
+    vy = np.where(landed, 0.0, vy)
+    swing = np.where(landed, 0.0, swing)
+    visible = alive & ~(landed & (cfg.landing == "remove"))
+
+    # sides: swap wherever the swing changes sign between output frames
+    sign = np.sign(swing)
+    for j in range(1, frames):  # a zero keeps the previous sign
+        sign[:, j] = np.where(sign[:, j] == 0, sign[:, j - 1], sign[:, j])
+    flips = np.zeros((n, frames), dtype=bool)
+    flips[:, 1:] = (sign[:, 1:] * sign[:, :-1]) < 0
+    front = (rng.random(n) < 0.5)[:, None] ^ (np.cumsum(flips, axis=1) % 2 == 1)
+
+    theta, l1, l2 = values[..., 0], values[..., 1], values[..., 2]
+    cz = c[:, None] * np.ones((1, frames))
+    orient = quat_z(theta)
+    if cfg.mode == "sprite":
+        scale = np.stack([c[:, None] * l1 / rest[0], c[:, None] * l2 / rest[1], cz], axis=-1)
+    else:
+        lean = np.arccos(np.clip(l2 / rest[1], 0.0, 1.0))
+        tilt = np.where(front, lean, np.pi - lean)
+        steps = np.zeros_like(tilt)
+        steps[:, 1:] = np.where(flips[:, 1:], np.diff(tilt, axis=1), 0.0)
+        # replace each turn-over step by a ramp over FLIP_FRAMES frames
+        tilt = tilt - np.cumsum(steps, axis=1) + np.cumsum(uniform_filter1d(steps, FLIP_FRAMES, axis=1,
+                                                                            mode="constant"), axis=1)
+        half = tilt / 2.0
+        zero = np.zeros_like(half)
+        orient = quat_mul(orient, np.stack([np.cos(half), np.sin(half), zero, zero], axis=-1))
+        scale = np.stack([c[:, None] * l1 / rest[0], cz, cz], axis=-1)
+        front = np.cos(tilt) >= 0
+
+    position = np.stack([x, y, np.broadcast_to(-depth[:, None], x.shape)], axis=-1)
+    velocity = np.stack([vx, vy, np.zeros_like(vx)], axis=-1)
+    # the patterns each leaf actually plays in the shot
+    ends = np.cumsum(atlas.length[pieces], axis=1)
+    last = np.array([np.searchsorted(ends[i], tau[i].max(), side="right") for i in range(n)])
+    used = [[ps.ids[p] for p in order[i, : min(last[i], pieces.shape[1] - 1) // 2 + 1]] for i in range(n)]
+    camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect}
+    return Tracks(
+        fps=cfg.fps, mode=cfg.mode, ids=[f"leaf_{i:04d}" for i in range(n)], species=species, layer=layer,
+        coefficient=c, appear=appear, land=land, patterns=used, position=position, orientation=orient,
+        scale=scale, velocity=velocity, swing=swing, visible=visible, front=front, card=card, camera=camera,
+        depths=depths, coefficients=coeff,
+    )

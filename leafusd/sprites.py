@@ -1,0 +1,48 @@
+"""Sprite maths on RGBA arrays: the lower side of a leaf, the principal-axis aspect of a cut-out."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def derive_back(rgba: np.ndarray, *, pale: float = 0.35, saturation: float = 0.55) -> np.ndarray:
+    """The lower side of a leaf from a scan of its upper side.
+
+    Mirrored left to right (the same outline seen from behind), less saturated and paler, as the underside of
+    most leaves is. Alpha is mirrored unchanged.
+
+    Parameters
+    ----------
+    rgba : (h, w, 4) uint8
+    pale : float, how far colours move towards white (0 none, 1 white)
+    saturation : float, saturation kept (1 unchanged)
+
+    Returns
+    -------
+    (h, w, 4) uint8
+    """
+    flipped = np.ascontiguousarray(rgba[:, ::-1])
+    rgb = flipped[..., :3].astype(np.float32) / 255.0
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    hsv[..., 1] *= saturation
+    rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    rgb = rgb + (1.0 - rgb) * pale
+    out = flipped.copy()
+    out[..., :3] = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    return out
+
+
+def alpha_box(rgba: np.ndarray, *, threshold: int = 128) -> tuple[int, int, int, int]:
+    """x0, y0, x1, y1 (exclusive) of the pixels whose alpha is at least ``threshold``."""
+    ys, xs = np.nonzero(rgba[..., 3] >= threshold)
+    if xs.size == 0:
+        raise ValueError("the sprite is fully transparent")
+    return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+
+
+def aspect(rgba: np.ndarray) -> float:
+    """Width over length of the sprite's opaque part, the length being its longer side (<= 1)."""
+    x0, y0, x1, y1 = alpha_box(rgba)
+    w, h = x1 - x0, y1 - y0
+    return min(w, h) / max(w, h)
