@@ -22,7 +22,8 @@ EXAMPLES = {
     "extract": "leafusd extract footage/ -o features.json",
     "compare": "leafusd compare features.json footage/truth.json",
     "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
-    "plot": "leafusd plot patterns.json -o patterns.png --samples features.json",
+    "plot": "leafusd plot patterns.json -o patterns.png --samples features.json\n"
+            "  leafusd plot samples/scenes/autumn_street.toml -o tracks.png",
 }
 
 
@@ -140,7 +141,20 @@ def cmd_learn(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from .plot import plot_file
 
-    plot_file(args.file, args.output, samples=args.samples, limit=args.limit)
+    if str(args.file).endswith(".toml"):
+        from .exchange import jsonio, scenefile
+        from .plot import plot_tracks
+        from .scene import build_tracks
+
+        cfg = scenefile.load_scene(args.file)
+        source = args.patterns or getattr(cfg, "patterns_file", None)
+        if source is None:
+            raise InputError(f"{args.file}: names no patterns file; pass --patterns")
+        tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)
+        plot_tracks(tracks, args.output, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s",
+                    limit=max(args.limit, 300) if args.limit == 8 else args.limit)
+    else:
+        plot_file(args.file, args.output, samples=args.samples, limit=args.limit)
     say(args, f"wrote {args.output}")
     return 0
 
@@ -210,8 +224,9 @@ def build_parser() -> Parser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(func=cmd_learn)
 
-    p = add("plot", "Plot a features or patterns file: the five feature curves and the (θ, L1, L2) space.")
-    p.add_argument("file", metavar="FILE")
+    p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
+    p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")
+    p.add_argument("--patterns", help="patterns for a scene TOML that names none")
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.add_argument("--samples", help="features file to show under a patterns file's feature space")
     p.add_argument("--limit", type=int, default=8, help="sequences or patterns drawn (default 8)")

@@ -63,7 +63,56 @@ def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None =
         title += f" over {len(background)} samples (grey)"
     ax3.set_title(title)
     fig.tight_layout()
-    out = Path(out)
+    _save(fig, Path(out))
+
+
+def image_plane(tracks, position=None):
+    """Project world positions ((L, F, 3), default the tracks') to the camera's normalised image plane.
+
+    Returns (L, F, 2): x in [-aspect, aspect] and y in [-1, 1] inside the frame, y up.
+    """
+    cam = tracks.camera
+    p = tracks.position if position is None else position
+    depth = -p[..., 2]
+    t = np.tan(np.radians(cam["fov"]) / 2.0)
+    return np.stack([p[..., 0] / (depth * t), (p[..., 1] - cam["position"][1]) / (depth * t)], axis=-1)
+
+
+def plot_tracks(tracks, out: str | Path, *, title: str = "", limit: int = 300) -> None:
+    """The paths of the leaves in the image plane, coloured by layer (nearest layer darkest)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xy = image_plane(tracks)
+    aspect = tracks.camera["aspect"]
+    fig, ax = plt.subplots(figsize=(10, 10 / aspect + 0.8), dpi=100)
+    colours = plt.cm.plasma(np.linspace(0.0, 0.85, len(tracks.depths)))
+    for i in range(min(limit, len(tracks.ids))):
+        live = tracks.visible[i]
+        if live.any():
+            k = tracks.layer[i]
+            ax.plot(xy[i, live, 0], xy[i, live, 1], color=colours[k], lw=0.5 + 1.0 * tracks.coefficients[k],
+                    alpha=0.8)
+    for k, c in enumerate(colours):
+        ax.plot([], [], color=c, lw=2, label=f"layer {k}: depth {tracks.depths[k]:.1f} m, c = "
+                                            f"{tracks.coefficients[k]:.2f}")
+    ax.set_xlim(-aspect, aspect)
+    ax.set_ylim(-1, 1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("image x (frame half-heights)")
+    ax.set_ylabel("image y")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or f"{min(limit, len(tracks.ids))} of {len(tracks.ids)} leaves, {tracks.frames} frames at "
+                 f"{tracks.fps:g} fps")
+    fig.tight_layout()
+    _save(fig, Path(out))
+
+
+def _save(fig, out: Path) -> None:
+    import matplotlib.pyplot as plt
+
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
     try:
         fig.savefig(tmp)

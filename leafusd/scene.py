@@ -49,12 +49,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
+from scipy.ndimage import gaussian_filter1d, uniform_filter1d
 
 from .errors import InputError
 from .learn import pattern_array
 
-CANDIDATES = 4  # next patterns drawn among the nearest this many
+CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
 FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
 
@@ -173,6 +173,11 @@ class PatternSet:
         return np.array([len(s) for s in self.segments])
 
 
+#: Gaussian smoothing (capture frames) of a paced pattern. Neurons are unevenly spaced along a map, so at a constant
+#: pace some steps are abrupt; one frame of smoothing brings them to the smoothness of the samples.
+PACE_SMOOTHING = 1.0
+
+
 def paced(pattern: dict) -> np.ndarray:
     """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
     a = pattern_array(pattern)
@@ -180,7 +185,8 @@ def paced(pattern: dict) -> np.ndarray:
     per_neuron = float(pattern.get("frames_per_neuron", 1.0))
     pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
     grid = np.arange(len(a))
-    return np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
+    out = np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
+    return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
 
 
 def prepare_patterns(doc: dict) -> PatternSet:

@@ -1,11 +1,16 @@
 """Test footage of falling flat objects, made the way the paper recorded it, with exact ground truth.
 
 The motion comes from the Andersen–Pesavento–Wang falling-plate model (:mod:`leafusd.physics`), which moves the
-plate in a vertical plane. That plane is turned by a small yaw ψ to the image plane and precesses slowly about the
-vertical; the object's outline has its own in-plane orientation φ on the plate; a pinhole camera looks at it from
+plate in a vertical plane. That plane is turned by a yaw ψ (up to ±30°) to the image plane and precesses slowly
+about the vertical; the object's outline has its own in-plane orientation φ on the plate; a pinhole camera looks at it from
 slightly above (elevation ε), so the silhouette rotates in the image and foreshortens as the plate tilts. The
-camera sees the plate's face: parameters whose plate turns nearly edge-on (projected area below
-``MIN_FACING`` of its face-on area) are drawn again.
+camera sees the plate's face: parameters whose plate turns edge-on (projected area below ``MIN_FACING`` of its
+face-on area) are drawn again.
+
+The model flutters for I* up to about 1.15. Near that end (I* 0.85-1.1) a swing descends 4-9 half-chords and
+sweeps 5-8 half-chords sideways, as real leaves do; lower I* would glide several times farther than it falls.
+The time scale (the model's characteristic speed) is set so that the clip descends 3.5-5 px a frame at 125 fps,
+which gives a swing of 0.3-0.7 s (1.4-3 Hz).
 
 Frames look like a camera's: the outline's exact area coverage of each pixel is rasterised (anti-aliased edges),
 averaged over a short exposure (motion blur), shaded, lit unevenly (gradient and vignette), with static marks
@@ -37,7 +42,7 @@ FOCAL_PX_480 = 1400.0
 SUPERSAMPLE = 16  # strips per pixel row in the coverage rasteriser
 EXPOSURE = 0.2  # fraction of the frame interval the shutter is open (1/625 s at 125 fps)
 EXPOSURE_SAMPLES = 5
-MIN_FACING = 0.3
+MIN_FACING = 0.15
 MARGIN_PX = 6  # the object stays this far from the frame border
 #: The centroid travels at least this many object sizes over a clip, so that no pixel is covered in most
 #: frames (a per-clip median background needs that, and so does any camera set-up of the paper's kind).
@@ -47,7 +52,7 @@ T_SETTLE = (60.0, 100.0)  # dimensionless start times: past the release transien
 
 @dataclass(frozen=True)
 class Kind:
-    inertia: tuple[float, float]  # dimensionless moment of inertia I* (flutter range)
+    inertia: tuple[float, float]  # dimensionless moment of inertia I*: flutter, near the tumbling transition
     size_m: tuple[float, float]  # largest dimension of the outline, metres
     distance_m: float  # camera to the fall, metres
     background_rgb: tuple[int, int, int]
@@ -55,9 +60,9 @@ class Kind:
 
 
 KINDS = {
-    "leaf": Kind((0.5, 0.85), (0.075, 0.095), 1.6, (64, 80, 100), (3.5, 5.0)),
-    "petal": Kind((0.45, 0.75), (0.022, 0.028), 0.55, (38, 62, 50), (3.5, 5.0)),
-    "paper": Kind((0.6, 0.95), (0.07, 0.09), 1.7, (52, 58, 70), (3.5, 5.0)),
+    "leaf": Kind((0.85, 1.1), (0.075, 0.095), 1.6, (64, 80, 100), (3.5, 5.0)),
+    "petal": Kind((0.8, 1.05), (0.022, 0.028), 0.55, (38, 62, 50), (3.5, 5.0)),
+    "paper": Kind((0.9, 1.12), (0.07, 0.09), 1.7, (52, 58, 70), (3.5, 5.0)),
 }
 
 
@@ -276,7 +281,7 @@ def design_clip(
             rate = descent_px * fps / (descent_nd * px_per_unit)
             p = ClipParams(
                 name=name, frames=n, inertia=inertia, theta0_rad=theta0, t_start=float(rng.uniform(*T_SETTLE)),
-                rate=rate, yaw_deg=float(rng.uniform(-20, 20)), precession_deg_s=float(rng.uniform(-15, 15)),
+                rate=rate, yaw_deg=float(rng.uniform(-30, 30)), precession_deg_s=float(rng.uniform(-15, 15)),
                 elevation_deg=float(rng.uniform(30, 42)), phi_deg=float(rng.uniform(0, 360)),
                 size_m=size_m, distance_m=spec.distance_m, shape=model.name, offset_m=(0.0, 0.0),
             )
