@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 lint: $(STAMP)
-	$(PY) -m ruff check leafusd tests bench docs
+	$(PY) -m ruff check leafusd tests bench docs samples
 
 test: $(STAMP) lint
 	$(PY) -m pytest -q
@@ -28,6 +28,7 @@ demo: $(STAMP)
 	$(VENV)/bin/leafusd compare $(DEMO)/features.json $(DEMO)/footage/truth.json
 	$(VENV)/bin/leafusd learn $(DEMO)/features.json -o $(DEMO)/patterns.json --networks 50 --seed 1
 	$(VENV)/bin/leafusd plot $(DEMO)/patterns.json -o $(DEMO)/patterns.png --samples $(DEMO)/features.json
+	$(VENV)/bin/leafusd plot samples/scenes/autumn_street.toml --patterns $(DEMO)/patterns.json -o $(DEMO)/tracks.png
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[dev,bench]'
@@ -35,6 +36,7 @@ bench: $(STAMP)
 	$(PY) bench/extract_speed.py
 	$(PY) bench/learn_quality.py
 	$(PY) bench/learn_speed.py
+	$(PY) bench/scene_scale.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache

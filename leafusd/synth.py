@@ -2,8 +2,8 @@
 
 The motion comes from the Andersen–Pesavento–Wang falling-plate model (:mod:`leafusd.physics`), which moves the
 plate in a vertical plane. That plane is turned by a yaw ψ (up to ±30°) to the image plane and precesses slowly
-about the vertical; the object's outline has its own in-plane orientation φ on the plate; a pinhole camera looks at it from
-slightly above (elevation ε), so the silhouette rotates in the image and foreshortens as the plate tilts. The
+about the vertical; the object's outline has its own in-plane orientation φ on the plate; a pinhole camera looks at
+it from slightly above (elevation ε), so the silhouette rotates in the image and foreshortens as the plate tilts. The
 camera sees the plate's face: parameters whose plate turns edge-on (projected area below ``MIN_FACING`` of its
 face-on area) are drawn again.
 
