@@ -52,7 +52,20 @@ def patterns_figure(out: Path, *, seed: int = 5) -> None:
         plot_file(Path(tmp) / "patterns.json", out, samples=Path(tmp) / "features.json", limit=8)
 
 
+def tracks_figure(out: Path) -> None:
+    """The sample autumn scene's leaf paths in the image plane, coloured by layer."""
+    from leafusd.exchange import jsonio, scenefile
+    from leafusd.plot import plot_tracks
+    from leafusd.scene import build_tracks
+
+    samples = HERE.parent / "samples"
+    cfg = scenefile.load_scene(samples / "scenes" / "autumn_street.toml")
+    tracks = build_tracks(jsonio.read(samples / "patterns" / "maple.json", "leafusd.patterns"), cfg)
+    plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s")
+
+
 if __name__ == "__main__":
     (HERE / "images").mkdir(exist_ok=True)
     footage_strip(HERE / "images" / "footage.png")
     patterns_figure(HERE / "images" / "patterns.png")
+    tracks_figure(HERE / "images" / "tracks.png")

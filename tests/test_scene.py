@@ -207,3 +207,32 @@ def test_patterns_that_do_not_fall_cannot_fill_a_shot(patterns):
     upward = {**patterns, "patterns": [{**p, "dy": [-abs(v) - 0.1 for v in p["dy"]]} for p in patterns["patterns"]]}
     with pytest.raises(Exception, match="duration: these patterns do not fall"):
         scene.build_tracks(upward, scenefile.load_scene(None))
+
+
+def test_plot_draws_a_scenes_tracks(tmp_path):
+    import cv2
+
+    from .conftest import run_cli
+
+    png = tmp_path / "tracks.png"
+    r = run_cli("plot", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "-o", str(png))
+    assert r.returncode == 0, r.stderr
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape[1] >= 900 and img.std() > 10
+    bare = tmp_path / "bare.toml"
+    bare.write_text("leaves = 5\n")
+    r = run_cli("plot", str(bare), "-o", str(tmp_path / "x.png"))
+    assert r.returncode == 2 and "names no patterns file; pass --patterns" in r.stderr
+
+
+def test_image_plane_projection_of_the_frame_corners():
+    from leafusd.plot import image_plane
+
+    cfg = scene.SceneConfig()
+    half_w, half_h = scene.frame_extent(cfg, np.array([5.0]))
+
+    class T:
+        camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect}
+        position = np.array([[[half_w[0], cfg.camera_height + half_h[0], -5.0]]])
+
+    np.testing.assert_allclose(image_plane(T)[0, 0], [cfg.aspect, 1.0])
