@@ -13,6 +13,7 @@ import sys
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from . import __version__
 from .errors import InputError, LeafusdError
@@ -22,6 +23,8 @@ EXAMPLES = {
     "extract": "leafusd extract footage/ -o features.json",
     "compare": "leafusd compare features.json footage/truth.json",
     "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
+    "export": "leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "
+              "--format usda,usdc,usdz",
     "plot": "leafusd plot patterns.json -o patterns.png --samples features.json\n"
             "  leafusd plot samples/scenes/autumn_street.toml -o tracks.png",
 }
@@ -138,6 +141,26 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from .exchange import scenefile
+    from .export import export, load_input, parse_formats
+
+    formats = parse_formats(args.format)
+    cfg = scenefile.load_scene(args.scene, leaves=args.leaves, layers=args.layers, fps=args.fps,
+                               duration=args.duration, seed=args.seed)
+    source = args.input or getattr(cfg, "patterns_file", None)
+    if source is None:
+        raise InputError("no INPUT given and the scene names no patterns file")
+    patterns = load_input(source, seed=cfg.seed)
+    with progress_bar("export", not args.quiet) as bar:
+        summary = export(patterns, cfg, args.output, formats=formats, name=args.name, instancing=args.instancing,
+                         force=args.force, progress=bar)
+    say(args, f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
+              f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
+              f"({summary['instancing']})")
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from .plot import plot_file
 
@@ -223,6 +246,23 @@ def build_parser() -> Parser:
     p.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(func=cmd_learn)
+
+    p = add("export", "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) assets.")
+    p.add_argument("input", metavar="INPUT", nargs="?",
+                   help="patterns JSON, features JSON or videos (default: the scene's patterns file)")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
+    p.add_argument("--format", default="usda,usdc,usdz", help="comma-separated: usda, usdc, usdz (default all)")
+    p.add_argument("--name", help="file name stem (default: the scene's name)")
+    p.add_argument("--instancing", default="auto", choices=["auto", "xform", "pointinstancer"],
+                   help="xform (one prim per leaf), pointinstancer, or auto (above 2000 leaves)")
+    p.add_argument("--leaves", type=int, help="override the scene's leaf count")
+    p.add_argument("--layers", type=int, help="override the scene's layer count")
+    p.add_argument("--fps", type=float, help="override the output frame rate")
+    p.add_argument("--duration", type=float, help="override the shot length, seconds")
+    p.add_argument("--seed", type=int, help="override the scene's seed")
+    p.add_argument("--force", action="store_true", help="overwrite existing files")
+    p.set_defaults(func=cmd_export)
 
     p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
     p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")

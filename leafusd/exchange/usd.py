@@ -1,0 +1,377 @@
+"""USD stages of a scene's tracks (.usda, .usdc, .usdz), and their validation. The only module that imports pxr.
+
+Stage layout
+------------
+``/World`` (defaultPrim; upAxis Y; metersPerUnit 1; timeCodesPerSecond = framesPerSecond = output fps; time code f
+is output frame f):
+
+- ``/World/Camera``: the scene's camera, at ``(0, height, 0)`` looking along -Z.
+- ``/World/Background``: the plate as an unlit-looking textured card behind the deepest layer (also named in the
+  layer's customLayerData as ``leafusd:background``).
+- ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
+  opacity, with ``opacityThreshold`` 0.5 for cut-outs. Textures sit beside the stage under ``textures/``.
+- Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` (quatf) and ``scale``
+  at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
+  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided and back to back, whose
+  ``visibility`` swaps the sides in sprite mode. Per-leaf metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``,
+  ``leafusd:species``, ``leafusd:appearFrame``, ``leafusd:patterns``.
+- PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
+  ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+try:
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
+except ImportError:  # pragma: no cover - usd-core is a dependency
+    raise ImportError("USD export needs usd-core: pip install usd-core") from None
+
+from .jsonio import finish_temp
+
+#: ``auto`` instancing picks the PointInstancer above this many leaves.
+AUTO_POINTINSTANCER = 2000
+OPACITY_THRESHOLD = 0.5
+FOCAL_MM = 35.0
+
+
+def card_points(length: float, width: float) -> np.ndarray:
+    """Corners of a card in its local XY plane, centred, length along X: (4, 3) float64, counter-clockwise."""
+    a, b = length / 2.0, width / 2.0
+    return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
+
+
+def _mesh(stage: Usd.Stage, path: str, length: float, width: float, back: bool) -> UsdGeom.Mesh:
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    pts = card_points(length, width)
+    st = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    if back:  # seen from behind: wind the other way, and mirror u so the back sprite reads as seen from there
+        pts, st = pts[::-1], np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0]])[::-1]
+    normal = (0.0, 0.0, -1.0) if back else (0.0, 0.0, 1.0)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateNormalsAttr([Gf.Vec3f(*normal)] * 4)
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.CreateExtentAttr([Gf.Vec3f(*pts.min(axis=0)), Gf.Vec3f(*pts.max(axis=0))])
+    mesh.CreateDoubleSidedAttr(False)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                      UsdGeom.Tokens.vertex)
+    primvar.Set(Vt.Vec2fArray.FromNumpy(st.astype(np.float32)))
+    return mesh
+
+
+def _material(stage: Usd.Stage, path: str, texture: str, *, cutout: bool) -> UsdShade.Material:
+    material = UsdShade.Material.Define(stage, path)
+    shader = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.8)
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    reader = UsdShade.Shader.Define(stage, f"{path}/stReader")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    tex = UsdShade.Shader.Define(stage, f"{path}/Texture")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(texture))
+    tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+    tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("clamp")
+    tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("clamp")
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
+    rgb = tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
+    shader.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
+    if cutout:
+        alpha = tex.CreateOutput("a", Sdf.ValueTypeNames.Float)
+        shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(alpha)
+        shader.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(OPACITY_THRESHOLD)
+    material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return material
+
+
+def _bind(prim: Usd.Prim, material: UsdShade.Material) -> None:
+    UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
+
+
+def _camera(stage: Usd.Stage, tracks) -> None:
+    cam = UsdGeom.Camera.Define(stage, "/World/Camera")
+    fov, aspect = tracks.camera["fov"], tracks.camera["aspect"]
+    vertical = 2.0 * FOCAL_MM * np.tan(np.radians(fov) / 2.0)
+    cam.CreateFocalLengthAttr(FOCAL_MM)
+    cam.CreateVerticalApertureAttr(float(vertical))
+    cam.CreateHorizontalApertureAttr(float(vertical * aspect))
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 1000.0))
+    cam.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+    UsdGeom.Xformable(cam).AddTranslateOp().Set(Gf.Vec3d(*tracks.camera["position"]))
+
+
+def _background(stage: Usd.Stage, tracks, texture: str, aspect_image: float) -> None:
+    depth = float(tracks.depths[-1]) * 1.25 + 1.0
+    half_h = depth * np.tan(np.radians(tracks.camera["fov"]) / 2.0)
+    half_w = half_h * tracks.camera["aspect"]
+    # cover the frame, keeping the plate's aspect (crop, do not stretch)
+    if half_w / half_h > aspect_image:
+        w, h = 2 * half_w, 2 * half_w / aspect_image
+    else:
+        w, h = 2 * half_h * aspect_image, 2 * half_h
+    xf = UsdGeom.Xform.Define(stage, "/World/Background")
+    xf.AddTranslateOp().Set(Gf.Vec3d(0.0, tracks.camera["position"][1], -depth))
+    mesh = _mesh(stage, "/World/Background/plate", w, h, back=False)
+    _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutout=False))
+
+
+def _stage_metadata(stage: Usd.Stage, tracks, name: str) -> None:
+    stage.SetMetadata("upAxis", UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(tracks.fps)
+    stage.SetFramesPerSecond(tracks.fps)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(tracks.frames - 1)
+    stage.SetMetadata("comment", f"{name}: written by leafusd")
+
+
+def _leaf_metadata(prim: Usd.Prim, tracks, i: int, species: list[str]) -> None:
+    prim.CreateAttribute("leafusd:layer", Sdf.ValueTypeNames.Int, custom=True).Set(int(tracks.layer[i]))
+    prim.CreateAttribute("leafusd:depthCoefficient", Sdf.ValueTypeNames.Float, custom=True).Set(
+        float(tracks.coefficient[i]))
+    prim.CreateAttribute("leafusd:species", Sdf.ValueTypeNames.String, custom=True).Set(species[tracks.species[i]])
+    prim.CreateAttribute("leafusd:appearFrame", Sdf.ValueTypeNames.Int, custom=True).Set(int(tracks.appear[i]))
+    prim.CreateAttribute("leafusd:patterns", Sdf.ValueTypeNames.StringArray, custom=True).Set(tracks.patterns[i])
+
+
+def _visibility_samples(layer: Sdf.Layer, path: Sdf.Path, visible: np.ndarray) -> None:
+    """Author visibility only where it changes (and at frame 0): held samples, so it is exact between frames."""
+    changes = np.flatnonzero(np.r_[True, visible[1:] != visible[:-1]])
+    for f in changes:
+        layer.SetTimeSample(path, float(f), UsdGeom.Tokens.inherited if visible[f] else UsdGeom.Tokens.invisible)
+
+
+def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
+    UsdGeom.Scope.Define(stage, "/World/Leaves")
+    layer = stage.GetRootLayer()
+    times = [float(f) for f in range(tracks.frames)]
+    sprite_mode = tracks.mode == "sprite"
+    paths = []
+    for i, leaf_id in enumerate(tracks.ids):
+        path = f"/World/Leaves/{leaf_id}"
+        xf = UsdGeom.Xform.Define(stage, path)
+        t = xf.AddTranslateOp()
+        o = xf.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
+        s = xf.AddScaleOp(UsdGeom.XformOp.PrecisionFloat)
+        xf.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        _leaf_metadata(xf.GetPrim(), tracks, i, species)
+        k = tracks.species[i]
+        length, width = tracks.card[k]
+        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width, back=False)
+        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, back=True)
+        _bind(front.GetPrim(), looks[k][0])
+        _bind(back.GetPrim(), looks[k][1])
+        front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        back.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        paths.append((t.GetAttr().GetPath(), o.GetAttr().GetPath(), s.GetAttr().GetPath(),
+                      xf.GetVisibilityAttr().GetPath(), front.GetVisibilityAttr().GetPath(),
+                      back.GetVisibilityAttr().GetPath()))
+    pos = tracks.position
+    quat = tracks.orientation.astype(np.float32)
+    scale = tracks.scale.astype(np.float32)
+    with Sdf.ChangeBlock():
+        for i, (tp, op, sp, vp, fp, bp) in enumerate(paths):
+            p, q, sc = pos[i].tolist(), quat[i].tolist(), scale[i].tolist()
+            for f, time in enumerate(times):
+                layer.SetTimeSample(tp, time, Gf.Vec3d(*p[f]))
+                layer.SetTimeSample(op, time, Gf.Quatf(*q[f]))
+                layer.SetTimeSample(sp, time, Gf.Vec3f(*sc[f]))
+            _visibility_samples(layer, vp, tracks.visible[i])
+            if sprite_mode:
+                _visibility_samples(layer, fp, tracks.front[i])
+                _visibility_samples(layer, bp, ~tracks.front[i])
+
+
+def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
+    UsdGeom.Scope.Define(stage, "/World/Leaves")
+    inst = UsdGeom.PointInstancer.Define(stage, "/World/Leaves/instancer")
+    protos = UsdGeom.Scope.Define(stage, "/World/Leaves/instancer/Prototypes")
+    targets = []
+    sprite_mode = tracks.mode == "sprite"
+    for k, name in enumerate(species):
+        length, width = tracks.card[k]
+        if sprite_mode:  # one prototype per side: protoIndices swap them
+            for side, back in (("front", False), ("back", True)):
+                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", length, width, back=back)
+                _bind(m.GetPrim(), looks[k][int(back)])
+                targets.append(m.GetPath())
+        else:  # tilt mode: the card turns over, both sides in one prototype
+            xf = UsdGeom.Xform.Define(stage, f"{protos.GetPath()}/{name}")
+            for side, back in (("front", False), ("back", True)):
+                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", length, width, back=back)
+                _bind(m.GetPrim(), looks[k][int(back)])
+            targets.append(xf.GetPath())
+    inst.CreatePrototypesRel().SetTargets(targets)
+    n = len(tracks.ids)
+    inst.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(n, dtype=np.int64)))
+    attrs = [inst.CreatePositionsAttr(), inst.CreateOrientationsAttr(), inst.CreateScalesAttr(),
+             inst.CreateVelocitiesAttr(), inst.CreateProtoIndicesAttr(), inst.CreateInvisibleIdsAttr()]
+    paths = [a.GetPath() for a in attrs]
+    layer = stage.GetRootLayer()
+    quat = tracks.orientation[..., [1, 2, 3, 0]].astype(np.float16)  # (x, y, z, w): Vt's quath memory layout
+    pos = tracks.position.astype(np.float32)
+    scale = tracks.scale.astype(np.float32)
+    vel = tracks.velocity.astype(np.float32)
+    side = np.where(tracks.front, 0, 1) if sprite_mode else np.zeros(tracks.front.shape, dtype=np.int64)
+    proto = (tracks.species[:, None] * (2 if sprite_mode else 1) + side).astype(np.int32)
+    ids = np.arange(n, dtype=np.int64)
+    with Sdf.ChangeBlock():
+        for f in range(tracks.frames):
+            time = float(f)
+            layer.SetTimeSample(paths[0], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pos[:, f])))
+            layer.SetTimeSample(paths[1], time, Vt.QuathArray.FromNumpy(np.ascontiguousarray(quat[:, f])))
+            layer.SetTimeSample(paths[2], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(scale[:, f])))
+            layer.SetTimeSample(paths[3], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(vel[:, f])))
+            layer.SetTimeSample(paths[4], time, Vt.IntArray.FromNumpy(np.ascontiguousarray(proto[:, f])))
+            layer.SetTimeSample(paths[5], time, Vt.Int64Array.FromNumpy(ids[~tracks.visible[:, f]]))
+
+
+def write_stage(
+    path: str | os.PathLike, tracks, *, species: list[str], textures: list[tuple[str, str]],
+    background: tuple[str, float] | None = None, instancing: str = "xform", name: str = "leaffall",
+) -> None:
+    """Author the tracks as a USD stage at ``path`` (.usda or .usdc), atomically.
+
+    Parameters
+    ----------
+    species : names, one per species index of the tracks
+    textures : (front, back) texture paths relative to the stage, one pair per species
+    background : (texture path relative to the stage, width / height of the image), or None
+    instancing : "xform" or "pointinstancer"
+    """
+    path = Path(path)
+    if instancing not in ("xform", "pointinstancer"):
+        raise InputError(f"--instancing must be one of auto, pointinstancer, xform; got {instancing!r}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    os.unlink(tmp)  # USD creates the file itself
+    try:
+        stage = Usd.Stage.CreateNew(tmp)
+        world = UsdGeom.Xform.Define(stage, "/World")
+        stage.SetDefaultPrim(world.GetPrim())
+        _stage_metadata(stage, tracks, name)
+        UsdGeom.Scope.Define(stage, "/World/Looks")
+        looks = [(_material(stage, f"/World/Looks/{n}_front", f, cutout=True),
+                  _material(stage, f"/World/Looks/{n}_back", b, cutout=True)) for n, (f, b) in zip(
+                      species, textures, strict=True)]
+        _camera(stage, tracks)
+        data = {"leafusd:name": name, "leafusd:mode": tracks.mode, "leafusd:instancing": instancing}
+        if background is not None:
+            _background(stage, tracks, background[0], background[1])
+            data["leafusd:background"] = background[0]
+        stage.GetRootLayer().customLayerData = data
+        if instancing == "xform":
+            _xform_leaves(stage, tracks, species, looks)
+        else:
+            _instancer(stage, tracks, species, looks)
+        stage.GetRootLayer().Save()
+        del stage
+        finish_temp(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class _QuietStderr:
+    """Hold back what USD's C++ code prints on stderr (the ARKit packager warns about its own remapped paths);
+    ``text`` keeps it for an error message."""
+
+    def __enter__(self):
+        self._file = tempfile.TemporaryFile(mode="w+b")
+        self._saved = os.dup(2)
+        os.dup2(self._file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._file.seek(0)
+        self.text = self._file.read().decode(errors="replace")
+        self._file.close()
+        return False
+
+
+def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Package a stage and its textures as an ARKit-compatible .usdz (root layer .usdc), atomically."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".usdz", dir=path.parent)
+    os.close(fd)
+    os.unlink(tmp)
+    try:
+        with _QuietStderr() as quiet:
+            ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), tmp)
+        if not ok:
+            raise InputError(f"{path}: UsdUtils could not package {source}: {quiet.text.strip()}")
+        finish_temp(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# ---------------------------------------------------------------------------------------------- validation
+def validate(path: str | os.PathLike, *, usdz: bool | None = None) -> list[str]:
+    """Run every UsdValidation validator that loads; return the errors (warnings are not errors).
+
+    A .usdz also gets the package validators (keyword ``UsdzValidators``: root layer, file types, encapsulation),
+    the checks ARKit's packaging rules make. Each finding is ``"<validator>: <message> (<site>)"``.
+    """
+    usdz = str(path).lower().endswith(".usdz") if usdz is None else usdz
+    registry = UsdValidation.ValidationRegistry()
+    names = [m.name for m in registry.GetAllValidatorMetadata()
+             if usdz or "UsdzValidators" not in list(m.GetKeywords())]
+    validators = registry.GetOrLoadValidatorsByName(names)
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        return [f"{path}: USD cannot open the file"]
+    errors = UsdValidation.ValidationContext(list(validators)).Validate(stage)
+    found = [f"{path}: USD cannot resolve the asset {a!r}" for a in _unresolved_assets(stage)]
+    for e in errors:
+        if e.GetType() == UsdValidation.ValidationErrorType.Error:
+            sites = "; ".join(str(s.GetPrim().GetPath()) if s.IsPrim() else str(s.GetLayer().identifier)
+                              for s in e.GetSites()) if e.GetSites() else ""
+            validator = e.GetValidator()
+            vname = validator.GetMetadata().name if validator else e.GetName()
+            found.append(f"{vname}: {e.GetMessage()}" + (f" ({sites})" if sites else ""))
+    return found
+
+
+def validator_count(*, usdz: bool) -> int:
+    registry = UsdValidation.ValidationRegistry()
+    return sum(1 for m in registry.GetAllValidatorMetadata() if usdz or "UsdzValidators" not in list(m.GetKeywords()))
+
+
+def _unresolved_assets(stage: Usd.Stage) -> list[str]:
+    """Texture (asset-valued) inputs whose file USD's resolver cannot find."""
+    missing = []
+    for prim in stage.Traverse():
+        for attr in prim.GetAttributes():
+            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
+                value = attr.Get()
+                if value and value.path and not value.resolvedPath:
+                    missing.append(value.path)
+    return missing
+
+
+# ---------------------------------------------------------------------------------------------- reading back
+def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: np.ndarray) -> np.ndarray:
+    """World matrices (row-vector convention, as USD) of leaves at (fractional) time codes: (L, F, 4, 4)."""
+    stage = Usd.Stage.Open(str(path))
+    out = np.empty((len(leaf_ids), len(frames), 4, 4))
+    for j, f in enumerate(frames):
+        cache = UsdGeom.XformCache(Usd.TimeCode(float(f)))
+        for i, leaf in enumerate(leaf_ids):
+            prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
+            out[i, j] = np.array(cache.GetLocalToWorldTransform(prim))
+    return out
