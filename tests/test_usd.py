@@ -17,8 +17,10 @@ PATTERNS = SAMPLES / "patterns" / "maple.json"
 SCENE = SAMPLES / "scenes" / "autumn_street.toml"
 
 
-def model_matrices(tracks, i, frames):
-    """Column-vector world matrices T·R·S of leaf i at integer frames, from the scene model."""
+def model_matrices(tracks, i, frames, *, hidden_scale_zero=False):
+    """Column-vector world matrices T·R·S of leaf i at integer frames, from the scene model (with a zero scale
+    where the leaf is hidden, as the Xform form writes it, when ``hidden_scale_zero``)."""
+    scale = usd.exported_scale(tracks) if hidden_scale_zero else tracks.scale
     out = []
     for f in frames:
         w, x, y, z = tracks.orientation[i, f]
@@ -26,7 +28,7 @@ def model_matrices(tracks, i, frames):
                       [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                       [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
         m = np.eye(4)
-        m[:3, :3] = r * tracks.scale[i, f]
+        m[:3, :3] = r * scale[i, f]
         m[:3, 3] = tracks.position[i, f]
         out.append(m)
     return np.array(out)
@@ -77,7 +79,7 @@ def test_round_trip_gives_the_scene_models_transforms(exported):
     for suffix in ("usda", "usdc"):
         got = usd.read_leaf_transforms(out / f"autumn_street.{suffix}", tracks.ids, frames)
         for i in range(len(tracks.ids)):
-            want = model_matrices(tracks, i, frames)
+            want = model_matrices(tracks, i, frames, hidden_scale_zero=True)
             assert_transform(np.transpose(got[i], (0, 2, 1)), want)
 
 
@@ -109,6 +111,10 @@ def test_sides_and_appearance_are_time_sampled_visibility(exported):
         assert prim.GetAttribute("leafusd:appearFrame").Get() == tracks.appear[i]
         assert list(prim.GetAttribute("leafusd:patterns").Get()) == tracks.patterns[i]
         assert prim.GetAttribute("leafusd:species").Get().startswith("maple")
+        # the same, as scales that Blender reads: a hidden leaf or side is scaled to nothing
+        for f in range(0, tracks.frames, 7):
+            side = np.array(UsdGeom.Xformable(front.GetPrim()).GetLocalTransformation(f))[0, 0]
+            assert side == (1.0 if tracks.front[i, f] else 0.0)
 
 
 def test_cards_have_uvs_normals_extents_and_cutout_materials(exported):

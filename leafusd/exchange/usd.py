@@ -13,7 +13,10 @@ is output frame f):
 - Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` (quatf) and ``scale``
   at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
   children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided and back to back, whose
-  ``visibility`` swaps the sides in sprite mode. Per-leaf metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``,
+  ``visibility`` swaps the sides in sprite mode. Blender's USD importer ignores ``visibility``, so each hide is
+  also a zero scale: the leaf's ``scale`` is zero while it is hidden, and each side mesh has a
+  ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples ``STEP`` apart). Per-leaf metadata:
+  ``leafusd:layer``, ``leafusd:depthCoefficient``,
   ``leafusd:species``, ``leafusd:appearFrame``, ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
   ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
@@ -38,6 +41,8 @@ from .jsonio import finish_temp
 
 #: ``auto`` instancing picks the PointInstancer above this many leaves.
 AUTO_POINTINSTANCER = 2000
+#: A show/hide step is authored as two samples this many frames apart, so it does not fade over a frame.
+STEP = 1e-3
 OPACITY_THRESHOLD = 0.5
 FOCAL_MM = 35.0
 
@@ -153,6 +158,18 @@ def _visibility_samples(layer: Sdf.Layer, path: Sdf.Path, visible: np.ndarray) -
         layer.SetTimeSample(path, float(f), UsdGeom.Tokens.inherited if visible[f] else UsdGeom.Tokens.invisible)
 
 
+def _step_scale_samples(layer: Sdf.Layer, path: Sdf.Path, shown: np.ndarray) -> None:
+    """A unit scale where ``shown`` and zero elsewhere, changing within STEP of each frame where it changes.
+
+    Blender's USD importer ignores ``visibility``, but reads xformOps live (usdview honours both).
+    """
+    changes = np.flatnonzero(np.r_[True, shown[1:] != shown[:-1]])
+    for f in changes:
+        if f > 0:
+            layer.SetTimeSample(path, float(f) - STEP, Gf.Vec3f(1.0, 1.0, 1.0) * float(shown[f - 1]))
+        layer.SetTimeSample(path, float(f), Gf.Vec3f(1.0, 1.0, 1.0) * float(shown[f]))
+
+
 def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
     UsdGeom.Scope.Define(stage, "/World/Leaves")
     layer = stage.GetRootLayer()
@@ -175,23 +192,34 @@ def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tupl
         _bind(back.GetPrim(), looks[k][1])
         front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
         back.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        sides = ((front.AddScaleOp(opSuffix="side").GetAttr().GetPath(),
+                  back.AddScaleOp(opSuffix="side").GetAttr().GetPath()) if sprite_mode else (None, None))
         paths.append((t.GetAttr().GetPath(), o.GetAttr().GetPath(), s.GetAttr().GetPath(),
                       xf.GetVisibilityAttr().GetPath(), front.GetVisibilityAttr().GetPath(),
-                      back.GetVisibilityAttr().GetPath()))
+                      back.GetVisibilityAttr().GetPath(), *sides))
     pos = tracks.position
     quat = tracks.orientation.astype(np.float32)
-    scale = tracks.scale.astype(np.float32)
+    scale = exported_scale(tracks).astype(np.float32)
     with Sdf.ChangeBlock():
-        for i, (tp, op, sp, vp, fp, bp) in enumerate(paths):
+        for i, (tp, op, sp, vp, fp, bp, fs, bs) in enumerate(paths):
             p, q, sc = pos[i].tolist(), quat[i].tolist(), scale[i].tolist()
             for f, time in enumerate(times):
                 layer.SetTimeSample(tp, time, Gf.Vec3d(*p[f]))
                 layer.SetTimeSample(op, time, Gf.Quatf(*q[f]))
                 layer.SetTimeSample(sp, time, Gf.Vec3f(*sc[f]))
+            for f in np.flatnonzero(np.diff(tracks.visible[i].astype(np.int8))) + 1:  # hide as a step, not a fade
+                layer.SetTimeSample(sp, float(f) - STEP, Gf.Vec3f(*sc[f - 1]))
             _visibility_samples(layer, vp, tracks.visible[i])
             if sprite_mode:
                 _visibility_samples(layer, fp, tracks.front[i])
                 _visibility_samples(layer, bp, ~tracks.front[i])
+                _step_scale_samples(layer, fs, tracks.front[i])
+                _step_scale_samples(layer, bs, ~tracks.front[i])
+
+
+def exported_scale(tracks) -> np.ndarray:
+    """The leaf scale the Xform form writes: the tracks' scale, zero where the leaf is not visible. (L, F, 3)"""
+    return tracks.scale * tracks.visible[..., None]
 
 
 def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:

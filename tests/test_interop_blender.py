@@ -1,0 +1,135 @@
+"""A real DCC: Blender (the bpy wheel, in its own venv) imports our USD and must see the scene model's motion.
+
+Blender's axis conversion for a Y-up stage is C = Rx(+90°) on the root: world_blender = C · M (INTEROP.md, and
+measured in tests/interop/README.md). Blender ignores USD ``visibility``, so sides and delays are checked as the
+zero scales the exporter also writes.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from leafusd import export
+from leafusd.exchange import jsonio, scenefile, usd
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLES = ROOT / "samples"
+BLENDER_VENV = ROOT / ".venv-blender"
+C = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])
+FRAMES = [0.0, 7.5, 20.0, 33.25, 41.0]
+
+
+@pytest.fixture(scope="module")
+def blender() -> Path:
+    """The Blender venv's python, created on first use (tests/interop/setup_blender.sh, about 30 s)."""
+    r = subprocess.run(["bash", str(ROOT / "tests" / "interop" / "setup_blender.sh"), str(BLENDER_VENV)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, f"could not set up Blender: {r.stdout}{r.stderr}"
+    return BLENDER_VENV / "bin" / "python"
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    out = tmp_path_factory.mktemp("blender")
+    patterns = jsonio.read(SAMPLES / "patterns" / "maple.json", "leafusd.patterns")
+    cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=8, duration=1.5)
+    xform = export.export(patterns, cfg, out / "xform", formats=["usda", "usdc"], instancing="xform")
+    inst = export.export(patterns, cfg, out / "inst", formats=["usdc"], instancing="pointinstancer")
+    return out, xform["tracks"], inst["tracks"]
+
+
+def dump(blender: Path, path: Path, out: Path, *args: str) -> dict:
+    r = subprocess.run([str(blender), str(ROOT / "tests" / "interop" / "blender_dump.py"), "--file", str(path),
+                        "--frames", ",".join(f"{f:g}" for f in FRAMES), "--out", str(out), *args],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads(out.read_text())
+
+
+def slerp(q0, q1, t):
+    d = float(np.dot(q0, q1))
+    if d < 0:
+        q1, d = -q1, -d
+    if d > 0.9995:
+        q = q0 + t * (q1 - q0)
+        return q / np.linalg.norm(q)
+    a = np.arccos(d)
+    return (np.sin((1 - t) * a) * q0 + np.sin(t * a) * q1) / np.sin(a)
+
+
+def model_matrix(tracks, i, frame, scale):
+    """The scene model at a fractional frame, interpolated as USD does: lerp translate and scale, slerp orient."""
+    f0 = int(np.floor(frame))
+    f1, t = min(f0 + 1, tracks.frames - 1), frame - f0
+    pos = (1 - t) * tracks.position[i, f0] + t * tracks.position[i, f1]
+    sc = (1 - t) * scale[i, f0] + t * scale[i, f1]
+    w, x, y, z = slerp(tracks.orientation[i, f0], tracks.orientation[i, f1], t)
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = r * sc
+    m[:3, 3] = pos
+    return m
+
+
+def assert_close(got, want, *, metres, radians):
+    np.testing.assert_allclose(got[:3, 3], want[:3, 3], atol=metres)
+    np.testing.assert_allclose(got[:3, :3], want[:3, :3], atol=radians * max(np.abs(want[:3, :3]).max(), 1e-9))
+
+
+@pytest.mark.parametrize("suffix", ["usda", "usdc"])
+def test_blender_sees_the_scene_models_leaves(blender, exported, tmp_path, suffix):
+    out, tracks, _ = exported
+    names = tracks.ids[:5]
+    data = dump(blender, out / "xform" / f"autumn_street.{suffix}", tmp_path / "d.json", "--names", ",".join(names))
+    assert data["frame_range"] == [0, tracks.frames - 1]
+    scale = usd.exported_scale(tracks)
+    checked = 0
+    for i, leaf in enumerate(names):
+        obj = data["objects"][leaf]
+        for f in FRAMES:
+            got = np.array(obj["frames"][f"{f:g}"]["matrix_world"])
+            want = C @ model_matrix(tracks, i, f, scale)
+            assert_close(got, want, metres=1e-5, radians=1e-4)
+            checked += 1
+        # sides: Blender shows the front card and scales the back one to nothing, or the other way round
+        for f in FRAMES:
+            if float(f).is_integer() and tracks.visible[i, int(f)]:
+                front = np.array(data["objects"][f"{leaf}_front"]["frames"][f"{f:g}"]["world_scale"])
+                back = np.array(data["objects"][f"{leaf}_back"]["frames"][f"{f:g}"]["world_scale"])
+                shown, hidden = (front, back) if tracks.front[i, int(f)] else (back, front)
+                assert shown.min() > 1e-3 and np.abs(hidden).max() < 1e-9
+    assert checked == len(names) * len(FRAMES)
+
+
+def test_blender_sees_the_pointinstancer(blender, exported, tmp_path):
+    out, _, tracks = exported
+    data = dump(blender, out / "inst" / "autumn_street.usdc", tmp_path / "i.json", "--instances")
+    for f in (0.0, 20.0, 41.0):
+        rows = data["instances"][f"{f:g}"]
+        shown = np.flatnonzero(tracks.visible[:, int(f)])
+        assert sorted(r["point_index"] for r in rows) == shown.tolist()  # invisibleIds are not drawn
+        for r in rows:
+            i = r["point_index"]
+            want = C @ model_matrix(tracks, i, f, tracks.scale)
+            # PointInstancer orientations are half precision (quath): about 2e-3 rad
+            assert_close(np.array(r["matrix_world"]), want, metres=1e-5, radians=2.5e-3)
+            side = "front" if tracks.front[i, int(f)] else "back"
+            assert r["name"].endswith(side)
+
+
+def test_dump_refuses_a_missing_leaf(blender, exported, tmp_path):
+    out, _, _ = exported
+    r = subprocess.run([str(blender), str(ROOT / "tests" / "interop" / "blender_dump.py"), "--file",
+                        str(out / "xform" / "autumn_street.usdc"), "--frames", "0", "--names", "leaf_9999",
+                        "--out", str(tmp_path / "x.json")], capture_output=True, text=True)
+    assert r.returncode == 3 and "leaf_9999" in r.stderr + r.stdout
+
+
+def test_this_python_is_not_blenders():
+    assert "venv-blender" not in sys.executable  # the main suite runs in the project's venv
