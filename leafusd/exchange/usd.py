@@ -248,22 +248,27 @@ def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple])
              inst.CreateVelocitiesAttr(), inst.CreateProtoIndicesAttr(), inst.CreateInvisibleIdsAttr()]
     paths = [a.GetPath() for a in attrs]
     layer = stage.GetRootLayer()
-    quat = tracks.orientation[..., [1, 2, 3, 0]].astype(np.float16)  # (x, y, z, w): Vt's quath memory layout
-    pos = tracks.position.astype(np.float32)
-    scale = tracks.scale.astype(np.float32)
-    vel = tracks.velocity.astype(np.float32)
+
+    def by_frame(a: np.ndarray, dtype) -> np.ndarray:  # (L, F, ...) -> contiguous (F, L, ...): one copy
+        return np.ascontiguousarray(np.swapaxes(a, 0, 1), dtype=dtype)
+
+    quat = by_frame(tracks.orientation[..., [1, 2, 3, 0]], np.float16)  # (x, y, z, w): Vt's quath layout
+    pos = by_frame(tracks.position, np.float32)
+    scale = by_frame(tracks.scale, np.float32)
+    vel = by_frame(tracks.velocity, np.float32)
     side = np.where(tracks.front, 0, 1) if sprite_mode else np.zeros(tracks.front.shape, dtype=np.int64)
-    proto = (tracks.species[:, None] * (2 if sprite_mode else 1) + side).astype(np.int32)
+    proto = by_frame(tracks.species[:, None] * (2 if sprite_mode else 1) + side, np.int32)
+    hidden = by_frame(~tracks.visible, bool)
     ids = np.arange(n, dtype=np.int64)
     with Sdf.ChangeBlock():
         for f in range(tracks.frames):
             time = float(f)
-            layer.SetTimeSample(paths[0], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pos[:, f])))
-            layer.SetTimeSample(paths[1], time, Vt.QuathArray.FromNumpy(np.ascontiguousarray(quat[:, f])))
-            layer.SetTimeSample(paths[2], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(scale[:, f])))
-            layer.SetTimeSample(paths[3], time, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(vel[:, f])))
-            layer.SetTimeSample(paths[4], time, Vt.IntArray.FromNumpy(np.ascontiguousarray(proto[:, f])))
-            layer.SetTimeSample(paths[5], time, Vt.Int64Array.FromNumpy(ids[~tracks.visible[:, f]]))
+            layer.SetTimeSample(paths[0], time, Vt.Vec3fArray.FromNumpy(pos[f]))
+            layer.SetTimeSample(paths[1], time, Vt.QuathArray.FromNumpy(quat[f]))
+            layer.SetTimeSample(paths[2], time, Vt.Vec3fArray.FromNumpy(scale[f]))
+            layer.SetTimeSample(paths[3], time, Vt.Vec3fArray.FromNumpy(vel[f]))
+            layer.SetTimeSample(paths[4], time, Vt.IntArray.FromNumpy(proto[f]))
+            layer.SetTimeSample(paths[5], time, Vt.Int64Array.FromNumpy(ids[hidden[f]]))
 
 
 def write_stage(

@@ -1,0 +1,105 @@
+"""USD export at scale: 1,000 leaves as Xforms and 10,000 leaves as a PointInstancer, 10 s at 30 fps, as .usdc.
+
+For each it prints the seconds of writing the stage (the tracks are built first and not timed), the time samples
+per second, the file size in bytes per time sample and against the raw float payload, and the peak memory of the
+process. In the same run it measures the floor of USD's Python API: a bare loop of Sdf.Layer.SetTimeSample calls
+inside Sdf.ChangeBlock that writes the same values to the same attributes. Targets: the Xform form within 1.25x
+of that floor; the PointInstancer at least 10 million leaf-samples a second; files within 1.5x the raw payload.
+
+    python bench/export_usd.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+
+CHILD = r"""
+import json, os, resource, statistics, sys, tempfile, time
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom
+from leafusd import scene
+from leafusd.exchange import jsonio, scenefile, usd
+
+root, form, leaves, repeat = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+patterns = jsonio.read(f"{root}/samples/patterns/maple.json", "leafusd.patterns")
+cfg = scenefile.load_scene(f"{root}/samples/scenes/autumn_street.toml", leaves=leaves, duration=10.0, fps=30)
+tracks = scene.build_tracks(patterns, cfg)
+species = [s.name for s in cfg.species]
+textures = [(f"textures/{n}_front.png", f"textures/{n}_back.png") for n in species]
+tmp = tempfile.mkdtemp()
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+runs = []
+for k in range(repeat):
+    path = f"{tmp}/s{k}.usdc"
+    t = time.perf_counter()
+    usd.write_stage(path, tracks, species=species, textures=textures, instancing=form)
+    runs.append(time.perf_counter() - t)
+size = os.path.getsize(path)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+frames = tracks.frames
+if form == "xform":
+    samples = 3 * leaves * frames  # translate, orient, scale at every frame (visibility steps not counted)
+    payload = leaves * frames * (24 + 16 + 12)  # double3 + quatf + float3
+    # the floor: the same values through bare SetTimeSample calls, one attribute spec per op, no prims
+    floor_runs = []
+    for _ in range(repeat):
+        layer = Sdf.Layer.CreateAnonymous(".usdc")
+        paths = []
+        for i in range(leaves):
+            prim = Sdf.CreatePrimInLayer(layer, f"/W/l{i}")
+            paths.append([Sdf.AttributeSpec(prim, n, t).path for n, t in (
+                ("xformOp:translate", Sdf.ValueTypeNames.Double3), ("xformOp:orient", Sdf.ValueTypeNames.Quatf),
+                ("xformOp:scale", Sdf.ValueTypeNames.Float3))])
+        pos, quat = tracks.position, tracks.orientation.astype(np.float32)
+        sc = usd.exported_scale(tracks).astype(np.float32)
+        t = time.perf_counter()
+        with Sdf.ChangeBlock():
+            for i, (tp, op, sp) in enumerate(paths):
+                p, q, s = pos[i].tolist(), quat[i].tolist(), sc[i].tolist()
+                for f in range(frames):
+                    layer.SetTimeSample(tp, float(f), Gf.Vec3d(*p[f]))
+                    layer.SetTimeSample(op, float(f), Gf.Quatf(*q[f]))
+                    layer.SetTimeSample(sp, float(f), Gf.Vec3f(*s[f]))
+        floor_runs.append(time.perf_counter() - t)
+    floor = statistics.median(floor_runs)
+else:
+    samples = 6 * frames  # positions, orientations, scales, velocities, protoIndices, invisibleIds per frame
+    payload = leaves * frames * (12 + 8 + 12 + 12 + 4)  # float3, quath, float3, float3, int
+    floor = None
+print(json.dumps({"seconds": statistics.median(runs), "samples": samples, "leaf_samples": leaves * frames,
+                  "bytes": size, "payload": payload, "peak_mb": (peak - base) / 1024, "floor": floor}))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for form, leaves in (("xform", 1000), ("pointinstancer", 10000)):
+        r = subprocess.run([sys.executable, "-c", CHILD, root, form, str(leaves), str(args.repeat)],
+                           capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(r.stderr)
+        d = json.loads(r.stdout.strip().splitlines()[-1])
+        print(f"\n{form}: {leaves} leaves x 300 frames, .usdc")
+        print(f"  write            {d['seconds']:.2f} s (median of {args.repeat})")
+        print(f"  time samples     {d['samples'] / d['seconds'] / 1e6:.3f} million a second")
+        print(f"  leaf-samples     {d['leaf_samples'] / d['seconds'] / 1e6:.2f} million a second"
+              + ("  (target 10)" if form == "pointinstancer" else ""))
+        print(f"  file             {d['bytes']:,} bytes, {d['bytes'] / d['leaf_samples']:.1f} bytes per leaf-sample, "
+              f"{d['bytes'] / d['payload']:.2f}x the raw float payload (target 1.5x)")
+        print(f"  peak memory      {d['peak_mb']:.0f} MB above the tracks")
+        if d["floor"]:
+            print(f"  API floor        {d['samples'] / d['floor'] / 1e6:.3f} million samples a second "
+                  f"(bare SetTimeSample in a ChangeBlock); leafusd takes {d['seconds'] / d['floor']:.2f}x it "
+                  "(target 1.25x)")
+
+
+if __name__ == "__main__":
+    main()
