@@ -21,7 +21,7 @@ test: $(STAMP) lint
 	$(PY) -m pytest -q
 
 # Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, extract its features,
-# compare them with the exact truth, learn patterns and plot them.
+# compare them with the exact truth, learn patterns, plot them and the sample scene, and export it as USD.
 demo: $(STAMP)
 	$(VENV)/bin/leafusd synth $(DEMO)/footage --clips 12 --seed 1 --jobs 2
 	$(VENV)/bin/leafusd extract $(DEMO)/footage -o $(DEMO)/features.json --jobs 2
@@ -29,6 +29,7 @@ demo: $(STAMP)
 	$(VENV)/bin/leafusd learn $(DEMO)/features.json -o $(DEMO)/patterns.json --networks 50 --seed 1
 	$(VENV)/bin/leafusd plot $(DEMO)/patterns.json -o $(DEMO)/patterns.png --samples $(DEMO)/features.json
 	$(VENV)/bin/leafusd plot samples/scenes/autumn_street.toml --patterns $(DEMO)/patterns.json -o $(DEMO)/tracks.png
+	$(VENV)/bin/leafusd export $(DEMO)/patterns.json -o $(DEMO)/export --scene samples/scenes/autumn_street.toml --force
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[dev,bench]'
