@@ -43,6 +43,7 @@ from .jsonio import finish_temp
 AUTO_POINTINSTANCER = 2000
 #: A show/hide step is authored as two samples this many frames apart, so it does not fade over a frame.
 STEP = 1e-3
+
 OPACITY_THRESHOLD = 0.5
 FOCAL_MM = 35.0
 
@@ -170,39 +171,30 @@ def _step_scale_samples(layer: Sdf.Layer, path: Sdf.Path, shown: np.ndarray) -> 
         layer.SetTimeSample(path, float(f), Gf.Vec3f(1.0, 1.0, 1.0) * float(shown[f]))
 
 
-def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
-    UsdGeom.Scope.Define(stage, "/World/Leaves")
-    layer = stage.GetRootLayer()
-    times = [float(f) for f in range(tracks.frames)]
+def _leaf_paths(leaf_id: str, sprite_mode: bool) -> tuple:
+    """Attribute paths of one leaf that carry time samples: translate, orient, scale, visibility (leaf, front,
+    back) and, in sprite mode, the sides' step scales."""
+    base = f"/World/Leaves/{leaf_id}"
+    names = [f"{base}.xformOp:translate", f"{base}.xformOp:orient", f"{base}.xformOp:scale", f"{base}.visibility",
+             f"{base}/{leaf_id}_front.visibility", f"{base}/{leaf_id}_back.visibility"]
+    if sprite_mode:
+        names += [f"{base}/{leaf_id}_front.xformOp:scale:side", f"{base}/{leaf_id}_back.xformOp:scale:side"]
+    return tuple(Sdf.Path(n) for n in names)
+
+
+def _author_samples(layer: Sdf.Layer, tracks, leaves: range) -> None:
+    """Time samples of ``leaves`` into ``layer``, whose attribute specs exist already."""
     sprite_mode = tracks.mode == "sprite"
-    paths = []
-    for i, leaf_id in enumerate(tracks.ids):
-        path = f"/World/Leaves/{leaf_id}"
-        xf = UsdGeom.Xform.Define(stage, path)
-        t = xf.AddTranslateOp()
-        o = xf.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
-        s = xf.AddScaleOp(UsdGeom.XformOp.PrecisionFloat)
-        xf.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        _leaf_metadata(xf.GetPrim(), tracks, i, species)
-        k = tracks.species[i]
-        length, width = tracks.card[k]
-        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width, back=False)
-        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, back=True)
-        _bind(front.GetPrim(), looks[k][0])
-        _bind(back.GetPrim(), looks[k][1])
-        front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        back.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        sides = ((front.AddScaleOp(opSuffix="side").GetAttr().GetPath(),
-                  back.AddScaleOp(opSuffix="side").GetAttr().GetPath()) if sprite_mode else (None, None))
-        paths.append((t.GetAttr().GetPath(), o.GetAttr().GetPath(), s.GetAttr().GetPath(),
-                      xf.GetVisibilityAttr().GetPath(), front.GetVisibilityAttr().GetPath(),
-                      back.GetVisibilityAttr().GetPath(), *sides))
-    pos = tracks.position
-    quat = tracks.orientation.astype(np.float32)
-    scale = exported_scale(tracks).astype(np.float32)
+    times = [float(f) for f in range(tracks.frames)]
+    rows = np.asarray(leaves)
+    pos = tracks.position[rows]
+    quat = tracks.orientation[rows].astype(np.float32)
+    scale = exported_scale(tracks)[rows].astype(np.float32)
     with Sdf.ChangeBlock():
-        for i, (tp, op, sp, vp, fp, bp, fs, bs) in enumerate(paths):
-            p, q, sc = pos[i].tolist(), quat[i].tolist(), scale[i].tolist()
+        for j, i in enumerate(leaves):
+            paths = _leaf_paths(tracks.ids[i], sprite_mode)
+            tp, op, sp, vp, fp, bp = paths[:6]
+            p, q, sc = pos[j].tolist(), quat[j].tolist(), scale[j].tolist()
             for f, time in enumerate(times):
                 layer.SetTimeSample(tp, time, Gf.Vec3d(*p[f]))
                 layer.SetTimeSample(op, time, Gf.Quatf(*q[f]))
@@ -213,8 +205,34 @@ def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tupl
             if sprite_mode:
                 _visibility_samples(layer, fp, tracks.front[i])
                 _visibility_samples(layer, bp, ~tracks.front[i])
-                _step_scale_samples(layer, fs, tracks.front[i])
-                _step_scale_samples(layer, bs, ~tracks.front[i])
+                _step_scale_samples(layer, paths[6], tracks.front[i])
+                _step_scale_samples(layer, paths[7], ~tracks.front[i])
+
+
+def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
+    UsdGeom.Scope.Define(stage, "/World/Leaves")
+    layer = stage.GetRootLayer()
+    sprite_mode = tracks.mode == "sprite"
+    for i, leaf_id in enumerate(tracks.ids):
+        path = f"/World/Leaves/{leaf_id}"
+        xf = UsdGeom.Xform.Define(stage, path)
+        xf.AddTranslateOp()
+        xf.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
+        xf.AddScaleOp(UsdGeom.XformOp.PrecisionFloat)
+        xf.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        _leaf_metadata(xf.GetPrim(), tracks, i, species)
+        k = tracks.species[i]
+        length, width = tracks.card[k]
+        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width, back=False)
+        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, back=True)
+        _bind(front.GetPrim(), looks[k][0])
+        _bind(back.GetPrim(), looks[k][1])
+        front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        back.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
+        if sprite_mode:
+            front.AddScaleOp(opSuffix="side")
+            back.AddScaleOp(opSuffix="side")
+    _author_samples(layer, tracks, range(len(tracks.ids)))
 
 
 def exported_scale(tracks) -> np.ndarray:
