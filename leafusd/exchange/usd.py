@@ -267,8 +267,12 @@ def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple])
     paths = [a.GetPath() for a in attrs]
     layer = stage.GetRootLayer()
 
-    def by_frame(a: np.ndarray, dtype) -> np.ndarray:  # (L, F, ...) -> contiguous (F, L, ...): one copy
-        return np.ascontiguousarray(np.swapaxes(a, 0, 1), dtype=dtype)
+    def by_frame(a: np.ndarray, dtype) -> np.ndarray:
+        """(L, F, ...) -> contiguous (F, L, ...), copied in blocks of leaves (half the time of one strided copy)."""
+        out = np.empty((a.shape[1], a.shape[0], *a.shape[2:]), dtype=dtype)
+        for s in range(0, a.shape[0], 512):
+            out[:, s: s + 512] = np.swapaxes(a[s: s + 512], 0, 1)
+        return out
 
     quat = by_frame(tracks.orientation[..., [1, 2, 3, 0]], np.float16)  # (x, y, z, w): Vt's quath layout
     pos = by_frame(tracks.position, np.float32)
