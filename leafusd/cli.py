@@ -148,7 +148,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     formats = parse_formats(args.format)
     cfg = scenefile.load_scene(args.scene, leaves=args.leaves, layers=args.layers, fps=args.fps,
                                duration=args.duration, seed=args.seed)
-    source = args.input or getattr(cfg, "patterns_file", None)
+    source = args.input or cfg.patterns_file
     if source is None:
         raise InputError("no INPUT given and the scene names no patterns file")
     patterns = load_input(source, seed=cfg.seed)
@@ -170,7 +170,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         from .scene import build_tracks
 
         cfg = scenefile.load_scene(args.file)
-        source = args.patterns or getattr(cfg, "patterns_file", None)
+        source = args.patterns or cfg.patterns_file
         if source is None:
             raise InputError(f"{args.file}: names no patterns file; pass --patterns")
         tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)

@@ -96,6 +96,7 @@ class SceneConfig:
     gust_velocity: tuple[float, float] = (1.5, 0.0)
     gust_duration: float = 1.5
     background: Path | None = None
+    patterns_file: Path | None = None  # the scene's default input
     species: list[Species] = field(default_factory=list)
 
     @property
@@ -167,6 +168,7 @@ class PatternSet:
     entry: np.ndarray  # (P, C) int, the frame of the candidate at which the cross-fade starts
     blend: int
     scale: np.ndarray  # (5,) per-dimension std used for the join distance
+    atlas: _Atlas | None = None  # every piece a chain is made of, built once by prepare_patterns
 
     @property
     def lengths(self) -> np.ndarray:
@@ -217,8 +219,10 @@ def prepare_patterns(doc: dict) -> PatternSet:
         dist[:, q] = d[np.arange(n_p), entry[:, q]]
     k = min(CANDIDATES, n_p)
     candidates = np.argsort(dist, axis=1, kind="stable")[:, :k]
-    return PatternSet([p["id"] for p in doc["patterns"]], segments, candidates,
-                      np.take_along_axis(entry, candidates, axis=1), w, scale)
+    ps = PatternSet([p["id"] for p in doc["patterns"]], segments, candidates,
+                    np.take_along_axis(entry, candidates, axis=1), w, scale)
+    ps.atlas = _atlas(ps)
+    return ps
 
 
 @dataclass
@@ -278,7 +282,7 @@ def chain(ps: PatternSet, first: np.ndarray, joins: int, rng: np.random.Generato
     order : (L, joins + 1) int, pattern indices
     pieces : (L, 2 * joins + 1) int, piece ids: head, then cross-fade and rest for each join
     """
-    atlas = _atlas_cache(ps)
+    atlas = ps.atlas
     n = len(first)
     order = np.empty((n, joins + 1), dtype=np.int64)
     order[:, 0] = first
@@ -291,18 +295,6 @@ def chain(ps: PatternSet, first: np.ndarray, joins: int, rng: np.random.Generato
         pieces[:, 2 * j + 1] = atlas.join[cur, pick[:, j]]
         pieces[:, 2 * j + 2] = atlas.core[cur, pick[:, j]]
     return order, pieces
-
-
-_ATLASES: dict[int, tuple[PatternSet, _Atlas]] = {}
-
-
-def _atlas_cache(ps: PatternSet) -> _Atlas:
-    hit = _ATLASES.get(id(ps))
-    if hit is None or hit[0] is not ps:
-        _ATLASES.clear()
-        hit = (ps, _atlas(ps))
-        _ATLASES[id(ps)] = hit
-    return hit[1]
 
 
 def sample_chains(ps: PatternSet, pieces: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -318,7 +310,7 @@ def sample_chains(ps: PatternSet, pieces: np.ndarray, tau: np.ndarray) -> tuple[
     values : (L, F, 5) float64, theta (with the joins' shifts), l1, l2, dx, dy
     position : (L, F, 2) float64, the sum of dx, dy up to ``tau``, px
     """
-    atlas = _atlas_cache(ps)
+    atlas = ps.atlas
     length = atlas.length[pieces]  # (L, K)
     ends = np.cumsum(length, axis=1)
     starts = ends - length
@@ -437,7 +429,7 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     needed = (frames - appear) * per_output + 2.0
     first = rng.integers(0, len(ps.segments), size=n)
     offset = rng.uniform(0.0, 1.0, n) * (ps.lengths[first] - ps.blend - 1)  # start mid-pattern
-    atlas = _atlas_cache(ps)
+    atlas = ps.atlas
     step_min = int((atlas.length[atlas.join] + atlas.length[atlas.core]).min())  # frames a join adds, at least
     joins = int(np.ceil((needed.max() + offset.max()) / step_min)) + 1
     order, pieces = chain(ps, first, joins, rng)

@@ -92,7 +92,7 @@ def test_chained_joins_do_not_jump(patterns, samples):
     order, pieces = scene.chain(ps, rng.integers(0, len(ps.segments), 40), 30, rng)
     tau = np.tile(np.arange(600, dtype=float), (40, 1))
     values, _ = scene.sample_chains(ps, pieces, tau)
-    ends = np.cumsum(scene._atlas_cache(ps).length[pieces], axis=1)
+    ends = np.cumsum(ps.atlas.length[pieces], axis=1)
     piece = np.stack([np.searchsorted(ends[i], tau[i], side="right") for i in range(40)])
     at_join = (piece[:, 1:] % 2 == 1) | (piece[:, :-1] % 2 == 1)  # odd pieces are the cross-fades
     steps = np.abs(np.diff(values, axis=1))

@@ -112,8 +112,7 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
     if "background" in doc:
         cfg.background = _existing(base, doc["background"], "background", source)
     if "patterns" in doc:
-        cfg_patterns = base / doc["patterns"]
-        cfg.patterns_file = cfg_patterns  # type: ignore[attr-defined]
+        cfg.patterns_file = base / doc["patterns"]
     specs = doc.get("species") or [{"name": "maple", "sprite": str(PACKAGED_SPRITES / "leaf_03.png")}]
     for i, sp in enumerate(specs):
         front = _existing(base, sp["sprite"], f"species[{i}].sprite", source)
