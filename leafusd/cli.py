@@ -70,6 +70,17 @@ def progress_bar(label: str, enabled: bool) -> Iterator[Callable[[int, int], Non
         yield update
 
 
+def seed_type(text: str) -> int:
+    """argparse type of --seed: a non-negative integer (numpy's seeds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer; got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer; got {value}")
+    return value
+
+
 def say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text)
@@ -206,7 +217,7 @@ def build_parser() -> Parser:
     p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
     p.add_argument("out_dir", metavar="OUT_DIR")
     p.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed_type, default=0, help="random seed (default 0)")
     p.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
     p.add_argument("--size", default="480x420", help="WIDTHxHEIGHT in px (default 480x420)")
     p.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
@@ -244,7 +255,7 @@ def build_parser() -> Parser:
     p.add_argument("--alpha", type=float, default=0.5, help="start learning rate, decays to 0.01 (default 0.5)")
     p.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
     p.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed_type, default=0, help="random seed (default 0)")
     p.set_defaults(func=cmd_learn)
 
     p = add("export", "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) assets.")
@@ -260,7 +271,7 @@ def build_parser() -> Parser:
     p.add_argument("--layers", type=int, help="override the scene's layer count")
     p.add_argument("--fps", type=float, help="override the output frame rate")
     p.add_argument("--duration", type=float, help="override the shot length, seconds")
-    p.add_argument("--seed", type=int, help="override the scene's seed")
+    p.add_argument("--seed", type=seed_type, help="override the scene's seed")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.set_defaults(func=cmd_export)
 

@@ -15,9 +15,9 @@ from pathlib import Path
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .scene import SceneConfig, Tracks, build_tracks
-from .sprites import derive_back
+from .sprites import derive_back, lengthwise
 
-FORMATS = ("usda", "usdc", "usdz", "glb", "gltf")
+FORMATS = ("usda", "usdc", "usdz")  # glTF (.glb, .gltf) is the next issue
 INSTANCING = {"xform": "one Xform per leaf", "pointinstancer": "one UsdGeom.PointInstancer",
               "auto": "pointinstancer above AUTO_POINTINSTANCER leaves, else xform"}
 
@@ -71,8 +71,9 @@ def textures(cfg: SceneConfig, out: Path) -> tuple[list[str], list[tuple[str, st
     """Write every species' front and back textures (deriving missing backs) and the plate under textures/."""
     names, pairs = [], []
     for sp in cfg.species:
-        front = image.read_rgba(sp.sprite)
-        back = image.read_rgba(sp.sprite_back) if sp.sprite_back else derive_back(front)
+        upright = image.read_rgba(sp.sprite)
+        back = image.read_rgba(sp.sprite_back) if sp.sprite_back else derive_back(upright)
+        front, back = lengthwise(upright), lengthwise(back)
         safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name)
         names.append(safe)
         rel = (f"textures/{safe}_front.png", f"textures/{safe}_back.png")

@@ -156,6 +156,8 @@ def learn(
         if not (np.isfinite(value) and value > 0):
             raise InputError(f"{name} must be > 0; got {value!r}")
     sigma = parse_sigma(sigma)
+    if seed < 0:
+        raise InputError(f"--seed must be a non-negative integer; got {seed}")
     count = len(features["sequences"])
     if subset > count:
         raise InputError(f"--subset {subset} is larger than the {count} sequences in {source}")

@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
 from .learn import pattern_array
@@ -231,7 +231,7 @@ class _Atlas:
     the rest of the next pattern up to its own tail."""
 
     values: np.ndarray  # (A, 5) features per capture frame
-    cum: np.ndarray  # (A, 2) exclusive cumulative dx, dy within the piece
+    cum: np.ndarray  # (A, 2) cumulative dx, dy within the piece, up to and including each frame
     start: np.ndarray  # (pieces,) first row in values
     length: np.ndarray  # (pieces,)
     total: np.ndarray  # (pieces, 2) summed dx, dy of the piece
@@ -269,7 +269,7 @@ def _atlas(ps: PatternSet) -> _Atlas:
     length = np.array([len(x) for x in pieces])
     start = np.concatenate([[0], np.cumsum(length)[:-1]])
     values = np.concatenate(pieces)
-    cum = np.concatenate([np.concatenate([np.zeros((1, 2)), np.cumsum(x[:-1, 3:5], axis=0)]) for x in pieces])
+    cum = np.concatenate([np.cumsum(x[:, 3:5], axis=0) for x in pieces])  # position after each frame's motion
     total = np.array([x[:, 3:5].sum(axis=0) for x in pieces])
     return _Atlas(values, cum, start, length, total, np.array(shifts), np.array(head), join, core)
 
@@ -308,7 +308,7 @@ def sample_chains(ps: PatternSet, pieces: np.ndarray, tau: np.ndarray) -> tuple[
     Returns
     -------
     values : (L, F, 5) float64, theta (with the joins' shifts), l1, l2, dx, dy
-    position : (L, F, 2) float64, the sum of dx, dy up to ``tau``, px
+    position : (L, F, 2) float64, the sum of dx, dy up to and including ``tau``, px
     """
     atlas = ps.atlas
     length = atlas.length[pieces]  # (L, K)
@@ -340,9 +340,8 @@ def sample_chains(ps: PatternSet, pieces: np.ndarray, tau: np.ndarray) -> tuple[
     v1, p1 = at(hi)
     f = frac[..., None]
     values = v0 * (1 - f) + v1 * f
-    # motion within a frame: the position moves by that frame's dx, dy
-    position = p0 + f * (p1 - p0 + (hi == lo)[..., None] * v0[..., 3:5])
-    return values, position
+    # dx[k] = cx[k] - cx[k-1]: the position at frame k includes frame k's own motion
+    return values, p0 * (1 - f) + p1 * f
 
 
 # ---------------------------------------------------------------------------------------------- the scene
@@ -484,9 +483,11 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
         tilt = np.where(front, lean, np.pi - lean)
         steps = np.zeros_like(tilt)
         steps[:, 1:] = np.where(flips[:, 1:], np.diff(tilt, axis=1), 0.0)
-        # replace each turn-over step by a ramp over FLIP_FRAMES frames
-        tilt = tilt - np.cumsum(steps, axis=1) + np.cumsum(uniform_filter1d(steps, FLIP_FRAMES, axis=1,
-                                                                            mode="constant"), axis=1)
+        # replace each turn-over step by a ramp over the FLIP_FRAMES frames from the flip on
+        total = np.cumsum(steps, axis=1)
+        delayed = np.zeros_like(total)
+        delayed[:, FLIP_FRAMES:] = total[:, :-FLIP_FRAMES]
+        tilt = tilt - total + np.cumsum((total - delayed) / FLIP_FRAMES, axis=1)
         half = tilt / 2.0
         zero = np.zeros_like(half)
         orient = quat_mul(orient, np.stack([np.cos(half), np.sin(half), zero, zero], axis=-1))

@@ -33,16 +33,20 @@ def derive_back(rgba: np.ndarray, *, pale: float = 0.35, saturation: float = 0.5
     return out
 
 
-def alpha_box(rgba: np.ndarray, *, threshold: int = 128) -> tuple[int, int, int, int]:
-    """x0, y0, x1, y1 (exclusive) of the pixels whose alpha is at least ``threshold``."""
-    ys, xs = np.nonzero(rgba[..., 3] >= threshold)
-    if xs.size == 0:
-        raise ValueError("the sprite is fully transparent")
-    return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
-
-
 def aspect(rgba: np.ndarray) -> float:
-    """Width over length of the sprite's opaque part, the length being its longer side (<= 1)."""
-    x0, y0, x1, y1 = alpha_box(rgba)
-    w, h = x1 - x0, y1 - y0
+    """Width over length of a sprite image, the length being its longer side (<= 1).
+
+    Cards map the whole image (its transparent margin too), so this is the card's aspect.
+    """
+    h, w = rgba.shape[:2]
     return min(w, h) / max(w, h)
+
+
+def lengthwise(rgba: np.ndarray) -> np.ndarray:
+    """The sprite turned so that its longer side runs along the image's width (u), top to the right.
+
+    A card's length is its local X, along which its texture's u runs; the shipped leaf scans stand upright,
+    tip up, so they turn a quarter clockwise and the tip points along +X.
+    """
+    h, w = rgba.shape[:2]
+    return np.ascontiguousarray(np.rot90(rgba, k=-1)) if h > w else rgba

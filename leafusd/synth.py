@@ -478,7 +478,7 @@ def truth_features(
         hs, _ = plate_homographies(fall, p, cam_p, np.arange(p.frames) / fps)
         feats = [polygon_features(o) for o in project(hs, model.outline)]
         per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
-        sequences.append(sequence_record(name, name, size, np.arange(p.frames), per_frame))
+        sequences.append(sequence_record(name, name + video.CODECS["h264"][1], size, np.arange(p.frames), per_frame))
     return {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": KINDS[kind].distance_m / cam.focal,
             "generator": f"leafusd synth {__version__} (truth only)", "sequences": sequences}
 
@@ -507,6 +507,11 @@ def synthesize(
     except OSError as e:
         raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
     width, height = size
+    if codec == "h264" and (width % 2 or height % 2):
+        raise InputError(f"--size {width}x{height}: H.264 (4:2:0) needs an even width and height; "
+                         "use an even size or --codec ffv1")
+    if seed < 0:
+        raise InputError(f"--seed must be a non-negative integer; got {seed}")
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     work = [(out, i, seed, kind, cam, fps, codec) for i in range(clips)]
     results = []

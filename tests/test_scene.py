@@ -236,3 +236,36 @@ def test_image_plane_projection_of_the_frame_corners():
         position = np.array([[[half_w[0], cfg.camera_height + half_h[0], -5.0]]])
 
     np.testing.assert_allclose(image_plane(T)[0, 0], [cfg.aspect, 1.0])
+
+
+def test_species_names_must_be_safe_and_unique(tmp_path):
+    sprite = SAMPLES / "sprites" / "maple_00.png"
+    (tmp_path / "a.toml").write_text(f'[[species]]\nname = "2-maple"\nsprite = "{sprite}"\n')
+    with pytest.raises(Exception, match=r"species\[0\]\.name: '2-maple' does not match"):
+        scenefile.load_scene(tmp_path / "a.toml")
+    (tmp_path / "b.toml").write_text(f'[[species]]\nname = "m"\nsprite = "{sprite}"\n' * 2)
+    with pytest.raises(Exception, match="species names must differ"):
+        scenefile.load_scene(tmp_path / "b.toml")
+
+
+def test_a_negative_seed_is_refused(tmp_path):
+    (tmp_path / "s.toml").write_text("seed = -1\n")
+    with pytest.raises(Exception, match="seed: -1 is less than the minimum of 0"):
+        scenefile.load_scene(tmp_path / "s.toml")
+
+
+def test_tilt_turn_overs_complete_even_at_the_start(patterns):
+    _, flat = tracks(patterns, leaves=60, duration=3.0)
+    _, t = tracks(patterns, leaves=60, duration=3.0, mode="tilt")
+    qx = scene.quat_mul(flat.orientation * np.array([1, -1, -1, -1]), t.orientation)
+    tilt = 2 * np.arctan2(qx[..., 1], qx[..., 0])
+    lean = np.arccos(np.clip(flat.scale[..., 1] / flat.coefficient[:, None], 0, 1))
+    target = np.where(flat.front, lean, np.pi - lean)  # the side each frame shows, squarely
+    flips = np.zeros(flat.front.shape, dtype=bool)
+    flips[:, 1:] = flat.front[:, 1:] != flat.front[:, :-1]
+    recent = np.zeros_like(flips)
+    for k in range(scene.FLIP_FRAMES):  # a turn-over is still under way for FLIP_FRAMES frames
+        recent[:, k:] |= flips[:, : flips.shape[1] - k]
+    settled = t.visible & ~recent
+    assert settled.sum() > 1000
+    np.testing.assert_allclose(np.angle(np.exp(1j * (tilt - target)))[settled], 0.0, atol=1e-9)

@@ -120,12 +120,17 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
             else None
         try:
             rgba = read_rgba(front)
-            if back is not None:
-                read_rgba(back)
+            if back is not None and read_rgba(back).shape[:2] != rgba.shape[:2]:
+                raise InputError(f"{back}: the back sprite's size differs from the front's")
         except InputError as e:
             raise InputError(f"{source}: species[{i}]: {e}") from None
+        if rgba[..., 3].max() == 0:
+            raise InputError(f"{source}: species[{i}].sprite: {front.name} is fully transparent")
         cfg.species.append(Species(name=sp["name"], sprite=front, sprite_back=back, size=sp.get("size", 1.0),
                                    speed=sp.get("speed", 1.0), weight=sp.get("weight", 1.0), aspect=aspect(rgba)))
+    names = [sp.name for sp in cfg.species]
+    if len(set(names)) != len(names):
+        raise InputError(f"{source}: species names must differ; got {names}")
     return cfg
 
 

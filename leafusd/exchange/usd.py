@@ -12,12 +12,12 @@ is output frame f):
   opacity, with ``opacityThreshold`` 0.5 for cut-outs. Textures sit beside the stage under ``textures/``.
 - Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` (quatf) and ``scale``
   at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
-  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided and back to back, whose
-  ``visibility`` swaps the sides in sprite mode. Blender's USD importer ignores ``visibility``, so each hide is
-  also a zero scale: the leaf's ``scale`` is zero while it is hidden, and each side mesh has a
-  ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples ``STEP`` apart). Per-leaf metadata:
-  ``leafusd:layer``, ``leafusd:depthCoefficient``,
-  ``leafusd:species``, ``leafusd:appearFrame``, ``leafusd:patterns``.
+  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both face the
+  camera and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over. Blender's
+  USD importer ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero while it
+  is hidden, and each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples
+  ``STEP`` apart). Per-leaf metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``, ``leafusd:species``,
+  ``leafusd:appearFrame``, ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
   ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
 """
@@ -54,13 +54,18 @@ def card_points(length: float, width: float) -> np.ndarray:
     return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
 
 
-def _mesh(stage: Usd.Stage, path: str, length: float, width: float, back: bool) -> UsdGeom.Mesh:
+def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_back: bool = False) -> UsdGeom.Mesh:
+    """A card in its local XY plane, length along X; the texture's u runs along X and v along Y.
+
+    ``facing_back`` makes the card face -Z (the back of a card that turns over, in tilt mode), with v mirrored so
+    that, seen from behind, its texture reads as drawn.
+    """
     mesh = UsdGeom.Mesh.Define(stage, path)
     pts = card_points(length, width)
     st = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    if back:  # seen from behind: wind the other way, and mirror u so the back sprite reads as seen from there
-        pts, st = pts[::-1], np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0]])[::-1]
-    normal = (0.0, 0.0, -1.0) if back else (0.0, 0.0, 1.0)
+    if facing_back:  # wind the other way, and mirror v: rolled over about X, the viewer sees Y reversed
+        pts, st = pts[::-1], (np.array([0.0, 1.0]) + np.array([1.0, -1.0]) * st)[::-1]
+    normal = (0.0, 0.0, -1.0) if facing_back else (0.0, 0.0, 1.0)
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
     mesh.CreateFaceVertexCountsAttr([4])
     mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
@@ -129,7 +134,7 @@ def _background(stage: Usd.Stage, tracks, texture: str, aspect_image: float) -> 
         w, h = 2 * half_h * aspect_image, 2 * half_h
     xf = UsdGeom.Xform.Define(stage, "/World/Background")
     xf.AddTranslateOp().Set(Gf.Vec3d(0.0, tracks.camera["position"][1], -depth))
-    mesh = _mesh(stage, "/World/Background/plate", w, h, back=False)
+    mesh = _mesh(stage, "/World/Background/plate", w, h)
     _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutout=False))
 
 
@@ -223,8 +228,9 @@ def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tupl
         _leaf_metadata(xf.GetPrim(), tracks, i, species)
         k = tracks.species[i]
         length, width = tracks.card[k]
-        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width, back=False)
-        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, back=True)
+        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width)
+        # sprite mode swaps the sides on a card that always faces the camera; tilt mode turns them over
+        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, facing_back=not sprite_mode)
         _bind(front.GetPrim(), looks[k][0])
         _bind(back.GetPrim(), looks[k][1])
         front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
@@ -250,13 +256,13 @@ def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple])
         length, width = tracks.card[k]
         if sprite_mode:  # one prototype per side: protoIndices swap them
             for side, back in (("front", False), ("back", True)):
-                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", length, width, back=back)
+                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", length, width)
                 _bind(m.GetPrim(), looks[k][int(back)])
                 targets.append(m.GetPath())
         else:  # tilt mode: the card turns over, both sides in one prototype
             xf = UsdGeom.Xform.Define(stage, f"{protos.GetPath()}/{name}")
             for side, back in (("front", False), ("back", True)):
-                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", length, width, back=back)
+                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", length, width, facing_back=back)
                 _bind(m.GetPrim(), looks[k][int(back)])
             targets.append(xf.GetPath())
     inst.CreatePrototypesRel().SetTargets(targets)
