@@ -62,7 +62,7 @@ def _writable(out: Path, outputs: list[Path], force: bool) -> None:
         raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
     if not os.access(out, os.W_OK):
         raise InputError(f"{out}: the output folder is not writable")
-    existing = [p.name for p in outputs if p.exists()]
+    existing = [str(p.relative_to(out)) for p in outputs if p.exists()]
     if existing and not force:
         raise InputError(f"{out}: already holds {', '.join(existing)}; pass --force to overwrite")
 
@@ -98,8 +98,11 @@ def export(
     check_choice("--instancing", instancing, INSTANCING)
     name = name or cfg.name
     out = Path(out_dir)
-    outputs = [out / f"{name}.{f}" for f in formats]
-    _writable(out, outputs, force)
+    safe = ["".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name) for sp in cfg.species]
+    shared = [out / "textures" / f"{n}_{side}.png" for n in safe for side in ("front", "back")]
+    if cfg.background is not None:
+        shared.append(out / "textures" / "background.png")
+    _writable(out, [out / f"{name}.{f}" for f in formats] + shared, force)
     tracks: Tracks = build_tracks(patterns, cfg)
     mode = instancing
     if mode == "auto":

@@ -101,6 +101,16 @@ def test_frame_folder_without_a_frame_rate_is_refused(tmp_path):
         extract.extract([folder])
 
 
+def test_frame_folder_with_a_missing_frame_is_refused(tmp_path):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, f in enumerate(make_frames(12, falling)):
+        if i != 5:
+            cv2.imwrite(str(folder / f"{i:03d}.png"), f)
+    doc = extract.extract([folder], fps=125.0)
+    assert "frames [5] are missing" in doc["rejected"][0]["reason"]
+
+
 def test_static_marks_are_ignored(tmp_path):
     doc = extract.extract([write(tmp_path / "marks.avi", make_frames(50, falling, marks=True))])
     assert len(doc["sequences"]) == 1 and doc["clips"][0]["gaps"] == []

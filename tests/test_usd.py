@@ -224,7 +224,9 @@ def test_existing_output_needs_force(tmp_path):
     assert run_cli(*args).returncode == 0
     before = (tmp_path / "leaffall.usda").read_bytes()
     r = run_cli(*args, "--seed", "5")
-    assert r.returncode == 2 and "already holds leaffall.usda; pass --force" in r.stderr
+    assert r.returncode == 2 and "already holds leaffall.usda" in r.stderr and "pass --force" in r.stderr
+    r = run_cli(*args, "--name", "other")  # another export would overwrite the shared textures
+    assert r.returncode == 2 and "textures/maple_front.png" in r.stderr
     assert (tmp_path / "leaffall.usda").read_bytes() == before
     assert run_cli(*args, "--seed", "5", "--force").returncode == 0
 

@@ -80,6 +80,11 @@ def _read_frame_folder(folder: Path) -> Clip:
     if len(numbered) != len(files):
         raise InputError(f"{folder}: every frame file needs a number in its name (e.g. frame_0001.png)")
     numbered.sort()
+    numbers = [n for n, _ in numbered]
+    if numbers and numbers != list(range(numbers[0], numbers[0] + len(numbers))):
+        gaps = sorted(set(range(numbers[0], numbers[-1] + 1)) - set(numbers))
+        what = f"frames {gaps[:5]} are missing" if gaps else "two files share a frame number"
+        raise InputError(f"{folder}: the numbered frames are not consecutive ({what}); dx, dy would be wrong")
     frames = []
     for _, f in numbered:
         im = cv2.imread(str(f), cv2.IMREAD_COLOR)
