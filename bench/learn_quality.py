@@ -24,12 +24,13 @@ import time
 import numpy as np
 
 from leafusd import learn, synth
+from leafusd.features import recentre_theta
 from leafusd.learn import DIMS
 
 
 def as_array(s: dict) -> np.ndarray:
     a = learn.pattern_array(s)
-    a[:, 0] -= 180.0 * np.ceil((a[:, 0].mean() - 90.0) / 180.0)
+    a[:, 0] = recentre_theta(a[:, 0])
     return a
 
 
@@ -100,7 +101,7 @@ def main() -> None:
     print(f"leafusd learn: {len(patterns)} patterns in {time.perf_counter() - t:.1f} s")
     som_seqs = [paced(p) for p in patterns]
     for s in som_seqs:
-        s[:, 0] -= 180.0 * np.ceil((s[:, 0].mean() - 90.0) / 180.0)
+        s[:, 0] = recentre_theta(s[:, 0])
 
     try:
         from hmmlearn.hmm import GaussianHMM

@@ -186,9 +186,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise InputError(f"{args.file}: names no patterns file; pass --patterns")
         tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)
         plot_tracks(tracks, args.output, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s",
-                    limit=max(args.limit, 300) if args.limit == 8 else args.limit)
+                    limit=args.limit or 300)
     else:
-        plot_file(args.file, args.output, samples=args.samples, limit=args.limit)
+        plot_file(args.file, args.output, samples=args.samples, limit=args.limit or 8)
     say(args, f"wrote {args.output}")
     return 0
 
@@ -280,7 +280,7 @@ def build_parser() -> Parser:
     p.add_argument("--patterns", help="patterns for a scene TOML that names none")
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.add_argument("--samples", help="features file to show under a patterns file's feature space")
-    p.add_argument("--limit", type=int, default=8, help="sequences or patterns drawn (default 8)")
+    p.add_argument("--limit", type=int, help="sequences or patterns drawn (default 8), or leaves (default 300)")
     p.set_defaults(func=cmd_plot)
     return top
 

@@ -194,6 +194,15 @@ def unwrap_theta(theta: np.ndarray) -> np.ndarray:
     return np.concatenate([t[:1], t[0] + np.cumsum(steps)])
 
 
+def recentre_theta(theta: np.ndarray) -> np.ndarray:
+    """Shift an unwrapped theta sequence by a multiple of 180° so that its mean lies in (-90°, 90°].
+
+    theta is an axis angle; sequences unwrapped from different starting branches become comparable.
+    """
+    t = np.asarray(theta, dtype=np.float64)
+    return t - 180.0 * np.ceil((t.mean() - 90.0) / 180.0)
+
+
 def backward_difference(v: np.ndarray) -> np.ndarray:
     """``d[k] = v[k] - v[k-1]``; the first value copies the second. Needs at least two values."""
     v = np.asarray(v, dtype=np.float64)

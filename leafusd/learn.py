@@ -30,6 +30,7 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
+from .features import recentre_theta
 
 DIMS = ("theta", "l1", "l2", "dx", "dy")
 
@@ -87,8 +88,7 @@ def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     """
     rows, seq, time = [], [], []
     for i, s in enumerate(doc["sequences"]):
-        theta = np.asarray(s["theta"], dtype=np.float64)
-        theta = theta - 180.0 * np.ceil((theta.mean() - 90.0) / 180.0)  # mean into (-90, 90]
+        theta = recentre_theta(s["theta"])
         rows.append(np.c_[theta, s["l1"], s["l2"], s["dx"], s["dy"]])
         seq.append(np.full(len(theta), i))
         time.append(np.linspace(0.0, 1.0, len(theta)))

@@ -8,6 +8,7 @@ import numpy as np
 
 from .errors import InputError
 from .exchange import jsonio
+from .features import recentre_theta
 
 LABELS = {"theta": "θ (deg)", "l1": "L1 (px)", "l2": "L2 (px)", "dx": "dx (px/frame)", "dy": "dy (px/frame)"}
 
@@ -16,11 +17,6 @@ def _series(doc: dict) -> tuple[str, list[dict]]:
     if doc.get("format") == "leafusd.patterns":
         return "patterns", doc["patterns"]
     return "sequences", doc["sequences"]
-
-
-def _recentred_theta(values) -> np.ndarray:
-    t = np.asarray(values, dtype=np.float64)
-    return t - 180.0 * np.ceil((t.mean() - 90.0) / 180.0)
 
 
 def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None = None, limit: int = 8) -> None:
@@ -43,17 +39,17 @@ def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None =
     for j, key in enumerate(("theta", "l1", "l2", "dx", "dy")):
         ax = fig.add_subplot(grid[0, j] if j < 3 else grid[1, j - 3])
         for s, c in zip(series[:limit], colours, strict=False):
-            v = _recentred_theta(s[key]) if key == "theta" else np.asarray(s[key])
+            v = recentre_theta(s[key]) if key == "theta" else np.asarray(s[key])
             ax.plot(np.arange(len(v)), v, color=c, lw=1.2, label=s["id"])
         ax.set_title(LABELS[key])
         ax.set_xlabel("neuron" if kind == "patterns" else "frame")
         ax.grid(alpha=0.3)
     ax3 = fig.add_subplot(grid[:, 3:], projection="3d")
     for s in background:
-        ax3.scatter(_recentred_theta(s["theta"]), s["l1"], s["l2"], s=6, color="0.45", alpha=0.45, lw=0)
+        ax3.scatter(recentre_theta(s["theta"]), s["l1"], s["l2"], s=6, color="0.45", alpha=0.45, lw=0)
     for s, c in zip(series[:limit], colours, strict=False):
         style = {"lw": 1.6} if kind == "patterns" else {"lw": 0.8, "marker": ".", "ms": 3}
-        ax3.plot(_recentred_theta(s["theta"]), s["l1"], s["l2"], color=c, **style)
+        ax3.plot(recentre_theta(s["theta"]), s["l1"], s["l2"], color=c, **style)
     ax3.set_xlabel("θ (deg)")
     ax3.set_ylabel("L1 (px)")
     ax3.set_zlabel("L2 (px)")

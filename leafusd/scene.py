@@ -52,6 +52,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
+from .features import recentre_theta
 from .learn import pattern_array
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
@@ -183,7 +184,7 @@ PACE_SMOOTHING = 1.0
 def paced(pattern: dict) -> np.ndarray:
     """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
     a = pattern_array(pattern)
-    a[:, 0] -= 180.0 * np.ceil((a[:, 0].mean() - 90.0) / 180.0)
+    a[:, 0] = recentre_theta(a[:, 0])
     per_neuron = float(pattern.get("frames_per_neuron", 1.0))
     pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
     grid = np.arange(len(a))

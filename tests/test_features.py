@@ -97,3 +97,10 @@ def test_coverage_is_exact_for_pixel_aligned_squares():
     alpha = coverage(np.array([[[2.0, 3.0], [6.0, 3.0], [6.0, 5.0], [2.0, 5.0]]]), 0, 0, 10, 10)
     assert alpha.sum() == pytest.approx(8.0, abs=1e-6)
     assert alpha[3:5, 2:6].min() == pytest.approx(1.0)
+
+
+def test_recentre_theta_moves_the_mean_into_the_principal_range():
+    np.testing.assert_allclose(F.recentre_theta([170.0, 175.0, 185.0]), [-10.0, -5.0, 5.0])
+    np.testing.assert_allclose(F.recentre_theta([-90.0]), [90.0])  # (-90, 90]: -90 is outside
+    np.testing.assert_allclose(F.recentre_theta([30.0, 40.0]), [30.0, 40.0])
+    np.testing.assert_allclose(F.recentre_theta([400.0]), [40.0])
