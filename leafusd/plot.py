@@ -107,20 +107,13 @@ def plot_tracks(tracks, out: str | Path, *, title: str = "", limit: int = 300) -
 
 
 def _save(fig, out: Path) -> None:
-    import os
-    import tempfile
-
     import matplotlib.pyplot as plt
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp)
-        jsonio.finish_temp(tmp, out)
+        with jsonio.atomic_path(out) as tmp:
+            fig.savefig(tmp)
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
 
 
 def _read_any(path: Path) -> dict:

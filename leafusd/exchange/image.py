@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ..errors import InputError
-from .jsonio import finish_temp
+from .jsonio import atomic_write_bytes
 
 
 def read_rgba(path: str | os.PathLike) -> np.ndarray:
@@ -44,16 +43,8 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """Write (h, w, 3|4) uint8 RGB(A) as PNG, atomically."""
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
     code = cv2.COLOR_RGBA2BGRA if image.shape[-1] == 4 else cv2.COLOR_RGB2BGR
     ok, data = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code))
     if not ok:
         raise InputError(f"{p}: could not encode PNG")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.tobytes())
-        finish_temp(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(p, data.tobytes())

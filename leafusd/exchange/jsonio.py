@@ -6,6 +6,8 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -100,18 +102,30 @@ def finish_temp(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
+@contextmanager
+def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterator[Path]:
+    """A free temporary name beside ``path`` for a writer to create; renamed onto ``path`` if the block succeeds,
+    removed if it fails, so a crash never leaves a half-written file. ``suffix`` defaults to the path's own
+    (writers such as USD and OpenCV choose the format by it)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix if suffix is None else suffix,
+                                dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    tmp.unlink()  # some writers refuse to open an existing file
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+        yield tmp
         finish_temp(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def write(path: str | os.PathLike, doc: dict, fmt: str) -> None:

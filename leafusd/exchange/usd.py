@@ -37,7 +37,7 @@ try:
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
-from .jsonio import finish_temp
+from .jsonio import atomic_path
 
 #: ``auto`` instancing picks the PointInstancer above this many leaves.
 AUTO_POINTINSTANCER = 2000
@@ -315,11 +315,8 @@ def write_stage(
     path = Path(path)
     if instancing not in ("xform", "pointinstancer"):
         raise InputError(f"--instancing must be one of auto, pointinstancer, xform; got {instancing!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    os.unlink(tmp)  # USD creates the file itself
-    try:
-        stage = Usd.Stage.CreateNew(tmp)
+    with atomic_path(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
         _stage_metadata(stage, tracks, name)
@@ -339,10 +336,6 @@ def write_stage(
             _instancer(stage, tracks, species, looks)
         stage.GetRootLayer().Save()
         del stage
-        finish_temp(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class _QuietStderr:
@@ -367,18 +360,11 @@ class _QuietStderr:
 def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
     """Package a stage and its textures as an ARKit-compatible .usdz (root layer .usdc), atomically."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".usdz", dir=path.parent)
-    os.close(fd)
-    os.unlink(tmp)
-    try:
+    with atomic_path(path, suffix=".usdz") as tmp:
         with _QuietStderr() as quiet:
-            ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), tmp)
+            ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), str(tmp))
         if not ok:
             raise InputError(f"{path}: UsdUtils could not package {source}: {quiet.text.strip()}")
-        finish_temp(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # ---------------------------------------------------------------------------------------------- validation

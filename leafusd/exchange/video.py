@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from .jsonio import finish_temp
+from .jsonio import atomic_path
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
@@ -188,17 +187,12 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
     if codec not in CODECS:
         raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
     fourcc, suffix = CODECS[codec]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     t, h, w, _ = frames.shape
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=suffix) as tmp:
         if fourcc is None:
-            _write_h264(tmp, frames, fps)
-            finish_temp(tmp, path)
+            _write_h264(str(tmp), frames, fps)
             return
-        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
         if not writer.isOpened():
             raise InputError(f"{path}: OpenCV cannot write {codec} video here")
         if codec == "mjpg":
@@ -206,10 +200,6 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
         for fr in frames:
             writer.write(cv2.cvtColor(fr, cv2.COLOR_RGB2BGR))
         writer.release()
-        finish_temp(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _write_h264(path: str, frames: np.ndarray, fps: float) -> None:
