@@ -442,6 +442,18 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
+    """The truth of one clip, a features ``sequences[]`` entry, from its exact outlines ((n, k, 2) image px)."""
+    feats = [polygon_features(o) for o in outlines]
+    per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
+    return sequence_record(name, file, size, np.arange(len(outlines)), per_frame)
+
+
+def _truth_document(sequences: list[dict], fps: float, kind: str, cam: Camera, generator: str) -> dict:
+    return {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": KINDS[kind].distance_m / cam.focal,
+            "generator": generator, "sequences": sequences}
+
+
 def _make_clip(job: tuple) -> tuple[dict, dict]:
     """Design, render and write clip ``i``; returns its truth sequence and its parameters."""
     out, i, seed, kind, cam, fps, codec = job
@@ -452,10 +464,7 @@ def _make_clip(job: tuple) -> tuple[dict, dict]:
     p, fall = design_clip(name, kind, model, cam, fps, rng)
     frames, outlines = render_clip(p, fall, model, kind, cam, fps, rng)
     video.write_video(out / file, frames, fps, codec=codec)
-    feats = [polygon_features(o) for o in outlines]
-    per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
-    seq = sequence_record(name, file, (cam.width, cam.height), np.arange(p.frames), per_frame)
-    return seq, {**asdict(p), "offset_m": list(p.offset_m)}
+    return truth_sequence(name, file, outlines, (cam.width, cam.height)), {**asdict(p), "offset_m": list(p.offset_m)}
 
 
 def truth_features(
@@ -476,11 +485,9 @@ def truth_features(
         p, fall = design_clip(name, kind, model, cam, fps, rng)
         cam_p = Camera(cam.focal, width, height, np.radians(p.elevation_deg))
         hs, _ = plate_homographies(fall, p, cam_p, np.arange(p.frames) / fps)
-        feats = [polygon_features(o) for o in project(hs, model.outline)]
-        per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
-        sequences.append(sequence_record(name, name + video.CODECS["h264"][1], size, np.arange(p.frames), per_frame))
-    return {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": KINDS[kind].distance_m / cam.focal,
-            "generator": f"leafusd synth {__version__} (truth only)", "sequences": sequences}
+        file = name + video.CODECS["h264"][1]
+        sequences.append(truth_sequence(name, file, project(hs, model.outline), size))
+    return _truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__} (truth only)")
 
 
 def synthesize(
@@ -528,9 +535,8 @@ def synthesize(
                 progress(n, clips)
     sequences = [r[0] for r in results]
     params = [r[1] for r in results]
-    pixel_size = KINDS[kind].distance_m / cam.focal
-    truth = {"format": "leafusd.features", "version": 1, "fps": fps, "pixel_size": pixel_size,
-             "generator": f"leafusd synth {__version__}", "sequences": sequences}
+    truth = _truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")
+    pixel_size = truth["pixel_size"]
     jsonio.write(out / "truth.json", truth, "leafusd.features")
     capture = {"format": "leafusd.capture", "version": 1, "fps": fps, "frame_size": [width, height],
                "pixel_size": pixel_size, "kind": kind, "seed": seed, "codec": codec,
