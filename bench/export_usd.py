@@ -19,7 +19,7 @@ import sys
 CHILD = r"""
 import json, os, resource, statistics, sys, tempfile, time
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from leafusd import scene
 from leafusd.exchange import jsonio, scenefile, usd
 
@@ -42,7 +42,7 @@ peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 frames = tracks.frames
 if form == "xform":
     samples = 3 * leaves * frames  # translate, orient, scale at every frame (visibility steps not counted)
-    payload = leaves * frames * (24 + 16 + 12)  # double3 + quatf + float3
+    payload = leaves * frames * (12 + 16 + 12)  # float3 + quatf + float3
     # the floor: the same values through bare SetTimeSample calls, one attribute spec per op, no prims
     floor_runs = []
     for _ in range(repeat):
@@ -51,16 +51,16 @@ if form == "xform":
         for i in range(leaves):
             prim = Sdf.CreatePrimInLayer(layer, f"/W/l{i}")
             paths.append([Sdf.AttributeSpec(prim, n, t).path for n, t in (
-                ("xformOp:translate", Sdf.ValueTypeNames.Double3), ("xformOp:orient", Sdf.ValueTypeNames.Quatf),
+                ("xformOp:translate", Sdf.ValueTypeNames.Float3), ("xformOp:orient", Sdf.ValueTypeNames.Quatf),
                 ("xformOp:scale", Sdf.ValueTypeNames.Float3))])
-        pos, quat = tracks.position, tracks.orientation.astype(np.float32)
+        pos, quat = tracks.position.astype(np.float32), tracks.orientation.astype(np.float32)
         sc = usd.exported_scale(tracks).astype(np.float32)
         t = time.perf_counter()
         with Sdf.ChangeBlock():
             for i, (tp, op, sp) in enumerate(paths):
                 p, q, s = pos[i].tolist(), quat[i].tolist(), sc[i].tolist()
                 for f in range(frames):
-                    layer.SetTimeSample(tp, float(f), Gf.Vec3d(*p[f]))
+                    layer.SetTimeSample(tp, float(f), Gf.Vec3f(*p[f]))
                     layer.SetTimeSample(op, float(f), Gf.Quatf(*q[f]))
                     layer.SetTimeSample(sp, float(f), Gf.Vec3f(*s[f]))
         floor_runs.append(time.perf_counter() - t)
@@ -68,7 +68,32 @@ if form == "xform":
 else:
     samples = 6 * frames  # positions, orientations, scales, velocities, protoIndices, invisibleIds per frame
     payload = leaves * frames * (12 + 8 + 12 + 12 + 4)  # float3, quath, float3, float3, int
-    floor = None
+    # the floor: the same arrays, already frame-major and converted, handed to USD and saved
+    frame_major = [np.ascontiguousarray(np.swapaxes(a, 0, 1)) for a in (
+        tracks.position.astype(np.float32), tracks.orientation[..., [1, 2, 3, 0]].astype(np.float16),
+        tracks.scale.astype(np.float32), tracks.velocity.astype(np.float32))]
+    proto = np.ascontiguousarray(np.where(tracks.front, 0, 1).T.astype(np.int32))
+    hidden = np.ascontiguousarray((~tracks.visible).T)
+    ids = np.arange(leaves, dtype=np.int64)
+    kinds = (Vt.Vec3fArray, Vt.QuathArray, Vt.Vec3fArray, Vt.Vec3fArray)
+    floor_runs = []
+    for k in range(repeat):
+        layer = Sdf.Layer.CreateNew(f"{tmp}/floor{k}.usdc")
+        prim = Sdf.CreatePrimInLayer(layer, "/W/instancer")
+        paths = [Sdf.AttributeSpec(prim, n, t).path for n, t in (
+            ("positions", Sdf.ValueTypeNames.Point3fArray), ("orientations", Sdf.ValueTypeNames.QuathArray),
+            ("scales", Sdf.ValueTypeNames.Float3Array), ("velocities", Sdf.ValueTypeNames.Vector3fArray),
+            ("protoIndices", Sdf.ValueTypeNames.IntArray), ("invisibleIds", Sdf.ValueTypeNames.Int64Array))]
+        t = time.perf_counter()
+        with Sdf.ChangeBlock():
+            for f in range(frames):
+                for path, kind, a in zip(paths, kinds, frame_major):
+                    layer.SetTimeSample(path, float(f), kind.FromNumpy(a[f]))
+                layer.SetTimeSample(paths[4], float(f), Vt.IntArray.FromNumpy(proto[f]))
+                layer.SetTimeSample(paths[5], float(f), Vt.Int64Array.FromNumpy(ids[hidden[f]]))
+        layer.Save()
+        floor_runs.append(time.perf_counter() - t)
+    floor = statistics.median(floor_runs)
 print(json.dumps({"seconds": statistics.median(runs), "samples": samples, "leaf_samples": leaves * frames,
                   "bytes": size, "payload": payload, "peak_mb": (peak - base) / 1024, "floor": floor}))
 """
@@ -95,10 +120,14 @@ def main() -> None:
         print(f"  file             {d['bytes']:,} bytes, {d['bytes'] / d['leaf_samples']:.1f} bytes per leaf-sample, "
               f"{d['bytes'] / d['payload']:.2f}x the raw float payload (target 1.5x)")
         print(f"  peak memory      {d['peak_mb']:.0f} MB above the tracks")
-        if d["floor"]:
+        if form == "xform":
             print(f"  API floor        {d['samples'] / d['floor'] / 1e6:.3f} million samples a second "
                   f"(bare SetTimeSample in a ChangeBlock); leafusd takes {d['seconds'] / d['floor']:.2f}x it "
                   "(target 1.25x)")
+        else:
+            print(f"  USD floor        {d['leaf_samples'] / d['floor'] / 1e6:.2f} million leaf-samples a second "
+                  f"(ready frame-major arrays: FromNumpy, SetTimeSample, Save); leafusd takes "
+                  f"{d['seconds'] / d['floor']:.2f}x it")
 
 
 if __name__ == "__main__":

@@ -258,7 +258,7 @@ def test_no_half_written_stage_on_failure(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(usd, "_xform_leaves", boom)
+    monkeypatch.setattr(usd, "_camera", boom)
     with pytest.raises(RuntimeError):
         export.export(patterns, cfg, tmp_path, formats=["usda"], instancing="xform")
     assert list(tmp_path.glob("*.usda")) == [] and list(tmp_path.glob(".*.usda")) == []

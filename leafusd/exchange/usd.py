@@ -10,12 +10,12 @@ is output frame f):
   layer's customLayerData as ``leafusd:background``).
 - ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
   opacity, with ``opacityThreshold`` 0.5 for cut-outs. Textures sit beside the stage under ``textures/``.
-- Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` (quatf) and ``scale``
-  at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
-  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both face the
-  camera and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over. Blender's
-  USD importer ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero while it
-  is hidden, and each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples
+- Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` and ``scale`` (all
+  float precision) at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after
+  it is removed); children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both
+  face the camera and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over.
+  Blender's USD importer ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero
+  while it is hidden, and each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples
   ``STEP`` apart). Per-leaf metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``, ``leafusd:species``,
   ``leafusd:appearFrame``, ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
@@ -24,6 +24,7 @@ is output frame f):
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -37,6 +38,7 @@ try:
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
+from . import usdtext
 from .jsonio import atomic_path
 
 #: ``auto`` instancing picks the PointInstancer above this many leaves.
@@ -54,29 +56,39 @@ def card_points(length: float, width: float) -> np.ndarray:
     return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
 
 
-def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_back: bool = False) -> UsdGeom.Mesh:
+def card_geometry(length: float, width: float, *, facing_back: bool = False) -> tuple:
     """A card in its local XY plane, length along X; the texture's u runs along X and v along Y.
 
     ``facing_back`` makes the card face -Z (the back of a card that turns over, in tilt mode), with v mirrored so
     that, seen from behind, its texture reads as drawn.
+
+    Returns
+    -------
+    points : (4, 3) float32, st : (4, 2) float32, normal : (3,) float32
     """
-    mesh = UsdGeom.Mesh.Define(stage, path)
     pts = card_points(length, width)
     st = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     if facing_back:  # wind the other way, and mirror v: rolled over about X, the viewer sees Y reversed
         pts, st = pts[::-1], (np.array([0.0, 1.0]) + np.array([1.0, -1.0]) * st)[::-1]
-    normal = (0.0, 0.0, -1.0) if facing_back else (0.0, 0.0, 1.0)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    normal = np.array([0.0, 0.0, -1.0 if facing_back else 1.0])
+    return pts.astype(np.float32), st.astype(np.float32), normal.astype(np.float32)
+
+
+def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_back: bool = False) -> UsdGeom.Mesh:
+    """The card of :func:`card_geometry` as a UsdGeom.Mesh at ``path``."""
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    pts, st, normal = card_geometry(length, width, facing_back=facing_back)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
     mesh.CreateFaceVertexCountsAttr([4])
     mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    mesh.CreateNormalsAttr([Gf.Vec3f(*normal)] * 4)
+    mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.tile(normal, (4, 1))))
     mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-    mesh.CreateExtentAttr([Gf.Vec3f(*pts.min(axis=0)), Gf.Vec3f(*pts.max(axis=0))])
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([pts.min(axis=0), pts.max(axis=0)])))
     mesh.CreateDoubleSidedAttr(False)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
                                                       UsdGeom.Tokens.vertex)
-    primvar.Set(Vt.Vec2fArray.FromNumpy(st.astype(np.float32)))
+    primvar.Set(Vt.Vec2fArray.FromNumpy(st))
     return mesh
 
 
@@ -148,97 +160,102 @@ def _stage_metadata(stage: Usd.Stage, tracks, name: str) -> None:
     stage.SetMetadata("comment", f"{name}: written by leafusd")
 
 
-def _leaf_metadata(prim: Usd.Prim, tracks, i: int, species: list[str]) -> None:
-    prim.CreateAttribute("leafusd:layer", Sdf.ValueTypeNames.Int, custom=True).Set(int(tracks.layer[i]))
-    prim.CreateAttribute("leafusd:depthCoefficient", Sdf.ValueTypeNames.Float, custom=True).Set(
-        float(tracks.coefficient[i]))
-    prim.CreateAttribute("leafusd:species", Sdf.ValueTypeNames.String, custom=True).Set(species[tracks.species[i]])
-    prim.CreateAttribute("leafusd:appearFrame", Sdf.ValueTypeNames.Int, custom=True).Set(int(tracks.appear[i]))
-    prim.CreateAttribute("leafusd:patterns", Sdf.ValueTypeNames.StringArray, custom=True).Set(tracks.patterns[i])
+# ---------------------------------------------------------------------------------------------- Xform form
+# The Xform form is authored as USD text that USD's own parser reads into the layer, which USD then saves as
+# .usdc or .usda: the parser takes time samples in faster than the Python API's floor, a bare loop of
+# Sdf.Layer.SetTimeSample calls (bench/export_usd.py measures both). usdtext spells the numbers.
+
+def _usda_value(value) -> str:
+    """A scalar or tuple in USD text; floats exactly (a float32's double spelled in full)."""
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return "(" + ", ".join(_usda_value(v) for v in value) + ")"
+    return repr(float(value)) if isinstance(value, (float, np.floating)) else str(value)
 
 
-def _visibility_samples(layer: Sdf.Layer, path: Sdf.Path, visible: np.ndarray) -> None:
-    """Author visibility only where it changes (and at frame 0): held samples, so it is exact between frames."""
-    changes = np.flatnonzero(np.r_[True, visible[1:] != visible[:-1]])
-    for f in changes:
-        layer.SetTimeSample(path, float(f), UsdGeom.Tokens.inherited if visible[f] else UsdGeom.Tokens.invisible)
+def _usda_string(text: str) -> str:
+    return json.dumps(text, ensure_ascii=False)  # USD text strings take the same escapes as JSON's
 
 
-def _step_scale_samples(layer: Sdf.Layer, path: Sdf.Path, shown: np.ndarray) -> None:
-    """A unit scale where ``shown`` and zero elsewhere, changing within STEP of each frame where it changes.
-
-    Blender's USD importer ignores ``visibility``, but reads xformOps live (usdview honours both).
-    """
-    changes = np.flatnonzero(np.r_[True, shown[1:] != shown[:-1]])
-    for f in changes:
-        if f > 0:
-            layer.SetTimeSample(path, float(f) - STEP, Gf.Vec3f(1.0, 1.0, 1.0) * float(shown[f - 1]))
-        layer.SetTimeSample(path, float(f), Gf.Vec3f(1.0, 1.0, 1.0) * float(shown[f]))
-
-
-def _leaf_paths(leaf_id: str, sprite_mode: bool) -> tuple:
-    """Attribute paths of one leaf that carry time samples: translate, orient, scale, visibility (leaf, front,
-    back) and, in sprite mode, the sides' step scales."""
-    base = f"/World/Leaves/{leaf_id}"
-    names = [f"{base}.xformOp:translate", f"{base}.xformOp:orient", f"{base}.xformOp:scale", f"{base}.visibility",
-             f"{base}/{leaf_id}_front.visibility", f"{base}/{leaf_id}_back.visibility"]
-    if sprite_mode:
-        names += [f"{base}/{leaf_id}_front.xformOp:scale:side", f"{base}/{leaf_id}_back.xformOp:scale:side"]
-    return tuple(Sdf.Path(n) for n in names)
+def _step_entries(shown: np.ndarray, on: str, off: str, *, hold: bool) -> str:
+    """Samples of a value that is ``on`` where ``shown`` and ``off`` elsewhere, authored at frame 0 and where it
+    changes. ``hold`` leaves it at that (token visibility holds); otherwise a sample STEP before each change keeps
+    the old value, so a linearly interpolated scale changes within STEP rather than fading over a frame."""
+    value = (off, on)
+    entries = [f"0: {value[shown[0]]},"]
+    for f in (np.flatnonzero(shown[1:] != shown[:-1]) + 1).tolist():
+        if not hold:
+            entries.append(f"{f - STEP!r}: {value[shown[f - 1]]},")
+        entries.append(f"{f}: {value[shown[f]]},")
+    return "\n".join(entries)
 
 
-def _author_samples(layer: Sdf.Layer, tracks, leaves: range) -> None:
-    """Time samples of ``leaves`` into ``layer``, whose attribute specs exist already."""
+INHERITED, INVISIBLE, ONE, ZERO = '"inherited"', '"invisible"', "(1, 1, 1)", "(0, 0, 0)"
+
+
+def _card_text(geometry: tuple, material: str) -> str:
+    """The body of a card mesh in USD text, without its name and its side samples."""
+    pts, st, normal = geometry
+    return "\n".join([
+        "uniform bool doubleSided = 0",
+        f"float3[] extent = [{_usda_value(pts.min(axis=0))}, {_usda_value(pts.max(axis=0))}]",
+        "int[] faceVertexCounts = [4]",
+        "int[] faceVertexIndices = [0, 1, 2, 3]",
+        f"rel material:binding = <{material}>",
+        f"normal3f[] normals = [{', '.join([_usda_value(normal)] * 4)}] (\ninterpolation = \"vertex\"\n)",
+        f"point3f[] points = [{', '.join(_usda_value(p) for p in pts)}]",
+        f"texCoord2f[] primvars:st = [{', '.join(_usda_value(t) for t in st)}] (\ninterpolation = \"vertex\"\n)",
+        'uniform token subdivisionScheme = "none"',
+        'token visibility = "inherited"',
+    ])
+
+
+def _card_mesh(name: str, body: str, side: np.ndarray | None) -> str:
+    """A leaf's card mesh child; ``side`` (sprite mode) is where it shows, as visibility and a step scale."""
+    lines = [f'def Mesh "{name}" (\nprepend apiSchemas = ["MaterialBindingAPI"]\n)\n{{', body]
+    if side is not None:
+        lines += [f"token visibility.timeSamples = {{\n{_step_entries(side, INHERITED, INVISIBLE, hold=True)}\n}}",
+                  f"float3 xformOp:scale:side.timeSamples = {{\n{_step_entries(side, ONE, ZERO, hold=False)}\n}}",
+                  'uniform token[] xformOpOrder = ["xformOp:scale:side"]']
+    return "\n".join(lines) + "\n}"
+
+
+def _leaves_text(tracks, species: list[str]) -> str:
+    """``/World/Leaves`` of the Xform form as USD text: each leaf Xform with its metadata, its time-sampled
+    translate, orient, scale and visibility, and its two card meshes."""
     sprite_mode = tracks.mode == "sprite"
-    times = [float(f) for f in range(tracks.frames)]
-    rows = np.asarray(leaves)
-    pos = tracks.position[rows]
-    quat = tracks.orientation[rows].astype(np.float32)
-    scale = exported_scale(tracks)[rows].astype(np.float32)
-    with Sdf.ChangeBlock():
-        for j, i in enumerate(leaves):
-            paths = _leaf_paths(tracks.ids[i], sprite_mode)
-            tp, op, sp, vp, fp, bp = paths[:6]
-            p, q, sc = pos[j].tolist(), quat[j].tolist(), scale[j].tolist()
-            for f, time in enumerate(times):
-                layer.SetTimeSample(tp, time, Gf.Vec3d(*p[f]))
-                layer.SetTimeSample(op, time, Gf.Quatf(*q[f]))
-                layer.SetTimeSample(sp, time, Gf.Vec3f(*sc[f]))
-            for f in np.flatnonzero(np.diff(tracks.visible[i].astype(np.int8))) + 1:  # hide as a step, not a fade
-                layer.SetTimeSample(sp, float(f) - STEP, Gf.Vec3f(*sc[f - 1]))
-            _visibility_samples(layer, vp, tracks.visible[i])
-            if sprite_mode:
-                _visibility_samples(layer, fp, tracks.front[i])
-                _visibility_samples(layer, bp, ~tracks.front[i])
-                _step_scale_samples(layer, paths[6], tracks.front[i])
-                _step_scale_samples(layer, paths[7], ~tracks.front[i])
-
-
-def _xform_leaves(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
-    UsdGeom.Scope.Define(stage, "/World/Leaves")
-    layer = stage.GetRootLayer()
-    sprite_mode = tracks.mode == "sprite"
-    for i, leaf_id in enumerate(tracks.ids):
-        path = f"/World/Leaves/{leaf_id}"
-        xf = UsdGeom.Xform.Define(stage, path)
-        xf.AddTranslateOp()
-        xf.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
-        xf.AddScaleOp(UsdGeom.XformOp.PrecisionFloat)
-        xf.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        _leaf_metadata(xf.GetPrim(), tracks, i, species)
-        k = tracks.species[i]
-        length, width = tracks.card[k]
-        front = _mesh(stage, f"{path}/{leaf_id}_front", length, width)
-        # sprite mode swaps the sides on a card that always faces the camera; tilt mode turns them over
-        back = _mesh(stage, f"{path}/{leaf_id}_back", length, width, facing_back=not sprite_mode)
-        _bind(front.GetPrim(), looks[k][0])
-        _bind(back.GetPrim(), looks[k][1])
-        front.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        back.CreateVisibilityAttr(UsdGeom.Tokens.inherited)
-        if sprite_mode:
-            front.AddScaleOp(opSuffix="side")
-            back.AddScaleOp(opSuffix="side")
-    _author_samples(layer, tracks, range(len(tracks.ids)))
+    scale = exported_scale(tracks).astype(np.float32)
+    translate = usdtext.frame_samples(tracks.position.astype(np.float32))
+    orient = usdtext.frame_samples(tracks.orientation.astype(np.float32))  # (w, x, y, z), as USD text spells quats
+    scales = usdtext.frame_samples(scale)
+    cards = [(_card_text(card_geometry(length, width), f"/World/Looks/{name}_front"),
+              _card_text(card_geometry(length, width, facing_back=not sprite_mode), f"/World/Looks/{name}_back"))
+             for (length, width), name in zip(tracks.card, species, strict=True)]
+    visible, front = tracks.visible.astype(np.intp), tracks.front.astype(np.intp)
+    parts = ['#usda 1.0\ndef Xform "World"\n{\ndef Scope "Leaves"\n{']
+    for i, leaf in enumerate(tracks.ids):
+        k = int(tracks.species[i])
+        hides = (np.flatnonzero(visible[i, 1:] != visible[i, :-1]) + 1).tolist()  # the scale steps there
+        steps = "".join(f"{f - STEP!r}: {_usda_value(scale[i, f - 1])},\n" for f in hides)
+        patterns = ", ".join(_usda_string(p) for p in tracks.patterns[i])
+        parts += [
+            f'def Xform "{leaf}"\n{{',
+            f"custom int leafusd:appearFrame = {int(tracks.appear[i])}",
+            f"custom float leafusd:depthCoefficient = {_usda_value(np.float32(tracks.coefficient[i]))}",
+            f"custom int leafusd:layer = {int(tracks.layer[i])}",
+            f"custom string[] leafusd:patterns = [{patterns}]",
+            f"custom string leafusd:species = {_usda_string(species[k])}",
+            'token visibility = "inherited"',
+            f"token visibility.timeSamples = {{\n{_step_entries(visible[i], INHERITED, INVISIBLE, hold=True)}\n}}",
+            f"float3 xformOp:translate.timeSamples = {{\n{translate[i]}\n}}",
+            f"quatf xformOp:orient.timeSamples = {{\n{orient[i]}\n}}",
+            f"float3 xformOp:scale.timeSamples = {{\n{steps}{scales[i]}\n}}",
+            'uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:orient", "xformOp:scale"]',
+            _card_mesh(f"{leaf}_front", cards[k][0], front[i] if sprite_mode else None),
+            _card_mesh(f"{leaf}_back", cards[k][1], 1 - front[i] if sprite_mode else None),
+            "}",
+        ]
+    parts.append("}\n}\n")
+    return "\n".join(parts)
 
 
 def exported_scale(tracks) -> np.ndarray:
@@ -316,7 +333,12 @@ def write_stage(
     if instancing not in ("xform", "pointinstancer"):
         raise InputError(f"--instancing must be one of auto, pointinstancer, xform; got {instancing!r}")
     with atomic_path(path) as tmp:
-        stage = Usd.Stage.CreateNew(str(tmp))
+        if instancing == "xform":  # the leaves first, read from USD text (see _leaves_text), then the rest
+            layer = Sdf.Layer.CreateAnonymous(".usda")
+            layer.ImportFromString(_leaves_text(tracks, species))
+            stage = Usd.Stage.Open(layer)
+        else:
+            stage = Usd.Stage.CreateNew(str(tmp))
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
         _stage_metadata(stage, tracks, name)
@@ -330,11 +352,14 @@ def write_stage(
             _background(stage, tracks, background[0], background[1])
             data["leafusd:background"] = background[0]
         stage.GetRootLayer().customLayerData = data
-        if instancing == "xform":
-            _xform_leaves(stage, tracks, species, looks)
-        else:
+        if instancing == "pointinstancer":
             _instancer(stage, tracks, species, looks)
-        stage.GetRootLayer().Save()
+        if instancing == "xform":  # into a layer of the file's own format (Save refuses text data as .usdc)
+            saved = Sdf.Layer.CreateNew(str(tmp))
+            saved.TransferContent(layer)
+            saved.Save()
+        else:
+            stage.GetRootLayer().Save()
         del stage
 
 
