@@ -42,7 +42,7 @@ peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 frames = tracks.frames
 if form == "xform":
     samples = 3 * leaves * frames  # translate, orient, scale at every frame (visibility steps not counted)
-    payload = leaves * frames * (12 + 16 + 12)  # float3 + quatf + float3
+    payload = leaves * frames * (12 + 32 + 12)  # float3 + quatd + float3
     # the floor: the same values through bare SetTimeSample calls, one attribute spec per op, no prims
     floor_runs = []
     for _ in range(repeat):
@@ -51,17 +51,17 @@ if form == "xform":
         for i in range(leaves):
             prim = Sdf.CreatePrimInLayer(layer, f"/W/l{i}")
             paths.append([Sdf.AttributeSpec(prim, n, t).path for n, t in (
-                ("xformOp:translate", Sdf.ValueTypeNames.Float3), ("xformOp:orient", Sdf.ValueTypeNames.Quatf),
+                ("xformOp:translate", Sdf.ValueTypeNames.Float3), ("xformOp:orient", Sdf.ValueTypeNames.Quatd),
                 ("xformOp:scale", Sdf.ValueTypeNames.Float3))])
-        pos, quat = tracks.position.astype(np.float32), tracks.orientation.astype(np.float32)
-        sc = usd.exported_scale(tracks).astype(np.float32)
+        pos, quat = tracks.position.astype(np.float32), tracks.orientation
+        sc = tracks.exported_scale().astype(np.float32)
         t = time.perf_counter()
         with Sdf.ChangeBlock():
             for i, (tp, op, sp) in enumerate(paths):
                 p, q, s = pos[i].tolist(), quat[i].tolist(), sc[i].tolist()
                 for f in range(frames):
                     layer.SetTimeSample(tp, float(f), Gf.Vec3f(*p[f]))
-                    layer.SetTimeSample(op, float(f), Gf.Quatf(*q[f]))
+                    layer.SetTimeSample(op, float(f), Gf.Quatd(*q[f]))
                     layer.SetTimeSample(sp, float(f), Gf.Vec3f(*s[f]))
         floor_runs.append(time.perf_counter() - t)
     floor = statistics.median(floor_runs)

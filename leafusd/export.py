@@ -1,7 +1,7 @@
 """``leafusd export``: from patterns (or features, or videos) to asset files in one folder.
 
-The folder holds ``<name>.usda``, ``<name>.usdc`` and ``<name>.usdz`` (and, from the glTF writer, ``.glb`` and
-``.gltf``), with the textures they share under ``textures/``, so the folder can be moved as a whole.
+The folder holds ``<name>.usda``, ``<name>.usdc``, ``<name>.usdz``, ``<name>.glb`` and ``<name>.gltf`` (with
+``<name>.bin``), with the textures they share under ``textures/``, so the folder can be moved as a whole.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from .exchange import image, jsonio
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import derive_back, lengthwise
 
-FORMATS = ("usda", "usdc", "usdz")  # glTF (.glb, .gltf) is the next issue
+FORMATS = ("usda", "usdc", "usdz", "glb", "gltf")
 INSTANCING = {"xform": "one Xform per leaf", "pointinstancer": "one UsdGeom.PointInstancer",
               "auto": "pointinstancer above AUTO_POINTINSTANCER leaves, else xform"}
 
@@ -93,7 +93,7 @@ def export(
     instancing: str = "auto", force: bool = False, progress=None,
 ) -> dict:
     """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary."""
-    from .exchange import usd
+    from .exchange import gltf, usd
 
     check_choice("--instancing", instancing, INSTANCING)
     name = name or cfg.name
@@ -102,17 +102,20 @@ def export(
     shared = [out / "textures" / f"{n}_{side}.png" for n in safe for side in ("front", "back")]
     if cfg.background is not None:
         shared.append(out / "textures" / "background.png")
-    _writable(out, [out / f"{name}.{f}" for f in formats] + shared, force)
+    outputs = [out / f"{name}.{f}" for f in formats] + ([out / f"{name}.bin"] if "gltf" in formats else [])
+    _writable(out, outputs + shared, force)
     tracks: Tracks = build_tracks(patterns, cfg)
     mode = instancing
     if mode == "auto":
         mode = "pointinstancer" if len(tracks.ids) > usd.AUTO_POINTINSTANCER else "xform"
     species, pairs, plate = textures(cfg, out)
     written = []
-    steps = [f for f in formats if f in ("usda", "usdc", "usdz")]
+    steps = [f for f in FORMATS if f in formats]
     for n, f in enumerate(steps, 1):
         target = out / f"{name}.{f}"
-        if f == "usdz":  # ARKit: the Xform form, packaged from a .usdc in a scratch folder beside the textures
+        if f in gltf.FORMATS:
+            gltf.write_gltf(target, tracks, species=species, textures=pairs, folder=out, background=plate, name=name)
+        elif f == "usdz":  # ARKit: the Xform form, packaged from a .usdc in a scratch folder beside the textures
             scratch = Path(tempfile.mkdtemp(prefix=".usdz-", dir=out))
             try:
                 src = scratch / f"{name}.usdc"

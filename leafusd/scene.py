@@ -155,6 +155,50 @@ class Tracks:
         return np.arange(self.frames) / self.fps
 
 
+    def exported_scale(self) -> np.ndarray:
+        """The leaf scale that the exports write: ``scale``, and zero where the leaf is hidden. (L, F, 3)"""
+        return self.scale * self.visible[..., None]
+
+    def background_card(self, aspect_image: float) -> tuple[np.ndarray, float, float]:
+        """Where the background plate stands: its centre (3,), width and height (m). It lies behind the deepest
+        layer and covers the camera's frame, keeping the plate's aspect (cropped, not stretched)."""
+        depth = float(self.depths[-1]) * 1.25 + 1.0
+        half_h = depth * np.tan(np.radians(self.camera["fov"]) / 2.0)
+        half_w = half_h * self.camera["aspect"]
+        if half_w / half_h > aspect_image:
+            w, h = 2 * half_w, 2 * half_w / aspect_image
+        else:
+            w, h = 2 * half_h * aspect_image, 2 * half_h
+        return np.array([0.0, self.camera["position"][1], -depth]), w, h
+
+
+def card_points(length: float, width: float) -> np.ndarray:
+    """Corners of a card in its local XY plane, centred, length along X: (4, 3) float64, counter-clockwise."""
+    a, b = length / 2.0, width / 2.0
+    return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
+
+
+def card_geometry(length: float, width: float, *, facing_back: bool = False) -> tuple:
+    """A card in its local XY plane, length along X; the texture's u runs along X and v along Y (v up, as USD's
+    ``st``; glTF's v runs down, so its writer flips it).
+
+    ``facing_back`` makes the card face -Z (the back of a card that turns over, in tilt mode), with v mirrored so
+    that, seen from behind, its texture reads as drawn.
+
+    Returns
+    -------
+    points : (4, 3) float32, counter-clockwise seen from the side it faces
+    st : (4, 2) float32
+    normal : (3,) float32
+    """
+    pts = card_points(length, width)
+    st = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    if facing_back:  # wind the other way, and mirror v: rolled over about X, the viewer sees Y reversed
+        pts, st = pts[::-1], (np.array([0.0, 1.0]) + np.array([1.0, -1.0]) * st)[::-1]
+    normal = np.array([0.0, 0.0, -1.0 if facing_back else 1.0])
+    return pts.astype(np.float32), st.astype(np.float32), normal.astype(np.float32)
+
+
 # ---------------------------------------------------------------------------------------------- patterns
 @dataclass
 class PatternSet:

@@ -11,6 +11,8 @@ import pytest
 from leafusd import synth
 
 TEST_SEED = 1234
+ROOT = Path(__file__).resolve().parent.parent
+BLENDER_VENV = ROOT / ".venv-blender"
 
 
 @pytest.fixture(scope="session")
@@ -32,3 +34,12 @@ def extracted(footage, tmp_path_factory) -> Path:
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     """Run the installed CLI as a user would (a separate process, so exit codes are real)."""
     return subprocess.run([sys.executable, "-m", "leafusd.cli", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="session")
+def blender() -> Path:
+    """The Blender venv's python, created on first use (tests/interop/setup_blender.sh, about 30 s)."""
+    r = subprocess.run(["bash", str(ROOT / "tests" / "interop" / "setup_blender.sh"), str(BLENDER_VENV)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, f"could not set up Blender: {r.stdout}{r.stderr}"
+    return BLENDER_VENV / "bin" / "python"

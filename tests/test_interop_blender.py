@@ -12,24 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from modelref import C, assert_close, model_matrix
 
 from leafusd import export
-from leafusd.exchange import jsonio, scenefile, usd
+from leafusd.exchange import jsonio, scenefile
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
-BLENDER_VENV = ROOT / ".venv-blender"
-C = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])
 FRAMES = [0.0, 7.5, 20.0, 33.25, 41.0]
-
-
-@pytest.fixture(scope="module")
-def blender() -> Path:
-    """The Blender venv's python, created on first use (tests/interop/setup_blender.sh, about 30 s)."""
-    r = subprocess.run(["bash", str(ROOT / "tests" / "interop" / "setup_blender.sh"), str(BLENDER_VENV)],
-                       capture_output=True, text=True)
-    assert r.returncode == 0, f"could not set up Blender: {r.stdout}{r.stderr}"
-    return BLENDER_VENV / "bin" / "python"
 
 
 @pytest.fixture(scope="module")
@@ -50,45 +40,13 @@ def dump(blender: Path, path: Path, out: Path, *args: str) -> dict:
     return json.loads(out.read_text())
 
 
-def slerp(q0, q1, t):
-    d = float(np.dot(q0, q1))
-    if d < 0:
-        q1, d = -q1, -d
-    if d > 0.9995:
-        q = q0 + t * (q1 - q0)
-        return q / np.linalg.norm(q)
-    a = np.arccos(d)
-    return (np.sin((1 - t) * a) * q0 + np.sin(t * a) * q1) / np.sin(a)
-
-
-def model_matrix(tracks, i, frame, scale):
-    """The scene model at a fractional frame, interpolated as USD does: lerp translate and scale, slerp orient."""
-    f0 = int(np.floor(frame))
-    f1, t = min(f0 + 1, tracks.frames - 1), frame - f0
-    pos = (1 - t) * tracks.position[i, f0] + t * tracks.position[i, f1]
-    sc = (1 - t) * scale[i, f0] + t * scale[i, f1]
-    w, x, y, z = slerp(tracks.orientation[i, f0], tracks.orientation[i, f1], t)
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    m = np.eye(4)
-    m[:3, :3] = r * sc
-    m[:3, 3] = pos
-    return m
-
-
-def assert_close(got, want, *, metres, radians):
-    np.testing.assert_allclose(got[:3, 3], want[:3, 3], atol=metres)
-    np.testing.assert_allclose(got[:3, :3], want[:3, :3], atol=radians * max(np.abs(want[:3, :3]).max(), 1e-9))
-
-
 @pytest.mark.parametrize("suffix", ["usda", "usdc"])
 def test_blender_sees_the_scene_models_leaves(blender, exported, tmp_path, suffix):
     out, tracks, _ = exported
     names = tracks.ids[:5]
     data = dump(blender, out / "xform" / f"autumn_street.{suffix}", tmp_path / "d.json", "--names", ",".join(names))
     assert data["frame_range"] == [0, tracks.frames - 1]
-    scale = usd.exported_scale(tracks)
+    scale = tracks.exported_scale()
     checked = 0
     for i, leaf in enumerate(names):
         obj = data["objects"][leaf]

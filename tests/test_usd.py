@@ -20,7 +20,7 @@ SCENE = SAMPLES / "scenes" / "autumn_street.toml"
 def model_matrices(tracks, i, frames, *, hidden_scale_zero=False):
     """Column-vector world matrices T·R·S of leaf i at integer frames, from the scene model (with a zero scale
     where the leaf is hidden, as the Xform form writes it, when ``hidden_scale_zero``)."""
-    scale = usd.exported_scale(tracks) if hidden_scale_zero else tracks.scale
+    scale = tracks.exported_scale() if hidden_scale_zero else tracks.scale
     out = []
     for f in frames:
         w, x, y, z = tracks.orientation[i, f]
@@ -34,15 +34,31 @@ def model_matrices(tracks, i, frames, *, hidden_scale_zero=False):
     return np.array(out)
 
 
-def assert_transform(got, want, *, metres=1e-5, angle=1e-4):
+def assert_transform(got, want, *, metres=2e-6, angle=1e-6):
     """Translation within ``metres``; the linear part within ``angle`` radians times its scale.
 
-    USD turns a quatf orient into a matrix through an angle from acos(w), which near the identity loses about
-    4e-5 rad in float32: far below what a viewer sees, and the 1e-4 rad the interop checks ask for.
+    The stage stores translate as float3, orient as quatd and scale as float3, so float32 bounds the
+    agreement (about 6e-8 relative). A quatf orient would not do: USD turns an orient into a matrix through
+    acos of its real part, which in float32 is up to 3e-4 rad off near the identity
+    (test_small_rotations_survive_usds_orient_evaluation).
     """
     got, want = np.asarray(got), np.asarray(want)
     np.testing.assert_allclose(got[..., :3, 3], want[..., :3, 3], atol=metres)
     np.testing.assert_allclose(got[..., :3, :3], want[..., :3, :3], atol=angle * np.abs(want[..., :3, :3]).max())
+
+
+def test_small_rotations_survive_usds_orient_evaluation(tmp_path):
+    """A leaf turned by 0.5 mrad: USD's matrix has the right angle (a quatf orient would give 0 or 0.7 mrad)."""
+    patterns = jsonio.read(PATTERNS, "leafusd.patterns")
+    cfg = scenefile.load_scene(SCENE, leaves=2, duration=0.2)
+    tracks = scene.build_tracks(patterns, cfg)
+    for angle in (5e-4, 2e-3):
+        tracks.orientation[0, :] = [np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)]
+        usd.write_stage(tmp_path / "s.usdc", tracks, species=[s.name for s in cfg.species],
+                        textures=[("a.png", "b.png")] * len(cfg.species))
+        m = usd.read_leaf_transforms(tmp_path / "s.usdc", tracks.ids[:1], np.array([0.0]))[0, 0]
+        got = np.arctan2(m[0, 1] / tracks.scale[0, 0, 0], m[0, 0] / tracks.scale[0, 0, 0])
+        assert got == pytest.approx(angle, abs=1e-8)
 
 
 @pytest.fixture(scope="module")

@@ -48,3 +48,13 @@ def test_usd_parses_the_samples_to_the_same_values():
 def test_bad_values_are_refused(bad, message):
     with pytest.raises(ValueError, match=message):
         usdtext.frame_samples(bad)
+
+
+def test_float64_spellings_read_back_within_two_units_in_the_last_place():
+    rng = np.random.default_rng(11)
+    bits = rng.integers(0, 2**63, 300_000, dtype=np.uint64).view(np.float64)
+    v = np.r_[bits[np.isfinite(bits) & (np.abs(bits) > usdtext.TINY)], rng.normal(size=100_000),
+              [1.0, -2.0, 0.1, 1e308, 1e-279, 0.9999995238]]
+    back = np.array([float(t) for t in usdtext.float_texts(v)])
+    assert (np.abs(back - v) <= 2 * np.spacing(np.abs(v))).all()
+    assert usdtext.float_texts(np.array([0.5, 1e-300, -3.0])) == ["5e-1", "0", "-3"]

@@ -10,14 +10,15 @@ is output frame f):
   layer's customLayerData as ``leafusd:background``).
 - ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
   opacity, with ``opacityThreshold`` 0.5 for cut-outs. Textures sit beside the stage under ``textures/``.
-- Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate``, ``orient`` and ``scale`` (all
-  float precision) at every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after
-  it is removed); children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both
-  face the camera and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over.
-  Blender's USD importer ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero
-  while it is hidden, and each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples
-  ``STEP`` apart). Per-leaf metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``, ``leafusd:species``,
-  ``leafusd:appearFrame``, ``leafusd:patterns``.
+- Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate`` (float3), ``orient`` (quatd: USD
+  evaluates a quatf near identity through acos of its float real part, up to 3e-4 rad off) and ``scale`` (float3) at
+  every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
+  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both face the camera
+  and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over. Blender's USD importer
+  ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero while it is hidden, and
+  each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples ``STEP`` apart). Per-leaf
+  metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``, ``leafusd:species``, ``leafusd:appearFrame``,
+  ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
   ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
 """
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..scene import card_geometry
 
 try:
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
@@ -48,30 +50,6 @@ STEP = 1e-3
 
 OPACITY_THRESHOLD = 0.5
 FOCAL_MM = 35.0
-
-
-def card_points(length: float, width: float) -> np.ndarray:
-    """Corners of a card in its local XY plane, centred, length along X: (4, 3) float64, counter-clockwise."""
-    a, b = length / 2.0, width / 2.0
-    return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
-
-
-def card_geometry(length: float, width: float, *, facing_back: bool = False) -> tuple:
-    """A card in its local XY plane, length along X; the texture's u runs along X and v along Y.
-
-    ``facing_back`` makes the card face -Z (the back of a card that turns over, in tilt mode), with v mirrored so
-    that, seen from behind, its texture reads as drawn.
-
-    Returns
-    -------
-    points : (4, 3) float32, st : (4, 2) float32, normal : (3,) float32
-    """
-    pts = card_points(length, width)
-    st = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    if facing_back:  # wind the other way, and mirror v: rolled over about X, the viewer sees Y reversed
-        pts, st = pts[::-1], (np.array([0.0, 1.0]) + np.array([1.0, -1.0]) * st)[::-1]
-    normal = np.array([0.0, 0.0, -1.0 if facing_back else 1.0])
-    return pts.astype(np.float32), st.astype(np.float32), normal.astype(np.float32)
 
 
 def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_back: bool = False) -> UsdGeom.Mesh:
@@ -136,16 +114,9 @@ def _camera(stage: Usd.Stage, tracks) -> None:
 
 
 def _background(stage: Usd.Stage, tracks, texture: str, aspect_image: float) -> None:
-    depth = float(tracks.depths[-1]) * 1.25 + 1.0
-    half_h = depth * np.tan(np.radians(tracks.camera["fov"]) / 2.0)
-    half_w = half_h * tracks.camera["aspect"]
-    # cover the frame, keeping the plate's aspect (crop, do not stretch)
-    if half_w / half_h > aspect_image:
-        w, h = 2 * half_w, 2 * half_w / aspect_image
-    else:
-        w, h = 2 * half_h * aspect_image, 2 * half_h
+    centre, w, h = tracks.background_card(aspect_image)
     xf = UsdGeom.Xform.Define(stage, "/World/Background")
-    xf.AddTranslateOp().Set(Gf.Vec3d(0.0, tracks.camera["position"][1], -depth))
+    xf.AddTranslateOp().Set(Gf.Vec3d(*centre.tolist()))
     mesh = _mesh(stage, "/World/Background/plate", w, h)
     _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutout=False))
 
@@ -176,16 +147,24 @@ def _usda_string(text: str) -> str:
     return json.dumps(text, ensure_ascii=False)  # USD text strings take the same escapes as JSON's
 
 
-def _step_entries(shown: np.ndarray, on: str, off: str, *, hold: bool) -> str:
-    """Samples of a value that is ``on`` where ``shown`` and ``off`` elsewhere, authored at frame 0 and where it
-    changes. ``hold`` leaves it at that (token visibility holds); otherwise a sample STEP before each change keeps
-    the old value, so a linearly interpolated scale changes within STEP rather than fading over a frame."""
+def _changes(shown: np.ndarray) -> list[list[int]]:
+    """Per row of an (L, F) bool array, the frames where it differs from the frame before."""
+    rows, cols = np.nonzero(shown[:, 1:] != shown[:, :-1])
+    return [c.tolist() for c in np.split(cols + 1, np.searchsorted(rows, np.arange(1, shown.shape[0])))]
+
+
+def _step_entries(first: bool, changes: list[int], on: str, off: str, *, hold: bool) -> str:
+    """Samples of a value that starts ``on`` if ``first`` (else ``off``) and flips at each frame of ``changes``.
+    ``hold`` leaves it at that (token visibility holds); otherwise a sample STEP before each change keeps the old
+    value, so a linearly interpolated scale changes within STEP rather than fading over a frame."""
     value = (off, on)
-    entries = [f"0: {value[shown[0]]},"]
-    for f in (np.flatnonzero(shown[1:] != shown[:-1]) + 1).tolist():
+    state = bool(first)
+    entries = [f"0: {value[state]},"]
+    for f in changes:
         if not hold:
-            entries.append(f"{f - STEP!r}: {value[shown[f - 1]]},")
-        entries.append(f"{f}: {value[shown[f]]},")
+            entries.append(f"{f - STEP!r}: {value[state]},")
+        state = not state
+        entries.append(f"{f}: {value[state]},")
     return "\n".join(entries)
 
 
@@ -209,12 +188,13 @@ def _card_text(geometry: tuple, material: str) -> str:
     ])
 
 
-def _card_mesh(name: str, body: str, side: np.ndarray | None) -> str:
-    """A leaf's card mesh child; ``side`` (sprite mode) is where it shows, as visibility and a step scale."""
+def _card_mesh(name: str, body: str, side: tuple[bool, list[int]] | None) -> str:
+    """A leaf's card mesh child; ``side`` (sprite mode: shown at frame 0, and the frames where that flips) is
+    where it shows, as visibility and a step scale."""
     lines = [f'def Mesh "{name}" (\nprepend apiSchemas = ["MaterialBindingAPI"]\n)\n{{', body]
     if side is not None:
-        lines += [f"token visibility.timeSamples = {{\n{_step_entries(side, INHERITED, INVISIBLE, hold=True)}\n}}",
-                  f"float3 xformOp:scale:side.timeSamples = {{\n{_step_entries(side, ONE, ZERO, hold=False)}\n}}",
+        lines += [f"token visibility.timeSamples = {{\n{_step_entries(*side, INHERITED, INVISIBLE, hold=True)}\n}}",
+                  f"float3 xformOp:scale:side.timeSamples = {{\n{_step_entries(*side, ONE, ZERO, hold=False)}\n}}",
                   'uniform token[] xformOpOrder = ["xformOp:scale:side"]']
     return "\n".join(lines) + "\n}"
 
@@ -223,19 +203,21 @@ def _leaves_text(tracks, species: list[str]) -> str:
     """``/World/Leaves`` of the Xform form as USD text: each leaf Xform with its metadata, its time-sampled
     translate, orient, scale and visibility, and its two card meshes."""
     sprite_mode = tracks.mode == "sprite"
-    scale = exported_scale(tracks).astype(np.float32)
+    scale = tracks.exported_scale().astype(np.float32)
     translate = usdtext.frame_samples(tracks.position.astype(np.float32))
-    orient = usdtext.frame_samples(tracks.orientation.astype(np.float32))  # (w, x, y, z), as USD text spells quats
+    # quatd, not quatf: USD turns an orient into a matrix through acos(real part), which a float32 real part
+    # near 1 leaves up to 3e-4 rad off for small rotations; (w, x, y, z), as USD text spells quaternions
+    orient = usdtext.frame_samples(tracks.orientation)
     scales = usdtext.frame_samples(scale)
     cards = [(_card_text(card_geometry(length, width), f"/World/Looks/{name}_front"),
               _card_text(card_geometry(length, width, facing_back=not sprite_mode), f"/World/Looks/{name}_back"))
              for (length, width), name in zip(tracks.card, species, strict=True)]
-    visible, front = tracks.visible.astype(np.intp), tracks.front.astype(np.intp)
+    visible, front = tracks.visible, tracks.front
+    visible_changes, front_changes = _changes(visible), _changes(front)
     parts = ['#usda 1.0\ndef Xform "World"\n{\ndef Scope "Leaves"\n{']
     for i, leaf in enumerate(tracks.ids):
         k = int(tracks.species[i])
-        hides = (np.flatnonzero(visible[i, 1:] != visible[i, :-1]) + 1).tolist()  # the scale steps there
-        steps = "".join(f"{f - STEP!r}: {_usda_value(scale[i, f - 1])},\n" for f in hides)
+        steps = "".join(f"{f - STEP!r}: {_usda_value(scale[i, f - 1])},\n" for f in visible_changes[i])
         patterns = ", ".join(_usda_string(p) for p in tracks.patterns[i])
         parts += [
             f'def Xform "{leaf}"\n{{',
@@ -245,22 +227,18 @@ def _leaves_text(tracks, species: list[str]) -> str:
             f"custom string[] leafusd:patterns = [{patterns}]",
             f"custom string leafusd:species = {_usda_string(species[k])}",
             'token visibility = "inherited"',
-            f"token visibility.timeSamples = {{\n{_step_entries(visible[i], INHERITED, INVISIBLE, hold=True)}\n}}",
+            "token visibility.timeSamples = {\n"
+            f"{_step_entries(visible[i, 0], visible_changes[i], INHERITED, INVISIBLE, hold=True)}\n}}",
             f"float3 xformOp:translate.timeSamples = {{\n{translate[i]}\n}}",
-            f"quatf xformOp:orient.timeSamples = {{\n{orient[i]}\n}}",
+            f"quatd xformOp:orient.timeSamples = {{\n{orient[i]}\n}}",
             f"float3 xformOp:scale.timeSamples = {{\n{steps}{scales[i]}\n}}",
             'uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:orient", "xformOp:scale"]',
-            _card_mesh(f"{leaf}_front", cards[k][0], front[i] if sprite_mode else None),
-            _card_mesh(f"{leaf}_back", cards[k][1], 1 - front[i] if sprite_mode else None),
+            _card_mesh(f"{leaf}_front", cards[k][0], (front[i, 0], front_changes[i]) if sprite_mode else None),
+            _card_mesh(f"{leaf}_back", cards[k][1], (not front[i, 0], front_changes[i]) if sprite_mode else None),
             "}",
         ]
     parts.append("}\n}\n")
     return "\n".join(parts)
-
-
-def exported_scale(tracks) -> np.ndarray:
-    """The leaf scale the Xform form writes: the tracks' scale, zero where the leaf is not visible. (L, F, 3)"""
-    return tracks.scale * tracks.visible[..., None]
 
 
 def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
@@ -336,7 +314,9 @@ def write_stage(
         if instancing == "xform":  # the leaves first, read from USD text (see _leaves_text), then the rest
             layer = Sdf.Layer.CreateAnonymous(".usda")
             layer.ImportFromString(_leaves_text(tracks, species))
-            stage = Usd.Stage.Open(layer)
+            # compose only what the Usd API authors next, not the thousands of leaves
+            mask = Usd.StagePopulationMask([Sdf.Path(f"/World/{p}") for p in ("Looks", "Camera", "Background")])
+            stage = Usd.Stage.OpenMasked(layer, mask)
         else:
             stage = Usd.Stage.CreateNew(str(tmp))
         world = UsdGeom.Xform.Define(stage, "/World")

@@ -2,12 +2,17 @@
 
 USD's text parser reads time samples faster than the Python API can author them one by one (a loop of
 ``Sdf.Layer.SetTimeSample`` calls, about 2 µs a sample), so the USD writer spells the per-frame samples here and
-lets USD parse them. The spelling is exact: nine significant digits name a float32 uniquely, and the float64
-scaling errs by far less than half a unit of the ninth digit, so each number parses (to double, then to float)
-back to the same float32. The kernel is compiled with numba; no pxr here.
+lets USD parse them. The kernel is compiled with numba; no pxr here.
+
+- float32 values get nine significant digits, which name a float32 uniquely; the float64 scaling errs by far
+  less than half a unit of the ninth digit, so each parses (to double, then to float) back to the same float32.
+- float64 values get seventeen, and read back within two units in the last place (the scaling's own rounding).
+  Magnitudes below 1e-280 are written as 0.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -16,7 +21,9 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency
     raise ImportError("the USD export needs numba: pip install numba") from None
 
-_POW10 = 10.0 ** np.arange(-60, 61)  # 10**k at _POW10[k + 60]
+_POW10 = np.array([float(f"1e{k}") for k in range(-300, 301)])  # 10**k at _POW10[k + 300], each correctly rounded
+TINY = 1e-280
+_DIGIT_PAIRS = np.frombuffer("".join(f"{k:02d}" for k in range(100)).encode(), np.uint8).copy()
 
 
 @njit(cache=True)
@@ -34,37 +41,49 @@ def _put_int(out: np.ndarray, pos: int, value: int) -> int:
 
 
 @njit(cache=True)
-def _put_float(out: np.ndarray, pos: int, value: np.float32) -> int:
-    """Write a float32 as the shortest of ``d.dddddddde±x`` with trailing zeros dropped; return the new end."""
+def _put_float(out: np.ndarray, pos: int, value, digits: int) -> int:
+    """Write ``value`` as ``d.ddd…e±x`` with ``digits`` significant digits, trailing zeros dropped; return the
+    new end."""
     x = abs(np.float64(value))
     if value < 0 or (value == 0 and np.signbit(value)):
         out[pos] = 45  # '-'
         pos += 1
-    if x == 0:
+    if x < TINY:
         out[pos] = 48
         return pos + 1
-    e = int(np.floor(np.log10(x)))
-    m = np.rint(x * _POW10[68 - e])
-    while m >= 1e9:  # log10 may land one decade off next to a power of ten
+    e = int(np.floor((math.frexp(x)[1] - 1) * 0.30102999566398120))  # the decade, or one below it
+    low, high = 10.0 ** (digits - 1), 10.0 ** digits
+    m = np.rint(x * _POW10[300 + digits - 1 - e])
+    while m >= high:
         e += 1
-        m = np.rint(x * _POW10[68 - e])
-    while m < 1e8:
+        m = np.rint(x * _POW10[300 + digits - 1 - e])
+    while m < low:
         e -= 1
-        m = np.rint(x * _POW10[68 - e])
+        m = np.rint(x * _POW10[300 + digits - 1 - e])
     mantissa = np.int64(m)
-    fraction = mantissa % 100000000
-    out[pos] = 48 + mantissa // 100000000
+    lead = np.int64(low)
+    fraction = mantissa % lead
+    out[pos] = 48 + mantissa // lead
     pos += 1
     if fraction:
         out[pos] = 46  # '.'
         pos += 1
-        width = 8
-        while fraction % 10 == 0:
+        width = digits - 1
+        while fraction % 100 == 0:
+            fraction //= 100
+            width -= 2
+        if fraction % 10 == 0:
             fraction //= 10
             width -= 1
-        for k in range(width - 1, -1, -1):
-            out[pos + k] = 48 + fraction % 10
-            fraction //= 10
+        k = width
+        while k >= 2:  # two digits a division
+            pair = fraction % 100
+            fraction //= 100
+            out[pos + k - 1] = _DIGIT_PAIRS[2 * pair + 1]
+            out[pos + k - 2] = _DIGIT_PAIRS[2 * pair]
+            k -= 2
+        if k:
+            out[pos] = 48 + fraction
         pos += width
     if e:
         out[pos] = 101  # 'e'
@@ -77,7 +96,7 @@ def _put_float(out: np.ndarray, pos: int, value: np.float32) -> int:
 
 
 @njit(cache=True)
-def _frame_samples_kernel(values: np.ndarray, out: np.ndarray, ends: np.ndarray) -> None:
+def _frame_samples_kernel(values: np.ndarray, out: np.ndarray, ends: np.ndarray, digits: int) -> None:
     leaves, frames, n = values.shape
     pos = 0
     for i in range(leaves):
@@ -87,7 +106,7 @@ def _frame_samples_kernel(values: np.ndarray, out: np.ndarray, ends: np.ndarray)
             out[pos + 1] = 40  # '('
             pos += 2
             for c in range(n):
-                pos = _put_float(out, pos, values[i, f, c])
+                pos = _put_float(out, pos, values[i, f, c], digits)
                 out[pos] = 44 if c < n - 1 else 41  # ',' or ')'
                 pos += 1
             out[pos] = 44
@@ -101,27 +120,29 @@ def frame_samples(values: np.ndarray) -> list[str]:
 
     Parameters
     ----------
-    values : (L, F, n) float, finite; cast to float32, the precision the texts keep exactly
+    values : (L, F, n) float32 or float64 (other types are cast to float64), finite
 
     Returns
     -------
     L strings, each with F entries for frames 0 … F-1
     """
-    v = np.ascontiguousarray(values, dtype=np.float32)
+    v = np.asarray(values)
+    v = np.ascontiguousarray(v, dtype=np.float32 if v.dtype == np.float32 else np.float64)
+    digits = 9 if v.dtype == np.float32 else 17
     if v.ndim != 3:
         raise ValueError(f"frame_samples wants (leaves, frames, components) values, not shape {v.shape}")
     if not np.isfinite(v).all():
         raise ValueError("USD text needs finite values; these hold NaN or infinity")
     leaves, frames, n = v.shape
-    out = np.empty(leaves * frames * (len(str(frames)) + 5 + 16 * n), dtype=np.uint8)
+    out = np.empty(leaves * frames * (len(str(frames)) + 5 + (digits + 8) * n), dtype=np.uint8)
     ends = np.zeros(leaves, dtype=np.int64)
-    _frame_samples_kernel(v, out, ends)
+    _frame_samples_kernel(v, out, ends, digits)
     text = out[: ends[-1] if leaves else 0].tobytes().decode("ascii")
     starts = [0, *ends[:-1].tolist()]
     return [text[a:b] for a, b in zip(starts, ends.tolist(), strict=True)]
 
 
 def float_texts(values: np.ndarray) -> list[str]:
-    """Each float32 of a 1-D array spelled as in :func:`frame_samples` (for tests and small values)."""
-    v = np.asarray(values, dtype=np.float32).reshape(1, -1, 1)
+    """Each value of a 1-D float32 or float64 array spelled as in :func:`frame_samples` (for tests)."""
+    v = np.asarray(values).reshape(1, -1, 1)
     return [entry.split(":(", 1)[1].rstrip("),") for entry in frame_samples(v)[0].splitlines()]
