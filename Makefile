@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv engines test lint demo bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -14,10 +14,14 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# The engine-side consumers of the glTF tests: tinygltf (apt) and the Khronos validator and three.js (npm).
+engines:
+	bash tests/interop/setup_engines.sh
+
 lint: $(STAMP)
 	$(PY) -m ruff check leafusd tests bench docs samples
 
-test: $(STAMP) lint
+test: $(STAMP) lint engines
 	$(PY) -m pytest -q
 
 # Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, extract its features,
@@ -38,6 +42,8 @@ bench: $(STAMP)
 	$(PY) bench/learn_quality.py
 	$(PY) bench/learn_speed.py
 	$(PY) bench/scene_scale.py
+	$(PY) bench/export_usd.py
+	$(PY) bench/export_gltf.py
 
 clean:
-	rm -rf $(VENV) $(DEMO) .pytest_cache
+	rm -rf $(VENV) $(DEMO) .pytest_cache tests/interop/node_modules

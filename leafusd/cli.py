@@ -24,7 +24,7 @@ EXAMPLES = {
     "compare": "leafusd compare features.json footage/truth.json",
     "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
     "export": "leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "
-              "--format usda,usdc,usdz",
+              "--format usdc,glb",
     "plot": "leafusd plot patterns.json -o patterns.png --samples features.json\n"
             "  leafusd plot samples/scenes/autumn_street.toml -o tracks.png",
 }
@@ -258,12 +258,14 @@ def build_parser() -> Parser:
     p.add_argument("--seed", type=seed_type, default=0, help="random seed (default 0)")
     p.set_defaults(func=cmd_learn)
 
-    p = add("export", "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) assets.")
+    p = add("export", "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) "
+                      "assets.")
     p.add_argument("input", metavar="INPUT", nargs="?",
                    help="patterns JSON, features JSON or videos (default: the scene's patterns file)")
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
-    p.add_argument("--format", default="usda,usdc,usdz", help="comma-separated: usda, usdc, usdz (default all)")
+    p.add_argument("--format", default="usda,usdc,usdz,glb,gltf",
+                   help="comma-separated: usda, usdc, usdz, glb, gltf (default all)")
     p.add_argument("--name", help="file name stem (default: the scene's name)")
     p.add_argument("--instancing", default="auto", choices=["auto", "xform", "pointinstancer"],
                    help="xform (one prim per leaf), pointinstancer, or auto (above 2000 leaves)")

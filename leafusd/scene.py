@@ -544,7 +544,8 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     # the patterns each leaf actually plays in the shot
     ends = np.cumsum(atlas.length[pieces], axis=1)
     last = np.array([np.searchsorted(ends[i], tau[i].max(), side="right") for i in range(n)])
-    used = [[ps.ids[p] for p in order[i, : min(last[i], pieces.shape[1] - 1) // 2 + 1]] for i in range(n)]
+    used = [list(dict.fromkeys(ps.ids[p] for p in order[i, : min(last[i], pieces.shape[1] - 1) // 2 + 1]))
+            for i in range(n)]  # each once, in the order the leaf first plays it
     camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect}
     return Tracks(
         fps=cfg.fps, mode=cfg.mode, ids=[f"leaf_{i:04d}" for i in range(n)], species=species, layer=layer,

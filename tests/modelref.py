@@ -19,14 +19,22 @@ def slerp(q0, q1, t):
     return (np.sin((1 - t) * a) * q0 + np.sin(t * a) * q1) / np.sin(a)
 
 
-def model_matrix(tracks, i, frame, scale):
+def nlerp(q0, q1, t):
+    """Component-wise interpolation, then normalised: what a player of quaternion f-curves (Blender) shows."""
+    if np.dot(q0, q1) < 0:
+        q1 = -q1
+    q = (1 - t) * q0 + t * q1
+    return q / np.linalg.norm(q)
+
+
+def model_matrix(tracks, i, frame, scale, *, rotation="slerp"):
     """The scene model at a fractional frame, interpolated as USD and glTF do: lerp translate and scale, slerp
-    orient. A 4x4 world matrix (column vectors, translation in the last column)."""
+    orient (or ``rotation="nlerp"``). A 4x4 world matrix (column vectors, translation in the last column)."""
     f0 = int(np.floor(frame))
     f1, t = min(f0 + 1, tracks.frames - 1), frame - f0
     pos = (1 - t) * tracks.position[i, f0] + t * tracks.position[i, f1]
     sc = (1 - t) * scale[i, f0] + t * scale[i, f1]
-    w, x, y, z = slerp(tracks.orientation[i, f0], tracks.orientation[i, f1], t)
+    w, x, y, z = (slerp if rotation == "slerp" else nlerp)(tracks.orientation[i, f0], tracks.orientation[i, f1], t)
     r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                   [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                   [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

@@ -17,6 +17,8 @@ from leafusd import export
 from leafusd.errors import InputError
 from leafusd.exchange import gltf, jsonio, scenefile, usd
 
+from .conftest import run_cli
+
 ROOT = Path(__file__).resolve().parent.parent
 INTEROP = ROOT / "tests" / "interop"
 SAMPLES = ROOT / "samples"
@@ -287,3 +289,15 @@ def test_a_wrong_suffix_is_refused(tmp_path, scenes):
     _, tracks = scenes["autumn_street"]
     with pytest.raises(InputError, match="must end in .glb or .gltf"):
         gltf.write_gltf(tmp_path / "x.obj", tracks, species=[], textures=[], folder=tmp_path)
+
+
+def test_cli_exports_gltf_and_refuses_an_unknown_format(tmp_path):
+    small = ("--scene", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "--leaves", "4", "--duration", "0.5")
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path), *small, "--format", "glb,gltf")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cherry_blossom.bin", "cherry_blossom.glb",
+                                                          "cherry_blossom.gltf", "textures"]
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "x"), "--format", "glb,fbx")
+    assert r.returncode == 2 and "fbx" in r.stderr and "glb" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path), *small, "--format", "gltf")
+    assert r.returncode == 2 and "--force" in r.stderr and "cherry_blossom.bin" in r.stderr

@@ -27,7 +27,7 @@ def exported(tmp_path_factory):
     out = tmp_path_factory.mktemp("blender")
     patterns = jsonio.read(SAMPLES / "patterns" / "maple.json", "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=8, duration=1.5)
-    xform = export.export(patterns, cfg, out / "xform", formats=["usda", "usdc"], instancing="xform")
+    xform = export.export(patterns, cfg, out / "xform", formats=["usda", "usdc", "glb", "gltf"], instancing="xform")
     inst = export.export(patterns, cfg, out / "inst", formats=["usdc"], instancing="pointinstancer")
     return out, xform["tracks"], inst["tracks"]
 
@@ -63,6 +63,33 @@ def test_blender_sees_the_scene_models_leaves(blender, exported, tmp_path, suffi
                 shown, hidden = (front, back) if tracks.front[i, int(f)] else (back, front)
                 assert shown.min() > 1e-3 and np.abs(hidden).max() < 1e-9
     assert checked == len(names) * len(FRAMES)
+
+
+@pytest.mark.parametrize("suffix", ["glb", "gltf"])
+def test_blender_plays_the_gltf(blender, exported, tmp_path, suffix):
+    """glTF in Blender: world = C·M·C⁻¹. Blender turns rotation keys into quaternion f-curves and interpolates
+    them component by component (nlerp), so between frames it is held to the nlerp of the model's keys; at
+    frames, to the model itself."""
+    out, tracks, _ = exported
+    names = tracks.ids[:5]
+    data = dump(blender, out / "xform" / f"autumn_street.{suffix}", tmp_path / "g.json", "--names", ",".join(names))
+    scale = tracks.exported_scale()
+    for i, leaf in enumerate(names):
+        for f in FRAMES:
+            got = np.array(data["objects"][leaf]["frames"][f"{f:g}"]["matrix_world"])
+            want = C @ model_matrix(tracks, i, f, scale, rotation="nlerp") @ C.T
+            assert_close(got, want, metres=1e-5, radians=1e-4)
+            if float(f).is_integer():
+                assert_close(got, C @ model_matrix(tracks, i, f, scale) @ C.T, metres=1e-5, radians=1e-4)
+            whole = int(f)
+            shows = (tracks.visible[i, whole] and tracks.front[i, whole], tracks.visible[i, whole]
+                     and not tracks.front[i, whole])
+            for side, shown in zip(("front", "back"), shows, strict=True):
+                world = np.array(data["objects"][f"{leaf}_{side}"]["frames"][f"{f:g}"]["world_scale"])
+                leaf_scale = np.array(data["objects"][leaf]["frames"][f"{f:g}"]["world_scale"])
+                # a side shown has its leaf's scale (its own is 1); a side hidden has none
+                np.testing.assert_allclose(world, leaf_scale if shown else 0.0, atol=1e-6)
+                assert not shown or world.min() > 1e-3
 
 
 def test_blender_sees_the_pointinstancer(blender, exported, tmp_path):

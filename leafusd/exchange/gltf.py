@@ -100,6 +100,11 @@ def key_times(frames: int, fps: float) -> np.ndarray:
     return t
 
 
+def _short(values) -> list[float]:
+    """Float32 values as the shortest decimals that read back as the same float32s (JSON needs no more)."""
+    return [float(np.format_float_positional(v, unique=True)) for v in np.asarray(values, dtype=np.float32).ravel()]
+
+
 def _continuous(quats: np.ndarray) -> np.ndarray:
     """Quaternions (L, F, 4) with each one in the hemisphere of the one before, so that loaders which interpolate
     component-wise (Blender's f-curves) turn the short way, as slerp does."""
@@ -219,15 +224,17 @@ def build(tracks, *, species: list[str], textures: list[tuple[str, str]], folder
     rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
     scale = tracks.exported_scale().astype(np.float32)
     times = key_times(frames, tracks.fps)
-    # the side keys: a key at frame 0 and at each change; a side that always shows has none
+    # the side keys: one input per leaf (frame 0 and each frame where either side changes) and a 0/1 VEC3
+    # output per side; a side that always shows has no channel
     side_keys = []
-    for shown_pair in _side_channels(tracks):
-        for shown in shown_pair:
-            change = np.flatnonzero(np.r_[True, shown[1:] != shown[:-1]])
-            side_keys.append(None if change.size == 1 and shown[0] else (
-                times[change], np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1)))
+    for front, back in _side_channels(tracks):
+        change = np.flatnonzero(np.r_[True, (front[1:] != front[:-1]) | (back[1:] != back[:-1])])
+        outputs = [None if change.size == 1 and shown[0] else
+                   np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1) for shown in (front, back)]
+        side_keys.append(None if all(o is None for o in outputs) else (times[change], outputs))
     # all animation data in one view: the time input, every leaf's T, R, S, then the side keys
-    parts = [times, position, rotation, scale] + [a for keys in side_keys if keys for a in keys]
+    parts = [times, position, rotation, scale] + [a for keys in side_keys if keys for a in (keys[0], *keys[1])
+                                                  if a is not None]
     offsets = np.cumsum([0] + [p.nbytes for p in parts[:-1]]).tolist()
     aview = blob.view(b"".join(p.tobytes() for p in parts))
     time_acc = _accessor(doc, aview, 0, times, bounds=True)
@@ -238,30 +245,34 @@ def build(tracks, *, species: list[str], textures: list[tuple[str, str]], folder
         anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
                                                  target=gl.AnimationChannelTarget(node=node, path=path)))
 
-    next_side = 4
+    next_part = 4
     for i, leaf in enumerate(tracks.ids):
         node = len(nodes)
         k = int(tracks.species[i])
         nodes.append(gl.Node(
-            name=leaf, children=[node + 1, node + 2], translation=position[i, 0].tolist(),
-            rotation=rotation[i, 0].tolist(), scale=scale[i, 0].tolist(),
-            extras={"leafusd": {"layer": int(tracks.layer[i]), "depthCoefficient": float(tracks.coefficient[i]),
+            name=leaf, children=[node + 1, node + 2], translation=_short(position[i, 0]),
+            rotation=_short(rotation[i, 0]), scale=_short(scale[i, 0]),
+            extras={"leafusd": {"layer": int(tracks.layer[i]), "depthCoefficient": _short(tracks.coefficient[i])[0],
                                 "species": species[k], "appearFrame": int(tracks.appear[i]),
                                 "patterns": list(tracks.patterns[i])}}))
         nodes[leaves_node].children.append(node)
         for part, path in ((1, "translation"), (2, "rotation"), (3, "scale")):
             row = parts[part][i]
             channel(node, path, time_acc, _accessor(doc, aview, offsets[part] + i * row.nbytes, row, bounds=False))
+        keys = side_keys[i]
         for s, side in enumerate(("front", "back")):
-            keys = side_keys[2 * i + s]
-            nodes.append(gl.Node(name=f"{leaf}_{side}", mesh=2 * k + s,
-                                 scale=None if keys is None or keys[1][0, 0] == 1.0 else [0.0, 0.0, 0.0]))
-            if keys is None:
+            hidden_at_0 = keys is not None and keys[1][s] is not None and keys[1][s][0, 0] == 0.0
+            nodes.append(gl.Node(name=f"{leaf}_{side}", mesh=2 * k + s, scale=[0.0, 0.0, 0.0] if hidden_at_0 else None))
+        if keys is None:
+            continue
+        inp = _accessor(doc, aview, offsets[next_part], keys[0], bounds=True)
+        next_part += 1
+        for s, out_values in enumerate(keys[1]):
+            if out_values is None:
                 continue
-            inp = _accessor(doc, aview, offsets[next_side], keys[0], bounds=True)
-            out = _accessor(doc, aview, offsets[next_side + 1], keys[1], bounds=False)
+            out = _accessor(doc, aview, offsets[next_part], out_values, bounds=False)
+            next_part += 1
             channel(node + 1 + s, "scale", inp, out, gl.ANIM_STEP)
-            next_side += 2
     doc.animations.append(anim)
     doc.scenes.append(gl.Scene(name=name, nodes=[0], extras={"leafusd": {
         "name": name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(frames),

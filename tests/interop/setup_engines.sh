@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Install the engine-side consumers that the glTF tests run, on a fresh Debian machine:
+#   - tinygltf (apt: libtinygltf-dev, with g++ and pkg-config to build tests/interop/tinygltf_sample.cpp)
+#   - Node.js with the Khronos glTF-Validator and three.js (npm ci from the committed package-lock.json)
+# It does nothing that is already done. apt-get needs root (or sudo); CI runs as root.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+
+sudo_cmd=""
+if [ "$(id -u)" -ne 0 ]; then
+    sudo_cmd="sudo"
+fi
+
+missing=()
+[ -f /usr/include/tiny_gltf.h ] || missing+=(libtinygltf-dev)
+command -v g++ >/dev/null || missing+=(g++)
+command -v pkg-config >/dev/null || missing+=(pkg-config)
+command -v node >/dev/null || missing+=(nodejs)
+command -v npm >/dev/null || missing+=(npm)
+if [ ${#missing[@]} -gt 0 ]; then
+    echo "setup_engines: apt-get install ${missing[*]}"
+    $sudo_cmd apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+stamp="$here/node_modules/.leafusd-installed"
+if [ ! -f "$stamp" ] || [ "$here/package-lock.json" -nt "$stamp" ]; then
+    echo "setup_engines: npm ci in $here"
+    (cd "$here" && npm ci --no-audit --no-fund --loglevel=error)
+    touch "$stamp"
+fi
