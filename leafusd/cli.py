@@ -27,6 +27,10 @@ EXAMPLES = {
               "--format usdc,glb",
     "plot": "leafusd plot patterns.json -o patterns.png --samples features.json\n"
             "  leafusd plot samples/scenes/autumn_street.toml -o tracks.png",
+    "render": "leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"
+              "  leafusd render out/autumn_street.usdc -o out/preview.mp4\n"
+              "  leafusd render out/autumn_street.usdc --reference-out ref/ --size 320x180",
+    "validate": "leafusd validate out/ --reference ref/ --min-psnr 40",
 }
 
 
@@ -193,6 +197,38 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from .render import render
+
+    if args.output is None and args.reference_out is None:
+        raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
+    with progress_bar("render", not args.quiet) as bar:
+        summary = render(args.file, args.output, frames=args.frames, size=args.size, background=args.background,
+                         jobs=args.jobs, reference_out=args.reference_out, progress=bar)
+    if summary["default_camera"]:
+        say(args, f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)")
+    first, last = summary["frames"]
+    where = [args.output] if args.output else []
+    if args.reference_out:
+        where.append(f"reference frames {summary['reference']['frames']} to {args.reference_out}")
+    say(args, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
+              f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from .validate import report_text, validate
+
+    findings = validate(args.folder, reference=args.reference, min_psnr=args.min_psnr)
+    failed = any(f.status == "fail" for f in findings)
+    if args.json:
+        print(json.dumps({"folder": str(args.folder), "passed": not failed,
+                          "checks": [f.__dict__ for f in findings]}, indent=2))
+    elif not args.quiet or failed:
+        print(report_text(findings))
+    return 1 if failed else 0
+
+
 # ---------------------------------------------------------------------------------------------- parser
 def build_parser() -> Parser:
     common = argparse.ArgumentParser(add_help=False)
@@ -276,6 +312,25 @@ def build_parser() -> Parser:
     p.add_argument("--seed", type=seed_type, help="override the scene's seed")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.set_defaults(func=cmd_export)
+
+    p = add("render", "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF.")
+    p.add_argument("file", metavar="FILE", help=".usda, .usdc, .usdz, .glb or .gltf")
+    p.add_argument("-o", "--output", help="a folder (frame_00000.png, ...), a .mp4 (H.264) or a .gif (preview)")
+    p.add_argument("--frames", help="A:B (B excluded), A: or N; 0-based (default: all)")
+    p.add_argument("--size", help="WxH in pixels (default: 720 px high, at the camera's aspect)")
+    p.add_argument("--background", help="an image to fill the frame behind every card")
+    p.add_argument("--jobs", type=int, default=1, help="processes rendering frames in parallel (default 1)")
+    p.add_argument("--reference-out", metavar="REF_DIR",
+                   help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
+    p.set_defaults(func=cmd_render)
+
+    p = add("validate", "Validate an export folder: USD and glTF validation, renders of every format against "
+                        "each other, and against reference renders.")
+    p.add_argument("folder", metavar="OUT_DIR", help="a folder that `leafusd export` wrote")
+    p.add_argument("--reference", metavar="REF_DIR", help="reference renders from `leafusd render --reference-out`")
+    p.add_argument("--min-psnr", type=float, default=40.0, help="least PSNR against the reference, dB (default 40)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_validate)
 
     p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
     p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")

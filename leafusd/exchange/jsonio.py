@@ -23,6 +23,7 @@ FORMATS = {
     "leafusd.features": ("features.schema.json", 1),
     "leafusd.capture": ("capture.schema.json", 1),
     "leafusd.patterns": ("patterns.schema.json", 1),
+    "leafusd.reference": ("reference.schema.json", 1),
 }
 
 

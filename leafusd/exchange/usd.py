@@ -36,7 +36,7 @@ from ..errors import InputError
 from ..scene import card_geometry
 
 try:
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
+    from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
@@ -427,3 +427,169 @@ def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: n
             prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
             out[i, j] = np.array(cache.GetLocalToWorldTransform(prim))
     return out
+
+
+def _texture_of(prim: Usd.Prim) -> tuple[str | None, float | None, tuple | None]:
+    """The bound material's texture file (resolved), its opacity threshold (None: opaque) and its constant
+    diffuse colour when it has no texture."""
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    if not material:
+        return None, None, None
+    surface = material.ComputeSurfaceSource()[0]
+    if not surface:
+        return None, None, None
+    file, threshold, colour = None, None, None
+    diffuse = surface.GetInput("diffuseColor")
+    if diffuse:
+        source = diffuse.GetConnectedSource()
+        if source and source[0]:
+            tex = UsdShade.Shader(source[0].GetPrim())
+            f = tex.GetInput("file")
+            if f and f.Get() is not None:
+                asset = f.Get()
+                file = asset.resolvedPath or asset.path
+                if not asset.resolvedPath:
+                    raise InputError(f"{prim.GetStage().GetRootLayer().identifier}: the texture {asset.path!r} of "
+                                     f"{prim.GetPath()} cannot be found")
+        elif diffuse.Get() is not None:
+            colour = tuple(diffuse.Get())
+    opacity = surface.GetInput("opacity")
+    if opacity and (opacity.HasConnectedSource() or (opacity.Get() is not None and opacity.Get() < 1)):
+        thr = surface.GetInput("opacityThreshold")
+        threshold = float(thr.Get()) if thr and thr.Get() is not None and thr.Get() > 0 else 0.5
+    return file, threshold, colour
+
+
+def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """points (n, 3), uv (n, 2) in image space (v down) and triangles (t, 3) of a mesh; face-varying UVs are
+    split per corner."""
+    points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+    counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
+    indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    uv = np.zeros((len(points), 2))
+    if st and st.HasValue():
+        values = np.array(st.ComputeFlattened(time), dtype=np.float64).reshape(-1, 2)
+        if st.GetInterpolation() == UsdGeom.Tokens.faceVarying and len(values) == len(indices):
+            points, uv, indices = points[indices], values, np.arange(len(indices))
+        elif len(values) == len(points):
+            uv = values
+    uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])  # USD's v runs up the image
+    faces, start = [], 0
+    for c in counts:  # fans
+        faces += [[indices[start], indices[start + j], indices[start + j + 1]] for j in range(1, c - 1)]
+        start += c
+    return points, uv, np.array(faces, dtype=np.int64).reshape(-1, 3)
+
+
+def _read_texture(resolved: str) -> np.ndarray:
+    """A texture by its resolved path, a file or a file inside a .usdz (``pkg.usdz[inner.png]``): RGBA uint8."""
+    import cv2
+
+    asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+    data = asset.GetBuffer() if asset else None
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    if img is None:
+        raise InputError(f"{resolved}: cannot read the texture (missing, or not a PNG or JPEG)")
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGRA)
+    elif img.shape[2] == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2BGRA)
+    if img.dtype != np.uint8:
+        img = (img / 257).astype(np.uint8)
+    return cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA)
+
+
+def read_render_scene(path: str | os.PathLike):
+    """A stage as a :class:`leafusd.compositor.RenderScene`: every mesh (and every PointInstancer instance of a
+    prototype mesh) as a textured card, with its world matrix and visibility at each time code from the start to
+    the end, through pxr's xform cache; the first camera."""
+    from ..compositor import Camera, Card, RenderScene, default_camera
+
+    path = Path(path)
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise InputError(f"{path}: USD cannot open the file")
+    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    if not stage.HasAuthoredTimeCodeRange():
+        start, end = 0.0, 0.0
+    frames = int(round(end - start)) + 1
+    times = [Usd.TimeCode(start + f) for f in range(frames)]
+    caches = [UsdGeom.XformCache(t) for t in times]
+    textures: dict[str, np.ndarray] = {}
+
+    def texture(prim):
+        file, threshold, colour = _texture_of(prim)
+        if file is None:
+            rgb = np.clip(np.array(colour or (1.0, 1.0, 1.0)) * 255, 0, 255).astype(np.uint8)
+            return np.concatenate([rgb, [255]]).astype(np.uint8).reshape(1, 1, 4), threshold
+        if file not in textures:
+            textures[file] = _read_texture(file)
+        return textures[file], threshold
+
+    cards = []
+    instancers = []
+    it = iter(Usd.PrimRange(stage.GetPseudoRoot()))
+    for prim in it:
+        if prim.IsA(UsdGeom.PointInstancer):
+            instancers.append(UsdGeom.PointInstancer(prim))
+            it.PruneChildren()  # prototypes are drawn only as instances
+            continue
+        if not prim.IsA(UsdGeom.Mesh):
+            continue
+        mesh = UsdGeom.Mesh(prim)
+        points, uv, faces = _mesh_card_geometry(mesh, Usd.TimeCode.Default())
+        if not len(faces):
+            continue
+        tex, threshold = texture(prim)
+        img = UsdGeom.Imageable(prim)
+        world = np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
+        visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
+        cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex, cutoff=threshold,
+                          world=world, visible=visible))
+    for inst in instancers:
+        targets = inst.GetPrototypesRel().GetTargets()
+        protos = []  # per prototype: its meshes (local-to-prototype matrix, card geometry, texture)
+        for target in targets:
+            root = stage.GetPrimAtPath(target)
+            meshes = []
+            for p in Usd.PrimRange(root):
+                if p.IsA(UsdGeom.Mesh):
+                    rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
+                        else np.eye(4)
+                    meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
+                                   texture(p)))
+            protos.append(meshes)
+        parent = [np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches]
+        xforms = [np.array(inst.ComputeInstanceTransformsAtTime(t, t, UsdGeom.PointInstancer.IncludeProtoXform,
+                                                                UsdGeom.PointInstancer.IgnoreMask)) for t in times]
+        ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
+        proto_index = [np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times]
+        count = len(proto_index[0]) if frames else 0
+        for i in range(count):
+            used = sorted({int(pi[i]) for pi in proto_index})
+            for pidx in used:
+                for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
+                    world = np.array([parent[f] @ xforms[f][i].T @ rel for f in range(frames)])
+                    ids = [np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count) for t in times]
+                    hidden = [set(np.array(invisible_attr.Get(t) or []).tolist()) for t in times]
+                    visible = np.array([proto_index[f][i] == pidx and int(ids[f][i]) not in hidden[f]
+                                        for f in range(frames)])
+                    cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
+                                      faces=faces, texture=tex, cutoff=threshold, world=world, visible=visible))
+    if not cards:
+        raise InputError(f"{path}: the stage has no mesh to draw")
+    camera = None
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Camera):
+            gf = UsdGeom.Camera(prim).GetCamera(times[0])
+            m = np.array(gf.transform).T
+            m[:3, :3] /= np.linalg.norm(m[:3, :3], axis=0)
+            camera = Camera(world=m, fov=float(gf.GetFieldOfView(Gf.Camera.FOVVertical)), aspect=float(gf.aspectRatio),
+                            near=float(gf.clippingRange.min))
+            break
+    if camera is None:
+        camera = default_camera(cards)
+    data = stage.GetRootLayer().customLayerData
+    return RenderScene(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),
+                       frames=frames, cards=cards, camera=camera, source=str(path))

@@ -182,15 +182,19 @@ def read_clip(
     return clip
 
 
-def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264") -> None:
-    """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename)."""
+def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264",
+                crf: int | None = None) -> None:
+    """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename).
+
+    ``crf`` (H.264 only) trades size for quality; the default keeps camera-like sensor grain for the extractor.
+    """
     if codec not in CODECS:
         raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
     fourcc, suffix = CODECS[codec]
     t, h, w, _ = frames.shape
     with atomic_path(path, suffix=suffix) as tmp:
         if fourcc is None:
-            _write_h264(str(tmp), frames, fps)
+            _write_h264(str(tmp), frames, fps, crf=crf)
             return
         writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
         if not writer.isOpened():
@@ -202,7 +206,7 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
         writer.release()
 
 
-def _write_h264(path: str, frames: np.ndarray, fps: float) -> None:
+def _write_h264(path: str, frames: np.ndarray, fps: float, *, crf: int | None = None) -> None:
     try:
         import imageio_ffmpeg
     except ImportError:
@@ -210,7 +214,8 @@ def _write_h264(path: str, frames: np.ndarray, fps: float) -> None:
     t, h, w, _ = frames.shape
     writer = imageio_ffmpeg.write_frames(
         path, (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
-        output_params=["-crf", str(H264_CRF), "-tune", "grain", "-preset", "medium", "-threads", "1"],
+        output_params=["-crf", str(H264_CRF if crf is None else crf)] + (["-tune", "grain"] if crf is None else [])
+        + ["-preset", "medium", "-threads", "1"],
         ffmpeg_log_level="error",
     )
     writer.send(None)

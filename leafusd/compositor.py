@@ -1,0 +1,248 @@
+"""The reference software compositor: textured cards under an animated hierarchy, seen through a camera.
+
+It draws what an exported *file* says, not the in-memory scene: the readers (``exchange.usd.read_render_scene``,
+``exchange.gltf.read_render_scene``) turn a file into a :class:`RenderScene` of plain arrays, and this module
+projects and composites it. So a bug in a writer shows up in the renders.
+
+Drawing rules
+-------------
+- Each card's corners go through its world matrix and the camera (a pinhole with the file's vertical field of
+  view and aspect; pixel centres at half-integers). A card wholly behind the near plane, or seen from its back
+  (its faces are single-sided), is skipped, and so is a card whose world matrix has collapsed (a zero scale hides).
+- Quads are warped from the texture with a homography (exact perspective), other faces triangle by triangle with
+  an affine warp; the texture is sampled bilinearly.
+- The alpha rule is the material's: a cut-out shows where the filtered alpha is at least its cutoff (glTF MASK's
+  ``alphaCutoff``, USD's ``opacityThreshold``); an opaque card shows everywhere inside its outline.
+- Cards are drawn from far to near (by the depth of their centre) over the background, with no blending: every
+  pixel is one texel colour. Colours stay in the textures' sRGB encoding throughout: the compositor is
+  consistently sRGB, which MASK cut-outs (no partial coverage) make exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .errors import InputError
+
+#: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
+DEFAULT_FOV = 40.0
+
+
+@dataclass
+class Card:
+    """One textured mesh of a file.
+
+    points : (n, 3) float64, local vertices
+    uv : (n, 2) float64, texture coordinates in image space (0, 0 top left, 1, 1 bottom right)
+    faces : (t, 3) int, triangles (a quad is two, 0-1-2 and 0-2-3, with its corners in order)
+    texture : (h, w, 4) uint8 RGBA, sRGB
+    cutoff : alpha cutoff in [0, 1] for cut-outs, or None for opaque
+    world : (F, 4, 4) float64 world matrices (column vectors) at each output frame
+    visible : (F,) bool
+    """
+
+    name: str
+    points: np.ndarray
+    uv: np.ndarray
+    faces: np.ndarray
+    texture: np.ndarray
+    cutoff: float | None
+    world: np.ndarray
+    visible: np.ndarray
+    quad: bool = field(init=False)
+
+    def __post_init__(self):
+        # a quad with its corners in order is warped with one homography
+        self.quad = len(self.points) == 4 and np.array_equal(self.faces, [[0, 1, 2], [0, 2, 3]])
+
+
+@dataclass
+class Camera:
+    """world : (4, 4) float64, camera to world (looking along its -Z, up +Y); fov : vertical, degrees."""
+
+    world: np.ndarray
+    fov: float
+    aspect: float
+    near: float = 0.01
+    default: bool = False
+
+
+@dataclass
+class RenderScene:
+    name: str
+    fps: float
+    frames: int
+    cards: list[Card]
+    camera: Camera
+    source: str = ""
+
+
+def default_camera(cards: list[Card], aspect: float = 16 / 9) -> Camera:
+    """A camera for a file that has none: looking along -Z at the cards' bounds at frame 0, framing them."""
+    corners = [(c.world[0] @ np.c_[c.points, np.ones(len(c.points))].T).T[:, :3] for c in cards if c.visible[0]]
+    if not corners:
+        corners = [(c.world[0] @ np.c_[c.points, np.ones(len(c.points))].T).T[:, :3] for c in cards]
+    pts = np.concatenate(corners)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2
+    half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect, 1e-3) * 1.1
+    distance = half / np.tan(np.radians(DEFAULT_FOV) / 2)
+    world = np.eye(4)
+    world[:3, 3] = [centre[0], centre[1], hi[2] + distance]
+    return Camera(world=world, fov=DEFAULT_FOV, aspect=aspect, default=True)
+
+
+def parse_frames(text: str | None, frames: int) -> range:
+    """``A:B`` (B exclusive), ``A:`` or ``N`` against a file of ``frames`` frames."""
+    if not text:
+        return range(frames)
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            start, stop = int(a) if a else 0, int(b) if b else frames
+        else:
+            start = int(text)
+            stop = start + 1
+    except ValueError:
+        raise InputError(f"--frames: want A:B, A: or N (0-based frame numbers), got {text!r}") from None
+    if not 0 <= start < stop <= frames:
+        raise InputError(f"--frames {text}: outside the animation, which has frames 0 to {frames - 1}")
+    return range(start, stop)
+
+
+class Compositor:
+    """Renders frames of a :class:`RenderScene` at ``size`` (width, height), optionally over a background image
+    that fills the frame (behind every card)."""
+
+    def __init__(self, scene: RenderScene, size: tuple[int, int], *, background: np.ndarray | None = None):
+        self.scene = scene
+        self.width, self.height = size
+        if self.width < 2 or self.height < 2:
+            raise InputError(f"--size {self.width}x{self.height}: too small")
+        cam = scene.camera
+        self.view = np.linalg.inv(cam.world)
+        # the vertical field of view spans the height; pixels are square, so a frame wider than the camera's
+        # aspect shows more at the sides
+        self.focal = (self.height / 2) / np.tan(np.radians(cam.fov) / 2)
+        self.backdrop = np.zeros((self.height, self.width, 3), np.uint8)
+        if background is not None:
+            self.backdrop = cover(background, self.width, self.height)
+        # per card: texture as RGBA with the alpha that the rule tests (opaque cards: all 255), uv in pixels
+        self._textures = []
+        for c in scene.cards:
+            tex = np.ascontiguousarray(c.texture)
+            if c.cutoff is None:
+                tex = tex.copy()
+                tex[..., 3] = 255
+            h, w = tex.shape[:2]
+            self._textures.append((tex, c.uv * [w, h] - 0.5, 0.5 if c.cutoff is None else float(c.cutoff)))
+        self._cache: dict[int, tuple[bytes, tuple]] = {}
+        quads = [k for k, c in enumerate(scene.cards) if c.quad]
+        self._quads = np.array(quads, dtype=np.intp)
+        self._others = [k for k, c in enumerate(scene.cards) if not c.quad]
+        if quads:
+            self._quad_points = np.stack([np.c_[scene.cards[k].points, np.ones(4)] for k in quads])  # (Q, 4, 4)
+            self._quad_world = np.stack([scene.cards[k].world for k in quads], axis=1)  # (F, Q, 4, 4)
+            self._quad_visible = np.stack([scene.cards[k].visible for k in quads], axis=1)  # (F, Q)
+
+    def _project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points (..., 4) -> pixel coordinates (..., 2) and depths (...,) in front of the camera."""
+        v = pts_world @ self.view.T
+        depth = -v[..., 2]
+        safe = np.where(depth > 1e-12, depth, 1e-12)
+        x = self.width / 2 + self.focal * v[..., 0] / safe - 0.5
+        y = self.height / 2 - self.focal * v[..., 1] / safe - 0.5
+        return np.stack([x, y], axis=-1), depth
+
+    def render(self, f: int) -> np.ndarray:
+        """Frame ``f``: (height, width, 3) uint8 RGB."""
+        out = self.backdrop.copy()
+        items = []  # (depth, card index, screen points)
+        near = self.scene.camera.near
+        if len(self._quads):
+            world = self._quad_world[f] @ self._quad_points.transpose(0, 2, 1)  # (Q, 4, 4 corners)
+            scr, depth = self._project(world.transpose(0, 2, 1))  # (Q, 4, 2), (Q, 4)
+            lin = self._quad_world[f][:, :3, :3]
+            alive = self._quad_visible[f] & (np.abs(np.linalg.det(lin)) > 1e-18) & (depth > near).all(axis=1)
+            d1, d2 = scr[:, 1] - scr[:, 0], scr[:, 2] - scr[:, 0]
+            facing = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0  # counter-clockwise on screen (y down)
+            for q in np.flatnonzero(alive & facing):
+                items.append((depth[q].mean(), int(self._quads[q]), scr[q]))
+        for k in self._others:
+            card = self.scene.cards[k]
+            if not card.visible[f] or abs(np.linalg.det(card.world[f][:3, :3])) <= 1e-18:
+                continue
+            pts = (card.world[f] @ np.c_[card.points, np.ones(len(card.points))].T).T
+            scr, depth = self._project(pts)
+            if (depth <= near).any():
+                continue
+            items.append((depth.mean(), k, scr))
+        items.sort(key=lambda it: -it[0])
+        for _, k, scr in items:
+            if self.scene.cards[k].quad:
+                self._draw_quad(out, k, scr)
+            else:
+                self._draw_triangles(out, k, scr)
+        return out
+
+    def _draw_quad(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
+        tex, uv, cutoff = self._textures[k]
+        x0, y0 = np.floor(scr.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(scr.max(axis=0)).astype(int) + 1
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, self.width), min(y1, self.height)
+        if x1 <= x0 or y1 <= y0:
+            return
+        key = scr.tobytes()
+        cached = self._cache.get(k)
+        if cached is not None and cached[0] == key:  # a card that did not move: its warp is the same
+            patch_rgb, mask = cached[1]
+        else:
+            h = cv2.getPerspectiveTransform(uv.astype(np.float32), (scr - [x0, y0]).astype(np.float32))
+            patch = cv2.warpPerspective(tex, h, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+            patch_rgb, mask = patch[..., :3], patch[..., 3:] >= cutoff * 255.0
+            self._cache[k] = (key, (patch_rgb, mask))
+        np.copyto(out[y0:y1, x0:x1], patch_rgb, where=mask)
+
+    def _draw_triangles(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
+        card = self.scene.cards[k]
+        tex, uv, cutoff = self._textures[k]
+        for tri in card.faces:
+            s = scr[tri]
+            d1, d2 = s[1] - s[0], s[2] - s[0]
+            if d1[0] * d2[1] - d1[1] * d2[0] >= 0:  # back-facing or degenerate
+                continue
+            x0, y0 = np.maximum(np.floor(s.min(axis=0)).astype(int), 0)
+            x1, y1 = np.ceil(s.max(axis=0)).astype(int) + 1
+            x1, y1 = min(x1, self.width), min(y1, self.height)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            a = cv2.getAffineTransform(uv[tri].astype(np.float32), (s - [x0, y0]).astype(np.float32))
+            patch = cv2.warpAffine(tex, a, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+            inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            cv2.fillConvexPoly(inside, np.round((s - [x0, y0]) * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
+                               shift=4)
+            mask = (patch[..., 3] >= cutoff * 255.0) & (inside > 0)
+            np.copyto(out[y0:y1, x0:x1], patch[..., :3], where=mask[..., None])
+
+
+def cover(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Scale and centre-crop an (h, w, 3|4) image to fill width x height: (height, width, 3) uint8."""
+    h, w = image.shape[:2]
+    s = max(width / w, height / h)
+    resized = cv2.resize(image[..., :3], (max(width, round(w * s)), max(height, round(h * s))),
+                         interpolation=cv2.INTER_AREA)
+    y, x = (resized.shape[0] - height) // 2, (resized.shape[1] - width) // 2
+    return np.ascontiguousarray(resized[y: y + height, x: x + width])
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """Peak signal-to-noise ratio of two uint8 images in dB (inf when identical)."""
+    if a.shape != b.shape:
+        raise ValueError(f"images differ in size: {a.shape} and {b.shape}")
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))

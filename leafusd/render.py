@@ -1,0 +1,159 @@
+"""``leafusd render``: draw an exported file with the reference compositor, to PNG frames, an MP4 or a GIF.
+
+It reads the file (see :mod:`leafusd.compositor`), never the in-memory scene.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from .compositor import Compositor, RenderScene, parse_frames
+from .errors import InputError
+from .exchange import image, jsonio
+
+USD_SUFFIXES = (".usda", ".usdc", ".usdz", ".usd")
+GLTF_SUFFIXES = (".glb", ".gltf")
+DEFAULT_HEIGHT = 720
+GIF_WIDTH = 480  # a preview: frames are scaled down to this width and every other one is kept
+
+
+def read_scene(path: str | os.PathLike, *, fps: float | None = None) -> RenderScene:
+    """Any file leafusd exports (or one of the same structure) as a RenderScene."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    suffix = p.suffix.lower()
+    if suffix in USD_SUFFIXES:
+        from .exchange import usd
+
+        return usd.read_render_scene(p)
+    if suffix in GLTF_SUFFIXES:
+        from .exchange import gltf
+
+        return gltf.read_render_scene(p, fps=fps)
+    raise InputError(f"{p}: not a file the compositor reads (want {', '.join(USD_SUFFIXES + GLTF_SUFFIXES)})")
+
+
+def parse_size(text: str | None, scene: RenderScene) -> tuple[int, int]:
+    if not text:
+        return round(DEFAULT_HEIGHT * scene.camera.aspect / 2) * 2, DEFAULT_HEIGHT
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size: want WxH, e.g. 1280x720, got {text!r}") from None
+    if w < 2 or h < 2 or w > 16384 or h > 16384:
+        raise InputError(f"--size {text}: each side must be 2 to 16384 px")
+    return w, h
+
+
+_WORKER: Compositor | None = None
+
+
+def _render_one(f: int) -> np.ndarray:
+    return _WORKER.render(f)
+
+
+def render_frames(scene: RenderScene, frames: range, size: tuple[int, int], *, background: np.ndarray | None = None,
+                  jobs: int = 1, progress=None) -> np.ndarray:
+    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders in forked processes."""
+    global _WORKER
+    comp = Compositor(scene, size, background=background)
+    out = np.empty((len(frames), size[1], size[0], 3), np.uint8)
+    if jobs <= 1 or len(frames) < 2:
+        for n, f in enumerate(frames):
+            out[n] = comp.render(f)
+            if progress:
+                progress(n + 1, len(frames))
+        return out
+    _WORKER = comp  # inherited by the forked workers
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            for n, img in enumerate(pool.map(_render_one, frames, chunksize=max(1, len(frames) // (4 * jobs)))):
+                out[n] = img
+                if progress:
+                    progress(n + 1, len(frames))
+    finally:
+        _WORKER = None
+    return out
+
+
+def write_frames(out: str | os.PathLike, frames: np.ndarray, numbers: range, fps: float) -> list[str]:
+    """A folder of frame_NNNNN.png (0-based frame numbers), an .mp4 (H.264) or a .gif preview."""
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix == ".mp4":
+        from .exchange import video
+
+        if frames.shape[1] % 2 or frames.shape[2] % 2:
+            raise InputError(f"{out}: H.264 needs an even width and height, not {frames.shape[2]}x{frames.shape[1]}")
+        video.write_video(out, frames, fps, codec="h264", crf=18)
+        return [str(out)]
+    if suffix == ".gif":
+        import cv2
+        import imageio.v3 as iio
+
+        step = 2 if len(frames) > 1 else 1
+        scale = min(1.0, GIF_WIDTH / frames.shape[2])
+        size = (round(frames.shape[2] * scale), round(frames.shape[1] * scale))
+        small = np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames[::step]])
+        with jsonio.atomic_path(out) as tmp:
+            iio.imwrite(tmp, small, extension=".gif", duration=1000.0 * step / fps, loop=0)
+        return [str(out)]
+    if suffix:
+        raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for img, f in zip(frames, numbers, strict=True):
+        image.write_png(out / f"frame_{f:05d}.png", img)
+        files.append(str(out / f"frame_{f:05d}.png"))
+    return files
+
+
+def reference_frames(frames: range, count: int = 4) -> list[int]:
+    """A few frames spread over a range, for reference renders."""
+    if len(frames) <= count:
+        return list(frames)
+    return sorted({frames[round(k * (len(frames) - 1) / (count - 1))] for k in range(count)})
+
+
+def write_reference(ref_dir: str | os.PathLike, scene: RenderScene, source: Path, frames: list[int],
+                    size: tuple[int, int], *, background: np.ndarray | None = None) -> dict:
+    """Reference renders of ``frames`` and their manifest (``leafusd.reference``) in ``ref_dir``."""
+    ref = Path(ref_dir)
+    images = render_frames(scene, frames, size, background=background)
+    files = []
+    for img, f in zip(images, frames, strict=True):
+        image.write_png(ref / f"frame_{f:05d}.png", img)
+        files.append(f"frame_{f:05d}.png")
+    manifest = {"format": "leafusd.reference", "version": 1, "name": scene.name, "source": source.name,
+                "frames": [int(f) for f in frames], "size": [int(size[0]), int(size[1])], "files": files,
+                "generator": "leafusd render"}
+    jsonio.write(ref / "manifest.json", manifest, "leafusd.reference")
+    return manifest
+
+
+def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: str | None = None,
+           size: str | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
+           reference_out: str | os.PathLike | None = None, progress=None) -> dict:
+    """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary."""
+    scene = read_scene(path)
+    chosen = parse_frames(frames, scene.frames)
+    wh = parse_size(size, scene)
+    plate = image.read_rgb(background) if background else None
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
+               "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
+    if out is not None:
+        images = render_frames(scene, chosen, wh, background=plate, jobs=jobs, progress=progress)
+        summary["outputs"] = write_frames(out, images, chosen, scene.fps)
+    if reference_out is not None:
+        manifest = write_reference(reference_out, scene, Path(path), reference_frames(chosen), wh, background=plate)
+        summary["reference"] = {"folder": str(reference_out), "frames": manifest["frames"]}
+    return summary
