@@ -138,7 +138,8 @@ class Compositor:
                 tex = tex.copy()
                 tex[..., 3] = 255
             h, w = tex.shape[:2]
-            self._textures.append((tex, c.uv * [w, h] - 0.5, 0.5 if c.cutoff is None else float(c.cutoff)))
+            cutoff = 0.5 if c.cutoff is None else float(c.cutoff)  # alpha >= cutoff, in 8-bit steps
+            self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32), int(np.ceil(cutoff * 255 - 1e-9))))
         self._cache: dict[int, tuple[bytes, tuple]] = {}
         quads = [k for k, c in enumerate(scene.cards) if c.quad]
         self._quads = np.array(quads, dtype=np.intp)
@@ -160,7 +161,7 @@ class Compositor:
     def render(self, f: int) -> np.ndarray:
         """Frame ``f``: (height, width, 3) uint8 RGB."""
         out = self.backdrop.copy()
-        items = []  # (depth, card index, screen points)
+        items = []  # (depth, card index, screen points, box)
         near = self.scene.camera.near
         if len(self._quads):
             world = self._quad_world[f] @ self._quad_points.transpose(0, 2, 1)  # (Q, 4, 4 corners)
@@ -168,9 +169,13 @@ class Compositor:
             lin = self._quad_world[f][:, :3, :3]
             alive = self._quad_visible[f] & (np.abs(np.linalg.det(lin)) > 1e-18) & (depth > near).all(axis=1)
             d1, d2 = scr[:, 1] - scr[:, 0], scr[:, 2] - scr[:, 0]
-            facing = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0  # counter-clockwise on screen (y down)
-            for q in np.flatnonzero(alive & facing):
-                items.append((depth[q].mean(), int(self._quads[q]), scr[q]))
+            alive &= d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0  # counter-clockwise on screen (y down)
+            lo = np.maximum(np.floor(scr.min(axis=1)).astype(np.int64), 0)
+            hi = np.minimum(np.ceil(scr.max(axis=1)).astype(np.int64) + 1, [self.width, self.height])
+            alive &= (hi > lo).all(axis=1)
+            mean_depth = depth.mean(axis=1)
+            for q in np.flatnonzero(alive).tolist():
+                items.append((mean_depth[q], int(self._quads[q]), scr[q], (*lo[q].tolist(), *hi[q].tolist())))
         for k in self._others:
             card = self.scene.cards[k]
             if not card.visible[f] or abs(np.linalg.det(card.world[f][:3, :3])) <= 1e-18:
@@ -179,37 +184,33 @@ class Compositor:
             scr, depth = self._project(pts)
             if (depth <= near).any():
                 continue
-            items.append((depth.mean(), k, scr))
+            items.append((depth.mean(), k, scr, None))
         items.sort(key=lambda it: -it[0])
-        for _, k, scr in items:
-            if self.scene.cards[k].quad:
-                self._draw_quad(out, k, scr)
+        for _, k, scr, box in items:
+            if box is not None:
+                self._draw_quad(out, k, scr, box)
             else:
                 self._draw_triangles(out, k, scr)
         return out
 
-    def _draw_quad(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
-        tex, uv, cutoff = self._textures[k]
-        x0, y0 = np.floor(scr.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(scr.max(axis=0)).astype(int) + 1
-        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, self.width), min(y1, self.height)
-        if x1 <= x0 or y1 <= y0:
-            return
+    def _draw_quad(self, out: np.ndarray, k: int, scr: np.ndarray, box: tuple[int, int, int, int]) -> None:
+        x0, y0, x1, y1 = box
         key = scr.tobytes()
         cached = self._cache.get(k)
         if cached is not None and cached[0] == key:  # a card that did not move: its warp is the same
-            patch_rgb, mask = cached[1]
+            rgb, mask = cached[1]
         else:
-            h = cv2.getPerspectiveTransform(uv.astype(np.float32), (scr - [x0, y0]).astype(np.float32))
+            tex, uv, threshold = self._textures[k]
+            h = cv2.getPerspectiveTransform(uv, (scr - [x0, y0]).astype(np.float32))
             patch = cv2.warpPerspective(tex, h, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
-            patch_rgb, mask = patch[..., :3], patch[..., 3:] >= cutoff * 255.0
-            self._cache[k] = (key, (patch_rgb, mask))
-        np.copyto(out[y0:y1, x0:x1], patch_rgb, where=mask)
+            rgb, mask = cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), (patch[..., 3] >= threshold).view(np.uint8)
+            self._cache[k] = (key, (rgb, mask))
+        cv2.copyTo(rgb, mask, out[y0:y1, x0:x1])
 
     def _draw_triangles(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
         card = self.scene.cards[k]
-        tex, uv, cutoff = self._textures[k]
+        tex, uv, threshold = self._textures[k]
         for tri in card.faces:
             s = scr[tri]
             d1, d2 = s[1] - s[0], s[2] - s[0]
@@ -226,8 +227,8 @@ class Compositor:
             inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
             cv2.fillConvexPoly(inside, np.round((s - [x0, y0]) * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
                                shift=4)
-            mask = (patch[..., 3] >= cutoff * 255.0) & (inside > 0)
-            np.copyto(out[y0:y1, x0:x1], patch[..., :3], where=mask[..., None])
+            mask = ((patch[..., 3] >= threshold) & (inside > 0)).view(np.uint8)
+            cv2.copyTo(cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask, out[y0:y1, x0:x1])
 
 
 def cover(image: np.ndarray, width: int, height: int) -> np.ndarray:

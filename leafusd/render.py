@@ -5,6 +5,7 @@ It reads the file (see :mod:`leafusd.compositor`), never the in-memory scene.
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -51,33 +52,43 @@ def parse_size(text: str | None, scene: RenderScene) -> tuple[int, int]:
     return w, h
 
 
-_WORKER: Compositor | None = None
+_WORKER: tuple | None = None  # (compositor, output array, frame numbers), inherited by forked workers
 
 
-def _render_one(f: int) -> np.ndarray:
-    return _WORKER.render(f)
+def _render_block(block: tuple[int, int]) -> int:
+    comp, out, numbers = _WORKER
+    for n in range(*block):
+        out[n] = comp.render(numbers[n])
+    return block[1] - block[0]
 
 
-def render_frames(scene: RenderScene, frames: range, size: tuple[int, int], *, background: np.ndarray | None = None,
-                  jobs: int = 1, progress=None) -> np.ndarray:
-    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders in forked processes."""
+def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int, int], *,
+                  background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
+    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
+    straight into shared memory."""
     global _WORKER
     comp = Compositor(scene, size, background=background)
-    out = np.empty((len(frames), size[1], size[0], 3), np.uint8)
-    if jobs <= 1 or len(frames) < 2:
-        for n, f in enumerate(frames):
+    numbers = list(frames)
+    shape = (len(numbers), size[1], size[0], 3)
+    if jobs <= 1 or len(numbers) < 2:
+        out = np.empty(shape, np.uint8)
+        for n, f in enumerate(numbers):
             out[n] = comp.render(f)
             if progress:
-                progress(n + 1, len(frames))
+                progress(n + 1, len(numbers))
         return out
-    _WORKER = comp  # inherited by the forked workers
+    shared = mmap.mmap(-1, max(int(np.prod(shape)), 1))  # anonymous and shared: the workers write into it
+    out = np.frombuffer(shared, np.uint8).reshape(shape)
+    step = max(1, min(16, -(-len(numbers) // (2 * jobs))))
+    blocks = [(a, min(a + step, len(numbers))) for a in range(0, len(numbers), step)]
+    _WORKER = (comp, out, numbers)
     try:
-        ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            for n, img in enumerate(pool.map(_render_one, frames, chunksize=max(1, len(frames) // (4 * jobs)))):
-                out[n] = img
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+            done = 0
+            for count in pool.map(_render_block, blocks):
+                done += count
                 if progress:
-                    progress(n + 1, len(frames))
+                    progress(done, len(numbers))
     finally:
         _WORKER = None
     return out
