@@ -10,7 +10,9 @@ Drawing rules
   view and aspect; pixel centres at half-integers). A card wholly behind the near plane, or seen from its back
   (its faces are single-sided), is skipped, and so is a card whose world matrix has collapsed (a zero scale hides).
 - Quads are warped from the texture with a homography (exact perspective), other faces triangle by triangle with
-  an affine warp; the texture is sampled bilinearly.
+  an affine warp; the texture is sampled bilinearly at each pixel centre, with no mip levels. (Averaging the alpha
+  of minified textures before the cut-out test, as mip levels do, shrinks thin leaves; one sample a pixel agrees
+  with Blender's Cycles to an IoU of 0.999 on the sample scene.)
 - The alpha rule is the material's: a cut-out shows where the filtered alpha is at least its cutoff (glTF MASK's
   ``alphaCutoff``, USD's ``opacityThreshold``); an opaque card shows everywhere inside its outline.
 - Cards are drawn from far to near (by the depth of their centre) over the background, with no blending: every
@@ -158,9 +160,10 @@ class Compositor:
         y = self.height / 2 - self.focal * v[..., 1] / safe - 0.5
         return np.stack([x, y], axis=-1), depth
 
-    def render(self, f: int) -> np.ndarray:
-        """Frame ``f``: (height, width, 3) uint8 RGB."""
-        out = self.backdrop.copy()
+    def render(self, f: int, *, coverage: bool = False) -> np.ndarray:
+        """Frame ``f``: (height, width, 3) uint8 RGB; with ``coverage``, the cards' silhouette instead:
+        (height, width) bool, True where a card is drawn."""
+        out = np.zeros((self.height, self.width), np.uint8) if coverage else self.backdrop.copy()
         items = []  # (depth, card index, screen points, box)
         near = self.scene.camera.near
         if len(self._quads):
@@ -191,7 +194,7 @@ class Compositor:
                 self._draw_quad(out, k, scr, box)
             else:
                 self._draw_triangles(out, k, scr)
-        return out
+        return out > 0 if coverage else out
 
     def _draw_quad(self, out: np.ndarray, k: int, scr: np.ndarray, box: tuple[int, int, int, int]) -> None:
         x0, y0, x1, y1 = box
@@ -206,7 +209,10 @@ class Compositor:
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
             rgb, mask = cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), (patch[..., 3] >= threshold).view(np.uint8)
             self._cache[k] = (key, (rgb, mask))
-        cv2.copyTo(rgb, mask, out[y0:y1, x0:x1])
+        if out.ndim == 2:  # coverage
+            out[y0:y1, x0:x1] |= mask
+        else:
+            cv2.copyTo(rgb, mask, out[y0:y1, x0:x1])
 
     def _draw_triangles(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
         card = self.scene.cards[k]
@@ -228,7 +234,10 @@ class Compositor:
             cv2.fillConvexPoly(inside, np.round((s - [x0, y0]) * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
                                shift=4)
             mask = ((patch[..., 3] >= threshold) & (inside > 0)).view(np.uint8)
-            cv2.copyTo(cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask, out[y0:y1, x0:x1])
+            if out.ndim == 2:
+                out[y0:y1, x0:x1] |= mask
+            else:
+                cv2.copyTo(cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask, out[y0:y1, x0:x1])
 
 
 def cover(image: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -43,3 +44,22 @@ def blender() -> Path:
                        capture_output=True, text=True)
     assert r.returncode == 0, f"could not set up Blender: {r.stdout}{r.stderr}"
     return BLENDER_VENV / "bin" / "python"
+
+
+@pytest.fixture(scope="session")
+def tinygltf(tmp_path_factory) -> Path:
+    """tests/interop/tinygltf_sample.cpp, built against Debian's libtinygltf-dev."""
+    exe = tmp_path_factory.mktemp("tinygltf") / "tinygltf_sample"
+    flags = subprocess.run(["pkg-config", "--cflags", "--libs", "tinygltf"], capture_output=True, text=True)
+    assert flags.returncode == 0, "libtinygltf-dev is missing: run `make test` (apt-get install libtinygltf-dev)"
+    source = ROOT / "tests" / "interop" / "tinygltf_sample.cpp"
+    r = subprocess.run(["g++", "-std=c++17", "-O2", "-o", str(exe), str(source), *flags.stdout.split()],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return exe
+
+
+def sample_tinygltf(exe: Path, path: Path, times) -> dict:
+    r = subprocess.run([str(exe), str(path), *(repr(float(t)) for t in times)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)

@@ -14,10 +14,11 @@ import pytest
 from modelref import assert_close, model_matrix
 
 from leafusd import export
+from leafusd import validate as leafusd_validate
 from leafusd.errors import InputError
 from leafusd.exchange import gltf, jsonio, scenefile, usd
 
-from .conftest import run_cli
+from .conftest import run_cli, sample_tinygltf
 
 ROOT = Path(__file__).resolve().parent.parent
 INTEROP = ROOT / "tests" / "interop"
@@ -46,29 +47,10 @@ def scenes(tmp_path_factory):
     return made
 
 
-@pytest.fixture(scope="module")
-def tinygltf(tmp_path_factory) -> Path:
-    """tests/interop/tinygltf_sample.cpp, built against Debian's libtinygltf-dev."""
-    exe = tmp_path_factory.mktemp("tinygltf") / "tinygltf_sample"
-    flags = subprocess.run(["pkg-config", "--cflags", "--libs", "tinygltf"], capture_output=True, text=True)
-    assert flags.returncode == 0, "libtinygltf-dev is missing: run `make test` (apt-get install libtinygltf-dev)"
-    r = subprocess.run(["g++", "-std=c++17", "-O2", "-o", str(exe), str(INTEROP / "tinygltf_sample.cpp"),
-                        *flags.stdout.split()], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return exe
-
-
-def sample_tinygltf(exe: Path, path: Path, times) -> dict:
-    r = subprocess.run([str(exe), str(path), *(repr(float(t)) for t in times)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
-
-
 def validate(paths: list[Path]) -> list[dict]:
-    r = subprocess.run(["node", str(node_env() / "gltf_validate.mjs"), *map(str, paths)], capture_output=True,
-                       text=True)
-    assert r.returncode == 0, r.stderr
-    return [json.loads(line) for line in r.stdout.splitlines()]
+    """The Khronos validator's reports, through the wrapper that `leafusd validate` runs."""
+    node_env()
+    return leafusd_validate.gltf_reports(paths)
 
 
 def read_glb(path: Path) -> tuple[dict, bytes]:

@@ -118,3 +118,30 @@ def test_dump_refuses_a_missing_leaf(blender, exported, tmp_path):
 
 def test_this_python_is_not_blenders():
     assert "venv-blender" not in sys.executable  # the main suite runs in the project's venv
+
+
+@pytest.mark.parametrize("mode", ["sprite", "tilt"])
+def test_cycles_silhouette_matches_the_compositor(blender, tmp_path, mode):
+    """Blender's Cycles (CPU) renders one frame of the .glb through its camera; the cut-out silhouette of the cards
+    must agree with the compositor's (IoU at least 0.95). The plate is left out so that only cards cover pixels.
+    Both modes use the maple leaves: the petals of the cherry scene are 3 px at this size, too small for an IoU
+    to measure anything but sampling."""
+    scene, frame = "autumn_street", 80
+    from leafusd import render
+    from leafusd.compositor import Compositor
+    from leafusd.exchange import image
+
+    patterns = jsonio.read(SAMPLES / "patterns" / "maple.json", "leafusd.patterns")
+    cfg = scenefile.load_scene(SAMPLES / "scenes" / f"{scene}.toml", leaves=200, duration=3.0)
+    cfg.background, cfg.mode = None, mode
+    export.export(patterns, cfg, tmp_path, formats=["glb"])
+    glb = tmp_path / f"{scene}.glb"
+    r = subprocess.run([str(blender), str(ROOT / "tests" / "interop" / "blender_silhouette.py"), str(glb),
+                        str(tmp_path / "cycles.png"), "--frame", str(frame), "--size", "960x540"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    cycles = image.read_rgba(tmp_path / "cycles.png")[..., 3] > 127
+    ours = Compositor(render.read_scene(glb), (960, 540)).render(frame, coverage=True)
+    assert ours.sum() > 2000  # enough cards in view for the comparison to mean something
+    iou = (cycles & ours).sum() / (cycles | ours).sum()
+    assert iou >= 0.95, iou

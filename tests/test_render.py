@@ -1,0 +1,272 @@
+"""The reference compositor and `leafusd render` / `leafusd validate`: renders against committed references,
+USD against glTF, the numpy glTF sampler against tinygltf, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pygltflib as gl
+import pytest
+
+from leafusd import render, validate
+from leafusd.compositor import Compositor, psnr
+from leafusd.errors import InputError
+from leafusd.exchange import image, jsonio
+
+from .conftest import run_cli, sample_tinygltf
+
+ROOT = Path(__file__).resolve().parent.parent
+REFERENCE = ROOT / "tests" / "reference"
+sys.path.insert(0, str(REFERENCE))
+import regenerate  # noqa: E402  (the script that made the references: same scenes, same settings)
+
+#: Renders of the same files by the same compositor differ only by platform rounding; 40 dB is far above that
+#: and far below what a one-pixel shift or a swapped side gives (both tested below).
+REFERENCE_PSNR = 40.0
+#: USD and glTF renders of one export must agree this well (issue 7).
+FORMATS_PSNR = 45.0
+
+
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory):
+    out = {}
+    for scene in regenerate.SCENES:
+        folder = tmp_path_factory.mktemp(scene)
+        regenerate.export_sample(scene, folder)
+        out[scene] = folder
+    return out
+
+
+def reference(scene: str) -> tuple[dict, list[np.ndarray]]:
+    manifest = jsonio.read(REFERENCE / scene / "manifest.json", "leafusd.reference")
+    return manifest, [image.read_rgb(REFERENCE / scene / f) for f in manifest["files"]]
+
+
+def renders(path: Path, manifest: dict) -> np.ndarray:
+    return render.render_frames(render.read_scene(path), manifest["frames"], tuple(manifest["size"]))
+
+
+@pytest.mark.parametrize("scene", regenerate.SCENES)
+@pytest.mark.parametrize("suffix", ["usdc", "glb", "gltf"])
+def test_renders_match_the_committed_references(samples, scene, suffix):
+    manifest, refs = reference(scene)
+    for got, want in zip(renders(samples[scene] / f"{scene}.{suffix}", manifest), refs, strict=True):
+        assert psnr(got, want) >= REFERENCE_PSNR
+
+
+def test_a_one_pixel_shift_fails_the_reference(samples):
+    manifest, refs = reference("autumn_street")
+    got = renders(samples["autumn_street"] / "autumn_street.usdc", manifest)
+    for axis in (0, 1):
+        assert min(psnr(np.roll(g, 1, axis=axis), w) for g, w in zip(got, refs, strict=True)) < REFERENCE_PSNR
+
+
+def test_swapped_sides_fail_the_reference(samples, tmp_path):
+    """A writer that put the back sprite on the front (and the front on the back) is caught."""
+    folder = samples["autumn_street"]
+    doc = json.loads((folder / "autumn_street.gltf").read_text())
+    by_name = {m["name"]: m for m in doc["materials"]}
+    for name, mat in by_name.items():
+        if name.endswith("_front"):
+            back = by_name[name[: -len("_front")] + "_back"]
+            front_tex = mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]
+            mat["pbrMetallicRoughness"]["baseColorTexture"]["index"] = \
+                back["pbrMetallicRoughness"]["baseColorTexture"]["index"]
+            back["pbrMetallicRoughness"]["baseColorTexture"]["index"] = front_tex
+    shutil.copytree(folder / "textures", tmp_path / "textures")
+    shutil.copy(folder / "autumn_street.bin", tmp_path)
+    (tmp_path / "autumn_street.gltf").write_text(json.dumps(doc))
+    manifest, refs = reference("autumn_street")
+    got = renders(tmp_path / "autumn_street.gltf", manifest)
+    assert min(psnr(g, w) for g, w in zip(got, refs, strict=True)) < REFERENCE_PSNR
+
+
+@pytest.mark.parametrize("scene", regenerate.SCENES)
+def test_usd_and_gltf_renders_agree(samples, scene):
+    usd_scene = render.read_scene(samples[scene] / f"{scene}.usdc")
+    gltf_scene = render.read_scene(samples[scene] / f"{scene}.glb")
+    frames = range(0, usd_scene.frames, 7)
+    a = render.render_frames(usd_scene, frames, (320, 180))
+    b = render.render_frames(gltf_scene, frames, (320, 180))
+    assert min(psnr(x, y) for x, y in zip(a, b, strict=True)) >= FORMATS_PSNR
+
+
+def test_numpy_gltf_sampler_agrees_with_tinygltf(samples, tinygltf):
+    """The compositor's own glTF animation sampling (LINEAR, slerp, STEP) against tinygltf at every frame."""
+    for scene in regenerate.SCENES:
+        path = samples[scene] / f"{scene}.glb"
+        rs = render.read_scene(path)
+        data = sample_tinygltf(tinygltf, path, np.arange(rs.frames) / rs.fps)
+        checked = 0
+        for card in rs.cards:
+            if card.name in data["nodes"]:
+                np.testing.assert_allclose(card.world, np.array(data["nodes"][card.name]).reshape(-1, 4, 4),
+                                           atol=1e-6)
+                checked += 1
+        assert checked == len(rs.cards)
+
+
+def test_pointinstancer_renders_like_the_xforms(tmp_path):
+    from leafusd import export
+    from leafusd.exchange import scenefile
+
+    patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
+    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / "autumn_street.toml", leaves=30, duration=1.0)
+    export.export(patterns, cfg, tmp_path / "x", formats=["usdc"], instancing="xform")
+    export.export(patterns, cfg, tmp_path / "p", formats=["usdc"], instancing="pointinstancer")
+    frames = [0, 12, 29]
+    a = render.render_frames(render.read_scene(tmp_path / "x" / "autumn_street.usdc"), frames, (320, 180))
+    b = render.render_frames(render.read_scene(tmp_path / "p" / "autumn_street.usdc"), frames, (320, 180))
+    # quath orientations move card edges by a fraction of a pixel here and there
+    assert min(psnr(x, y) for x, y in zip(a, b, strict=True)) >= 35.0
+
+
+def test_parallel_renders_equal_serial_ones(samples):
+    scene = render.read_scene(samples["autumn_street"] / "autumn_street.glb")
+    serial = render.render_frames(scene, range(0, 40), (160, 90))
+    parallel = render.render_frames(scene, range(0, 40), (160, 90), jobs=2)
+    assert np.array_equal(serial, parallel)
+
+
+def test_cli_writes_frames_mp4_and_gif(samples, tmp_path):
+    glb = samples["autumn_street"] / "autumn_street.glb"
+    r = run_cli("render", str(glb), "-o", str(tmp_path / "frames"), "--frames", "10:13", "--size", "160x90")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == [
+        "frame_00010.png", "frame_00011.png", "frame_00012.png"]
+    assert image.read_rgb(tmp_path / "frames" / "frame_00010.png").shape == (90, 160, 3)
+    r = run_cli("render", str(glb), "-o", str(tmp_path / "a.mp4"), "--frames", "0:20", "--size", "160x90")
+    assert r.returncode == 0, r.stderr
+    import cv2
+    import imageio.v3 as iio
+
+    cap = cv2.VideoCapture(str(tmp_path / "a.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 20 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160
+    r = run_cli("render", str(glb), "-o", str(tmp_path / "a.gif"), "--frames", "0:20", "--size", "160x90")
+    assert r.returncode == 0, r.stderr
+    gif = iio.imread(tmp_path / "a.gif")
+    assert gif.shape[0] == 10 and gif.shape[1:3] == (90, 160)  # every other frame, as documented
+
+
+def test_reference_out_then_validate(samples, tmp_path):
+    folder = samples["autumn_street"]
+    ref = tmp_path / "ref"
+    r = run_cli("render", str(folder / "autumn_street.usdc"), "--reference-out", str(ref), "--size", "160x90")
+    assert r.returncode == 0, r.stderr
+    assert jsonio.read(ref / "manifest.json", "leafusd.reference")["size"] == [160, 90]
+    r = run_cli("validate", str(folder), "--reference", str(ref), "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    report = json.loads(r.stdout)
+    assert report["passed"] and {c["check"] for c in report["checks"]} == {
+        "usd-validation", "gltf-validator", "formats-agree", "reference"}
+    # a reference that no longer matches (another leaf scene) fails the folder
+    bad = tmp_path / "bad"
+    shutil.copytree(ref, bad)
+    first = jsonio.read(bad / "manifest.json", "leafusd.reference")["files"][0]
+    img = image.read_rgb(bad / first)
+    image.write_png(bad / first, np.roll(img, 2, axis=1))
+    r = run_cli("validate", str(folder), "--reference", str(bad))
+    assert r.returncode == 1
+    assert "FAIL  reference" in r.stdout and "failed" in r.stdout.splitlines()[-1]
+
+
+def test_validate_says_when_it_skips_the_gltf_validator(samples, monkeypatch):
+    monkeypatch.setattr(validate, "node_modules", lambda: None)
+    findings = validate.validate(samples["cherry_blossom"])
+    skipped = [f for f in findings if f.check == "gltf-validator"]
+    assert skipped and all(f.status == "skip" and "npm install gltf-validator" in f.detail for f in skipped)
+    assert not any(f.status == "fail" for f in findings)
+
+
+# ---------------------------------------------------------------------------------------------- bad input
+def foreign_gltf(path: Path, *, camera: bool) -> None:
+    """A glTF that leafusd did not write: one textured quad, turning, with or without a camera."""
+    doc = gl.GLTF2(asset=gl.Asset(version="2.0"), scene=0)
+    png = (ROOT / "samples" / "sprites" / "maple_00.png").read_bytes()
+    pts = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], np.float32)
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    idx = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+    times = np.array([0, 1], np.float32)
+    rot = np.array([[0, 0, 0, 1], [0, 0, 0.7071068, 0.7071068]], np.float32)
+    blob = pts.tobytes() + uv.tobytes() + idx.tobytes() + b"\0\0" + times.tobytes() + rot.tobytes() + png
+    lengths = [48, 32, 12, 8, 32, len(png)]
+    offsets = [0, 48, 80, 94, 102, 134]  # the indices are padded to 14 bytes, so the times stay 4-aligned
+    doc.buffers = [gl.Buffer(byteLength=len(blob))]
+    doc.bufferViews = [gl.BufferView(buffer=0, byteOffset=o, byteLength=n)
+                       for o, n in zip(offsets, lengths, strict=True)]
+    doc.accessors = [
+        gl.Accessor(bufferView=0, componentType=gl.FLOAT, count=4, type="VEC3", min=[-0.5, -0.5, 0],
+                    max=[0.5, 0.5, 0]),
+        gl.Accessor(bufferView=1, componentType=gl.FLOAT, count=4, type="VEC2"),
+        gl.Accessor(bufferView=2, componentType=gl.UNSIGNED_SHORT, count=6, type="SCALAR"),
+        gl.Accessor(bufferView=3, componentType=gl.FLOAT, count=2, type="SCALAR", min=[0], max=[1]),
+        gl.Accessor(bufferView=4, componentType=gl.FLOAT, count=2, type="VEC4")]
+    doc.images = [gl.Image(bufferView=5, mimeType="image/png")]
+    doc.textures = [gl.Texture(source=0)]
+    doc.materials = [gl.Material(pbrMetallicRoughness=gl.PbrMetallicRoughness(
+        baseColorTexture=gl.TextureInfo(index=0)), alphaMode="MASK", alphaCutoff=0.5)]
+    doc.meshes = [gl.Mesh(primitives=[gl.Primitive(attributes=gl.Attributes(POSITION=0, TEXCOORD_0=1), indices=2,
+                                                   material=0)])]
+    doc.nodes = [gl.Node(name="card", mesh=0)]
+    if camera:
+        doc.cameras = [gl.Camera(type="perspective", perspective=gl.Perspective(yfov=0.8, aspectRatio=1.0,
+                                                                                 znear=0.1))]
+        doc.nodes.append(gl.Node(name="cam", camera=0, translation=[0, 0, 3]))
+    doc.scenes = [gl.Scene(nodes=list(range(len(doc.nodes))))]
+    doc.animations = [gl.Animation(samplers=[gl.AnimationSampler(input=3, output=4)],
+                                   channels=[gl.AnimationChannel(sampler=0, target=gl.AnimationChannelTarget(
+                                       node=0, path="rotation"))])]
+    doc.set_binary_blob(blob)
+    path.write_bytes(b"".join(doc.save_to_bytes()))
+
+
+def test_a_foreign_file_without_a_camera_renders_from_the_default_view(tmp_path):
+    foreign_gltf(tmp_path / "foreign.glb", camera=False)
+    r = run_cli("render", str(tmp_path / "foreign.glb"), "-o", str(tmp_path / "f"), "--size", "64x64")
+    assert r.returncode == 0, r.stderr
+    assert "has no camera" in r.stdout and "default view" in r.stdout
+    frames = sorted((tmp_path / "f").iterdir())
+    assert len(frames) == 31  # 1 s at the default 30 fps, both ends included
+    first = image.read_rgb(frames[0])
+    assert (first.sum(axis=2) > 0).mean() > 0.2  # the quad fills much of the default view
+    foreign_gltf(tmp_path / "cam.glb", camera=True)
+    scene = render.read_scene(tmp_path / "cam.glb")
+    assert not scene.camera.default and scene.camera.fov == pytest.approx(np.degrees(0.8))
+    img = Compositor(scene, (64, 64)).render(0)
+    assert (img.sum(axis=2) > 0).any()
+
+
+def test_a_missing_texture_names_the_file(samples, tmp_path):
+    folder = tmp_path / "copy"
+    shutil.copytree(samples["autumn_street"], folder)
+    victim = sorted((folder / "textures").glob("*_front.png"))[0]
+    victim.unlink()
+    for suffix in ("gltf", "usdc"):
+        r = run_cli("render", str(folder / f"autumn_street.{suffix}"), "-o", str(tmp_path / "o"))
+        assert r.returncode == 2 and victim.name in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_frame_range_outside_the_animation_is_refused(samples, tmp_path):
+    r = run_cli("render", str(samples["autumn_street"] / "autumn_street.glb"), "-o", str(tmp_path / "o"),
+                "--frames", "80:200")
+    assert r.returncode == 2 and "outside the animation" in r.stderr and "0 to 89" in r.stderr
+    r = run_cli("render", str(samples["autumn_street"] / "autumn_street.glb"), "-o", str(tmp_path / "o"),
+                "--frames", "ten")
+    assert r.returncode == 2 and "A:B" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_corrupt_glb_is_refused(samples, tmp_path):
+    data = (samples["autumn_street"] / "autumn_street.glb").read_bytes()
+    (tmp_path / "cut.glb").write_bytes(data[: len(data) // 3])
+    (tmp_path / "junk.glb").write_bytes(b"not a glb at all")
+    for name in ("cut.glb", "junk.glb"):
+        r = run_cli("render", str(tmp_path / name), "-o", str(tmp_path / "o"))
+        assert r.returncode == 2 and name in r.stderr and "Traceback" not in r.stderr, r.stderr
+    (tmp_path / "x.obj").write_bytes(b"")
+    with pytest.raises(InputError, match="not a file the compositor reads"):
+        render.read_scene(tmp_path / "x.obj")
