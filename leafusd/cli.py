@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import json
+import re
 import sys
 import traceback
 from collections.abc import Callable, Iterator
@@ -38,8 +39,6 @@ class Parser(argparse.ArgumentParser):
     """argparse, with a suggestion for a mistyped subcommand or option."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        hint = ""
-        words = [w for w in message.replace("'", " ").replace(",", " ").split() if w]
         choices = []
         for action in self._actions:
             if isinstance(action, argparse._SubParsersAction):  # top level: commands and their options
@@ -47,7 +46,13 @@ class Parser(argparse.ArgumentParser):
                 for sub in action.choices.values():
                     choices += [o for a in sub._actions for o in a.option_strings]
             choices += list(action.option_strings)
-        for w in words:
+        # what the user typed, as argparse quotes it: an invalid choice, or unrecognized options
+        typed = re.findall(r"invalid choice: '([^']*)'", message)
+        unrecognized = re.search(r"unrecognized arguments: (.*)", message)
+        if unrecognized:
+            typed += [w.split("=")[0] for w in unrecognized.group(1).split() if w.startswith("-")]
+        hint = ""
+        for w in typed:
             close = difflib.get_close_matches(w, choices, n=1, cutoff=0.6)
             if close and close[0] != w:
                 hint = f" (did you mean {close[0]!r}?)"
