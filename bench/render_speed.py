@@ -1,9 +1,10 @@
 """Compositor speed: 1280x720 frames of the autumn street with 300 visible leaves, from its .glb.
 
-It prints frames per second on one process and with --jobs 2 (median of --repeat runs over the same frames),
-and the memory-bandwidth bound measured in the same run: numpy copying and blending (a masked copy) the same
-number of pixels that the compositor writes per frame (the backdrop plus every visible card's bounding box).
-Target: at least 60 fps on one process.
+It prints frames per second of compositing on one process and with --jobs 2 (median of --repeat runs over the
+same frames), the same for `leafusd render` into a folder of PNGs (where PNG encoding dominates and --jobs 2
+pays), and the memory-bandwidth bound measured in the same run: numpy copying and blending (a masked copy) the
+same number of pixels that the compositor writes per frame (the backdrop plus every visible card's bounding
+box). Target: at least 60 fps of compositing on one process.
 
     python bench/render_speed.py [--repeat 3] [--frames 140]
 """
@@ -33,7 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
     # enough leaves that 300 are in view at once in the middle of the shot
-    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / "autumn_street.toml", leaves=330, duration=10.0, fps=30)
+    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / "autumn_street.toml", leaves=330, duration=20.0, fps=30)
     tmp = Path(tempfile.mkdtemp())
     summary = export.export(patterns, cfg, tmp, formats=["glb"])
     tracks = summary["tracks"]
@@ -43,8 +44,8 @@ def main() -> None:
     scene = render.read_scene(tmp / "autumn_street.glb")
     comp = Compositor(scene, SIZE)
     comp.render(frames[0])
-    one, two = [], []
-    for _ in range(args.repeat):
+    one, two, png1, png2 = [], [], [], []
+    for k in range(args.repeat):
         t = time.perf_counter()
         for f in frames:
             comp.render(f)
@@ -52,6 +53,10 @@ def main() -> None:
         t = time.perf_counter()
         render.render_frames(scene, frames, SIZE, jobs=2)
         two.append(len(frames) / (time.perf_counter() - t))
+        for jobs, runs in ((1, png1), (2, png2)):
+            t = time.perf_counter()
+            render.render_folder(scene, frames, SIZE, tmp / f"png{k}_{jobs}", jobs=jobs)
+            runs.append(len(frames) / (time.perf_counter() - t))
     # the bound: the same pixels copied (backdrop) and blended (each card's box, a masked copy), in numpy
     boxes = []
     for f in frames[:5]:
@@ -80,6 +85,8 @@ def main() -> None:
           f"frames {frames.start}-{frames.stop - 1} of the .glb")
     print(f"  one process      {statistics.median(one):.1f} fps (target 60)")
     print(f"  --jobs 2         {statistics.median(two):.1f} fps")
+    print(f"  to PNG files     {statistics.median(png1):.1f} fps on one process, {statistics.median(png2):.1f} fps "
+          "with --jobs 2")
     print(f"  bandwidth bound  {statistics.median(bound):.1f} fps: numpy copying the backdrop and blending 300 "
           f"boxes of {side}x{side} px ({card_pixels:,} card pixels a frame); the compositor runs at "
           f"{statistics.median(one) / statistics.median(bound):.2f}x it")

@@ -64,8 +64,26 @@ def tracks_figure(out: Path) -> None:
     plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s")
 
 
+def compositor_figures(png: Path, gif: Path) -> None:
+    """The sample autumn scene exported as .glb and drawn by the reference compositor: frame 120 at 960x540, and a
+    preview GIF of the first 4 s (`leafusd render`, which keeps every other frame at 480 px wide)."""
+    from leafusd import export, render
+    from leafusd.exchange import jsonio, scenefile
+
+    samples = HERE.parent / "samples"
+    cfg = scenefile.load_scene(samples / "scenes" / "autumn_street.toml")
+    with tempfile.TemporaryDirectory() as tmp:
+        export.export(jsonio.read(samples / "patterns" / "maple.json", "leafusd.patterns"), cfg, tmp,
+                      formats=["glb"])
+        glb = Path(tmp) / "autumn_street.glb"
+        render.render(glb, Path(tmp) / "frame", frames="120", size="960x540")
+        cv2.imwrite(str(png), cv2.imread(str(Path(tmp) / "frame" / "frame_00120.png")))
+        render.render(glb, gif, frames="0:120", size="480x270")
+
+
 if __name__ == "__main__":
     (HERE / "images").mkdir(exist_ok=True)
     footage_strip(HERE / "images" / "footage.png")
     patterns_figure(HERE / "images" / "patterns.png")
     tracks_figure(HERE / "images" / "tracks.png")
+    compositor_figures(HERE / "images" / "compositor_autumn_street.png", HERE / "images" / "autumn_street.gif")

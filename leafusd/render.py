@@ -52,37 +52,34 @@ def parse_size(text: str | None, scene: RenderScene) -> tuple[int, int]:
     return w, h
 
 
-_WORKER: tuple | None = None  # (compositor, output array, frame numbers), inherited by forked workers
+_WORKER: tuple | None = None  # (compositor, output array or PNG folder, frame numbers), inherited by forked workers
 
 
 def _render_block(block: tuple[int, int]) -> int:
     comp, out, numbers = _WORKER
     for n in range(*block):
-        out[n] = comp.render(numbers[n])
+        img = comp.render(numbers[n])
+        if isinstance(out, Path):
+            image.write_png(out / f"frame_{numbers[n]:05d}.png", img)
+        else:
+            out[n] = img
     return block[1] - block[0]
 
 
-def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int, int], *,
-                  background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
-    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
-    straight into shared memory."""
+def _run_blocks(comp: Compositor, out, numbers: list[int], jobs: int, progress) -> None:
+    """Render ``numbers`` into ``out`` (an array, or a folder of PNGs) in blocks, on ``jobs`` forked processes."""
     global _WORKER
-    comp = Compositor(scene, size, background=background)
-    numbers = list(frames)
-    shape = (len(numbers), size[1], size[0], 3)
-    if jobs <= 1 or len(numbers) < 2:
-        out = np.empty(shape, np.uint8)
-        for n, f in enumerate(numbers):
-            out[n] = comp.render(f)
-            if progress:
-                progress(n + 1, len(numbers))
-        return out
-    shared = mmap.mmap(-1, max(int(np.prod(shape)), 1))  # anonymous and shared: the workers write into it
-    out = np.frombuffer(shared, np.uint8).reshape(shape)
     step = max(1, min(16, -(-len(numbers) // (2 * jobs))))
     blocks = [(a, min(a + step, len(numbers))) for a in range(0, len(numbers), step)]
     _WORKER = (comp, out, numbers)
     try:
+        if jobs <= 1:
+            done = 0
+            for b in blocks:
+                done += _render_block(b)
+                if progress:
+                    progress(done, len(numbers))
+            return
         with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
             done = 0
             for count in pool.map(_render_block, blocks):
@@ -91,11 +88,37 @@ def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int
                     progress(done, len(numbers))
     finally:
         _WORKER = None
+
+
+def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int, int], *,
+                  background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
+    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
+    straight into shared memory."""
+    comp = Compositor(scene, size, background=background)
+    numbers = list(frames)
+    shape = (len(numbers), size[1], size[0], 3)
+    if jobs <= 1 or len(numbers) < 2:
+        out = np.empty(shape, np.uint8)
+        _run_blocks(comp, out, numbers, 1, progress)
+        return out
+    shared = mmap.mmap(-1, max(int(np.prod(shape)), 1))  # anonymous and shared: the workers write into it
+    out = np.frombuffer(shared, np.uint8).reshape(shape)
+    _run_blocks(comp, out, numbers, jobs, progress)
     return out
 
 
-def write_frames(out: str | os.PathLike, frames: np.ndarray, numbers: range, fps: float) -> list[str]:
-    """A folder of frame_NNNNN.png (0-based frame numbers), an .mp4 (H.264) or a .gif preview."""
+def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int, int], folder: Path, *,
+                  background: np.ndarray | None = None, jobs: int = 1, progress=None) -> list[str]:
+    """Frames of ``scene`` as ``folder/frame_NNNNN.png`` (0-based frame numbers); ``jobs`` processes render and
+    encode them."""
+    folder.mkdir(parents=True, exist_ok=True)
+    numbers = list(frames)
+    _run_blocks(Compositor(scene, size, background=background), folder, numbers, jobs, progress)
+    return [str(folder / f"frame_{f:05d}.png") for f in numbers]
+
+
+def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list[str]:
+    """Rendered frames as an .mp4 (H.264) or a .gif preview (every other frame, at most GIF_WIDTH wide)."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix == ".mp4":
@@ -107,23 +130,27 @@ def write_frames(out: str | os.PathLike, frames: np.ndarray, numbers: range, fps
         return [str(out)]
     if suffix == ".gif":
         import cv2
-        import imageio.v3 as iio
+        from PIL import Image
 
         step = 2 if len(frames) > 1 else 1
         scale = min(1.0, GIF_WIDTH / frames.shape[2])
         size = (round(frames.shape[2] * scale), round(frames.shape[1] * scale))
-        small = np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames[::step]])
+        small = [Image.fromarray(cv2.resize(f, size, interpolation=cv2.INTER_AREA)) for f in frames[::step]]
+        # one palette for the whole preview and no dithering, and each frame after the first holds only the pixels
+        # that changed (the rest is the transparent index, drawn over the frame before): the backdrop costs once
+        palette = small[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        indexed = [np.asarray(im.quantize(palette=palette, dither=Image.Dither.NONE)) for im in small]
+        pictures = []
+        for k, idx in enumerate(indexed):
+            data = idx if k == 0 else np.where(idx != indexed[k - 1], idx, 255).astype(np.uint8)
+            pic = Image.fromarray(data, mode="P")
+            pic.putpalette(palette.getpalette()[: 3 * 255] + [0, 0, 0])
+            pictures.append(pic)
         with jsonio.atomic_path(out) as tmp:
-            iio.imwrite(tmp, small, extension=".gif", duration=1000.0 * step / fps, loop=0)
+            pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:], loop=0, disposal=1,
+                             transparency=255, duration=round(1000.0 * step / fps), optimize=False)
         return [str(out)]
-    if suffix:
-        raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
-    for img, f in zip(frames, numbers, strict=True):
-        image.write_png(out / f"frame_{f:05d}.png", img)
-        files.append(str(out / f"frame_{f:05d}.png"))
-    return files
+    raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
 
 
 def reference_frames(frames: range, count: int = 4) -> list[int]:
@@ -161,9 +188,14 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: st
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
                "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
-    if out is not None:
+    if out is not None and not Path(out).suffix:
+        summary["outputs"] = render_folder(scene, chosen, wh, Path(out), background=plate, jobs=jobs,
+                                           progress=progress)
+    elif out is not None:
+        if Path(out).suffix.lower() not in (".mp4", ".gif"):
+            raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
         images = render_frames(scene, chosen, wh, background=plate, jobs=jobs, progress=progress)
-        summary["outputs"] = write_frames(out, images, chosen, scene.fps)
+        summary["outputs"] = write_frames(out, images, scene.fps)
     if reference_out is not None:
         manifest = write_reference(reference_out, scene, Path(path), reference_frames(chosen), wh, background=plate)
         summary["reference"] = {"folder": str(reference_out), "frames": manifest["frames"]}

@@ -142,14 +142,19 @@ def test_cli_writes_frames_mp4_and_gif(samples, tmp_path):
     r = run_cli("render", str(glb), "-o", str(tmp_path / "a.mp4"), "--frames", "0:20", "--size", "160x90")
     assert r.returncode == 0, r.stderr
     import cv2
-    import imageio.v3 as iio
 
     cap = cv2.VideoCapture(str(tmp_path / "a.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 20 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160
     r = run_cli("render", str(glb), "-o", str(tmp_path / "a.gif"), "--frames", "0:20", "--size", "160x90")
     assert r.returncode == 0, r.stderr
-    gif = iio.imread(tmp_path / "a.gif")
-    assert gif.shape[0] == 10 and gif.shape[1:3] == (90, 160)  # every other frame, as documented
+    from PIL import Image
+
+    gif = Image.open(tmp_path / "a.gif")
+    assert gif.n_frames == 10 and gif.size == (160, 90)  # every other frame, as documented
+    gif.seek(9)
+    last = np.asarray(gif.convert("RGB"))
+    want = render.render_frames(render.read_scene(glb), [18], (160, 90))[0]
+    assert np.abs(last.astype(int) - want).mean() < 12  # a 255-colour palette of the same frame
 
 
 def test_reference_out_then_validate(samples, tmp_path):
