@@ -24,16 +24,9 @@ lint: $(STAMP)
 test: $(STAMP) lint engines
 	$(PY) -m pytest -q
 
-# Until `leafusd demo` exists, the demo runs the stages that exist: synthesize footage, extract its features,
-# compare them with the exact truth, learn patterns, plot them and the sample scene, and export it as USD.
+# The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores.
 demo: $(STAMP)
-	$(VENV)/bin/leafusd synth $(DEMO)/footage --clips 12 --seed 1 --jobs 2
-	$(VENV)/bin/leafusd extract $(DEMO)/footage -o $(DEMO)/features.json --jobs 2
-	$(VENV)/bin/leafusd compare $(DEMO)/features.json $(DEMO)/footage/truth.json
-	$(VENV)/bin/leafusd learn $(DEMO)/features.json -o $(DEMO)/patterns.json --networks 50 --seed 1
-	$(VENV)/bin/leafusd plot $(DEMO)/patterns.json -o $(DEMO)/patterns.png --samples $(DEMO)/features.json
-	$(VENV)/bin/leafusd plot samples/scenes/autumn_street.toml --patterns $(DEMO)/patterns.json -o $(DEMO)/tracks.png
-	$(VENV)/bin/leafusd export $(DEMO)/patterns.json -o $(DEMO)/export --scene samples/scenes/autumn_street.toml --force
+	$(VENV)/bin/leafusd demo -o $(DEMO)
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[dev,bench]'

@@ -32,6 +32,7 @@ EXAMPLES = {
               "  leafusd render out/autumn_street.usdc -o out/preview.mp4\n"
               "  leafusd render out/autumn_street.usdc --reference-out ref/ --size 320x180",
     "validate": "leafusd validate out/ --reference ref/ --min-psnr 40",
+    "demo": "leafusd demo -o demo-out\n  leafusd demo -o small --clips 6 --leaves 40 --duration 3 --json",
 }
 
 
@@ -174,7 +175,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     patterns = load_input(source, seed=cfg.seed)
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, formats=formats, name=args.name, instancing=args.instancing,
-                         force=args.force, progress=bar)
+                         force=args.force, package=args.package, progress=bar)
     say(args, f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
               f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
               f"({summary['instancing']})")
@@ -232,6 +233,21 @@ def cmd_validate(args: argparse.Namespace) -> int:
     elif not args.quiet or failed:
         print(report_text(findings))
     return 1 if failed else 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import demo, summary_text
+
+    def bars(label: str):
+        return progress_bar(label, not args.quiet and not args.json)
+
+    summary = demo(args.output, clips=args.clips, leaves=args.leaves, duration=args.duration,
+                   networks=args.networks, seed=args.seed, jobs=args.jobs, progress=bars)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif not args.quiet or not summary["valid"]:
+        print(summary_text(summary))
+    return 0 if summary["valid"] else 1
 
 
 # ---------------------------------------------------------------------------------------------- parser
@@ -316,6 +332,7 @@ def build_parser() -> Parser:
     p.add_argument("--duration", type=float, help="override the shot length, seconds")
     p.add_argument("--seed", type=seed_type, help="override the scene's seed")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
+    p.add_argument("--package", choices=["upm"], help="also write a Unity package (com.leafusd.<name>/)")
     p.set_defaults(func=cmd_export)
 
     p = add("render", "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF.")
@@ -336,6 +353,18 @@ def build_parser() -> Parser:
     p.add_argument("--min-psnr", type=float, default=40.0, help="least PSNR against the reference, dB (default 40)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_validate)
+
+    p = add("demo", "Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the "
+                    "autumn street in every format, render previews and validate.")
+    p.add_argument("-o", "--output", default="demo-out", help="folder for everything (default demo-out)")
+    p.add_argument("--clips", type=int, default=70, help="clips of footage to synthesize (default 70)")
+    p.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's, 200)")
+    p.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
+    p.add_argument("--networks", type=int, default=50, help="SOMs to train (default 50)")
+    p.add_argument("--seed", type=seed_type, default=1, help="random seed of footage and learning (default 1)")
+    p.add_argument("--jobs", type=int, default=2, help="processes for synthesis, extraction, rendering (default 2)")
+    p.add_argument("--json", action="store_true", help="print a machine-readable summary")
+    p.set_defaults(func=cmd_demo)
 
     p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
     p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")

@@ -18,6 +18,7 @@ from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import derive_back, lengthwise
 
 FORMATS = ("usda", "usdc", "usdz", "glb", "gltf")
+PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
 INSTANCING = {"xform": "one Xform per leaf", "pointinstancer": "one UsdGeom.PointInstancer",
               "auto": "pointinstancer above AUTO_POINTINSTANCER leaves, else xform"}
 
@@ -90,12 +91,14 @@ def textures(cfg: SceneConfig, out: Path) -> tuple[list[str], list[tuple[str, st
 
 def export(
     patterns: dict, cfg: SceneConfig, out_dir: str | Path, *, formats: list[str], name: str | None = None,
-    instancing: str = "auto", force: bool = False, progress=None,
+    instancing: str = "auto", force: bool = False, package: str | None = None, progress=None,
 ) -> dict:
     """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary."""
     from .exchange import gltf, usd
 
     check_choice("--instancing", instancing, INSTANCING)
+    if package is not None:
+        check_choice("--package", package, PACKAGES)
     name = name or cfg.name
     out = Path(out_dir)
     safe = ["".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name) for sp in cfg.species]
@@ -103,6 +106,12 @@ def export(
     if cfg.background is not None:
         shared.append(out / "textures" / "background.png")
     outputs = [out / f"{name}.{f}" for f in formats] + ([out / f"{name}.bin"] if "gltf" in formats else [])
+    if package == "upm":
+        from .exchange import upm
+
+        if "glb" not in formats:
+            raise InputError("--package upm needs the .glb: add glb to --format")
+        outputs.append(out / upm.package_name(name))
     _writable(out, outputs + shared, force)
     tracks: Tracks = build_tracks(patterns, cfg)
     mode = instancing
@@ -131,5 +140,9 @@ def export(
         written.append(str(target))
         if progress:
             progress(n, len(steps))
+    if package == "upm":
+        assets = [Path(f) for f in written if Path(f).suffix in (".glb", ".usdz")]
+        written.append(str(upm.write_package(out, name, assets, leaves=len(tracks.ids), frames=tracks.frames,
+                                              fps=tracks.fps)))
     return {"name": name, "folder": str(out), "files": written, "leaves": len(tracks.ids), "frames": tracks.frames,
             "fps": tracks.fps, "instancing": mode, "tracks": tracks}

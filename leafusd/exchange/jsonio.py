@@ -39,6 +39,15 @@ def _first_error(doc: Any, schema: dict) -> jsonschema.ValidationError | None:
     return jsonschema.exceptions.best_match(validator.iter_errors(doc))
 
 
+def check_schema(doc: Any, schema_file: str, *, source: str = "<document>") -> None:
+    """Raise :class:`InputError` naming ``source`` and the first problem if ``doc`` breaks ``schemas/schema_file``
+    (for files of other tools' formats, which carry no leafusd format and version)."""
+    err = _first_error(doc, load_schema(schema_file))
+    if err is not None:
+        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
+        raise InputError(f"{source}: {where}: {err.message}")
+
+
 def validate(doc: Any, fmt: str, *, source: str = "<document>") -> None:
     """Raise :class:`InputError` naming ``source`` and the first problem if ``doc`` breaks its schema."""
     schema_file, version = FORMATS[fmt]
