@@ -37,6 +37,7 @@ bench: $(STAMP)
 	$(PY) bench/scene_scale.py
 	$(PY) bench/export_usd.py
 	$(PY) bench/export_gltf.py
+	$(PY) bench/render_speed.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache tests/interop/node_modules
