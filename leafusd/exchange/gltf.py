@@ -30,11 +30,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
 from ..scene import card_geometry
+from . import image
 from .jsonio import atomic_path, atomic_write_bytes
 
 try:
@@ -379,16 +379,7 @@ class _Reader:
             where = str(file)
         else:
             raise InputError(f"{self.path}: image {index} has neither data nor a URI")
-        decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-        if decoded is None:
-            raise InputError(f"{where}: not a PNG or JPEG image")
-        if decoded.ndim == 2:
-            decoded = cv2.cvtColor(decoded, cv2.COLOR_GRAY2BGRA)
-        elif decoded.shape[2] == 3:
-            decoded = cv2.cvtColor(decoded, cv2.COLOR_BGR2BGRA)
-        if decoded.dtype != np.uint8:
-            decoded = (decoded / 257).astype(np.uint8)
-        return cv2.cvtColor(decoded, cv2.COLOR_BGRA2RGBA)
+        return image.decode_rgba(data, where)
 
 
 def sample(times: np.ndarray, inputs: np.ndarray, outputs: np.ndarray, interpolation: str, *,

@@ -12,6 +12,19 @@ from ..errors import InputError
 from .jsonio import atomic_write_bytes
 
 
+def _to_rgba(im: np.ndarray | None, where: str) -> np.ndarray:
+    """An OpenCV-decoded image (BGR, BGRA, grey; 8 or 16 bit) as (h, w, 4) uint8 RGBA."""
+    if im is None or im.ndim not in (2, 3):
+        raise InputError(f"{where}: not an image (OpenCV cannot decode it)")
+    if im.dtype == np.uint16:
+        im = (im // 257).astype(np.uint8)
+    if im.ndim == 2:
+        im = cv2.cvtColor(im, cv2.COLOR_GRAY2BGRA)
+    elif im.shape[2] == 3:
+        im = cv2.cvtColor(im, cv2.COLOR_BGR2BGRA)
+    return cv2.cvtColor(im, cv2.COLOR_BGRA2RGBA)
+
+
 def read_rgba(path: str | os.PathLike) -> np.ndarray:
     """Read an image as (h, w, 4) uint8 RGBA (opaque alpha when the file has none).
 
@@ -23,16 +36,14 @@ def read_rgba(path: str | os.PathLike) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such image file")
-    im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if im is None or im.ndim not in (2, 3):
-        raise InputError(f"{p}: not an image (OpenCV cannot decode it)")
-    if im.dtype == np.uint16:
-        im = (im // 257).astype(np.uint8)
-    if im.ndim == 2:
-        im = cv2.cvtColor(im, cv2.COLOR_GRAY2BGRA)
-    elif im.shape[2] == 3:
-        im = cv2.cvtColor(im, cv2.COLOR_BGR2BGRA)
-    return cv2.cvtColor(im, cv2.COLOR_BGRA2RGBA)
+    return _to_rgba(cv2.imread(str(p), cv2.IMREAD_UNCHANGED), str(p))
+
+
+def decode_rgba(data: bytes, where: str) -> np.ndarray:
+    """Decode image bytes (PNG, JPEG, ...) as (h, w, 4) uint8 RGBA; ``where`` names them in an error."""
+    if not data:
+        raise InputError(f"{where}: no image data")
+    return _to_rgba(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), where)
 
 
 def read_rgb(path: str | os.PathLike) -> np.ndarray:

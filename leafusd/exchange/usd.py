@@ -484,20 +484,12 @@ def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarra
 
 def _read_texture(resolved: str) -> np.ndarray:
     """A texture by its resolved path, a file or a file inside a .usdz (``pkg.usdz[inner.png]``): RGBA uint8."""
-    import cv2
+    from . import image
 
     asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
-    data = asset.GetBuffer() if asset else None
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
-    if img is None:
-        raise InputError(f"{resolved}: cannot read the texture (missing, or not a PNG or JPEG)")
-    if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGRA)
-    elif img.shape[2] == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2BGRA)
-    if img.dtype != np.uint8:
-        img = (img / 257).astype(np.uint8)
-    return cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA)
+    if not asset:
+        raise InputError(f"{resolved}: cannot read the texture (missing)")
+    return image.decode_rgba(asset.GetBuffer(), resolved)
 
 
 def read_render_scene(path: str | os.PathLike):
