@@ -24,8 +24,10 @@ lint: $(STAMP)
 test: $(STAMP) lint engines
 	$(PY) -m pytest -q
 
-# The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores.
+# The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores. The glTF
+# validator it runs at the end comes from npm.
 demo: $(STAMP)
+	bash tests/interop/setup_engines.sh node
 	$(VENV)/bin/leafusd demo -o $(DEMO)
 
 bench: $(STAMP)

@@ -2,6 +2,7 @@
 # Install the engine-side consumers that the glTF tests run, on a fresh Debian machine:
 #   - tinygltf (apt: libtinygltf-dev, with g++ and pkg-config to build tests/interop/tinygltf_sample.cpp)
 #   - Node.js with the Khronos glTF-Validator and three.js (npm ci from the committed package-lock.json)
+# Usage: setup_engines.sh [node]   (node: only Node.js and the npm packages, what `leafusd validate` uses)
 # It does nothing that is already done. apt-get needs root (or sudo); CI runs as root.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -12,9 +13,11 @@ if [ "$(id -u)" -ne 0 ]; then
 fi
 
 missing=()
-[ -f /usr/include/tiny_gltf.h ] || missing+=(libtinygltf-dev)
-command -v g++ >/dev/null || missing+=(g++)
-command -v pkg-config >/dev/null || missing+=(pkg-config)
+if [ "${1:-all}" != "node" ]; then
+    [ -f /usr/include/tiny_gltf.h ] || missing+=(libtinygltf-dev)
+    command -v g++ >/dev/null || missing+=(g++)
+    command -v pkg-config >/dev/null || missing+=(pkg-config)
+fi
 command -v node >/dev/null || missing+=(nodejs)
 command -v npm >/dev/null || missing+=(npm)
 if [ ${#missing[@]} -gt 0 ]; then
