@@ -257,13 +257,14 @@ def build_parser() -> Parser:
     common.add_argument("--quiet", action="store_true", help="no progress bars, no summary")
 
     top = Parser(prog="leafusd", parents=[common], formatter_class=argparse.RawDescriptionHelpFormatter,
+                 allow_abbrev=False,
                  description="Learn how flat objects fall from video and ship new falling motion as assets.",
                  epilog="examples:\n" + "\n".join(f"  {v}" for v in EXAMPLES.values()))
     top.add_argument("--version", action="version", version=f"leafusd {__version__}")
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
 
     def add(name: str, helptext: str) -> Parser:
-        return sub.add_parser(name, parents=[common], help=helptext, description=helptext,
+        return sub.add_parser(name, parents=[common], help=helptext, description=helptext, allow_abbrev=False,
                               epilog=f"example:\n  {EXAMPLES[name]}",
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 

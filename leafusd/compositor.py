@@ -7,8 +7,9 @@ projects and composites it. So a bug in a writer shows up in the renders.
 Drawing rules
 -------------
 - Each card's corners go through its world matrix and the camera (a pinhole with the file's vertical field of
-  view and aspect; pixel centres at half-integers). A card wholly behind the near plane, or seen from its back
-  (its faces are single-sided), is skipped, and so is a card whose world matrix has collapsed (a zero scale hides).
+  view and aspect; pixel centres at half-integers). A card with any corner behind the near plane (cards are not
+  clipped), or seen from its back (its faces are single-sided), is skipped, and so is a card whose world matrix
+  has collapsed (a zero scale hides).
 - Quads are warped from the texture with a homography (exact perspective), other faces triangle by triangle with
   an affine warp; the texture is sampled bilinearly at each pixel centre, with no mip levels. (Averaging the alpha
   of minified textures before the cut-out test, as mip levels do, shrinks thin leaves; one sample a pixel agrees
@@ -141,7 +142,9 @@ class Compositor:
                 tex[..., 3] = 255
             h, w = tex.shape[:2]
             cutoff = 0.5 if c.cutoff is None else float(c.cutoff)  # alpha >= cutoff, in 8-bit steps
-            self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32), int(np.ceil(cutoff * 255 - 1e-9))))
+            # at least 1: the warp's border is alpha 0, which a cutoff of 0 must not draw
+            self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32),
+                                   max(1, int(np.ceil(cutoff * 255 - 1e-9)))))
         self._cache: dict[int, tuple[bytes, tuple]] = {}
         quads = [k for k, c in enumerate(scene.cards) if c.quad]
         self._quads = np.array(quads, dtype=np.intp)

@@ -39,6 +39,8 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
 
     if clips < 1:
         raise InputError(f"--clips must be at least 1, got {clips}")
+    # the scene first: a bad override is refused before minutes of synthesis
+    cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bars = progress or (lambda label: nullcontext(None))
@@ -74,7 +76,6 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     stage("learn", f"{len(patterns['patterns'])} patterns", t, path=out / "patterns.json")
 
     t = time.perf_counter()
-    cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)
     stage("scene", f"{cfg.name}: {cfg.leaves} leaves over {cfg.duration:g} s at {cfg.fps:g} fps", t,
           path=SCENE if SCENE.is_file() else "built-in defaults")
 

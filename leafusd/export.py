@@ -100,6 +100,8 @@ def export(
     if package is not None:
         check_choice("--package", package, PACKAGES)
     name = name or cfg.name
+    if not name or name in (".", "..") or any(c in name for c in '/\\:') or name.startswith("."):
+        raise InputError(f"--name {name!r}: a file name stem, without folders (no /, \\, : or leading .)")
     out = Path(out_dir)
     safe = ["".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name) for sp in cfg.species]
     shared = [out / "textures" / f"{n}_{side}.png" for n in safe for side in ("front", "back")]

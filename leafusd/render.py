@@ -180,6 +180,9 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: st
            size: str | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
            reference_out: str | os.PathLike | None = None, progress=None) -> dict:
     """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary."""
+    if reference_out is not None and background is not None:
+        raise InputError("--reference-out renders what the file shows, so that `leafusd validate` can compare; "
+                         "it does not take --background")
     scene = read_scene(path)
     chosen = parse_frames(frames, scene.frames)
     wh = parse_size(size, scene)

@@ -6,8 +6,8 @@ than raising (as OpenUSD's complianceChecker rules do):
 - :class:`UsdValidation`: usd-core's UsdValidation framework (and the package rules for a .usdz);
 - :class:`KhronosValidation`: the Khronos glTF-Validator, where Node.js and the ``gltf-validator`` package are
   found; otherwise the check says it was skipped and why;
-- :class:`FormatsAgree`: the compositor renders every asset at a few frames, and each must match the first
-  asset's renders (PSNR at least ``AGREE_PSNR``);
+- :class:`FormatsAgree`: the compositor renders every asset at every frame (small, ``CHECK_SIZE``), and each
+  must match the .usdc's renders frame by frame (PSNR at least ``AGREE_PSNR``);
 - :class:`MatchesReference`: with ``--reference``, the renders must match reference renders approved earlier
   (``leafusd render --reference-out``), at their frames and size, by at least ``min_psnr``.
 
@@ -34,7 +34,6 @@ ASSET_SUFFIXES = (".usda", ".usdc", ".usdz", ".glb", ".gltf")
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0
 CHECK_SIZE = (320, 180)
-CHECK_FRAMES = 5
 VALIDATOR_HINT = ("the Khronos glTF-Validator needs Node.js and the npm package gltf-validator: `npm install "
                   "gltf-validator` and set LEAFUSD_NODE_MODULES to the node_modules folder")
 
@@ -112,7 +111,11 @@ class KhronosValidation:
         if self._skip:
             findings.append(Finding(self.name, asset.name, "skip", self._skip))
             return
-        issues = self._reports[asset.name]["issues"]
+        report = self._reports[asset.name]
+        if "error" in report:  # the validator could not read this file at all
+            findings.append(Finding(self.name, asset.name, "fail", f"the validator cannot read it: {report['error']}"))
+            return
+        issues = report["issues"]
         bad = [f"{m['code']}: {m['message']} ({m.get('pointer', '')})" for m in issues["messages"]
                if m["severity"] <= 1]
         status = "fail" if issues["numErrors"] or issues["numWarnings"] else "pass"
@@ -121,37 +124,49 @@ class KhronosValidation:
 
 
 class _Renders:
-    """Renders of each asset, made once and shared by the checks that compare them."""
+    """Each asset read once and its renders made once, shared by the checks that compare them. A failure to read
+    or draw is kept as its message, for the check to report."""
 
     def __init__(self):
+        self._scenes: dict[Path, object] = {}
         self._done: dict[tuple, np.ndarray | str] = {}
 
-    def get(self, asset: Path, frames: list[int], size: tuple[int, int]) -> np.ndarray:
+    def scene(self, asset: Path):
+        if asset not in self._scenes:
+            from . import render
+
+            try:
+                self._scenes[asset] = render.read_scene(asset)
+            except Exception as e:  # noqa: BLE001 - any failure is a finding about this asset, not a crash
+                self._scenes[asset] = f"{asset.name}: {e}" if isinstance(e, InputError) else \
+                    f"{asset.name}: cannot be read ({type(e).__name__}: {e})"
+        return self._scenes[asset]
+
+    def get(self, asset: Path, frames: list[int], size: tuple[int, int]) -> np.ndarray | str:
         key = (asset, tuple(frames), size)
         if key not in self._done:
             from . import render
 
-            try:
-                scene = render.read_scene(asset)
-                bad = [f for f in frames if not 0 <= f < scene.frames]
-                if bad:
-                    raise InputError(f"{asset.name}: frames {bad} are outside its {scene.frames} frames")
-                self._done[key] = render.render_frames(scene, frames, size)
-            except InputError as e:
-                self._done[key] = str(e)
+            scene = self.scene(asset)
+            if isinstance(scene, str):
+                self._done[key] = scene
+            elif bad := [f for f in frames if not 0 <= f < scene.frames]:
+                self._done[key] = f"{asset.name}: frames {bad} are outside its {scene.frames} frames"
+            else:
+                try:
+                    self._done[key] = render.render_frames(scene, frames, size)
+                except Exception as e:  # noqa: BLE001
+                    self._done[key] = f"{asset.name}: cannot be drawn ({type(e).__name__}: {e})"
         return self._done[key]
-
-    def frames_of(self, asset: Path) -> int:
-        from . import render
-
-        return render.read_scene(asset).frames
 
 
 class FormatsAgree:
     name = "formats-agree"
 
-    def __init__(self, renders: _Renders, first: Path, frames: list[int]):
-        self.renders, self.first, self.frames = renders, first, frames
+    def __init__(self, renders: _Renders, first: Path):
+        self.renders, self.first = renders, first
+        scene = renders.scene(first)
+        self.frames = [] if isinstance(scene, str) else list(range(scene.frames))
 
     def run(self, asset: Path, findings: list[Finding]) -> None:
         if asset == self.first:
@@ -161,11 +176,16 @@ class FormatsAgree:
         if isinstance(want, str) or isinstance(got, str):
             findings.append(Finding(self.name, asset.name, "fail", want if isinstance(want, str) else got))
             return
+        if got.shape != want.shape:
+            findings.append(Finding(self.name, asset.name, "fail", f"has {len(got)} frames where "
+                                    f"{self.first.name} has {len(want)}"))
+            return
         scores = [psnr(a, b) for a, b in zip(got, want, strict=True)]
-        worst = min(scores)
-        findings.append(Finding(self.name, asset.name, "pass" if worst >= AGREE_PSNR else "fail",
-                                f"renders against {self.first.name} at frames {self.frames}: worst PSNR "
-                                f"{_db(worst)} (at least {AGREE_PSNR:g} dB)"))
+        worst = int(np.argmin(scores))
+        findings.append(Finding(self.name, asset.name, "pass" if scores[worst] >= AGREE_PSNR else "fail",
+                                f"renders against {self.first.name}, frame by frame ({len(scores)} frames at "
+                                f"{CHECK_SIZE[0]}x{CHECK_SIZE[1]}): worst PSNR {_db(scores[worst])} at frame "
+                                f"{self.frames[worst]} (at least {AGREE_PSNR:g} dB)"))
 
 
 class MatchesReference:
@@ -210,21 +230,21 @@ def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None =
     renders = _Renders()
     khronos = KhronosValidation()
     khronos.prepare(assets)
-    checks: list = [UsdValidation(), khronos]
     first = next((a for a in assets if a.suffix == ".usdc"), assets[0])
-    try:
-        frames_total = renders.frames_of(first)
-        frames = sorted({round(k * (frames_total - 1) / (CHECK_FRAMES - 1)) for k in range(CHECK_FRAMES)})
-        checks.append(FormatsAgree(renders, first, frames))
-    except InputError as e:
-        findings = [Finding("formats-agree", first.name, "fail", str(e))]
-    else:
-        findings = []
+    checks: list = [UsdValidation(), khronos, FormatsAgree(renders, first)]
+    findings: list[Finding] = []
+    first_scene = renders.scene(first)
+    if isinstance(first_scene, str):
+        findings.append(Finding("formats-agree", first.name, "fail", first_scene))
     if reference is not None:
         checks.append(MatchesReference(renders, Path(reference), min_psnr))
     for asset in assets:
         for check in checks:
-            check.run(asset, findings)
+            try:
+                check.run(asset, findings)
+            except Exception as e:  # noqa: BLE001 - one broken asset must not lose the report on the others
+                detail = str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
+                findings.append(Finding(check.name, asset.name, "fail", detail))
     if reference is not None and not any(f.check == "reference" for f in findings):
         findings.append(Finding("reference", "-", "fail", f"no asset in {folder} is the reference's "
                                 f"{checks[-1].manifest['source']}"))

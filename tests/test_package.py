@@ -77,3 +77,20 @@ def test_package_needs_the_glb_and_force(tmp_path, package):
     r = run_cli("export", str(PATTERNS), "-o", str(package.parent), "--scene", str(SCENE), "--leaves", "6",
                 "--duration", "0.5", "--format", "glb", "--package", "upm")
     assert r.returncode == 2 and "com.leafusd.autumn_street" in r.stderr and "--force" in r.stderr
+
+
+@pytest.mark.parametrize("name", ["../evil", "a/b", ".hidden", "c:d"])
+def test_export_names_cannot_leave_the_folder(tmp_path, name):
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--leaves", "2", "--duration", "0.2",
+                "--name", name, "--format", "usda")
+    assert r.returncode == 2 and "--name" in r.stderr
+    assert not any(tmp_path.rglob("*.usda"))
+
+
+def test_package_text_names_only_what_it_holds(tmp_path):
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path), "--scene", str(SCENE), "--leaves", "3", "--duration",
+                "0.2", "--format", "glb", "--package", "upm")
+    assert r.returncode == 0, r.stderr
+    root = tmp_path / "com.leafusd.autumn_street"
+    assert ".usdz" not in json.loads((root / "package.json").read_text())["description"]
+    assert ".usdz" not in (root / "README.md").read_text()

@@ -33,28 +33,41 @@ FORMATS_PSNR = 45.0
 
 @pytest.fixture(scope="module")
 def samples(tmp_path_factory):
+    """Each reference's export folder, which holds autumn_street.usdc, .glb and .gltf."""
     out = {}
-    for scene in regenerate.SCENES:
-        folder = tmp_path_factory.mktemp(scene)
-        regenerate.export_sample(scene, folder)
-        out[scene] = folder
+    for ref in regenerate.REFERENCES:
+        folder = tmp_path_factory.mktemp(ref)
+        regenerate.export_sample(ref, folder)
+        out[ref] = folder
     return out
 
 
-def reference(scene: str) -> tuple[dict, list[np.ndarray]]:
-    manifest = jsonio.read(REFERENCE / scene / "manifest.json", "leafusd.reference")
-    return manifest, [image.read_rgb(REFERENCE / scene / f) for f in manifest["files"]]
+@pytest.fixture(scope="module")
+def cherry(tmp_path_factory):
+    from leafusd import export
+    from leafusd.exchange import scenefile
+
+    folder = tmp_path_factory.mktemp("cherry")
+    patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
+    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / "cherry_blossom.toml", leaves=40, duration=1.0)
+    export.export(patterns, cfg, folder, formats=["usdc", "glb"])
+    return folder
+
+
+def reference(ref: str) -> tuple[dict, list[np.ndarray]]:
+    manifest = jsonio.read(REFERENCE / ref / "manifest.json", "leafusd.reference")
+    return manifest, [image.read_rgb(REFERENCE / ref / f) for f in manifest["files"]]
 
 
 def renders(path: Path, manifest: dict) -> np.ndarray:
     return render.render_frames(render.read_scene(path), manifest["frames"], tuple(manifest["size"]))
 
 
-@pytest.mark.parametrize("scene", regenerate.SCENES)
+@pytest.mark.parametrize("ref", regenerate.REFERENCES)
 @pytest.mark.parametrize("suffix", ["usdc", "glb", "gltf"])
-def test_renders_match_the_committed_references(samples, scene, suffix):
-    manifest, refs = reference(scene)
-    for got, want in zip(renders(samples[scene] / f"{scene}.{suffix}", manifest), refs, strict=True):
+def test_renders_match_the_committed_references(samples, ref, suffix):
+    manifest, refs = reference(ref)
+    for got, want in zip(renders(samples[ref] / f"autumn_street.{suffix}", manifest), refs, strict=True):
         assert psnr(got, want) >= REFERENCE_PSNR
 
 
@@ -65,9 +78,10 @@ def test_a_one_pixel_shift_fails_the_reference(samples):
         assert min(psnr(np.roll(g, 1, axis=axis), w) for g, w in zip(got, refs, strict=True)) < REFERENCE_PSNR
 
 
-def test_swapped_sides_fail_the_reference(samples, tmp_path):
-    """A writer that put the back sprite on the front (and the front on the back) is caught."""
-    folder = samples["autumn_street"]
+@pytest.mark.parametrize("ref", regenerate.REFERENCES)
+def test_swapped_sides_fail_the_reference(samples, tmp_path, ref):
+    """A writer that put the back sprite on the front (and the front on the back) is caught, in both modes."""
+    folder = samples[ref]
     doc = json.loads((folder / "autumn_street.gltf").read_text())
     by_name = {m["name"]: m for m in doc["materials"]}
     for name, mat in by_name.items():
@@ -80,15 +94,16 @@ def test_swapped_sides_fail_the_reference(samples, tmp_path):
     shutil.copytree(folder / "textures", tmp_path / "textures")
     shutil.copy(folder / "autumn_street.bin", tmp_path)
     (tmp_path / "autumn_street.gltf").write_text(json.dumps(doc))
-    manifest, refs = reference("autumn_street")
+    manifest, refs = reference(ref)
     got = renders(tmp_path / "autumn_street.gltf", manifest)
     assert min(psnr(g, w) for g, w in zip(got, refs, strict=True)) < REFERENCE_PSNR
 
 
-@pytest.mark.parametrize("scene", regenerate.SCENES)
-def test_usd_and_gltf_renders_agree(samples, scene):
-    usd_scene = render.read_scene(samples[scene] / f"{scene}.usdc")
-    gltf_scene = render.read_scene(samples[scene] / f"{scene}.glb")
+@pytest.mark.parametrize("ref", [*regenerate.REFERENCES, "cherry"])
+def test_usd_and_gltf_renders_agree(samples, cherry, ref):
+    folder, name = (cherry, "cherry_blossom") if ref == "cherry" else (samples[ref], "autumn_street")
+    usd_scene = render.read_scene(folder / f"{name}.usdc")
+    gltf_scene = render.read_scene(folder / f"{name}.glb")
     frames = range(0, usd_scene.frames, 7)
     a = render.render_frames(usd_scene, frames, (320, 180))
     b = render.render_frames(gltf_scene, frames, (320, 180))
@@ -97,8 +112,8 @@ def test_usd_and_gltf_renders_agree(samples, scene):
 
 def test_numpy_gltf_sampler_agrees_with_tinygltf(samples, tinygltf):
     """The compositor's own glTF animation sampling (LINEAR, slerp, STEP) against tinygltf at every frame."""
-    for scene in regenerate.SCENES:
-        path = samples[scene] / f"{scene}.glb"
+    for ref in regenerate.REFERENCES:
+        path = samples[ref] / "autumn_street.glb"
         rs = render.read_scene(path)
         data = sample_tinygltf(tinygltf, path, np.arange(rs.frames) / rs.fps)
         checked = 0
@@ -181,7 +196,7 @@ def test_reference_out_then_validate(samples, tmp_path):
 
 def test_validate_says_when_it_skips_the_gltf_validator(samples, monkeypatch):
     monkeypatch.setattr(validate, "node_modules", lambda: None)
-    findings = validate.validate(samples["cherry_blossom"])
+    findings = validate.validate(samples["autumn_street_tilt"])
     skipped = [f for f in findings if f.check == "gltf-validator"]
     assert skipped and all(f.status == "skip" and "npm install gltf-validator" in f.detail for f in skipped)
     assert not any(f.status == "fail" for f in findings)
@@ -275,3 +290,86 @@ def test_a_corrupt_glb_is_refused(samples, tmp_path):
     (tmp_path / "x.obj").write_bytes(b"")
     with pytest.raises(InputError, match="not a file the compositor reads"):
         render.read_scene(tmp_path / "x.obj")
+
+
+def _edit_glb(src: Path, dst: Path, edit) -> Path:
+    """A copy of a .glb whose JSON chunk ``edit`` changed (the BIN chunk kept)."""
+    import struct
+
+    data = src.read_bytes()
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20: 20 + jlen])
+    edit(doc)
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + jlen:]
+    body = struct.pack("<I4s", len(text), b"JSON") + text + rest
+    dst.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    return dst
+
+
+def _set(path: list, value):
+    def edit(doc):
+        obj = doc
+        for key in path[:-1]:
+            obj = obj[key]
+        obj[path[-1]] = value
+    return edit
+
+
+@pytest.mark.parametrize("what, edit", [
+    ("scene out of range", _set(["scene"], 7)),
+    ("mesh out of range", _set(["nodes", 3, "mesh"], 99)),
+    ("child out of range", _set(["nodes", 0, "children"], [1, 999])),
+    ("texture out of range", _set(["materials", 0, "pbrMetallicRoughness", "baseColorTexture", "index"], 99)),
+    ("accessor type", _set(["accessors", 1, "type"], "MAT3")),
+    ("component type", _set(["accessors", 1, "componentType"], 5124)),
+    ("sampler input", _set(["animations", 0, "samplers", 0, "input"], 10 ** 6)),
+    ("frames", _set(["scenes", 0, "extras", "leafusd", "frames"], "many")),
+    ("a cycle", _set(["nodes", 0, "children"], [0])),
+])
+def test_a_malformed_glb_gets_a_clear_error(samples, tmp_path, what, edit):
+    bad = _edit_glb(samples["autumn_street"] / "autumn_street.glb", tmp_path / "bad.glb", edit)
+    r = run_cli("render", str(bad), "-o", str(tmp_path / "o"), "--frames", "0", "--size", "32x18")
+    assert r.returncode == 2, (what, r.stderr)
+    assert "bad.glb" in r.stderr and "internal error" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_corrupt_usd_file_gets_a_clear_error(samples, tmp_path):
+    data = (samples["autumn_street"] / "autumn_street.usdc").read_bytes()
+    (tmp_path / "cut.usdc").write_bytes(data[: len(data) // 2])
+    (tmp_path / "junk.usda").write_text("#usda 1.0\ndef Xform \"a\" {{{\n")
+    for name in ("cut.usdc", "junk.usda"):
+        r = run_cli("render", str(tmp_path / name), "-o", str(tmp_path / "o"))
+        assert r.returncode == 2 and name in r.stderr and "USD cannot open" in r.stderr, r.stderr
+
+
+def test_validate_reports_every_asset_when_some_are_broken(samples, tmp_path):
+    folder = tmp_path / "mixed"
+    shutil.copytree(samples["autumn_street"], folder)
+    (folder / "zz.glb").write_bytes(b"junk")
+    (folder / "zz.usda").write_text("#usda 1.0\ndef Xform \"a\" {{{\n")
+    r = run_cli("validate", str(folder), "--json")
+    assert r.returncode == 1, r.stderr
+    report = json.loads(r.stdout)
+    by = {(c["check"], c["asset"]): c for c in report["checks"]}
+    assert by[("gltf-validator", "autumn_street.glb")]["status"] == "pass"  # the good files still validate
+    assert by[("gltf-validator", "zz.glb")]["status"] == "fail"
+    assert by[("usd-validation", "zz.usda")]["status"] == "fail"
+    assert by[("formats-agree", "autumn_street.glb")]["status"] == "pass"
+    assert by[("formats-agree", "zz.glb")]["status"] == "fail"
+
+
+def test_reference_out_refuses_a_background(samples, tmp_path):
+    r = run_cli("render", str(samples["autumn_street"] / "autumn_street.glb"), "--reference-out",
+                str(tmp_path / "ref"), "--background", str(ROOT / "samples" / "backgrounds" / "autumn_forest.png"))
+    assert r.returncode == 2 and "--background" in r.stderr and not (tmp_path / "ref").exists()
+
+
+def test_a_zero_cutoff_draws_only_the_card(tmp_path):
+    foreign_gltf(tmp_path / "f.glb", camera=True)
+    scene = render.read_scene(tmp_path / "f.glb")
+    half = Compositor(scene, (64, 64)).render(0, coverage=True).sum()
+    scene.cards[0].cutoff = 0.0
+    zero = Compositor(scene, (64, 64)).render(0, coverage=True).sum()
+    assert half <= zero <= half * 1.5 + 20  # more texels pass, but not the warp's empty border

@@ -439,10 +439,22 @@ def read_render_scene(path: str | os.PathLike, *, fps: float | None = None):
     its world matrix at each output frame (the first animation, sampled in numpy), and the first camera.
 
     ``fps`` defaults to the file's own (``scenes[0].extras.leafusd.fps``, which leafusd writes), else 30.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, or its JSON breaks the structure glTF requires (an index out of range, an
+        unknown accessor type or component type, a malformed value); the message names the file.
     """
+    try:
+        return _read_render_scene(Path(path), fps=fps)
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as e:
+        raise InputError(f"{path}: not a well-formed glTF file ({type(e).__name__}: {e})") from None
+
+
+def _read_render_scene(path: Path, *, fps: float | None):
     from ..compositor import Camera, Card, RenderScene, default_camera
 
-    path = Path(path)
     r = _Reader(path)
     doc = r.doc
     scene_index = doc.scene or 0
@@ -490,8 +502,12 @@ def read_render_scene(path: str | os.PathLike, *, fps: float | None = None):
                                 paths.get("scale", np.tile(s, (frames, 1))))
     world = np.full((n, frames, 4, 4), np.nan)
     stack = [(k, np.broadcast_to(np.eye(4), (frames, 4, 4))) for k in scene.nodes]
+    seen: set[int] = set()
     while stack:
         k, parent = stack.pop()
+        if k in seen:  # glTF node trees are trees: a node reached twice is a cycle or a shared child
+            raise InputError(f"{path}: node {k} is reached twice in the node hierarchy (a cycle or a shared child)")
+        seen.add(k)
         world[k] = parent @ local[k]
         stack.extend((c, world[k]) for c in doc.nodes[k].children or [])
 

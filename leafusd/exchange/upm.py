@@ -30,15 +30,16 @@ def package_name(name: str) -> str:
     return f"com.leafusd.{part}"[:214]
 
 
-def manifest(name: str, *, leaves: int, frames: int, fps: float, version: str = "1.0.0") -> dict:
+def manifest(name: str, *, leaves: int, frames: int, fps: float, usdz: bool = True, version: str = "1.0.0") -> dict:
     title = name.replace("_", " ").replace("-", " ").title()
+    usd = f" and USD (Runtime/{name}.usdz, for {USD_IMPORTER})" if usdz else ""
     return {
         "name": package_name(name),
         "version": version,
         "displayName": f"Leaf fall: {title}"[:50],
         "description": f"{leaves} falling leaves over {frames / fps:g} s ({frames} frames at {fps:g} fps), generated "
                        f"by leafusd {__version__}: animated card meshes as glTF (Runtime/{name}.glb, imported by "
-                       f"glTFast) and USD (Runtime/{name}.usdz, for {USD_IMPORTER}).",
+                       f"glTFast){usd}.",
         "unity": UNITY,
         "dependencies": {GLTFAST[0]: GLTFAST[1]},
         "keywords": ["leafusd", "animation", "leaves", "gltf", "usd"],
@@ -51,7 +52,8 @@ def write_package(out: Path, name: str, assets: list[Path], *, leaves: int, fram
     """Write ``out/com.leafusd.<name>/`` with ``assets`` (a .glb, and a .usdz if exported) under Runtime/."""
     if not any(a.suffix == ".glb" for a in assets):
         raise InputError("--package upm needs the .glb: add glb to --format")
-    doc = manifest(name, leaves=leaves, frames=frames, fps=fps)
+    usdz = any(a.suffix == ".usdz" for a in assets)
+    doc = manifest(name, leaves=leaves, frames=frames, fps=fps, usdz=usdz)
     check_schema(doc, "upm-package.schema.json", source="package.json")
     root = out / doc["name"]
     (root / "Runtime").mkdir(parents=True, exist_ok=True)
@@ -63,11 +65,13 @@ def write_package(out: Path, name: str, assets: list[Path], *, leaves: int, fram
         f"# {doc['displayName']}\n\n{doc['description']}\n\n"
         f"Add it with Window > Package Manager > + > Add package from disk..., choosing this package.json. "
         f"Unity then imports {files}: glTFast ({GLTFAST[0]}, a dependency) turns the .glb into a prefab with its "
-        "animation clip; the .usdz needs Unity's USD importer. Drag the prefab into a scene and play it: each leaf "
-        "is a node with front and back cards, and hidden sides are scaled to zero.\n").encode())
+        "animation clip" + ("; the .usdz needs Unity's USD importer" if usdz else "") + ". Drag the prefab into a "
+        "scene and play it: each leaf is a node with front and back cards, and hidden sides are scaled to zero.\n"
+    ).encode())
     atomic_write_bytes(root / "CHANGELOG.md", f"# Changelog\n\n## [{doc['version']}]\n\n- Exported by leafusd "
                                               f"{__version__}.\n".encode())
     atomic_write_bytes(root / "LICENSE.md", (
-        b"The leaf and petal sprites and the background plate are CC0 1.0 (ambientCG LeafSet021, Poly Haven "
-        b"autumn_forest_04) or derived from them by leafusd; the generated motion is yours to use freely.\n"))
+        b"The textures are the scene's own sprites and plate, under their own licences (leafusd's samples are "
+        b"CC0 1.0: ambientCG LeafSet021 and Poly Haven autumn_forest_04, and what leafusd derived from them). "
+        b"The generated motion carries no licence of leafusd's: use it freely.\n"))
     return root

@@ -36,7 +36,7 @@ from ..errors import InputError
 from ..scene import card_geometry
 
 try:
-    from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
+    from pxr import Ar, Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
@@ -384,9 +384,10 @@ def validate(path: str | os.PathLike, *, usdz: bool | None = None) -> list[str]:
     names = [m.name for m in registry.GetAllValidatorMetadata()
              if usdz or "UsdzValidators" not in list(m.GetKeywords())]
     validators = registry.GetOrLoadValidatorsByName(names)
-    stage = Usd.Stage.Open(str(path))
-    if stage is None:
-        return [f"{path}: USD cannot open the file"]
+    try:
+        stage = open_stage(path)
+    except InputError as e:
+        return [str(e)]
     errors = UsdValidation.ValidationContext(list(validators)).Validate(stage)
     found = [f"{path}: USD cannot resolve the asset {a!r}" for a in _unresolved_assets(stage)]
     for e in errors:
@@ -404,6 +405,18 @@ def validator_count(*, usdz: bool) -> int:
     return sum(1 for m in registry.GetAllValidatorMetadata() if usdz or "UsdzValidators" not in list(m.GetKeywords()))
 
 
+def open_stage(path: str | os.PathLike) -> Usd.Stage:
+    """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file."""
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as e:
+        detail = " ".join(str(e).split())
+        raise InputError(f"{path}: USD cannot open the file ({detail[-300:]})") from None
+    if stage is None:
+        raise InputError(f"{path}: USD cannot open the file")
+    return stage
+
+
 def _unresolved_assets(stage: Usd.Stage) -> list[str]:
     """Texture (asset-valued) inputs whose file USD's resolver cannot find."""
     missing = []
@@ -419,7 +432,7 @@ def _unresolved_assets(stage: Usd.Stage) -> list[str]:
 # ---------------------------------------------------------------------------------------------- reading back
 def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: np.ndarray) -> np.ndarray:
     """World matrices (row-vector convention, as USD) of leaves at (fractional) time codes: (L, F, 4, 4)."""
-    stage = Usd.Stage.Open(str(path))
+    stage = open_stage(path)
     out = np.empty((len(leaf_ids), len(frames), 4, 4))
     for j, f in enumerate(frames):
         cache = UsdGeom.XformCache(Usd.TimeCode(float(f)))
@@ -499,9 +512,7 @@ def read_render_scene(path: str | os.PathLike):
     from ..compositor import Camera, Card, RenderScene, default_camera
 
     path = Path(path)
-    stage = Usd.Stage.Open(str(path))
-    if stage is None:
-        raise InputError(f"{path}: USD cannot open the file")
+    stage = open_stage(path)
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     if not stage.HasAuthoredTimeCodeRange():
         start, end = 0.0, 0.0
@@ -552,23 +563,27 @@ def read_render_scene(path: str | os.PathLike):
                     meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
                                    texture(p)))
             protos.append(meshes)
-        parent = [np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches]
-        xforms = [np.array(inst.ComputeInstanceTransformsAtTime(t, t, UsdGeom.PointInstancer.IncludeProtoXform,
-                                                                UsdGeom.PointInstancer.IgnoreMask)) for t in times]
+        parent = np.array([np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches])  # (F, 4, 4)
+        # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
+        xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
+            t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)) for t in times])
+        xforms = parent[:, None] @ np.swapaxes(xforms, -1, -2)
+        proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
+        count = proto_index.shape[1] if frames else 0
         ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
-        proto_index = [np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times]
-        count = len(proto_index[0]) if frames else 0
+        shown = np.ones((frames, count), bool)  # not in invisibleIds
+        for f, t in enumerate(times):
+            hidden = np.array(invisible_attr.Get(t) or [], dtype=np.int64)
+            if hidden.size:
+                ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
+                shown[f] = ~np.isin(ids, hidden)
         for i in range(count):
-            used = sorted({int(pi[i]) for pi in proto_index})
-            for pidx in used:
+            for pidx in np.unique(proto_index[:, i]).tolist():
+                visible = (proto_index[:, i] == pidx) & shown[:, i]
                 for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
-                    world = np.array([parent[f] @ xforms[f][i].T @ rel for f in range(frames)])
-                    ids = [np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count) for t in times]
-                    hidden = [set(np.array(invisible_attr.Get(t) or []).tolist()) for t in times]
-                    visible = np.array([proto_index[f][i] == pidx and int(ids[f][i]) not in hidden[f]
-                                        for f in range(frames)])
                     cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
-                                      faces=faces, texture=tex, cutoff=threshold, world=world, visible=visible))
+                                      faces=faces, texture=tex, cutoff=threshold, world=xforms[:, i] @ rel,
+                                      visible=visible))
     if not cards:
         raise InputError(f"{path}: the stage has no mesh to draw")
     camera = None

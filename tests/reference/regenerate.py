@@ -3,9 +3,10 @@ to change what the sample scenes look like, and look at the new PNGs before comm
 
     .venv/bin/python tests/reference/regenerate.py
 
-For each sample scene (the autumn street in sprite mode and the cherry blossom in tilt mode) it exports a small,
-fixed version (SAMPLE_LEAVES[scene] leaves over SAMPLE_DURATION s, the scene file's own seed) and writes
-``leafusd render --reference-out`` renders of its .usdc at 320x180 into tests/reference/<scene>/.
+For the sample autumn street in each mode (sprite, and the 3-D tilt mode in which cards turn over) it exports a
+small, fixed version (SAMPLE_LEAVES leaves over SAMPLE_DURATION s, the scene file's own seed) and writes
+``leafusd render --reference-out`` renders of its .usdc at 320x180 into tests/reference/<reference>/. (The cherry
+blossom's petals are 1-2 px at this size: too small for a reference to see a swapped side.)
 """
 
 from __future__ import annotations
@@ -15,31 +16,34 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENES = ("autumn_street", "cherry_blossom")
-SAMPLE_LEAVES = {"autumn_street": 80, "cherry_blossom": 200}  # petals are small: more of them
+#: reference folder -> (sample scene, mode)
+REFERENCES = {"autumn_street": ("autumn_street", "sprite"), "autumn_street_tilt": ("autumn_street", "tilt")}
+SAMPLE_LEAVES = 80
 SAMPLE_DURATION = 3.0
 SIZE = (320, 180)
 
 
-def export_sample(scene: str, out: Path) -> dict:
-    """The fixed export that the references show: .usdc, .glb and .gltf in ``out``."""
+def export_sample(reference: str, out: Path) -> dict:
+    """The fixed export that a reference shows: <scene>.usdc, .glb and .gltf in ``out``."""
     from leafusd import export
     from leafusd.exchange import jsonio, scenefile
 
+    scene, mode = REFERENCES[reference]
     patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
-    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / f"{scene}.toml", leaves=SAMPLE_LEAVES[scene],
+    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / f"{scene}.toml", leaves=SAMPLE_LEAVES,
                                duration=SAMPLE_DURATION)
+    cfg.mode = mode
     return export.export(patterns, cfg, out, formats=["usdc", "glb", "gltf"], instancing="xform", force=True)
 
 
 def main() -> None:
     from leafusd import render
 
-    for scene in SCENES:
+    for reference, (scene, _) in REFERENCES.items():
         with tempfile.TemporaryDirectory() as tmp:
-            export_sample(scene, Path(tmp))
+            export_sample(reference, Path(tmp))
             source = Path(tmp) / f"{scene}.usdc"
-            ref = ROOT / "tests" / "reference" / scene
+            ref = ROOT / "tests" / "reference" / reference
             for old in ref.glob("*"):
                 old.unlink()
             data = render.read_scene(source)
