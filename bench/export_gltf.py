@@ -72,14 +72,15 @@ def run_scene(scene: str, leaves: int, repeat: int) -> None:
     raw = payload.nbytes
     frames = tracks.frames
     seconds = statistics.median(runs)
-    side = sum(doc["accessors"][s["input"]]["count"] * 4 + doc["accessors"][s["output"]]["count"] * 12
-               for s in doc["animations"][0]["samplers"] if s.get("interpolation") == "STEP")
+    steps = [s for s in doc["animations"][0]["samplers"] if s.get("interpolation") == "STEP"]
+    side = sum(doc["accessors"][a]["count"] * 4 for a in {s["input"] for s in steps}) + sum(
+        doc["accessors"][a]["count"] * 12 for a in {s["output"] for s in steps})
     print(f"\n{scene} ({tracks.mode} mode): {len(tracks.ids)} leaves x {frames} frames, .glb")
     print(f"  write            {seconds:.2f} s (median of {repeat}; target under 1 s)")
     print(f"  floor            {statistics.median(floor_runs):.3f} s to write the raw payload as one file; "
           f"leafusd takes {seconds / statistics.median(floor_runs):.0f}x it")
     print(f"  file             {size:,} bytes: {size / raw:.3f}x the raw payload of {raw:,} bytes (target 1.1x)")
-    print(f"    side keys      {side:,} bytes (STEP scales; inputs shared by a leaf's two sides count twice)")
+    print(f"    side keys      {side:,} bytes (STEP scales: each leaf's key times, and the shared 0/1 outputs)")
     print(f"    JSON           {jlen:,} bytes ({jlen / len(tracks.ids):.0f} per leaf)")
     print(f"    textures       {images:,} bytes (embedded PNGs)")
     print(f"    without them   {(size - images) / raw:.3f}x the raw payload")

@@ -226,17 +226,25 @@ def build(tracks, *, species: list[str], textures: list[tuple[str, str]], folder
     scale = tracks.exported_scale().astype(np.float32)
     times = key_times(frames, tracks.fps)
     # the side keys: one input per leaf (frame 0 and each frame where either side changes) and a 0/1 VEC3
-    # output per side; a side that always shows has no channel
-    side_keys = []
+    # output per side; a side that always shows has no channel. Outputs are shared: a value sequence (say
+    # 1, 0, 1, 0, ... over 59 keys) is stored once, with one accessor, for every side that plays it
+    side_keys = []  # per leaf: None, or (key times, [output key or None for front and back])
+    outputs: dict[bytes, np.ndarray] = {}
     for front, back in _side_channels(tracks):
         change = np.flatnonzero(np.r_[True, (front[1:] != front[:-1]) | (back[1:] != back[:-1])])
-        outputs = [None if change.size == 1 and shown[0] else
-                   np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1) for shown in (front, back)]
-        side_keys.append(None if all(o is None for o in outputs) else (times[change], outputs))
-    # all animation data in one view: the time input, every leaf's T, R, S, then the side keys
-    parts = [times, position, rotation, scale] + [a for keys in side_keys if keys for a in (keys[0], *keys[1])
-                                                  if a is not None]
+        keys = []
+        for shown in (front, back):
+            if change.size == 1 and shown[0]:
+                keys.append(None)
+                continue
+            values = np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1)
+            keys.append(outputs.setdefault(values.tobytes(), values).tobytes())
+        side_keys.append(None if keys == [None, None] else (times[change], keys))
+    # all animation data in one view: the time input, every leaf's T, R, S, the shared side outputs, the key times
+    parts = [times, position, rotation, scale, *outputs.values()] + [keys[0] for keys in side_keys if keys]
     offsets = np.cumsum([0] + [p.nbytes for p in parts[:-1]]).tolist()
+    output_part = {key: 4 + j for j, key in enumerate(outputs)}
+    output_accessor: dict[bytes, int] = {}
     aview = blob.view(b"".join(p.tobytes() for p in parts))
     time_acc = _accessor(doc, aview, 0, times, bounds=True)
     anim = gl.Animation(name=name, samplers=[], channels=[])
@@ -246,7 +254,7 @@ def build(tracks, *, species: list[str], textures: list[tuple[str, str]], folder
         anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
                                                  target=gl.AnimationChannelTarget(node=node, path=path)))
 
-    next_part = 4
+    next_part = 4 + len(outputs)
     for i, leaf in enumerate(tracks.ids):
         node = len(nodes)
         k = int(tracks.species[i])
@@ -262,18 +270,18 @@ def build(tracks, *, species: list[str], textures: list[tuple[str, str]], folder
             channel(node, path, time_acc, _accessor(doc, aview, offsets[part] + i * row.nbytes, row, bounds=False))
         keys = side_keys[i]
         for s, side in enumerate(("front", "back")):
-            hidden_at_0 = keys is not None and keys[1][s] is not None and keys[1][s][0, 0] == 0.0
+            hidden_at_0 = keys is not None and keys[1][s] is not None and outputs[keys[1][s]][0, 0] == 0.0
             nodes.append(gl.Node(name=f"{leaf}_{side}", mesh=2 * k + s, scale=[0.0, 0.0, 0.0] if hidden_at_0 else None))
         if keys is None:
             continue
         inp = _accessor(doc, aview, offsets[next_part], keys[0], bounds=True)
         next_part += 1
-        for s, out_values in enumerate(keys[1]):
-            if out_values is None:
+        for s, key in enumerate(keys[1]):
+            if key is None:
                 continue
-            out = _accessor(doc, aview, offsets[next_part], out_values, bounds=False)
-            next_part += 1
-            channel(node + 1 + s, "scale", inp, out, gl.ANIM_STEP)
+            if key not in output_accessor:
+                output_accessor[key] = _accessor(doc, aview, offsets[output_part[key]], outputs[key], bounds=False)
+            channel(node + 1 + s, "scale", inp, output_accessor[key], gl.ANIM_STEP)
     doc.animations.append(anim)
     doc.scenes.append(gl.Scene(name=name, nodes=[0], extras={"leafusd": {
         "name": name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(frames),
