@@ -19,9 +19,9 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 from .errors import InputError
+from .resources import resource_dir
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENE = ROOT / "samples" / "scenes" / "autumn_street.toml"
+SCENE = resource_dir("samples") / "scenes" / "autumn_street.toml"
 PREVIEW_SIZE = "960x540"
 GIF_SECONDS = 4.0
 

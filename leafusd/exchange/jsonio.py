@@ -15,8 +15,9 @@ from typing import Any
 import jsonschema
 
 from ..errors import InputError
+from ..resources import resource_dir
 
-SCHEMA_DIR = Path(__file__).resolve().parent.parent.parent / "schemas"
+SCHEMA_DIR = resource_dir("schemas")
 
 # format name -> (schema file, current version)
 FORMATS = {
