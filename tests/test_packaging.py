@@ -1,0 +1,30 @@
+"""The wheel carries what an installed leafusd needs without a source checkout: its schemas and its samples."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+from leafusd.resources import resource_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_resources_are_found_in_a_checkout():
+    assert (resource_dir("schemas") / "features.schema.json").is_file()
+    assert (resource_dir("samples") / "scenes" / "autumn_street.toml").is_file()
+
+
+def test_the_wheel_holds_schemas_samples_and_the_validator_wrapper(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(ROOT), "-w", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    names = set(zipfile.ZipFile(next(tmp_path.glob("leafusd-*.whl"))).namelist())
+    schemas = {p.name for p in (ROOT / "schemas").glob("*.json")}
+    assert {f"leafusd/schemas/{n}" for n in schemas} <= names
+    for rel in ("scenes/autumn_street.toml", "scenes/cherry_blossom.toml", "backgrounds/autumn_forest.png",
+                "sprites/maple_00.png", "sprites/maple_00_back.png", "patterns/maple.json", "README.md"):
+        assert f"leafusd/samples/{rel}" in names, rel
+    assert "leafusd/data/gltf_validate.cjs" in names
