@@ -373,3 +373,57 @@ def test_a_zero_cutoff_draws_only_the_card(tmp_path):
     scene.cards[0].cutoff = 0.0
     zero = Compositor(scene, (64, 64)).render(0, coverage=True).sum()
     assert half <= zero <= half * 1.5 + 20  # more texels pass, but not the warp's empty border
+
+
+def test_a_foreign_usd_stage_renders(tmp_path):
+    """A stage leafusd did not write: an animated Xform holding a textured pentagon (drawn triangle by triangle)
+    and a textured quad, under a camera, at 24 fps."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    image.write_png(tmp_path / "leaf.png", np.full((32, 32, 4), [200, 60, 40, 255], np.uint8))  # opaque: shapes
+    stage = Usd.Stage.CreateNew(str(tmp_path / "foreign.usda"))
+    stage.SetTimeCodesPerSecond(24)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(11)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    spin = UsdGeom.Xform.Define(stage, "/Spin")
+    op = spin.AddRotateZOp()
+    op.Set(0.0, 0)
+    op.Set(90.0, 11)
+    material = UsdShade.Material.Define(stage, "/Mat")
+    shader = UsdShade.Shader.Define(stage, "/Mat/PS")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    tex = UsdShade.Shader.Define(stage, "/Mat/Tex")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("leaf.png")
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(
+        tex.CreateOutput("a", Sdf.ValueTypeNames.Float))
+    material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    angles = np.radians(90 + 72 * np.arange(5))
+    shapes = {"pentagon": (np.c_[np.cos(angles), np.sin(angles), np.zeros(5)] * 0.5 + [-0.6, 0, 0], [5]),
+              "quad": (np.array([[0.1, -0.5, 0], [1.1, -0.5, 0], [1.1, 0.5, 0], [0.1, 0.5, 0]]), [4])}
+    for name, (pts, counts) in shapes.items():
+        mesh = UsdGeom.Mesh.Define(stage, f"/Spin/{name}")
+        mesh.CreatePointsAttr([Gf.Vec3f(*p) for p in pts])
+        mesh.CreateFaceVertexCountsAttr(counts)
+        mesh.CreateFaceVertexIndicesAttr(list(range(len(pts))))
+        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                     UsdGeom.Tokens.vertex)
+        st.Set([Gf.Vec2f(*((p[:2] - pts[:, :2].min(0)) / np.ptp(pts[:, :2], 0))) for p in pts])
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+    cam = UsdGeom.Camera.Define(stage, "/Cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 8))  # USD's default 50 mm lens: 17.4 degrees, 2.4 m high here
+    stage.GetRootLayer().Save()
+    scene = render.read_scene(tmp_path / "foreign.usda")
+    assert scene.fps == 24 and scene.frames == 12 and not scene.camera.default
+    assert {c.name for c in scene.cards} == {"pentagon", "quad"} and not scene.cards[0].quad
+    comp = Compositor(scene, (96, 96))
+    first, last = comp.render(0, coverage=True), comp.render(11, coverage=True)
+    left, right = first[:, :48].sum(), first[:, 48:].sum()
+    assert left > 100 and right > 100  # both shapes drawn, the pentagon on the left
+    # turned 90 degrees counter-clockwise: the quad (on the right) is now above the centre, the pentagon below
+    top, bottom = last[:48].sum(), last[48:].sum()
+    assert top == pytest.approx(right, rel=0.2) and bottom == pytest.approx(left, rel=0.2)
+    assert first[:48].sum() == pytest.approx(first[48:].sum(), rel=0.2)
