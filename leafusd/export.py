@@ -15,7 +15,7 @@ from pathlib import Path
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .scene import SceneConfig, Tracks, build_tracks
-from .sprites import derive_back, lengthwise
+from .sprites import bleed, derive_back, lengthwise
 
 FORMATS = ("usda", "usdc", "usdz", "glb", "gltf")
 PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
@@ -74,17 +74,17 @@ def textures(cfg: SceneConfig, out: Path) -> tuple[list[str], list[tuple[str, st
     for sp in cfg.species:
         upright = image.read_rgba(sp.sprite)
         back = image.read_rgba(sp.sprite_back) if sp.sprite_back else derive_back(upright)
-        front, back = lengthwise(upright), lengthwise(back)
+        front, back = bleed(lengthwise(upright)), bleed(lengthwise(back))
         safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name)
         names.append(safe)
         rel = (f"textures/{safe}_front.png", f"textures/{safe}_back.png")
-        image.write_png(out / rel[0], front)
-        image.write_png(out / rel[1], back)
+        image.write_png(out / rel[0], front, compression=9)
+        image.write_png(out / rel[1], back, compression=9)
         pairs.append(rel)
     plate = None
     if cfg.background is not None:
         bg = image.read_rgb(cfg.background)
-        image.write_png(out / "textures" / "background.png", bg)
+        image.write_png(out / "textures" / "background.png", bg, compression=9)
         plate = ("textures/background.png", bg.shape[1] / bg.shape[0])
     return names, pairs, plate
 

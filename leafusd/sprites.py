@@ -50,3 +50,22 @@ def lengthwise(rgba: np.ndarray) -> np.ndarray:
     """
     h, w = rgba.shape[:2]
     return np.ascontiguousarray(np.rot90(rgba, k=-1)) if h > w else rgba
+
+
+def bleed(rgba: np.ndarray, *, cutoff: int = 128) -> np.ndarray:
+    """The sprite with the colour of every texel below ``cutoff`` alpha replaced by that of the nearest texel at
+    or above it ("alpha bleeding"). A renderer filtering the texture bilinearly at a cut-out's edge then mixes in
+    the leaf's own colour, not whatever the scan held around it; the flat colours also compress better. Alpha
+    is unchanged. (h, w, 4) uint8 -> (h, w, 4) uint8
+    """
+    solid = rgba[..., 3] >= cutoff
+    if solid.all() or not solid.any():
+        return rgba.copy()
+    _, labels = cv2.distanceTransformWithLabels((~solid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    colour = np.zeros((labels.max() + 1, 3), np.uint8)
+    colour[labels[solid]] = rgba[solid][:, :3]
+    out = rgba.copy()
+    out[~solid, :3] = colour[labels[~solid]]
+    return out
+

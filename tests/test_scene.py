@@ -269,3 +269,21 @@ def test_tilt_turn_overs_complete_even_at_the_start(patterns):
     settled = t.visible & ~recent
     assert settled.sum() > 1000
     np.testing.assert_allclose(np.angle(np.exp(1j * (tilt - target)))[settled], 0.0, atol=1e-9)
+
+
+def test_bleed_gives_transparent_texels_the_nearest_leaf_colour():
+    from leafusd import sprites
+    from leafusd.exchange import image
+
+    rgba = image.read_rgba(SAMPLES / "sprites" / "maple_03.png")
+    out = sprites.bleed(rgba)
+    solid = rgba[..., 3] >= 128
+    assert np.array_equal(out[..., 3], rgba[..., 3]) and np.array_equal(out[solid], rgba[solid])
+    leaf_colours = {tuple(c) for c in rgba[solid][:, :3]}
+    assert all(tuple(c) in leaf_colours for c in out[~solid][::97, :3])
+    # next to the cut-out's edge a transparent texel takes the colour of a leaf texel beside it
+    ys, xs = np.nonzero(~solid[1:-1, 1:-1] & solid[1:-1, 2:])
+    for y, x in zip(ys[:50] + 1, xs[:50] + 1, strict=True):
+        beside = [tuple(rgba[y + dy, x + dx, :3]) for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0))
+                  if solid[y + dy, x + dx]]
+        assert tuple(out[y, x, :3]) in beside

@@ -51,11 +51,13 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
     return read_rgba(path)[..., :3].copy()
 
 
-def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
-    """Write (h, w, 3|4) uint8 RGB(A) as PNG, atomically."""
+def write_png(path: str | os.PathLike, image: np.ndarray, *, compression: int = 1) -> None:
+    """Write (h, w, 3|4) uint8 RGB(A) as PNG, atomically. ``compression`` 0-9: 1 is fast (rendered frames), 9 is
+    smallest (textures that ship in assets)."""
     p = Path(path)
     code = cv2.COLOR_RGBA2BGRA if image.shape[-1] == 4 else cv2.COLOR_RGB2BGR
-    ok, data = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code))
+    ok, data = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code),
+                            [cv2.IMWRITE_PNG_COMPRESSION, compression])
     if not ok:
         raise InputError(f"{p}: could not encode PNG")
     atomic_write_bytes(p, data.tobytes())
