@@ -212,10 +212,7 @@ class Compositor:
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
             rgb, mask = cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), (patch[..., 3] >= threshold).view(np.uint8)
             self._cache[k] = (key, (rgb, mask))
-        if out.ndim == 2:  # coverage
-            out[y0:y1, x0:x1] |= mask
-        else:
-            cv2.copyTo(rgb, mask, out[y0:y1, x0:x1])
+        _put(out[y0:y1, x0:x1], rgb, mask)
 
     def _draw_triangles(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
         card = self.scene.cards[k]
@@ -237,10 +234,15 @@ class Compositor:
             cv2.fillConvexPoly(inside, np.round((s - [x0, y0]) * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
                                shift=4)
             mask = ((patch[..., 3] >= threshold) & (inside > 0)).view(np.uint8)
-            if out.ndim == 2:
-                out[y0:y1, x0:x1] |= mask
-            else:
-                cv2.copyTo(cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask, out[y0:y1, x0:x1])
+            _put(out[y0:y1, x0:x1], cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask)
+
+
+def _put(region: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> None:
+    """Draw ``rgb`` where ``mask`` (uint8 0/1) into a frame region, or mark it in a coverage region (2-D)."""
+    if region.ndim == 2:
+        region |= mask
+    else:
+        cv2.copyTo(rgb, mask, region)
 
 
 def cover(image: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -117,10 +117,20 @@ def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int
     return [str(folder / f"frame_{f:05d}.png") for f in numbers]
 
 
+def output_kind(out: str | os.PathLike) -> str:
+    """"folder", ".mp4" or ".gif" for an OUT path; anything else is refused before any frame is drawn."""
+    suffix = Path(out).suffix.lower()
+    if not suffix:
+        return "folder"
+    if suffix not in (".mp4", ".gif"):
+        raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
+    return suffix
+
+
 def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list[str]:
     """Rendered frames as an .mp4 (H.264) or a .gif preview (every other frame, at most GIF_WIDTH wide)."""
     out = Path(out)
-    suffix = out.suffix.lower()
+    suffix = output_kind(out)
     if suffix == ".mp4":
         from .exchange import video
 
@@ -150,7 +160,7 @@ def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list
             pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:], loop=0, disposal=1,
                              transparency=255, duration=round(1000.0 * step / fps), optimize=False)
         return [str(out)]
-    raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
+    raise InputError(f"{out}: write_frames writes an .mp4 or a .gif; frames for a folder go to render_folder")
 
 
 def reference_frames(frames: range, count: int = 4) -> list[int]:
@@ -191,12 +201,11 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: st
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
                "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
-    if out is not None and not Path(out).suffix:
+    kind = output_kind(out) if out is not None else None
+    if kind == "folder":
         summary["outputs"] = render_folder(scene, chosen, wh, Path(out), background=plate, jobs=jobs,
                                            progress=progress)
-    elif out is not None:
-        if Path(out).suffix.lower() not in (".mp4", ".gif"):
-            raise InputError(f"{out}: write frames to a folder, an .mp4 or a .gif")
+    elif kind is not None:
         images = render_frames(scene, chosen, wh, background=plate, jobs=jobs, progress=progress)
         summary["outputs"] = write_frames(out, images, scene.fps)
     if reference_out is not None:
