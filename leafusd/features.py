@@ -10,6 +10,7 @@ that axis that holds the region, along and across it). ``dx, dy`` are backward d
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 FEATURES = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
@@ -17,10 +18,14 @@ FEATURES = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2
 
-#: Coverage level whose isoline gives the extents l1, l2 of a soft mask. Below 0.5 because pixel area and
-#: motion blur blunt a convex tip: the 0.5 isoline falls short of the tip by 0.3-0.5 px, while a straight edge
-#: moves out by only 0.5 - level. The value is calibrated on synthesized footage (bench/extract_accuracy.py).
-EXTENT_LEVEL = 0.33
+#: Coverage level whose isoline gives the extents l1, l2 of a soft mask: half coverage. Whatever blurs an edge
+#: (pixel area, optics, motion during the exposure, a codec), a symmetric blur leaves the half-coverage point of
+#: a straight edge on the edge itself. Convex ends are blunted instead; :func:`end_retreat` corrects them.
+EXTENT_LEVEL = 0.5
+
+#: The 10-90% rise of an edge blurred by a Gaussian of σ = 1 (2·Φ⁻¹(0.9)).
+RISE_10_90 = 2.5631
+
 
 
 def polygon_moments(poly: np.ndarray) -> tuple[float, float, float, float, float, float]:
@@ -113,7 +118,8 @@ def edge_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
     ``c0 + a0 + a1 - level`` (mirrored when the object is on the other side). For a sharp straight edge at
     ``e`` the pixels' coverage is ``clip(e - x + 0.5, 0, 1)`` and that point is ``e + 0.5 - level`` exactly
     (the edge itself at level 0.5), where linear interpolation between the centres is not exact, because
-    coverage saturates within one pixel of the edge. On a blurred edge both agree.
+    coverage saturates within one pixel of the edge. It is meant for sharp masks: :func:`restore_edges` makes
+    a blurred mask sharp first.
 
     Parameters
     ----------
@@ -140,11 +146,176 @@ def edge_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
-def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0)) -> dict[str, float]:
+def edge_width(alpha: np.ndarray, edge_count: int) -> float:
+    """Blur of a soft mask's edges, as the σ of the Gaussian edge with the same 10-90% rise, in px.
+
+    The pixels with coverage between 0.1 and 0.9 form a band along the outline whose mean width is the rise;
+    the outline's length is estimated from its half-coverage crossings, of which a line at angle φ has
+    |cos φ| + |sin φ| per px: 4/π on average over directions. Noise seldom crosses 0.1 or 0.9 of the object's
+    contrast, so the estimate needs no noise model. A pixel-sharp edge (a linear ramp one pixel wide) gives
+    0.8 / 2.563 = 0.31 px, close to the 0.29 px standard deviation of a pixel's area.
+
+    Parameters
+    ----------
+    alpha : (h, w) float
+    edge_count : int
+        Half-coverage crossings (:func:`edge_points` at 0.5).
+    """
+    if edge_count <= 0:
+        return 0.0
+    band = np.count_nonzero((alpha > 0.1) & (alpha < 0.9))
+    return float(band / (edge_count * np.pi / 4.0) / RISE_10_90)
+
+
+#: Variance of a pixel's own box (1/12 px²): the blur that every sampled edge has.
+PIXEL_VARIANCE = 1.0 / 12.0
+#: Iterations of the edge restoration; each one takes the blur's Gaussian once more off the mask.
+RESTORE_ITERATIONS = 10
+
+
+def motion_kernel(blur: tuple[float, float]) -> np.ndarray | None:
+    """A box along the displacement ``blur`` (px) during the exposure, as a normalised (k, k) float32 kernel;
+    None below half a pixel, where it would not change a mask."""
+    bx, by = float(blur[0]), float(blur[1])
+    length = float(np.hypot(bx, by))
+    if length < 0.5:
+        return None
+    r = int(np.ceil(length / 2.0)) + 1
+    k = np.zeros((2 * r + 1, 2 * r + 1), np.float64)
+    t = (np.arange(64) + 0.5) / 64 - 0.5
+    x, y = r + t * bx, r + t * by  # kernel centre at (r, r), splatted bilinearly
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    for dx, dy, w in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+        np.add.at(k, (y0 + dy, x0 + dx), w)
+    return (k / k.sum()).astype(np.float32)
+
+
+def restore_edges(
+    alpha: np.ndarray, *, sigma: float, blur: tuple[float, float] = (0.0, 0.0),
+    iterations: int = RESTORE_ITERATIONS,
+) -> np.ndarray:
+    """Undo the blur of a coverage mask beyond the pixel's own box, so that its half-coverage isoline is the
+    outline's, at tips too.
+
+    The observed mask is the object's pixel coverage convolved with a point-spread function: a Gaussian of
+    the measured edge blur less the pixel's box (σg² = σ² - 1/12, σ from :func:`edge_width` with the motion
+    taken out), then a box of length |blur| along the motion. A symmetric blur leaves the half point of a
+    straight edge in place, but it rounds a tip, whose half-coverage point then falls short of it (by
+    0.674·σg / tan β at a wedge of half-angle β; by σg²/2R at an end of radius R). The restoration is the
+    projected Landweber (van Cittert) iteration
+
+        f ← clip(f + (alpha − PSF * f), 0, 1),    f₀ = alpha,
+
+    which converges to a coverage in [0, 1] whose blur is the observed mask; the clip keeps it a coverage and
+    stops the noise from growing. A straight edge is a fixed point of every step, since its blur is its own
+    antisymmetric residual's zero; a tip is pushed back out to where its blurred image says it was.
+
+    Parameters
+    ----------
+    alpha : (h, w) float
+    sigma : float
+        Blur of the edges (px), the pixel's box included.
+    blur : (bx, by)
+        The object's displacement during the exposure, px.
+
+    Returns
+    -------
+    (h, w) float32; ``alpha`` itself when there is nothing to undo.
+    """
+    gauss = float(np.sqrt(max(sigma * sigma - PIXEL_VARIANCE, 0.0)))
+    kernel = motion_kernel(blur)
+    if gauss < 0.2 and kernel is None:
+        return alpha
+
+    def psf(f: np.ndarray) -> np.ndarray:
+        g = cv2.GaussianBlur(f, (0, 0), gauss, borderType=cv2.BORDER_CONSTANT) if gauss >= 0.2 else f
+        return cv2.filter2D(g, -1, kernel, borderType=cv2.BORDER_CONSTANT) if kernel is not None else g
+
+    observed = np.asarray(alpha, np.float32)
+    f = observed.copy()
+    for _ in range(iterations):
+        f = np.clip(f + (observed - psf(f)), 0.0, 1.0)
+    return f
+
+
+def end_retreat(curvature, sigma_across):
+    """How far blur moves the half-coverage isoline of a convex end inwards: ``κ·σ⊥² / 2`` px.
+
+    Derivation: near its end, write the outline as x = κ·y²/2 (x along the end's normal, into the object,
+    y across), and blur it with a Gaussian of σ∥ along x and σ⊥ across. The coverage at the end point is the
+    chance that the point, moved by the blur (X, Y), lands inside:
+
+        c(0) = P(X > κ·Y²/2) = E[1 - Φ(κ·Y² / (2σ∥))] ≈ 1/2 - φ(0)·κ·σ⊥² / (2σ∥),
+
+    to first order in κ. Along x the coverage rises at φ(0)/σ∥ per px, so the half-coverage point lies
+    δ = κ·σ⊥² / 2 inside the end, whatever σ∥ (blur along the normal moves a straight edge's half point not at
+    all). A straight edge (κ = 0) keeps its place; a disc of radius R shrinks by σ²/2R. The first order fails at a
+    point sharper than the blur, whose isoline is rounded to a curvature of about 1/σ⊥ anyway, so κ is capped
+    there (at most σ⊥/2).
+
+    Parameters
+    ----------
+    curvature, sigma_across : float or array
+        κ in 1/px (≥ 0 for a convex end) and σ⊥ in px.
+    """
+    k = np.clip(curvature, 0.0, 1.0 / np.maximum(sigma_across, 1e-9))
+    return 0.5 * k * np.square(sigma_across)
+
+
+def end_curvature(along: np.ndarray, across: np.ndarray, *, depth: float) -> float:
+    """Curvature (1/px, convex > 0) of a point set at its largest ``along``, from a parabola fitted to the
+    points within ``depth`` px of that end; 0 when fewer than 5 points are there or the end is not convex."""
+    sel = along >= along.max() - depth
+    if np.count_nonzero(sel) < 5:
+        return 0.0
+    q = across[sel]
+    c2 = np.polyfit(q - q.mean(), along[sel], 2)[0]
+    return float(max(-2.0 * c2, 0.0))
+
+
+def corrected_extents(
+    points: np.ndarray, theta: float, *, sigma: float, blur: tuple[float, float] = (0.0, 0.0)
+) -> tuple[float, float]:
+    """Extents of half-coverage edge points along and across ``theta``, each end corrected for its blunting.
+
+    At each of the four ends the curvature comes from the points (:func:`end_curvature`) and the correction from
+    :func:`end_retreat`, with the across-variance of the blur: the edges' σ² plus, for motion blur of length L
+    along v, (L·(v·w))²/12 (a box entered by its variance), w the direction across the end.
+
+    Parameters
+    ----------
+    points : (n, 2) float
+        Half-coverage edge points, x right, y down.
+    sigma : float
+        Isotropic blur of the edges, px (:func:`edge_width` with the motion removed).
+    blur : (bx, by)
+        The object's displacement during the exposure, px.
+    """
+    t = np.radians(theta)
+    along = np.array([np.cos(t), -np.sin(t)])
+    across = np.array([np.sin(t), np.cos(t)])
+    p = np.asarray(points, dtype=np.float64)
+    blur_v = np.asarray(blur, dtype=np.float64)
+    out = []
+    for u, w in ((along, across), (across, along)):
+        s, q = p @ u, p @ w
+        sigma_w = np.sqrt(sigma * sigma + (blur_v @ w) ** 2 / 12.0)
+        depth = 1.0 + 2.0 * sigma_w  # the end's rounding by the blur, and a pixel
+        ends = [end_retreat(end_curvature(v, q, depth=depth), sigma_w) for v in (s, -s)]
+        out.append(float(s.max() - s.min() + ends[0] + ends[1]))
+    return out[0], out[1]
+
+
+def alpha_features(
+    alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0), blur: tuple[float, float] = (0.0, 0.0),
+) -> dict[str, float]:
     """Features of one frame from a soft coverage mask.
 
-    Moments weight each pixel by its coverage; the extents come from sub-pixel edge points
-    (:func:`edge_points`), so they do not depend on the pixel grid.
+    Moments weight each pixel by its coverage (less the motion blur's share of the second moments). The
+    extents come from sub-pixel half-coverage edge points (:func:`edge_points`), so they do not depend on the
+    pixel grid, of the mask with its measured blur undone (:func:`edge_width`, :func:`restore_edges`), and
+    each end is corrected for what the pixel's own box still blunts (:func:`corrected_extents`).
 
     Parameters
     ----------
@@ -152,6 +323,8 @@ def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0
         Coverage of the object in [0, 1], zero outside the object's neighbourhood.
     origin : (x, y)
         Image position of the top-left corner of ``alpha`` (it is usually a crop).
+    blur : (bx, by)
+        The object's displacement during the exposure, px: motion blur, taken out of the edge blur.
     """
     a = np.asarray(alpha, dtype=np.float64)
     h, w = a.shape
@@ -166,12 +339,23 @@ def alpha_features(alpha: np.ndarray, *, origin: tuple[float, float] = (0.0, 0.0
     mu20 = col @ (dxs * dxs)
     mu02 = row @ (dys * dys)
     mu11 = dys @ a @ dxs
+    bx, by = float(blur[0]), float(blur[1])
+    if bx or by:
+        # a box blur of length L along b adds area·b bᵀ/12 to the second moments: taken off, as θ is measured
+        mu20, mu11, mu02 = mu20 - m00 * bx * bx / 12.0, mu11 - m00 * bx * by / 12.0, mu02 - m00 * by * by / 12.0
     theta = principal_angle(mu20, mu11, mu02)
-    pts = edge_points(a, EXTENT_LEVEL)
-    l1, l2 = axis_extents(pts, theta) if len(pts) else (0.0, 0.0)
+    raw = edge_points(a, EXTENT_LEVEL)
+    sigma = edge_width(a, len(raw))
+    # the motion's box adds (L·cos)²/12 to the variance across an edge: L²/24 on average over directions
+    sigma = float(np.sqrt(max(sigma * sigma - (bx * bx + by * by) / 24.0, PIXEL_VARIANCE)))
+    sharp = restore_edges(a, sigma=sigma, blur=(bx, by))
+    pts = raw if sharp is a else edge_points(sharp, EXTENT_LEVEL)
+    # what is left is the pixel's own box, at the sharpest ends
+    l1, l2 = corrected_extents(pts, theta, sigma=float(np.sqrt(PIXEL_VARIANCE))) if len(pts) else (0.0, 0.0)
     return {
         "cx": float(cx + origin[0]), "cy": float(cy + origin[1]), "theta": theta,
         "l1": l1, "l2": l2, "area": float(m00), "elongation": elongation(mu20, mu11, mu02),
+        "edge_sigma": sigma,
     }
 
 

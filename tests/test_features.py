@@ -67,10 +67,11 @@ def test_soft_mask_features_are_subpixel(deg):
     assert got["cx"] == pytest.approx(want["cx"], abs=0.02)
     assert got["cy"] == pytest.approx(want["cy"], abs=0.02)
     assert got["theta"] == pytest.approx(want["theta"], abs=0.05)
-    # straight sides: the extents sit 0.5 - EXTENT_LEVEL outside each end (tips are what that level is for)
-    pad = 2 * (0.5 - F.EXTENT_LEVEL)
-    assert got["l1"] == pytest.approx(want["l1"] + pad, abs=0.1)
-    assert got["l2"] == pytest.approx(want["l2"] + pad, abs=0.1)
+    # straight sides: the half-coverage isoline is the side itself; at a pixel-sharp corner, the interpolation
+    # between saturated pixels puts the isoline up to 0.1 px out
+    assert got["l1"] == pytest.approx(want["l1"], abs=0.12)
+    assert got["l2"] == pytest.approx(want["l2"], abs=0.12)
+    assert got["edge_sigma"] == pytest.approx(0.31, abs=0.2)  # a pixel's area alone: a ramp one pixel wide
 
 
 def test_alpha_features_use_the_crop_origin():
@@ -104,3 +105,54 @@ def test_recentre_theta_moves_the_mean_into_the_principal_range():
     np.testing.assert_allclose(F.recentre_theta([-90.0]), [90.0])  # (-90, 90]: -90 is outside
     np.testing.assert_allclose(F.recentre_theta([30.0, 40.0]), [30.0, 40.0])
     np.testing.assert_allclose(F.recentre_theta([400.0]), [40.0])
+
+
+def _leaf_outline(index, deg, scale=36.0, centre=(60.3, 57.8)):
+    from leafusd.synth import leaf_model
+
+    r = np.radians(deg)
+    rot = np.array([[np.cos(r), -np.sin(r)], [np.sin(r), np.cos(r)]])
+    return (leaf_model(index).outline @ rot.T) * [scale, -scale] + centre
+
+
+def _edge_profiles(poly):
+    """The same outline's coverage with three edge profiles: the pixel's box, a Gaussian lens, a JPEG codec."""
+    import cv2
+
+    box = coverage(poly[None], 0, 0, 120, 116)
+    gauss = cv2.GaussianBlur(box, (0, 0), 1.0)
+    ok, enc = cv2.imencode(".jpg", (70 + 120 * box).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 70])
+    jpeg = np.clip((cv2.imdecode(enc, cv2.IMREAD_GRAYSCALE).astype(np.float32) - 70) / 120, 0, 1)
+    return {"box": box, "gaussian": gauss, "jpeg": np.where(jpeg < 0.03, 0.0, jpeg)}
+
+
+@pytest.mark.parametrize("profile", ["box", "gaussian", "jpeg"])
+def test_extents_have_no_level_fitted_to_one_edge_profile(profile):
+    # Maple outlines at several turns, each with the same edges as a box filter, a lens or a codec makes them:
+    # the half-coverage extents with the curvature correction find l1 and l2 within 0.5 px on all three.
+    err = []
+    for index in range(0, 8, 2):
+        for deg in (0.0, 33.0, 71.0, 122.0):
+            poly = _leaf_outline(index, deg)
+            want = F.polygon_features(poly)
+            got = F.alpha_features(_edge_profiles(poly)[profile])
+            err.append((got["l1"] - want["l1"], got["l2"] - want["l2"]))
+    err = np.abs(np.array(err))
+    assert np.median(err[:, 0]) <= 0.5 and np.median(err[:, 1]) <= 0.5
+    assert err.max() <= 1.0
+
+
+def test_a_blurred_disc_is_restored_to_its_diameter():
+    import cv2
+
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    radius, sigma = 12.0, 1.6
+    disc = np.c_[40.2 + radius * np.cos(t), 39.7 + radius * np.sin(t)]
+    sharp = coverage(disc[None], 0, 0, 80, 80)
+    blurred = cv2.GaussianBlur(sharp, (0, 0), sigma)
+    raw = F.axis_extents(F.edge_points(blurred, 0.5), 0.0)[0]
+    assert raw < 2 * radius - 0.08  # the blur shrinks the disc's half-coverage isoline
+    got = F.alpha_features(blurred)
+    assert got["edge_sigma"] == pytest.approx(np.hypot(sigma, 0.29), abs=0.15)
+    assert got["l1"] == pytest.approx(2 * radius, abs=0.05)
+    assert F.end_retreat(1 / radius, sigma) == pytest.approx(sigma**2 / (2 * radius))
