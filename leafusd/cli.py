@@ -103,7 +103,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     with progress_bar("synth", not args.quiet) as bar:
         truth = synthesize(args.out_dir, clips=args.clips, seed=args.seed, fps=args.fps,
                            size=parse_size(args.size), kind=args.kind, codec=args.codec,
-                           jobs=args.jobs, progress=bar)
+                           jobs=args.jobs, progress=bar, conditions=args.conditions, color=args.color,
+                           shadow=args.shadow, flicker=args.flicker, shake=args.shake, exposure=args.exposure,
+                           intruder=args.intruder)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     say(args, f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {args.out_dir}")
     return 0
@@ -282,6 +284,21 @@ def build_parser() -> Parser:
     p.add_argument("--codec", default="h264", choices=sorted(CODECS),
                    help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
     p.add_argument("--jobs", type=int, default=1, help="clips rendered in parallel processes (default 1)")
+    g = p.add_argument_group("real-camera conditions (all off by default; none changes the motion or the truth)")
+    g.add_argument("--conditions", default="clean", choices=["clean", "real"],
+                   help="preset: clean (default, none) or real (--color --shadow --flicker 0.06 --shake 1 "
+                        "--exposure 0.5); the flags below override it")
+    g.add_argument("--color", action=argparse.BooleanOptionalAction, default=None,
+                   help="colour footage, the wall painted a random hue (default: a monochrome camera)")
+    g.add_argument("--shadow", action=argparse.BooleanOptionalAction, default=None,
+                   help="the object casts a shadow on the wall (15-50%% darker, offset 0-30 px, soft or hard)")
+    g.add_argument("--flicker", type=float, metavar="DEPTH",
+                   help="mains flicker of this depth (fraction, at most 0.5; e.g. 0.06) plus auto-exposure drift")
+    g.add_argument("--shake", type=float, metavar="PX", help="camera shake of about PX px (at most 3)")
+    g.add_argument("--exposure", type=float, metavar="FRAC",
+                   help="shutter time as a fraction of the frame interval, in (0, 1] (default 0.2)")
+    g.add_argument("--intruder", action=argparse.BooleanOptionalAction, default=None,
+                   help="a hand releases the object and leaves the frame in the first frames")
     p.set_defaults(func=cmd_synth)
 
     p = add("extract", "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders.")

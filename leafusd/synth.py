@@ -21,6 +21,8 @@ Ground truth (``truth.json``) comes from the exact projected outline at each fra
 
 from __future__ import annotations
 
+import colorsys
+import math
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -84,6 +86,12 @@ class ClipParams:
     distance_m: float
     shape: str  # sprite file or procedural shape
     offset_m: tuple[float, float]  # placement of the trajectory in the camera's right/up directions
+
+    @classmethod
+    def from_capture(cls, entry: dict) -> ClipParams:
+        """The parameters of a capture.json ``clips[]`` entry (its ``conditions`` are not the clip's motion)."""
+        fields = {k: v for k, v in entry.items() if k != "conditions"}
+        return cls(**{**fields, "offset_m": tuple(fields["offset_m"])})
 
 
 # ---------------------------------------------------------------------------------------------- object models
@@ -246,8 +254,9 @@ def project(hs: np.ndarray, outline: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- clip design
-def _exposure_offsets(fps: float) -> np.ndarray:
-    return (np.linspace(0.0, 1.0, EXPOSURE_SAMPLES) - 0.5) * EXPOSURE / fps
+def _exposure_offsets(fps: float, exposure: float = EXPOSURE, samples: int = EXPOSURE_SAMPLES) -> np.ndarray:
+    """Sub-sample times (s) of one exposure, centred on the frame's capture time."""
+    return (np.linspace(0.0, 1.0, samples) - 0.5) * exposure / fps
 
 
 def design_clip(
@@ -313,20 +322,30 @@ def design_clip(
 
 
 # ---------------------------------------------------------------------------------------------- rendering
-def lighting(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
-    """Slightly uneven light: a random gradient times a vignette. (h, w) float32 around 1."""
-    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
+def lighting(width: int, height: int, rng: np.random.Generator, margin: int = 0) -> np.ndarray:
+    """Slightly uneven light: a random gradient times a vignette. (h + 2 margin, w + 2 margin) float32 around 1.
+
+    ``margin`` extends the grid by that many px on every side (for a shaking camera), the light unchanged.
+    """
+    y, x = np.mgrid[-margin:height + margin, -margin:width + margin].astype(np.float32)
     u, v = (x + 0.5) / width - 0.5, (y + 0.5) / height - 0.5
     gx, gy = rng.uniform(-0.08, 0.08, 2)
     return (1.0 + gx * u + gy * v) * (1.0 - 0.18 * (u * u + v * v))
 
 
-def background_plate(kind: str, width: int, height: int, light: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Monochrome wall with a few static marks, lit by ``light``. (h, w, 3) float32 RGB."""
-    base = np.array(KINDS[kind].background_rgb, np.float32) * rng.uniform(0.92, 1.08)
-    marks = np.zeros((height, width), np.uint8)
+def background_plate(
+    kind: str, width: int, height: int, light: np.ndarray, rng: np.random.Generator, *,
+    wall_rgb: tuple[float, float, float] | None = None, margin: int = 0,
+) -> np.ndarray:
+    """Monochrome wall with a few static marks, lit by ``light``. (h + 2 margin, w + 2 margin, 3) float32 RGB.
+
+    ``wall_rgb`` paints the wall (default: the kind's blue-grey); ``margin`` as in :func:`lighting`.
+    """
+    rgb = KINDS[kind].background_rgb if wall_rgb is None else wall_rgb
+    base = np.array(rgb, np.float32) * rng.uniform(0.92, 1.08)
+    marks = np.zeros((height + 2 * margin, width + 2 * margin), np.uint8)
     for _ in range(int(rng.integers(3, 7))):
-        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        x, y = int(rng.integers(0, width)) + margin, int(rng.integers(0, height)) + margin
         if rng.random() < 0.5:
             cv2.circle(marks, (x, y), int(rng.integers(2, 6)), 255, -1, cv2.LINE_AA)
         else:
@@ -387,48 +406,294 @@ def coverage(polys: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
     return (acc / len(polys)).astype(np.float32)
 
 
+# ---------------------------------------------------------------------------------------------- camera conditions
+#: Keys of the per-condition generators ``default_rng([seed, i, key])``: a condition never draws from the clip's
+#: own generator, so turning it on or off leaves the motion, outline, placement and the other conditions alone.
+RNG_COLOR, RNG_SHADOW, RNG_FLICKER, RNG_SHAKE, RNG_INTRUDER = 1, 2, 3, 4, 5
+REC601 = (0.299, 0.587, 0.114)
+MAX_FLICKER = 0.5
+#: Largest --shake; the shaken outline stays inside the frame since every shift is clipped to MARGIN_PX - 1.
+MAX_SHAKE = 3.0
+SHAKE_LIMIT = MARGIN_PX - 1.0
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """Real-camera conditions of a synthesis run; every one is off by default (the clean footage).
+
+    color : colour footage with a painted wall of random hue; off: a monochrome camera (Rec.601 luminance)
+    shadow : the object casts a shadow on the wall
+    flicker : depth of mains flicker (fraction), plus an auto-exposure drift of up to half of it
+    shake : camera shake, px (per-frame jitter plus a slow drift)
+    exposure : shutter time as a fraction of the frame interval
+    intruder : a hand that releases the object and leaves the frame in the first frames
+    """
+
+    color: bool = False
+    shadow: bool = False
+    flicker: float = 0.0
+    shake: float = 0.0
+    exposure: float = EXPOSURE
+    intruder: bool = False
+    preset: str = "clean"
+
+    @property
+    def samples(self) -> int:
+        """Exposure sub-samples: 5 at the default exposure, more for longer ones so the blur stays smooth."""
+        return max(EXPOSURE_SAMPLES, math.ceil(round(EXPOSURE_SAMPLES * self.exposure / EXPOSURE, 9)))
+
+    def record(self) -> dict:
+        return {"preset": self.preset, "color": self.color, "shadow": self.shadow, "flicker": self.flicker,
+                "shake": self.shake, "intruder": self.intruder}
+
+
+PRESETS: dict[str, dict] = {
+    "clean": {},
+    "real": {"color": True, "shadow": True, "flicker": 0.06, "shake": 1.0, "exposure": 0.5},
+}
+
+
+def make_conditions(
+    preset: str = "clean", *, color: bool | None = None, shadow: bool | None = None, flicker: float | None = None,
+    shake: float | None = None, exposure: float | None = None, intruder: bool | None = None,
+) -> Conditions:
+    """The preset's conditions with every argument that is not None put over them; checks the values."""
+    check_choice("--conditions", preset, PRESETS)
+    given = {"color": color, "shadow": shadow, "flicker": flicker, "shake": shake, "exposure": exposure,
+             "intruder": intruder}
+    c = {**PRESETS[preset], **{k: v for k, v in given.items() if v is not None}}
+    cond = Conditions(**{k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items()},
+                      preset=preset)
+    if not 0.0 <= cond.flicker <= MAX_FLICKER:
+        raise InputError(f"--flicker must be a fraction from 0 to {MAX_FLICKER} (e.g. 0.06 for 6%); "
+                         f"got {cond.flicker:g}")
+    if not 0.0 <= cond.shake <= MAX_SHAKE:
+        raise InputError(f"--shake must be from 0 to {MAX_SHAKE:g} px; got {cond.shake:g}")
+    if not 0.0 < cond.exposure <= 1.0:
+        raise InputError("--exposure must be in (0, 1], the fraction of the frame interval the shutter is open; "
+                         f"got {cond.exposure:g}")
+    return cond
+
+
+def condition_rng(seed: int, index: int, key: int) -> np.random.Generator:
+    return np.random.default_rng([seed, index, key])
+
+
+def wall_colour(kind: str, rng: np.random.Generator) -> dict:
+    """A painted wall: random hue, moderate saturation, about the luminance of the kind's wall."""
+    luma = lambda c: float(np.dot(REC601, c))  # noqa: E731
+    hue, sat = float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.1, 0.3))
+    rgb = np.array(colorsys.hsv_to_rgb(hue, sat, 1.0))
+    rgb *= luma(KINDS[kind].background_rgb) * float(rng.uniform(0.85, 1.15)) / luma(rgb)
+    return {"wall_rgb": [round(float(v), 3) for v in rgb], "hue_deg": round(360.0 * hue, 3),
+            "saturation": round(sat, 4)}
+
+
+def shadow_params(rng: np.random.Generator) -> dict:
+    """Darkness 15-50%, an offset of 0-30 px in any direction, a penumbra of Gaussian sigma 0-4 px."""
+    darkness = float(rng.uniform(0.15, 0.5))
+    length, angle = float(rng.uniform(0.0, 30.0)), float(rng.uniform(0.0, 2 * np.pi))
+    return {"darkness": round(darkness, 4),
+            "offset_px": [round(length * math.cos(angle), 4), round(length * math.sin(angle), 4)],
+            "softness_px": round(float(rng.uniform(0.0, 4.0)), 4)}
+
+
+def flicker_gains(depth: float, frames: int, fps: float, exposure: float, rng: np.random.Generator) -> dict:
+    """Per-frame gains of a lamp on AC mains (twice the mains frequency, 100 or 120 Hz), weakened by the exposure
+    (|sinc(pi f T)|) and aliased by the frame rate, plus a smooth auto-exposure ramp of up to +-depth/2."""
+    mains = float((100.0, 120.0)[int(rng.integers(2))])
+    phase = float(rng.uniform(0.0, 2 * np.pi))
+    drift = float(rng.uniform(-depth / 2, depth / 2))
+    t = np.arange(frames) / fps
+    ramp = -np.cos(np.pi * np.arange(frames) / max(frames - 1, 1))  # -1 .. 1, smooth
+    gains = (1.0 + depth * abs(np.sinc(mains * exposure / fps)) * np.sin(2 * np.pi * mains * t + phase)
+             + drift * ramp)
+    return {"mains_hz": mains, "phase_rad": round(phase, 6), "drift": round(drift, 6),
+            "gains": [round(float(g), 5) for g in gains]}
+
+
+def shake_path(px: float, frames: int, rng: np.random.Generator) -> np.ndarray:
+    """Per-frame shifts (n, 2) px of the image content: jitter (std px/2, clipped to +-px) plus a slow drift (up to
+    px/2), with zero median per axis (the median camera is the truth's) and clipped to +-SHAKE_LIMIT."""
+    jitter = np.clip(rng.standard_normal((frames, 2)) * (px / 2), -px, px)
+    s = np.arange(frames)[:, None] / max(frames, 1)
+    freq = rng.uniform(0.2, 1.0, (2, 2))  # cycles per clip: two slow components per axis
+    ph = rng.uniform(0.0, 2 * np.pi, (2, 2))
+    slow = np.sin(2 * np.pi * freq[0] * s + ph[0]) + 0.5 * np.sin(2 * np.pi * freq[1] * s + ph[1])
+    slow /= max(np.abs(slow).max(), 1e-9)
+    path = jitter + slow * rng.uniform(0.0, px / 2, 2)
+    path -= np.median(path, axis=0)
+    return np.round(np.clip(path, -SHAKE_LIMIT, SHAKE_LIMIT), 4)
+
+
+SKIN_RGB = ((224, 172, 140), (198, 134, 100), (141, 85, 54), (92, 62, 46), (40, 40, 46))  # last: a dark glove
+
+
+def hand_design(polys: np.ndarray, fps: float, offsets: np.ndarray, rng: np.random.Generator) -> dict:
+    """A hand (a stadium from above the top edge down to a round tip) that lets the object go: it is in the picture
+    for about the first 4-14 frames, reaching down to where the object starts, and its tip stays above the
+    object's top (at most 1 px into it).
+
+    polys : (n, s, k, 2) the object's exposure polygons, unshaken
+    Returns the hand's parameters and ``tips`` (n, s): the tip's y at every exposure sample.
+    """
+    n = polys.shape[0]
+    size = float(np.max(polys[0].reshape(-1, 2).max(axis=0) - polys[0].reshape(-1, 2).min(axis=0)))
+    radius = float(rng.uniform(0.25, 0.4)) * size
+    cx = float(polys[0, len(offsets) // 2, :, 0].mean() + rng.uniform(-0.4, 0.4) * size)
+    dur = float(rng.uniform(8.0, 14.0))
+    t0 = float(rng.uniform(-0.5, 0.1)) * dur
+    touch = float(rng.uniform(-4.0, 1.0))
+    rgb = np.array(SKIN_RGB[int(rng.integers(len(SKIN_RGB)))], np.float64) * rng.uniform(0.85, 1.1)
+    t = np.arange(n)[:, None] + offsets[None] * fps  # frame units
+    u = np.clip((t - t0) / dur, 0.0, 1.0)
+    hidden = -2.0
+    top = polys[..., 1].min(axis=(1, 2))  # the object's top in each frame
+    tips = hidden + (top[0] + touch - hidden) * np.sin(np.pi * u)  # reaches down to where the object starts
+    tips = np.minimum(tips, top[:, None] + touch)
+    return {"kind": "hand", "radius_px": round(radius, 4), "x_px": round(cx, 4),
+            "rgb": [round(float(v), 3) for v in rgb], "tips": tips}
+
+
+def hand_polygon(cx: float, radius: float, tip: float) -> np.ndarray:
+    a = np.linspace(0.0, np.pi, 25)
+    arc = np.c_[cx + radius * np.cos(a), tip - radius + radius * np.sin(a)]
+    top = min(tip - radius, 0.0) - 20.0
+    return np.concatenate([arc, [[cx - radius, top], [cx + radius, top]]])
+
+
+def _crop(polys: np.ndarray, pad: int) -> tuple[int, int, int, int]:
+    pts = polys.reshape(-1, 2)
+    lo = np.floor(pts.min(axis=0)).astype(int) - pad
+    hi = np.ceil(pts.max(axis=0)).astype(int) + pad
+    return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
+
+
+def _paste_region(x0: int, y0: int, x1: int, y1: int, w: int, h: int) -> tuple[slice, slice, slice, slice] | None:
+    """Image slices and crop slices of the part of crop [x0, x1) x [y0, y1) inside a (h, w) image."""
+    xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if xa >= xb or ya >= yb:
+        return None
+    return slice(ya, yb), slice(xa, xb), slice(ya - y0, yb - y0), slice(xa - x0, xb - x0)
+
+
 def render_clip(
     p: ClipParams, fall: physics.Fall, model: ObjectModel, kind: str, cam: Camera, fps: float,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Frames of one clip and the exact outline at each frame's mid-exposure.
+    rng: np.random.Generator, cond: Conditions = Conditions(),
+    cond_rng: Callable[[int], np.random.Generator] | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Frames of one clip, the exact outline at each frame's mid-exposure, and the conditions drawn for it.
+
+    ``cond_rng(key)`` gives a condition's own generator; the clip's ``rng`` draws the same numbers whatever the
+    conditions. The outlines are in the coordinates of the unshaken camera.
 
     Returns
     -------
     frames : (n, h, w, 3) uint8, RGB
     outlines : (n, k, 2) float64, image px
+    drawn : dict, the per-clip parameters of the enabled conditions (capture.json's ``conditions``)
     """
-    cam_p = Camera(cam.focal, cam.width, cam.height, np.radians(p.elevation_deg))
-    offsets = _exposure_offsets(fps)
-    times = (np.arange(p.frames)[:, None] / fps + offsets[None]).ravel()
+    if cond_rng is None:
+        cond_rng = lambda key: condition_rng(0, 0, key)  # noqa: E731
+    n, width, height = p.frames, cam.width, cam.height
+    samples = cond.samples
+    cam_p = Camera(cam.focal, width, height, np.radians(p.elevation_deg))
+    offsets = _exposure_offsets(fps, cond.exposure, samples)
+    times = (np.arange(n)[:, None] / fps + offsets[None]).ravel()
     hs, facing = plate_homographies(fall, p, cam_p, times)
-    hs = hs.reshape(p.frames, EXPOSURE_SAMPLES, 3, 3)
-    polys = project(hs.reshape(-1, 3, 3), model.outline).reshape(p.frames, EXPOSURE_SAMPLES, -1, 2)
-    hs_mid, _ = plate_homographies(fall, p, cam_p, np.arange(p.frames) / fps)
+    hs = hs.reshape(n, samples, 3, 3)
+    polys = project(hs.reshape(-1, 3, 3), model.outline).reshape(n, samples, -1, 2)
+    hs_mid, _ = plate_homographies(fall, p, cam_p, np.arange(n) / fps)
     outlines = project(hs_mid, model.outline)
-    light = lighting(cam.width, cam.height, rng)
-    plate = background_plate(kind, cam.width, cam.height, light, rng)
-    shade = 0.82 + 0.18 * facing.reshape(p.frames, EXPOSURE_SAMPLES).mean(axis=1)
-    frames = np.empty((p.frames, cam.height, cam.width, 3), np.uint8)
-    for f in range(p.frames):
-        lo = np.floor(polys[f].reshape(-1, 2).min(axis=0)).astype(int) - 2
-        hi = np.ceil(polys[f].reshape(-1, 2).max(axis=0)).astype(int) + 2
+
+    drawn: dict = {}
+    if cond.color:
+        drawn["color"] = wall_colour(kind, cond_rng(RNG_COLOR))
+    if cond.shadow:
+        drawn["shadow"] = shadow_params(cond_rng(RNG_SHADOW))
+    gains = None
+    if cond.flicker > 0:
+        drawn["flicker"] = flicker_gains(cond.flicker, n, fps, cond.exposure, cond_rng(RNG_FLICKER))
+        gains = drawn["flicker"]["gains"]
+    shifts, margin = None, 0
+    if cond.shake > 0:
+        shifts = shake_path(cond.shake, n, cond_rng(RNG_SHAKE))
+        drawn["shake"] = {"shifts_px": shifts.tolist()}
+        margin = int(np.ceil(np.abs(shifts).max())) + 3
+    hand = None
+    if cond.intruder:
+        hand = hand_design(polys, fps, offsets, cond_rng(RNG_INTRUDER))
+
+    light = lighting(width, height, rng, margin)
+    plate = background_plate(kind, width, height, light, rng, margin=margin,
+                             wall_rgb=tuple(drawn["color"]["wall_rgb"]) if cond.color else None)
+    if shifts is not None:
+        plate_light = np.dstack([plate, light]).astype(np.float32)
+    shade = 0.82 + 0.18 * facing.reshape(n, samples).mean(axis=1)
+    frames = np.empty((n, height, width, 3), np.uint8)
+    hand_frames = []
+    for f in range(n):
+        poly_f, shift = polys[f], np.zeros(2)
+        plate_f, light_f = plate, light
+        if shifts is not None:  # the whole scene moves by the shift: the plate is warped, polygons are moved
+            shift = shifts[f]
+            a = np.array([[1.0, 0.0, shift[0] - margin], [0.0, 1.0, shift[1] - margin]])
+            warped = cv2.warpAffine(plate_light, a, (width, height), flags=cv2.INTER_CUBIC,
+                                    borderMode=cv2.BORDER_REPLICATE)
+            plate_f, light_f = warped[..., :3], warped[..., 3]
+            poly_f = poly_f + shift
+        img = plate_f.copy()
+        if cond.shadow:  # darkens the wall only, the same factor in every channel
+            sh = drawn["shadow"]
+            sigma = sh["softness_px"]
+            spoly = poly_f + sh["offset_px"]
+            x0, y0, x1, y1 = _crop(spoly, int(np.ceil(4 * sigma)) + 2)
+            region = _paste_region(x0, y0, x1, y1, width, height)
+            if region:
+                cov = coverage(spoly, x0, y0, x1 - x0, y1 - y0)
+                if sigma > 0:
+                    cov = cv2.GaussianBlur(cov, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+                iy, ix, cy, cx = region
+                img[iy, ix] *= (1.0 - sh["darkness"] * cov[cy, cx])[..., None]
+        lo = np.floor(poly_f.reshape(-1, 2).min(axis=0)).astype(int) - 2
+        hi = np.ceil(poly_f.reshape(-1, 2).max(axis=0)).astype(int) + 2
         x0, y0 = max(lo[0], 0), max(lo[1], 0)
-        x1, y1 = min(hi[0], cam.width), min(hi[1], cam.height)
+        x1, y1 = min(hi[0], width), min(hi[1], height)
         w, h = x1 - x0, y1 - y0
-        alpha = coverage(polys[f], x0, y0, w, h)[..., None]
+        alpha = coverage(poly_f, x0, y0, w, h)[..., None]
         # texture: OpenCV pixel centres are integers, ours are at +0.5
-        to_crop = np.array([[1.0, 0, -x0 - 0.5], [0, 1.0, -y0 - 0.5], [0, 0, 1.0]])
+        to_crop = np.array([[1.0, 0, -x0 - 0.5 + shift[0]], [0, 1.0, -y0 - 0.5 + shift[1]], [0, 0, 1.0]])
         h_tex = to_crop @ hs_mid[f] @ model.unit_from_tex
         colour = cv2.warpPerspective(model.texture, h_tex, (w, h), flags=cv2.INTER_LINEAR,
                                      borderMode=cv2.BORDER_REPLICATE)
-        colour = colour * (shade[f] * light[y0:y1, x0:x1, None])
-        img = plate.copy()
-        img[y0:y1, x0:x1] = plate[y0:y1, x0:x1] * (1.0 - alpha) + colour * alpha
-        sigma = np.sqrt(0.8 + 0.012 * img)  # read noise plus shot noise, in DN
-        img += rng.standard_normal(img.shape, dtype=np.float32) * sigma
-        frames[f] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
-    return frames, outlines
+        colour = colour * (shade[f] * light_f[y0:y1, x0:x1, None])
+        img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1.0 - alpha) + colour * alpha
+        if hand is not None and hand["tips"][f].max() > 0:
+            hpolys = np.stack([hand_polygon(hand["x_px"], hand["radius_px"], tip) for tip in hand["tips"][f]])
+            hpolys = hpolys + shift
+            x0, y0, x1, y1 = _crop(hpolys, 2)
+            region = _paste_region(x0, y0, x1, y1, width, height)
+            if region:
+                iy, ix, cy, cx = region
+                ha = coverage(hpolys, x0, y0, x1 - x0, y1 - y0)[cy, cx][..., None]
+                if ha.max() > 0:
+                    hand_frames.append(f)
+                hc = np.array(hand["rgb"], np.float32) * light_f[iy, ix, None]
+                img[iy, ix] = img[iy, ix] * (1.0 - ha) + hc * ha
+        if gains is not None:
+            img *= float(gains[f])
+        if cond.color:
+            sigma = np.sqrt(0.8 + 0.012 * img)  # read noise plus shot noise, in DN
+            img += rng.standard_normal(img.shape, dtype=np.float32) * sigma
+            frames[f] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+        else:  # a monochrome sensor: one plane of luminance, one plane of noise
+            y = img[..., 0] * np.float32(REC601[0]) + img[..., 1] * np.float32(REC601[1]) \
+                + img[..., 2] * np.float32(REC601[2])
+            y += rng.standard_normal(y.shape, dtype=np.float32) * np.sqrt(0.8 + 0.012 * y)
+            frames[f] = np.clip(y + 0.5, 0, 255).astype(np.uint8)[..., None]
+    if hand is not None:
+        drawn["intruder"] = {k: v for k, v in hand.items() if k != "tips"} | {"frames": hand_frames}
+    return frames, outlines, drawn
 
 
 # ---------------------------------------------------------------------------------------------- the command
@@ -454,17 +719,40 @@ def _truth_document(sequences: list[dict], fps: float, kind: str, cam: Camera, g
             "generator": generator, "sequences": sequences}
 
 
-def _make_clip(job: tuple) -> tuple[dict, dict]:
-    """Design, render and write clip ``i``; returns its truth sequence and its parameters."""
-    out, i, seed, kind, cam, fps, codec = job
+def clip_frames(
+    i: int, *, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420), kind: str = "leaf",
+    conditions: Conditions = Conditions(),
+) -> tuple[np.ndarray, np.ndarray, dict, dict]:
+    """Design and render clip ``i`` of ``seed`` without writing it.
+
+    Returns
+    -------
+    frames : (n, h, w, 3) uint8 RGB; outlines : (n, k, 2) truth outlines, px; params : the clip's capture.json
+    entry (with its ``conditions``); the truth sequence (a features ``sequences[]`` entry)
+    """
+    width, height = size
+    cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
+    return _clip(i, seed, kind, cam, fps, conditions, video.CODECS["h264"][1])
+
+
+def _clip(i: int, seed: int, kind: str, cam: Camera, fps: float, cond: Conditions, suffix: str) -> tuple:
     rng = np.random.default_rng([seed, i])
     name = f"clip_{i:03d}"
-    file = name + video.CODECS[codec][1]
     model = object_model(kind, rng)
     p, fall = design_clip(name, kind, model, cam, fps, rng)
-    frames, outlines = render_clip(p, fall, model, kind, cam, fps, rng)
-    video.write_video(out / file, frames, fps, codec=codec)
-    return truth_sequence(name, file, outlines, (cam.width, cam.height)), {**asdict(p), "offset_m": list(p.offset_m)}
+    frames, outlines, drawn = render_clip(p, fall, model, kind, cam, fps, rng, cond,
+                                          lambda key: condition_rng(seed, i, key))
+    params = {**asdict(p), "offset_m": list(p.offset_m), "conditions": drawn}
+    return frames, outlines, params, truth_sequence(name, name + suffix, outlines, (cam.width, cam.height))
+
+
+def _make_clip(job: tuple) -> tuple[dict, dict]:
+    """Design, render and write clip ``i``; returns its truth sequence and its parameters."""
+    out, i, seed, kind, cam, fps, codec, cond = job
+    suffix = video.CODECS[codec][1]
+    frames, _, params, seq = _clip(i, seed, kind, cam, fps, cond, suffix)
+    video.write_video(out / seq["source"], frames, fps, codec=codec)
+    return seq, params
 
 
 def truth_features(
@@ -493,10 +781,16 @@ def truth_features(
 def synthesize(
     out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
     kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+    conditions: str = "clean", color: bool | None = None, shadow: bool | None = None, flicker: float | None = None,
+    shake: float | None = None, exposure: float | None = None, intruder: bool | None = None,
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
 
     Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
+
+    ``conditions`` is a preset ("clean": none; "real": colour, shadow, flicker 0.06, shake 1 px, exposure 0.5);
+    every other condition argument that is not None overrides it (see :class:`Conditions`). No condition changes
+    the motion or the truth: each draws from its own generator.
 
     Returns
     -------
@@ -504,6 +798,8 @@ def synthesize(
     """
     check_choice("--kind", kind, KINDS)
     check_choice("--codec", codec, video.CODECS)
+    cond = make_conditions(conditions, color=color, shadow=shadow, flicker=flicker, shake=shake, exposure=exposure,
+                           intruder=intruder)
     if clips < 1:
         raise InputError(f"--clips must be at least 1; got {clips}")
     if not fps > 0:
@@ -520,7 +816,7 @@ def synthesize(
     if seed < 0:
         raise InputError(f"--seed must be a non-negative integer; got {seed}")
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
-    work = [(out, i, seed, kind, cam, fps, codec) for i in range(clips)]
+    work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
     results = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -540,6 +836,7 @@ def synthesize(
     jsonio.write(out / "truth.json", truth, "leafusd.features")
     capture = {"format": "leafusd.capture", "version": 1, "fps": fps, "frame_size": [width, height],
                "pixel_size": pixel_size, "kind": kind, "seed": seed, "codec": codec,
-               "generator": f"leafusd synth {__version__}", "clips": params}
+               "generator": f"leafusd synth {__version__}", "exposure": cond.exposure,
+               "conditions": cond.record(), "clips": params}
     jsonio.write(out / "capture.json", capture, "leafusd.capture")
     return truth

@@ -2,12 +2,17 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 
 from leafusd import physics, synth
+from leafusd.errors import InputError
 from leafusd.exchange import jsonio, video
 from leafusd.features import polygon_features
+
+from .conftest import run_cli
 
 
 def test_apw_model_flutters_at_low_inertia():
@@ -110,7 +115,7 @@ def test_truth_is_the_outline_of_the_rendered_object(footage):
     # The rendered coverage of the exact outline gives back the truth: nothing is estimated from pixels.
     truth = json.loads((footage / "truth.json").read_text())["sequences"][0]
     capture = json.loads((footage / "capture.json").read_text())["clips"][0]
-    p = synth.ClipParams(**{**capture, "offset_m": tuple(capture["offset_m"])})
+    p = synth.ClipParams.from_capture(capture)
     cam = synth.Camera(synth.FOCAL_PX_480, 480, 420, np.radians(p.elevation_deg))
     fall = physics.simulate(inertia=p.inertia, t_end=synth.T_SETTLE[1] + 60.0, theta0=p.theta0_rad)
     model = synth.leaf_model(int(p.shape[5:7]))
@@ -143,3 +148,211 @@ def test_bad_options_are_clear():
         synth.synthesize("/tmp/unused", clips=0)
     with pytest.raises(Exception, match="--size must look like 480x420"):
         synth.parse_size("big")
+
+
+# ---------------------------------------------------------------------------------------------- camera conditions
+SMALL = (160, 140)
+
+
+def small_clip(seed: int = 5, i: int = 0, size: tuple[int, int] = SMALL, **conditions):
+    """A clip at 160x140, rendered in memory: (frames, outlines, capture params, truth sequence)."""
+    return synth.clip_frames(i, seed=seed, size=size, conditions=synth.make_conditions(**conditions))
+
+
+def outline_mask(outline, grow: int, size: tuple[int, int] = SMALL) -> np.ndarray:
+    """Pixels touched by an outline, grown by ``grow`` px."""
+    m = (synth.polygon_coverage(outline, *size) > 0).astype(np.uint8)
+    return cv2.dilate(m, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)) > 0 if grow else m > 0
+
+
+@pytest.fixture(scope="module")
+def clean_clip():
+    return small_clip()
+
+
+@pytest.mark.parametrize("conditions", [
+    {"color": True}, {"shadow": True}, {"flicker": 0.1}, {"shake": 2.0}, {"exposure": 1.0}, {"intruder": True},
+    {"preset": "real", "intruder": True},
+])
+def test_conditions_leave_motion_and_truth_alone(conditions, clean_clip):
+    frames, outlines, params, seq = small_clip(**conditions)
+    assert np.array_equal(outlines, clean_clip[1])
+    assert seq == clean_clip[3]
+    assert {k: v for k, v in params.items() if k != "conditions"} == \
+        {k: v for k, v in clean_clip[2].items() if k != "conditions"}
+    assert seq == synth.truth_features(clips=1, seed=5, size=SMALL)["sequences"][0]
+    assert frames.shape == clean_clip[0].shape and not np.array_equal(frames, clean_clip[0])
+
+
+def test_default_footage_is_grey_and_records_its_conditions(tmp_path):
+    synth.synthesize(tmp_path, clips=1, seed=5, size=SMALL, codec="ffv1")
+    frames = video.read_clip(tmp_path / "clip_000.avi").frames
+    assert np.array_equal(frames[..., 0], frames[..., 1]) and np.array_equal(frames[..., 1], frames[..., 2])
+    assert np.array_equal(frames, small_clip()[0])  # the file holds exactly the rendered frames
+    capture = jsonio.read(tmp_path / "capture.json", "leafusd.capture")
+    assert capture["exposure"] == 0.2
+    assert capture["conditions"] == {"preset": "clean", "color": False, "shadow": False, "flicker": 0.0,
+                                     "shake": 0.0, "intruder": False}
+    assert capture["clips"][0]["conditions"] == {}
+
+
+def test_color_paints_each_wall_its_own_hue():
+    hues = []
+    for i in range(2):
+        frames, _, params, _ = small_clip(i=i, color=True)
+        wall = np.median(frames[::6].reshape(-1, SMALL[0] * SMALL[1], 3), axis=0).mean(axis=0)  # RGB of the wall
+        assert np.ptp(wall) > 4  # not grey
+        painted = np.array(params["conditions"]["color"]["wall_rgb"])
+        assert wall / wall.sum() == pytest.approx(painted / painted.sum(), abs=0.01)
+        hues.append(params["conditions"]["color"]["hue_deg"])
+    assert abs(hues[0] - hues[1]) > 10
+
+
+def test_shadow_darkens_the_wall_by_its_darkness_in_every_channel():
+    size = (320, 280)  # a leaf large enough to have pixels wholly in its shadow, clear of the leaf
+    plain, outlines, _, _ = small_clip(seed=11, size=size, color=True)
+    shaded, _, params, _ = small_clip(seed=11, size=size, color=True, shadow=True)
+    sh = params["conditions"]["shadow"]
+    assert 0.15 <= sh["darkness"] <= 0.5 and 0 <= sh["softness_px"] <= 4 and np.hypot(*sh["offset_px"]) <= 30
+    num, den = np.zeros(3), np.zeros(3)
+    for k in range(len(outlines)):
+        # fully in the shadow (eroded by the penumbra and the blur), away from the leaf itself
+        inside = (synth.polygon_coverage(outlines[k] + sh["offset_px"], *size) > 0.999).astype(np.uint8)
+        r = int(np.ceil(3 * sh["softness_px"])) + 2
+        inside = cv2.erode(inside, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
+        sel = inside & ~outline_mask(outlines[k], 3, size)
+        num += shaded[k][sel].sum(axis=0)
+        den += plain[k][sel].sum(axis=0)
+    assert den.min() > 1000 * 50  # a thousand pixels or more
+    ratio = num / den
+    assert ratio == pytest.approx(np.full(3, 1 - sh["darkness"]), abs=0.01)
+    assert np.ptp(ratio) < 0.01  # the wall keeps its hue
+
+
+def test_flicker_follows_the_recorded_gains():
+    frames, outlines, params, _ = small_clip(flicker=0.1)
+    fl = params["conditions"]["flicker"]
+    assert fl["mains_hz"] in (100.0, 120.0) and len(fl["gains"]) == len(frames)
+    gains = np.array(fl["gains"])
+    assert 0.05 < np.ptp(gains) < 0.3
+    away = ~np.any([outline_mask(o, 6) for o in outlines], axis=0)  # never near the leaf
+    assert away.sum() > 1000
+    wall = frames[:, away, 0].astype(np.float64).mean(axis=1)
+    assert np.corrcoef(wall, gains)[0, 1] > 0.99
+    assert wall / gains == pytest.approx(np.full(len(gains), np.median(wall / gains)), rel=0.003)
+
+
+def test_mains_flicker_aliases_and_is_weakened_by_the_exposure():
+    a = synth.flicker_gains(0.1, 60, 125.0, 0.2, np.random.default_rng(1))
+    rng = np.random.default_rng(1)
+    mains, phase, drift = (100.0, 120.0)[int(rng.integers(2))], rng.uniform(0, 2 * np.pi), rng.uniform(-0.05, 0.05)
+    t = np.arange(60) / 125.0
+    amp = 0.1 * abs(np.sinc(mains * 0.2 / 125.0))
+    ramp = -np.cos(np.pi * np.arange(60) / 59)
+    assert a["gains"] == pytest.approx(1 + amp * np.sin(2 * np.pi * mains * t + phase) + drift * ramp, abs=1e-5)
+    long = synth.flicker_gains(0.1, 60, 125.0, 1.0, np.random.default_rng(1))
+    assert np.ptp(np.array(long["gains"]) - drift * ramp) < np.ptp(np.array(a["gains"]) - drift * ramp)
+
+
+def _fourier_shift(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """(dx, dy) with b(x) = a(x - d): the peak of the windowed cross-correlation, found on its Fourier series."""
+    fa, fb = np.fft.fft2(a * window), np.fft.fft2(b * window)
+    r = fb * np.conj(fa)
+    c = np.real(np.fft.ifft2(r))
+    iy, ix = np.unravel_index(np.argmax(c), c.shape)
+    h, w = c.shape
+    d0 = np.array([(ix + w // 2) % w - w // 2, (iy + h // 2) % h - h // 2], float)
+    kx, ky = 2 * np.pi * np.fft.fftfreq(w)[None, :], 2 * np.pi * np.fft.fftfreq(h)[:, None]
+    return minimize(lambda d: -np.real(np.sum(r * np.exp(1j * (kx * d[0] + ky * d[1])))), d0,
+                    method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-9}).x
+
+
+def test_shake_moves_the_whole_picture_by_the_recorded_shifts():
+    frames, outlines, params, _ = small_clip(shake=2.0, color=True)  # three noise planes to average
+    shifts = np.array(params["conditions"]["shake"]["shifts_px"])
+    assert shifts.shape == (len(frames), 2)
+    assert np.median(shifts, axis=0) == pytest.approx([0, 0], abs=1e-4)  # the truth's camera is the median one
+    assert np.abs(shifts).max() <= synth.MARGIN_PX - 1 and shifts.std(axis=0).min() > 0.3
+    g = frames.astype(np.float64).mean(axis=3)
+    g -= np.stack([cv2.GaussianBlur(x, (0, 0), 6) for x in g])  # the marks, without the light's gradient
+    hann = cv2.createHanningWindow(SMALL, cv2.CV_64F)
+    errors, coarse = [], []
+    for k in range(5, len(frames), 7):
+        wall = ~(outline_mask(outlines[0], 7) | outline_mask(outlines[k], 7))
+        window = cv2.GaussianBlur(wall.astype(np.float64), (0, 0), 3) * hann
+        want = shifts[k] - shifts[0]
+        coarse.append(np.array(cv2.phaseCorrelate(g[0], g[k], window)[0]) - want)
+        errors.append(_fourier_shift(g[0], g[k], window) - want)
+    assert np.abs(coarse).max() < 0.25  # OpenCV's phase correlation: its peak fit is coarse
+    assert np.abs(errors).max() < 0.1
+
+
+def test_longer_exposure_widens_the_edges(clean_clip):
+    def partial(frames):
+        bg = np.median(frames[::4].astype(np.float64), axis=0)
+        d = np.abs(frames.astype(np.float64) - bg).mean(axis=3)
+        top = np.percentile(d, 99.9, axis=(1, 2))[:, None, None]
+        return np.sum((d > 0.15 * top) & (d < 0.85 * top))
+    long = small_clip(exposure=1.0)[0]
+    assert partial(long) > 1.25 * partial(clean_clip[0])
+    assert [synth.Conditions(exposure=e).samples for e in (0.2, 0.5, 1.0)] == [5, 13, 25]
+
+
+def test_intruder_releases_and_leaves_without_covering_the_leaf(clean_clip):
+    frames, outlines, params, _ = small_clip(intruder=True, color=True)
+    hand = params["conditions"]["intruder"]
+    assert hand["kind"] == "hand" and 3 <= len(hand["frames"]) <= 16 and hand["frames"][0] <= 2
+    assert max(hand["frames"]) < 16  # it has left the picture
+    plain = small_clip(color=True)[0]
+    changed = np.abs(frames.astype(int) - plain).max(axis=3) > 0
+    for k in range(len(frames)):
+        assert changed[k].any() == (k in hand["frames"])
+        covered = changed[k] & outline_mask(outlines[k], 0) & ~cv2.dilate(
+            outline_mask(outlines[k], 0).astype(np.uint8) ^ cv2.erode(outline_mask(outlines[k], 0).astype(np.uint8),
+                                                                      np.ones((5, 5), np.uint8)), None).astype(bool)
+        assert covered.sum() == 0  # never more than the leaf's rim
+
+
+def test_conditions_are_deterministic(tmp_path):
+    for run in ("a", "b"):
+        synth.synthesize(tmp_path / run, clips=1, seed=5, size=SMALL, conditions="real", intruder=True)
+    for f in ("clip_000.mp4", "capture.json", "truth.json"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    capture = jsonio.read(tmp_path / "a" / "capture.json", "leafusd.capture")
+    assert capture["exposure"] == 0.5
+    assert capture["conditions"] == {"preset": "real", "color": True, "shadow": True, "flicker": 0.06,
+                                     "shake": 1.0, "intruder": True}
+    assert set(capture["clips"][0]["conditions"]) == {"color", "shadow", "flicker", "shake", "intruder"}
+
+
+def test_presets_are_overridden_by_explicit_values():
+    c = synth.make_conditions("real", shake=0, color=False)
+    assert (c.color, c.shadow, c.flicker, c.shake, c.exposure, c.intruder) == (False, True, 0.06, 0.0, 0.5, False)
+    assert synth.make_conditions() == synth.Conditions()
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"shake": -1}, "--shake must be from 0 to 3 px; got -1"),
+    ({"flicker": 0.6}, "--flicker must be a fraction from 0 to 0.5"),
+    ({"exposure": 0}, r"--exposure must be in \(0, 1\]"),
+    ({"exposure": 1.5}, r"--exposure must be in \(0, 1\]"),
+    ({"conditions": "dusk"}, "--conditions must be one of clean, real"),
+])
+def test_bad_condition_values_are_clear(options, message, tmp_path):
+    with pytest.raises(InputError, match=message):
+        synth.synthesize(tmp_path / "x", clips=1, **options)
+    assert not (tmp_path / "x").exists()
+
+
+def test_cli_takes_the_condition_flags(tmp_path):
+    r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--size", "160x140", "--conditions", "real",
+                "--no-color", "--shake", "0", "--flicker", "0.1", "--exposure", "0.3", "--intruder", "--quiet")
+    assert r.returncode == 0, r.stderr
+    capture = json.loads((tmp_path / "f" / "capture.json").read_text())
+    assert capture["exposure"] == 0.3
+    assert capture["conditions"] == {"preset": "real", "color": False, "shadow": True, "flicker": 0.1,
+                                     "shake": 0.0, "intruder": True}
+    r = run_cli("synth", str(tmp_path / "g"), "--shake", "-0.5")
+    assert r.returncode == 2 and "--shake must be from 0 to 3 px" in r.stderr
+    r = run_cli("synth", str(tmp_path / "g"), "--exposure", "2")
+    assert r.returncode == 2 and "--exposure must be in (0, 1]" in r.stderr
