@@ -1,18 +1,46 @@
-"""Feature extraction from video: background subtraction, one moving region per frame, the paper's features.
+"""Feature extraction from video: background subtraction, one tracked object per frame, the paper's features.
+
+The paper's method, made robust to what a real shoot adds, each stage by construction:
+
+Camera model
+    Each frame is modelled as the clip's background, moved by the camera and lit by the frame's light:
+    ``B_f(x) = g_f · B(x - s_f)``, with a per-channel gain ``g_f`` and a translation ``s_f``.
+
+    - *Background.* ``B`` is the per-pixel median of up to ``samples`` frames spread over the clip (the object
+      covers any pixel in only a few of them), taken of the registered frames when the camera moved.
+    - *Shake.* Every frame is registered to the background by phase correlation (sub-pixel). A tripod clip is
+      found so on the sampled frames alone (every shift within ``REGISTRATION_TOLERANCE``) and costs nothing
+      more. Features are reported in the background's coordinates: the median camera position.
+    - *Flicker and exposure drift.* ``g_f`` is the per-channel median of ``frame / B_f`` over a sparse grid of
+      pixels: the object covers few of them. Light is multiplicative, and so it stays after a camera's power-law
+      encoding, so no offset is fitted. A gain that changes no pixel by half the noise is not applied.
 
 Segmentation
-------------
-The background of a clip is the per-pixel median of up to ``samples`` frames spread evenly over the clip (the
-object covers any pixel in only a few of them). The difference from it, ``D = gray(|I - B|)``, is linear in the
-object's coverage of a pixel, so a soft coverage ``alpha = (D - d0) / (M - d0)`` follows, with ``d0`` the noise
-floor and ``M`` the object's contrast nearby (a 7x7 maximum of D). Pixels well inside the thresholded, hole-filled
-region count as fully covered. Moments are weighted by alpha and the extents come from a sub-pixel isoline of it
-(:data:`leafusd.features.EXTENT_LEVEL`), so every feature is sub-pixel. Static marks on the background are part
-of the median and vanish from D.
+    The moving regions are ``gray(|frame - B_f|)`` above ``NOISE_SIGMAS`` times the robust noise of that
+    difference. In colour, a region's pixels that are darker than the wall by a common factor in every channel
+    (at most ``SHADOW_DARKEST``, within ``SHADOW_CHROMA`` of each other) are the object's cast shadow
+    (Cucchiara et al., IEEE TPAMI 25(10), 2003): a shadow takes light away and keeps the wall's hue and texture,
+    while an object brings its own colour. Grey footage has only the luminance ratio, so there a shadow is a
+    region darker than the wall by at most ``SHADOW_DARKEST`` and a dark object is taken for one. A shadow as
+    dark as the object, or an object of the wall's hue, cannot be told apart in either.
 
-Frames where the object is missing, touches the border, is one of several moving regions, or has merged with
-something else (its area jumps above ``MERGE_RATIO`` times the clip's median) are left out, and the clip is split
-into sequences around them. Nothing is interpolated.
+Tracking
+    Of several moving regions, the one that continues the track is kept: its position (extrapolated from
+    the two frames before), area and colour are predicted, and the region that alone fits is taken. The track
+    grows out of the longest run of frames with one region, forwards and backwards, so a hand that lets the
+    leaf go or a second leaf that crosses it costs only the frames where the choice is ambiguous.
+
+Measurement
+    ``D = gray(|frame - B_f|)`` is linear in the object's coverage of a pixel, so a soft coverage
+    ``alpha = (D - d0) / (M - d0)`` follows, with ``d0`` the noise floor and ``M`` the object's contrast nearby.
+    Where a shadow touches the object, ``B_f`` is darkened there by the shadow's own ratio, so the object's
+    edge is measured against the shadowed wall. Moments are weighted by alpha, the extents come from its
+    half-coverage isoline with the measured blur undone (:func:`leafusd.features.alpha_features`), and the
+    motion blur (speed times ``exposure``) is taken out of both.
+
+Frames where the object is missing, touches the border (of the frame, the ROI or the mask), cannot be told
+from another region, or has merged with something else (its area jumps above ``MERGE_RATIO`` times the clip's
+median) are left out, and the clip is split into sequences around them. Nothing is interpolated.
 """
 
 from __future__ import annotations
@@ -33,6 +61,15 @@ from .features import MIN_SEQUENCE, alpha_features, sequence_record
 
 MERGE_RATIO = 1.6
 NOISE_SIGMAS = 8.0
+#: The darkest cast shadow taken for one: it keeps 40% of the light (real ones take 15-60% away).
+SHADOW_DARKEST = 0.4
+#: How far a shadow's ratio to the wall may differ between channels (log units): the light that still reaches
+#: a shadow (sky, room) is not quite the colour of the light it lost.
+SHADOW_CHROMA = 0.15
+#: Camera shifts below this (px) are a tripod's: a tenth of the centroid's own precision target.
+REGISTRATION_TOLERANCE = 0.1
+#: The region that continues the track lies within this many of the object's sizes of where it was predicted.
+TRACK_GATE = 0.5
 
 
 def _batcher_pairs(n: int) -> list[tuple[int, int]]:
@@ -81,10 +118,7 @@ def median_background(frames: np.ndarray, *, samples: int = 15) -> np.ndarray:
     -------
     (h, w, 3) uint8
     """
-    t = len(frames)
-    idx = np.unique(np.linspace(0, t - 1, min(t, samples)).round().astype(int))
-    if len(idx) % 2 == 0:  # an odd count has one middle value
-        idx = idx[:-1]
+    idx = sample_indices(len(frames), samples)
     k = len(idx)
     n, zeros, pairs = median_network(k)
     shape = frames.shape[1:]
@@ -102,7 +136,8 @@ def _opencv_background(factory: Callable[[], object]) -> Callable[..., np.ndarra
             sub.apply(fr)
         for fr in frames[::-1]:  # a second pass, backwards, lets the model forget the object's first position
             sub.apply(fr)
-        return sub.getBackgroundImage()
+        bg = sub.getBackgroundImage()
+        return cv2.cvtColor(bg, cv2.COLOR_GRAY2BGR) if bg.ndim == 2 else bg  # CNT keeps grey
 
     return model
 
@@ -116,84 +151,347 @@ BACKGROUNDS: dict[str, Callable[..., np.ndarray]] = {
 }
 
 
-@dataclass
-class FrameResult:
-    status: str  # "ok", "missing", "border", "several", "merged"
-    features: dict | None = None
+def sample_indices(t: int, samples: int) -> np.ndarray:
+    """The frames a background takes: up to ``samples`` evenly spaced, an odd count (one middle value)."""
+    idx = np.unique(np.linspace(0, t - 1, min(t, samples)).round().astype(int))
+    return idx[:-1] if len(idx) % 2 == 0 else idx
 
 
-@dataclass
-class ClipResult:
-    source: str
-    frames: int
-    sequences: list[dict] = field(default_factory=list)
-    gaps: list[dict] = field(default_factory=list)
-    rejected: str | None = None
+# ---------------------------------------------------------------------------------------------- camera model
+def _gray32(image: np.ndarray, conversion: int) -> np.ndarray:
+    return cv2.cvtColor(image, conversion).astype(np.float32)
 
 
-def noise_floor(d: np.ndarray) -> tuple[float, float]:
+def shift_image(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """``image`` moved by ``shift`` (px): ``out(x) = image(x - shift)``, bicubic, the border reflected."""
+    h, w = image.shape[:2]
+    m = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
+    return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+class _Level:
+    """One scale of :class:`Registration`: the background's most textured pixels, smoothed, with gradients."""
+
+    def __init__(self, background: np.ndarray, *, smooth: float, points: int, scale: float):
+        b = cv2.GaussianBlur(background, (0, 0), smooth)
+        gx = cv2.Sobel(b, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+        gy = cv2.Sobel(b, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+        mag = np.hypot(gx, gy)
+        m = 4  # keep clear of the border, where a shifted frame has nothing to compare
+        mag[:m], mag[-m:], mag[:, :m], mag[:, -m:] = 0, 0, 0, 0
+        k = min(points, mag.size // 4)
+        ys, xs = np.unravel_index(np.argpartition(mag.ravel(), -k)[-k:], mag.shape)
+        self.x, self.y = xs.astype(np.float32), ys.astype(np.float32)
+        # the model frame(x + s) = g·b(x) + o, linearised in the step of s: columns -gx, -gy, b, 1
+        self.a = np.stack([-gx[ys, xs], -gy[ys, xs], b[ys, xs], np.ones(k, np.float32)], axis=1).astype(np.float64)
+        self.smooth, self.scale = smooth, scale
+
+    def solve(self, frame: np.ndarray, shift: np.ndarray, iterations: int) -> np.ndarray:
+        f = cv2.GaussianBlur(frame, (0, 0), self.smooth)
+        w = np.ones(len(self.x))
+        for _ in range(iterations):
+            sx, sy = np.float32(shift[0] / self.scale), np.float32(shift[1] / self.scale)
+            fs = cv2.remap(f, (self.x + sx)[None], (self.y + sy)[None], cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+            aw = self.a * w[:, None]
+            sol = np.linalg.solve(aw.T @ self.a + 1e-9 * np.eye(4), aw.T @ fs)
+            r = fs - self.a @ sol
+            # the object, and whatever else moved, is far off the model: it gets no weight next time
+            w = (np.abs(r) < 4.0 * (1.4826 * np.median(np.abs(r[w > 0])) + 1e-6)).astype(np.float64)
+            step = np.clip(sol[:2] / max(sol[2], 1e-3), -1.0, 1.0) * self.scale
+            shift = shift + step
+            if np.hypot(*step) < 2e-3:
+                break
+        return shift
+
+
+class Registration:
+    """Sub-pixel camera translation of frames against a background, robust to gain, offset and the object.
+
+    Gauss-Newton (Lucas-Kanade) on the background's most textured pixels, for the model
+    ``frame(x + s) = g·B(x) + o``: a gain and offset ride along, so flicker does not move it, and pixels whose
+    residual is beyond 4 robust sigmas (the object, its shadow, anything else that moves) are dropped at
+    each iteration. A half-resolution level, smoothed by 1.5 px, brings shifts of a few px within reach of the
+    full-resolution one.
+
+    Parameters
+    ----------
+    background : (h, w) float32
+        The background in grey.
+    """
+
+    def __init__(self, background: np.ndarray, *, points: int = 8000):
+        self.levels = [_Level(cv2.pyrDown(background), smooth=1.5, points=points // 2, scale=2.0),
+                       _Level(background, smooth=1.0, points=points, scale=1.0)]
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        """Shift (x, y) in px of ``frame`` ((h, w) float32, grey) against the background."""
+        s = self.levels[0].solve(cv2.pyrDown(frame), np.zeros(2), 8)
+        return self.levels[1].solve(frame, s, 6)
+
+
+def camera_shifts(
+    frames: np.ndarray, background: np.ndarray, *, conversion: int, samples: int, probes: int = 5
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """Each frame's camera translation against the background, and the background of the registered frames.
+
+    ``probes`` of the sampled frames are registered first: when every shift is within
+    ``REGISTRATION_TOLERANCE`` the camera stood still, and the result is ``(None, background)``. Otherwise
+    every sampled frame is registered, the background is taken again from them registered, and every frame is
+    registered to it. The first reference is the median of the unregistered frames, so the shifts are about
+    the median camera position.
+
+    Returns
+    -------
+    shifts : (t, 2) float64 px, or None
+    background : (h, w, 3) uint8
+    """
+    idx = sample_indices(len(frames), samples)
+    reg = Registration(_gray32(background, conversion))
+    probe = idx[np.linspace(0, len(idx) - 1, min(probes, len(idx))).round().astype(int)]
+    if all(np.abs(reg(_gray32(frames[i], conversion))).max() < REGISTRATION_TOLERANCE for i in probe):
+        return None, background
+    first = [reg(_gray32(frames[i], conversion)) for i in idx]
+    registered = np.stack([shift_image(frames[i], -s) for i, s in zip(idx, first, strict=True)])
+    background = median_background(registered, samples=len(idx))
+    reg = Registration(_gray32(background, conversion))
+    return np.array([reg(_gray32(f, conversion)) for f in frames]), background
+
+
+#: Every 8th pixel in both directions: enough for a gain to 0.05%, few enough to cost nothing.
+_GAIN_GRID = (slice(4, None, 8), slice(4, None, 8))
+
+
+def frame_gain(frame: np.ndarray, background: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Per-channel gain of ``frame`` against ``background``: the median ratio over a sparse pixel grid.
+
+    The object covers few of the grid's pixels, so the median is the wall's. Pixels darker than 16 in the
+    background are skipped (their ratio is mostly noise), and so are those outside ``valid``.
+
+    Returns
+    -------
+    (3,) float64
+    """
+    b = background[_GAIN_GRID].astype(np.float32)
+    f = frame[_GAIN_GRID].astype(np.float32)
+    use = b.min(axis=2) >= 16
+    if valid is not None:
+        use &= valid[_GAIN_GRID] > 0
+    if np.count_nonzero(use) < 50:
+        return np.ones(3)
+    return np.median(f[use] / b[use], axis=0).astype(np.float64)
+
+
+def noise_floor(d: np.ndarray, valid: np.ndarray | None = None) -> tuple[float, float]:
     """Median and robust sigma (1.4826 MAD) of a difference image; the object is a small part of it."""
-    sample = d[::2, ::2].ravel()
+    sample = d[::2, ::2] if valid is None else d[::2, ::2][valid[::2, ::2] > 0]
+    sample = sample.ravel()
     med = float(np.median(sample))
     mad = float(np.median(np.abs(sample - med)))
     return med, max(1.4826 * mad, 0.5)
 
 
+# ---------------------------------------------------------------------------------------------- regions
+@dataclass
+class Region:
+    """One moving region of a frame: the object, a hand, a second leaf... with its cast shadow, if any."""
+
+    contour: np.ndarray  # (k, 1, 2) int32, frame pixel coordinates
+    area: float  # px
+    centre: np.ndarray  # (2,) float64, centroid of the filled contour
+    contrast: np.ndarray  # (3,) float64: mean colour less the wall's, over the region
+    touches: bool  # the frame's, ROI's or mask's border
+    shadow: np.ndarray | None = None  # (h, w) bool over ``shadow_box``: the suppressed cast shadow
+    shadow_box: tuple[int, int, int, int] = (0, 0, 0, 0)  # x0, y0, x1, y1
+
+
+def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray, *, grey: bool,
+                  sigma: float) -> np.ndarray:
+    """The changed pixels that are the wall in a cast shadow.
+
+    A shadow divides the wall's light by a factor common to every channel: the pixel's ratio to the background
+    is at least ``SHADOW_DARKEST`` and below 1, and in colour the channels' log-ratios agree within
+    ``SHADOW_CHROMA`` plus 4 σ of their noise. A 3x3 median makes the mask whole: it drops the odd pixel of an
+    object's soft edge that is nearly the wall's colour, and fills the odd noisy one of a faint shadow.
+
+    Parameters
+    ----------
+    image, background : (h, w, 3) float32
+    changed : (h, w) bool
+        Pixels that differ from the background beyond the noise.
+    sigma : float
+        Noise of the difference, DN.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    ratio = (image + 0.5) / (background + 0.5)
+    mean = ratio.mean(axis=2)
+    shadow = changed & (mean >= SHADOW_DARKEST) & (mean < 1.0)
+    if not grey:
+        log = np.log(np.maximum(ratio, 1e-3))
+        spread = log.max(axis=2) - log.min(axis=2)
+        shadow &= spread <= SHADOW_CHROMA + 4.0 * sigma / (background.min(axis=2) + 0.5)
+    return cv2.medianBlur(shadow.astype(np.uint8), 3) > 0
+
+
 class Segmenter:
-    """Per-frame segmentation against a fixed background.
+    """Per-frame segmentation against a background.
 
     Parameters
     ----------
     background : (h, w, 3) uint8
     sample_frame : (h, w, 3) uint8
-        A frame of the clip, for the noise floor of the difference.
+        A frame of the clip, for the noise floor of the difference (lit as ``background``).
     min_area : int
         Regions smaller than this (px) are noise.
     order : "rgb" or "bgr"
         Channel order of the frames and background (the features do not depend on it).
+    valid : (h, w) uint8, optional
+        Nonzero where the frame shows the wall (``--mask``); the object must not touch the rest.
     """
 
     def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
-                 order: str = "rgb"):
+                 order: str = "rgb", valid: np.ndarray | None = None):
         self.background = background
         self._gray = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[order]
         self.min_area = min_area
         self.h, self.w = background.shape[:2]
-        self.d0, sigma = noise_floor(self.difference(sample_frame))
-        self.threshold = self.d0 + NOISE_SIGMAS * sigma + 3.0
+        self.valid = valid
+        self._invalid = None if valid is None else (valid == 0)
+        self.grey = all(int(cv2.absdiff(background[..., i], background[..., j]).max()) <= 2
+                        for i, j in ((0, 1), (1, 2)))
+        self.d0, self.sigma = noise_floor(self.difference(sample_frame, background), valid)
+        self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 
-    def difference(self, frame: np.ndarray) -> np.ndarray:
-        """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
-        return cv2.cvtColor(cv2.absdiff(frame, self.background), self._gray)
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
+        layouts give the same bits."""
+        r, b = (0, 2) if self._gray == cv2.COLOR_RGB2GRAY else (2, 0)
+        return 0.299 * image[..., r] + 0.587 * image[..., 1] + 0.114 * image[..., b]
 
-    def __call__(self, frame: np.ndarray) -> FrameResult:
-        d = self.difference(frame)
-        binary = cv2.threshold(d, self.threshold, 255, cv2.THRESH_BINARY)[1]
+    def difference(self, frame: np.ndarray, background: np.ndarray) -> np.ndarray:
+        """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
+        d = cv2.cvtColor(cv2.absdiff(frame, background), self._gray)
+        if self.valid is not None:
+            d = cv2.bitwise_and(d, self.valid)
+        return d
+
+    def regions(self, frame: np.ndarray, background: np.ndarray) -> list[Region]:
+        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out."""
+        binary = cv2.threshold(self.difference(frame, background), self.threshold, 255, cv2.THRESH_BINARY)[1]
         grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
         # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
         # find than labelled connected components.
         contours = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
-        big = [c for c in contours if _pixel_area(c) >= self.min_area]
-        if not big:
-            return FrameResult("missing")
-        if len(big) > 1:
-            return FrameResult("several")
-        x, y, w, h = cv2.boundingRect(big[0])
-        if x <= 0 or y <= 0 or x + w >= self.w or y + h >= self.h:
-            return FrameResult("border")
-        m = 3  # room for the soft edge
+        out = []
+        for c in contours:
+            if _pixel_area(c) < self.min_area:
+                continue
+            x, y, w, h = cv2.boundingRect(c)
+            x0, y0, x1, y1 = max(x - 4, 0), max(y - 4, 0), min(x + w + 4, self.w), min(y + h + 4, self.h)
+            img = frame[y0:y1, x0:x1].astype(np.float32)
+            bg = background[y0:y1, x0:x1].astype(np.float32)
+            inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+            moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
+            changed = (inside > 0) & (self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
+            shadow = shadow_pixels(img, bg, changed, grey=self.grey, sigma=self.sigma) & moving
+            if np.count_nonzero(shadow) < self.min_area:
+                out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
+                continue
+            # what is left of the region without its shadow, less the shadow's thin rims
+            rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
+            rest = cv2.dilate(rest, self._grow)
+            for part in cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
+                if _pixel_area(part) >= self.min_area:
+                    out.append(self._region(part + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
+        return out
+
+    def _region(self, contour: np.ndarray, img: np.ndarray, bg: np.ndarray, box: tuple[int, int, int, int],
+                shadow: np.ndarray | None) -> Region:
+        x0, y0, x1, y1 = box
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        m = cv2.moments(filled, binaryImage=True)
+        centre = np.array([m["m10"] / m["m00"] + x0 + 0.5, m["m01"] / m["m00"] + y0 + 0.5])
+        contrast = (np.array(cv2.mean(img, filled)[:3]) - np.array(cv2.mean(bg, filled)[:3]))
+        x, y, w, h = cv2.boundingRect(contour)
+        touches = x <= 0 or y <= 0 or x + w >= self.w or y + h >= self.h
+        if not touches and self._invalid is not None:
+            near = cv2.dilate(filled, self._grow) > 0
+            touches = bool(np.any(self._invalid[y0:y1, x0:x1] & near))
+        if shadow is not None:
+            shadow = shadow & (filled == 0)
+        return Region(contour, _pixel_area(contour), centre, contrast, touches, shadow, box)
+
+    def coverage(self, frame: np.ndarray, background: np.ndarray, region: Region
+                 ) -> tuple[np.ndarray, tuple[int, int]]:
+        """The object's soft coverage around ``region``: a (h, w) float64 crop and its (x, y) origin.
+
+        Where the region's shadow touches it, the background is darkened by the shadow's own ratio to the wall
+        (spread over the object by normalised convolution), so the edge is measured against the shadowed wall.
+        """
+        x, y, w, h = cv2.boundingRect(region.contour)
+        m = 4  # room for the soft edge
         x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, self.w), min(y + h + m, self.h)
         filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.drawContours(filled, [big[0] - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        cv2.drawContours(filled, [region.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        band = cv2.dilate(filled, self._grow, iterations=2)
+        img = frame[y0:y1, x0:x1].astype(np.float32)
+        bg = background[y0:y1, x0:x1].astype(np.float32)
+        shadow = None
+        if region.shadow is not None:
+            shadow = self._crop(region, (x0, y0, x1, y1))
+            if shadow.any():
+                bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
+        d = self._grey(cv2.absdiff(img, bg)) - self.d0
+        if shadow is not None and shadow.any():
+            # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
+            # the object: only the outline of what still differs is
+            still = ((d > self.threshold - self.d0) & (filled > 0)).astype(np.uint8)
+            filled = np.zeros_like(filled)
+            parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+            if parts:
+                cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
+            band = cv2.dilate(filled, self._grow, iterations=2)
         core = cv2.erode(filled, self._grow, iterations=3)
-        band = cv2.dilate(filled, self._grow)
-        dr = d[y0:y1, x0:x1].astype(np.float32) - self.d0
-        contrast = np.maximum(cv2.dilate(dr, np.ones((7, 7), np.uint8)), self.threshold - self.d0)
-        alpha = np.clip(dr / contrast, 0.0, 1.0)
+        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((7, 7), np.uint8)), self.threshold - self.d0)
+        alpha = np.clip(d / contrast, 0.0, 1.0).astype(np.float64)
         alpha[core > 0] = 1.0
         alpha[band == 0] = 0.0
-        return FrameResult("ok", alpha_features(alpha, origin=(float(x0), float(y0))))
+        if shadow is not None:
+            alpha[shadow] = 0.0
+        if self._invalid is not None:
+            alpha[self._invalid[y0:y1, x0:x1]] = 0.0
+        return alpha, (x0, y0)
+
+    @staticmethod
+    def _crop(region: Region, box: tuple[int, int, int, int]) -> np.ndarray:
+        """The region's shadow mask over ``box`` (False outside the box it was found in)."""
+        x0, y0, x1, y1 = box
+        sx0, sy0, sx1, sy1 = region.shadow_box
+        out = np.zeros((y1 - y0, x1 - x0), bool)
+        ax0, ay0, ax1, ay1 = max(x0, sx0), max(y0, sy0), min(x1, sx1), min(y1, sy1)
+        if ax1 > ax0 and ay1 > ay0:
+            out[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0] = region.shadow[ay0 - sy0:ay1 - sy0, ax0 - sx0:ax1 - sx0]
+        return out
+
+
+def _shadow_gain(img: np.ndarray, bg: np.ndarray, shadow: np.ndarray, *, wall: np.ndarray) -> np.ndarray:
+    """Per-pixel, per-channel factor of the wall's light around an object with a cast shadow, (h, w, 3).
+
+    Known on the shadow (its ratio to the background) and on the wall away from the object (1), spread
+    over the object and its edge by normalised convolution with a Gaussian of 2 px.
+    """
+    known = (shadow | wall).astype(np.float32)
+    value = np.where(shadow[..., None], (img + 0.5) / (bg + 0.5), 1.0).astype(np.float32)
+    num = cv2.GaussianBlur(value * known[..., None], (0, 0), 2.0)
+    den = cv2.GaussianBlur(known, (0, 0), 2.0)[..., None]
+    gain = np.where(den > 1e-3, num / np.maximum(den, 1e-3), 1.0)
+    return np.where(known[..., None] > 0, value, gain).astype(np.float32)
 
 
 def _pixel_area(contour: np.ndarray) -> float:
@@ -208,13 +506,120 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+# ---------------------------------------------------------------------------------------------- tracking
+def _cost(region: Region, history: list[tuple[int, Region]], frame: int) -> float:
+    """How far ``region`` is from what the track predicts at ``frame``, in object sizes (inf: outside the gate).
+
+    The position is extrapolated from the last two picks (held when there is one), the gate widening with
+    the frames since; area and colour add their relative differences.
+    """
+    f1, r1 = history[-1]
+    if len(history) >= 2:
+        f2, r2 = history[-2]
+        pred = r1.centre + (r1.centre - r2.centre) * (frame - f1) / (f1 - f2)
+        gate = TRACK_GATE * abs(frame - f1)
+    else:
+        pred, gate = r1.centre, 2.0 * TRACK_GATE * abs(frame - f1)
+    dist = float(np.linalg.norm(region.centre - pred)) / np.sqrt(r1.area)
+    if dist > gate:
+        return float("inf")
+    colour = float(np.linalg.norm(region.contrast - r1.contrast) / (np.linalg.norm(r1.contrast) + 1.0))
+    return dist + abs(float(np.log(region.area / r1.area))) + colour
+
+
+def track(candidates: list[list[Region]]) -> tuple[list[Region | None], list[str]]:
+    """One region per frame that continues the track, or None with the reason.
+
+    The track starts in the middle of the longest run of frames with a single region and grows forwards and
+    backwards. A frame's pick is the region within the gate (:func:`_cost`); where two fit and the better is
+    not twice as close, the frame is "ambiguous"; where regions move but none continues the track, it is
+    "lost". After three lost frames a region of the track's size may take it up again. Without any frame of
+    a single region, nothing tells the objects apart: every frame with regions is "ambiguous".
+
+    Returns
+    -------
+    picks : list of Region or None
+    reasons : list of str, "ok", "missing", "lost" or "ambiguous"
+    """
+    n = len(candidates)
+    picks: list[Region | None] = [None] * n
+    reasons = ["missing" if not c else "ambiguous" for c in candidates]
+    runs = _runs(np.array([len(c) == 1 for c in candidates], bool))
+    if not runs:
+        return picks, reasons
+    a, b = max(runs, key=lambda r: r[1] - r[0])
+    seed = (a + b) // 2
+    picks[seed], reasons[seed] = candidates[seed][0], "ok"
+    for step in (1, -1):
+        history = [(seed, candidates[seed][0])]
+        sizes = [candidates[seed][0].area]
+        f = seed + step
+        while 0 <= f < n:
+            cands = candidates[f]
+            costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
+            fits = [(c, i) for c, i in costs if np.isfinite(c)]
+            pick, reseed = None, False
+            if len(fits) == 1 or (len(fits) > 1 and fits[1][0] >= 2.0 * fits[0][0]):
+                pick = cands[fits[0][1]]
+            elif len(fits) > 1:
+                reasons[f] = "ambiguous"
+            elif cands:
+                reasons[f] = "lost"
+                typical = float(np.median(sizes))
+                if abs(f - history[-1][0]) > 3 and len(cands) == 1 and \
+                        1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
+                    pick, reseed = cands[0], True
+            if pick is not None:
+                picks[f], reasons[f] = pick, "ok"
+                history = [(f, pick)] if reseed else (history + [(f, pick)])[-2:]
+                sizes.append(pick.area)
+            f += step
+    return picks, reasons
+
+
+# ---------------------------------------------------------------------------------------------- clips
+@dataclass
+class ClipResult:
+    source: str
+    frames: int
+    sequences: list[dict] = field(default_factory=list)
+    gaps: list[dict] = field(default_factory=list)
+    rejected: str | None = None
+    overlay: np.ndarray | None = None  # (t, h, w, 3) uint8 RGB, when asked for
+
+
+#: Why a frame was left out, as `clips[].gaps` and the rejection messages say it.
+GAP_REASONS = {
+    "missing": "no moving object found",
+    "border": "the object touches the border of the picture",
+    "ambiguous": "more than one moving object fits the track",
+    "lost": "no moving region continues the track",
+    "merged": "the region merges with others",
+}
+
+
+def _velocity(centres: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Per-frame velocity (px per frame) of tracked centres: central differences within runs of consecutive
+    frames, one-sided at a run's ends, zero for a frame alone."""
+    v = np.zeros_like(centres)
+    for a, b in _runs(np.isin(np.arange(frames.max() + 1 if len(frames) else 0), frames)):
+        sel = np.flatnonzero((frames >= a) & (frames <= b))
+        if len(sel) >= 2:
+            v[sel] = np.gradient(centres[sel], axis=0)
+    return v
+
+
 def extract_clip(
     clip: video.Clip, *, name: str | None = None, background: str = "median", samples: int = 15,
-    min_area: int = 40,
+    min_area: int = 40, exposure: float | None = None, roi: tuple[int, int, int, int] | None = None,
+    mask: np.ndarray | None = None, overlay: bool = False,
 ) -> ClipResult:
-    """Segment one decoded clip and split it into sequences of tracked frames.
+    """Segment and track one decoded clip and split it into sequences of tracked frames.
 
     Sequence ids are ``name`` (default: the file's stem), with ``#k`` appended when the clip was split.
+    ``exposure`` (the shutter's share of the frame interval) sets the motion blur taken out of the features;
+    None takes it as 0. ``roi`` (x, y, w, h) and ``mask`` ((h, w), nonzero where the wall is) restrict the
+    picture; features stay in the full frame's pixel coordinates. ``overlay`` keeps annotated frames.
     """
     frames = clip.frames
     res = ClipResult(clip.source, len(frames))
@@ -228,26 +633,81 @@ def extract_clip(
     if len(frames) < MIN_SEQUENCE:
         res.rejected = f"only {len(frames)} frame; a sequence needs at least {MIN_SEQUENCE}"
         return res
-    bg = BACKGROUNDS[background](frames, samples=samples)
-    seg = Segmenter(bg, frames[len(frames) // 2], min_area=min_area, order=clip.order)
-    results = [seg(f) for f in frames]
-    status = np.array([r.status for r in results], dtype=object)
+    full_h, full_w = frames.shape[1:3]
+    if mask is not None and mask.shape != (full_h, full_w):
+        res.rejected = f"the mask is {mask.shape[1]}x{mask.shape[0]}, the video {full_w}x{full_h}"
+        return res
+    ox, oy = 0, 0
+    valid = None if mask is None else np.where(mask > 0, 255, 0).astype(np.uint8)
+    if roi is not None:
+        ox, oy, rw, rh = roi
+        if ox + rw > full_w or oy + rh > full_h:
+            res.rejected = f"the ROI {rw}x{rh}+{ox}+{oy} does not fit in the {full_w}x{full_h} video"
+            return res
+        view = frames[:, oy:oy + rh, ox:ox + rw]
+        valid = None if valid is None else np.ascontiguousarray(valid[oy:oy + rh, ox:ox + rw])
+    else:
+        view = frames
+    conversion = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[clip.order]
+    bg = BACKGROUNDS[background](view, samples=samples)
+    shifts, bg = camera_shifts(view, bg, conversion=conversion, samples=samples)
+    bright = float(np.percentile(bg[::4, ::4], 99))
+
+    def frame_background(k: int, sigma: float | None) -> np.ndarray:
+        b = bg if shifts is None else shift_image(bg, shifts[k])
+        g = frame_gain(view[k], b, valid)
+        # a gain that moves no pixel by half the noise is not worth a pass over the frame
+        if sigma is not None and np.all(np.abs(g - 1.0) * bright < 0.5 * sigma):
+            return b
+        return cv2.multiply(b, tuple(float(x) for x in g) + (0.0,), dtype=cv2.CV_8U)
+
+    mid = len(frames) // 2
+    seg = Segmenter(bg, view[mid], min_area=min_area, order=clip.order, valid=valid)
+    seg.d0, seg.sigma = noise_floor(seg.difference(view[mid], frame_background(mid, None)), valid)
+    seg.threshold = seg.d0 + NOISE_SIGMAS * seg.sigma + 3.0
+    backgrounds, candidates = [], []
+    for k in range(len(frames)):
+        b = frame_background(k, seg.sigma)
+        frame = np.ascontiguousarray(view[k]) if roi is not None else view[k]
+        backgrounds.append(b)
+        candidates.append(seg.regions(frame, b))
+    picks, status = track(candidates)
+    status = np.array(status, dtype=object)
+    alphas: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
+    for k, r in enumerate(picks):
+        if r is None:
+            continue
+        if r.touches:
+            status[k] = "border"
+            continue
+        alphas[k] = seg.coverage(np.ascontiguousarray(view[k]), backgrounds[k], r)
+    del backgrounds
+    camera = np.zeros((len(frames), 2)) if shifts is None else shifts
+    offset = np.array([ox, oy], np.float64)
+    kept = np.array(sorted(alphas), dtype=int)
+    centres = np.array([_alpha_centroid(*alphas[k]) for k in kept]).reshape(-1, 2) - camera[kept] + offset
+    blur = _velocity(centres, kept) * (exposure or 0.0)
+    results: dict[int, dict] = {}
+    for j, k in enumerate(kept):
+        a, (x0, y0) = alphas[k]
+        origin = (x0 + ox - camera[k, 0], y0 + oy - camera[k, 1])
+        results[k] = alpha_features(a, origin=origin, blur=(float(blur[j, 0]), float(blur[j, 1])))
+    if results:
+        limit = MERGE_RATIO * np.median([f["area"] for f in results.values()])
+        for k, f in list(results.items()):
+            if f["area"] > limit:
+                status[k] = "merged"
+                del results[k]
     ok = status == "ok"
-    if ok.any():
-        areas = np.array([r.features["area"] for r in results if r.status == "ok"])
-        limit = MERGE_RATIO * np.median(areas)
-        for r in results:
-            if r.status == "ok" and r.features["area"] > limit:
-                r.status = "merged"
-        status = np.array([r.status for r in results], dtype=object)
-        ok = status == "ok"
-    h, w = frames.shape[1:3]
+    if overlay:
+        res.overlay = draw_overlay(frames, clip.order, picks, results, alphas, camera, (ox, oy))
+    h, w = full_h, full_w
     runs = [(a, b) for a, b in _runs(ok) if b - a + 1 >= MIN_SEQUENCE]
     short = [(a, b) for a, b in _runs(ok) if b - a + 1 < MIN_SEQUENCE]
     stem = name or Path(clip.source).stem
     for k, (a, b) in enumerate(runs):
         seq_id = stem if len(runs) == 1 and a == 0 and b == len(frames) - 1 else f"{stem}#{k}"
-        per = {key: np.array([results[j].features[key] for j in range(a, b + 1)])
+        per = {key: np.array([results[j][key] for j in range(a, b + 1)])
                for key in ("cx", "cy", "theta", "l1", "l2", "elongation")}
         res.sequences.append(sequence_record(seq_id, clip.source, (w, h), np.arange(a, b + 1), per))
     gaps = [(a, b, str(status[a])) for a, b in _runs(~ok)] + [(a, b, "short") for a, b in short]
@@ -262,12 +722,65 @@ def extract_clip(
             res.gaps.append({"start": j, "end": k, "reason": r})
             j = k + 1
     if not res.sequences:
-        counts = {r: int((status == r).sum()) for r in ("missing", "several", "border", "merged")}
+        counts = {r: int((status == r).sum()) for r in GAP_REASONS}
         worst = max(counts, key=counts.get)
-        words = {"missing": "no moving object found", "several": "more than one moving object",
-                 "border": "the object touches the frame border", "merged": "the region merges with others"}
-        res.rejected = f"{words[worst]} in {counts[worst]} of {len(frames)} frames; no sequence left"
+        res.rejected = f"{GAP_REASONS[worst]} in {counts[worst]} of {len(frames)} frames; no sequence left"
     return res
+
+
+def _alpha_centroid(alpha: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
+    ys, xs = np.indices(alpha.shape)
+    m = alpha.sum()
+    return np.array([(alpha * xs).sum() / m + 0.5 + origin[0], (alpha * ys).sum() / m + 0.5 + origin[1]])
+
+
+# ---------------------------------------------------------------------------------------------- overlay
+def draw_overlay(
+    frames: np.ndarray, order: str, picks: list[Region | None], features: dict[int, dict],
+    alphas: dict[int, tuple[np.ndarray, tuple[int, int]]], camera: np.ndarray, offset: tuple[int, int],
+) -> np.ndarray:
+    """The clip's frames with what was measured drawn on them, (t, h, w, 3) uint8 RGB.
+
+    Green: the outline (the coverage's half-coverage contour). White: the l1 x l2 box along theta. Yellow: the
+    principal axis through the centroid, and the centroid's path so far. Blue tint: the suppressed shadow.
+    Frames left out are dimmed, with the reason written on them.
+    """
+    out = frames.copy() if order == "rgb" else frames[..., ::-1].copy()
+    sub = 4  # drawing in 1/16 px for sub-pixel lines
+    path: list[tuple[int, int]] = []
+    for k in range(len(out)):
+        img = out[k]
+        r = picks[k]
+        if r is not None and r.shadow is not None and r.shadow.any():
+            x0, y0, x1, y1 = r.shadow_box
+            ys, xs = np.nonzero(r.shadow)
+            ys, xs = ys + y0 + offset[1], xs + x0 + offset[0]
+            img[ys, xs] = (0.5 * img[ys, xs] + 0.5 * np.array([40, 90, 255])).astype(np.uint8)
+        f = features.get(k)
+        if f is None:
+            cv2.addWeighted(img, 0.6, np.zeros_like(img), 0.4, 0.0, dst=img)
+            continue
+        shift = camera[k] - np.array(offset, np.float64)  # background coordinates -> this frame's
+        a, (x0, y0) = alphas[k]
+        cs = cv2.findContours((a >= 0.5).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+        for c in cs:
+            pts = ((c[:, 0, :] + 0.5 + [x0 + offset[0], y0 + offset[1]]) * (1 << sub)).astype(np.int32)
+            cv2.polylines(img, [pts], True, (40, 230, 60), 1, cv2.LINE_AA, shift=sub)
+        t = np.radians(f["theta"])
+        along, across = np.array([np.cos(t), -np.sin(t)]), np.array([np.sin(t), np.cos(t)])
+        centre = np.array([f["box_cx"], f["box_cy"]]) + shift
+        corners = np.array([centre + sa * f["l1"] / 2 * along + sb * f["l2"] / 2 * across
+                            for sa, sb in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+        cv2.polylines(img, [(corners * (1 << sub)).astype(np.int32)], True, (255, 255, 255), 1, cv2.LINE_AA,
+                      shift=sub)
+        c = np.array([f["cx"], f["cy"]]) + shift
+        ends = np.array([c - along * f["l1"] / 2, c + along * f["l1"] / 2])
+        cv2.line(img, *[tuple(int(v) for v in p * (1 << sub)) for p in ends], (255, 220, 0), 1, cv2.LINE_AA,
+                 shift=sub)
+        path.append(tuple(int(v) for v in c * (1 << sub)))
+        if len(path) > 1:
+            cv2.polylines(img, [np.array(path, np.int32)], False, (255, 220, 0), 1, cv2.LINE_AA, shift=sub)
+    return out
 
 
 def clip_names(paths: list[Path]) -> dict[Path, str]:
@@ -288,9 +801,9 @@ def _capture_sidecar(paths: list[Path]) -> dict | None:
 _BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
 
 
-def _extract_path(job: tuple[Path, str, dict, int]) -> tuple[ClipResult | str, float | None]:
+def _extract_path(job: tuple[Path, str, dict, int, Path | None]) -> tuple[ClipResult | str, float | None]:
     """Decode and segment one input; returns its result (or why it was rejected) and its frame rate."""
-    path, name, options, threads = job
+    path, name, options, threads, overlay_dir = job
     try:
         # channel order does not matter to the features, so the frames stay as the decoder gives them
         clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
@@ -298,10 +811,14 @@ def _extract_path(job: tuple[Path, str, dict, int]) -> tuple[ClipResult | str, f
         return str(e).split(": ", 1)[-1], None
     if clip.frames.base is not None:
         _BUFFER[0] = clip.frames.base
-    return extract_clip(clip, name=name, **options), clip.fps
+    res = extract_clip(clip, name=name, overlay=overlay_dir is not None, **options)
+    if res.overlay is not None:
+        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, clip.fps or 25.0)
+        res.overlay = None
+    return res, clip.fps
 
 
-def _results(jobs: list[tuple[Path, str, dict, int]], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
+def _results(jobs: list[tuple], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
     """Results in input order; with ``workers > 1`` clips are decoded and segmented in parallel processes, so
     one clip's decoding overlaps another's segmentation on the other core."""
     if workers <= 1 or len(jobs) <= 1:
@@ -311,33 +828,67 @@ def _results(jobs: list[tuple[Path, str, dict, int]], workers: int) -> Iterator[
         yield from pool.map(_extract_path, jobs)
 
 
+def read_mask(path: str | Path) -> np.ndarray:
+    """A ``--mask`` image: (h, w) uint8, nonzero where the picture shows the wall (the alpha channel when it
+    has one, else its grey level)."""
+    p = Path(path)
+    im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if im is None:
+        raise InputError(f"{p}: not a readable mask image")
+    if im.ndim == 3:
+        im = im[..., 3] if im.shape[2] == 4 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)
+    if not np.any(im > 0):
+        raise InputError(f"{p}: the mask is black everywhere; white marks the wall to use")
+    return im
+
+
 def extract(
     inputs: list[str | Path], *, fps: float | None = None, pixel_size: float | None = None,
-    background: str = "median", samples: int = 15, min_area: int = 40, jobs: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    background: str = "median", samples: int = 15, min_area: int = 40, exposure: float | None = None,
+    roi: tuple[int, int, int, int] | None = None, mask: np.ndarray | None = None,
+    overlay: str | Path | None = None, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Extract features from videos or frame folders; return a leafusd.features document.
 
     Inputs that fail (unreadable, truncated, no object...) are listed under ``rejected``; the rest are kept.
-    When no input gives a sequence, ``fps`` may be None and the document is not writable.
+    When no input gave a sequence, ``fps`` may be None and the document is not writable.
+
+    ``exposure`` is the shutter's share of the frame interval; when None it comes from a ``capture.json``
+    beside the inputs, else it is taken as 0 (no motion blur is taken out). ``roi`` (x, y, w, h) and ``mask``
+    (:func:`read_mask`) restrict the picture. ``overlay`` names a folder for one annotated MP4 a clip.
 
     Raises
     ------
     InputError
-        An input path is missing, no input gave a sequence, or the clips disagree on their frame rate.
+        An input path is missing, an option is out of range, no input gave a sequence, or the clips disagree
+        on their frame rate.
     """
     check_choice("--background", background, BACKGROUNDS)
     if samples < 3:
         raise InputError(f"--samples must be at least 3; got {samples}")
+    if exposure is not None and not 0.0 <= exposure <= 1.0:
+        raise InputError(f"the exposure is a share of the frame interval, from 0 to 1; got {exposure}")
+    if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
+        raise InputError(f"the ROI must be x, y, w, h with w and h at least 16 px; got {roi}")
     paths = video.list_inputs(inputs)
     side = _capture_sidecar(paths)
+    if exposure is None and side is not None:
+        exposure = side.get("exposure")
+    overlay_dir = None
+    if overlay is not None:
+        overlay_dir = Path(overlay)
+        try:
+            overlay_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"{overlay_dir}: cannot create the overlay folder ({e.strerror})") from None
     doc = {"format": "leafusd.features", "version": 1, "fps": None,
            "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [], "rejected": []}
     rates = set()
     names = clip_names(paths)
-    options = {"background": background, "samples": samples, "min_area": min_area}
+    options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
+               "roi": roi, "mask": mask}
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
-    work = [(p, names[p], options, 1 if jobs > 1 else 0) for p in paths]
+    work = [(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir) for p in paths]
     for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):
         reason = r if isinstance(r, str) else r.rejected
         if reason:

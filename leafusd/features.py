@@ -276,7 +276,7 @@ def end_curvature(along: np.ndarray, across: np.ndarray, *, depth: float) -> flo
 
 def corrected_extents(
     points: np.ndarray, theta: float, *, sigma: float, blur: tuple[float, float] = (0.0, 0.0)
-) -> tuple[float, float]:
+) -> tuple[float, float, np.ndarray]:
     """Extents of half-coverage edge points along and across ``theta``, each end corrected for its blunting.
 
     At each of the four ends the curvature comes from the points (:func:`end_curvature`) and the correction from
@@ -291,20 +291,37 @@ def corrected_extents(
         Isotropic blur of the edges, px (:func:`edge_width` with the motion removed).
     blur : (bx, by)
         The object's displacement during the exposure, px.
+
+    Returns
+    -------
+    l1, l2 : float
+    centre : (2,) float64, the rectangle's centre (x, y)
     """
     t = np.radians(theta)
     along = np.array([np.cos(t), -np.sin(t)])
     across = np.array([np.sin(t), np.cos(t)])
     p = np.asarray(points, dtype=np.float64)
     blur_v = np.asarray(blur, dtype=np.float64)
-    out = []
+    out, mid = [], []
     for u, w in ((along, across), (across, along)):
         s, q = p @ u, p @ w
         sigma_w = np.sqrt(sigma * sigma + (blur_v @ w) ** 2 / 12.0)
         depth = 1.0 + 2.0 * sigma_w  # the end's rounding by the blur, and a pixel
-        ends = [end_retreat(end_curvature(v, q, depth=depth), sigma_w) for v in (s, -s)]
-        out.append(float(s.max() - s.min() + ends[0] + ends[1]))
-    return out[0], out[1]
+        hi, lo = (float(end_retreat(end_curvature(v, q, depth=depth), sigma_w)) for v in (s, -s))
+        out.append(float(s.max() - s.min() + hi + lo))
+        mid.append(0.5 * (s.max() + hi + s.min() - lo))
+    return out[0], out[1], mid[0] * along + mid[1] * across
+
+
+def _one_region(alpha: np.ndarray) -> np.ndarray:
+    """``alpha`` with everything but its largest region above half coverage set to 0 (a restoration lifts the
+    odd noisy pixel of the edge's band over 1/2; the object is one region)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((alpha >= EXTENT_LEVEL).astype(np.uint8), connectivity=4)
+    if n <= 2:
+        return alpha
+    keep = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    inside = cv2.dilate((labels == keep).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    return np.where(inside | (alpha < EXTENT_LEVEL), alpha, 0.0)
 
 
 def alpha_features(
@@ -349,13 +366,16 @@ def alpha_features(
     # the motion's box adds (L·cos)²/12 to the variance across an edge: L²/24 on average over directions
     sigma = float(np.sqrt(max(sigma * sigma - (bx * bx + by * by) / 24.0, PIXEL_VARIANCE)))
     sharp = restore_edges(a, sigma=sigma, blur=(bx, by))
-    pts = raw if sharp is a else edge_points(sharp, EXTENT_LEVEL)
+    pts = raw if sharp is a else edge_points(_one_region(sharp), EXTENT_LEVEL)
     # what is left is the pixel's own box, at the sharpest ends
-    l1, l2 = corrected_extents(pts, theta, sigma=float(np.sqrt(PIXEL_VARIANCE))) if len(pts) else (0.0, 0.0)
+    if len(pts):
+        l1, l2, box = corrected_extents(pts, theta, sigma=float(np.sqrt(PIXEL_VARIANCE)))
+    else:
+        l1, l2, box = 0.0, 0.0, np.array([cx, cy])
     return {
         "cx": float(cx + origin[0]), "cy": float(cy + origin[1]), "theta": theta,
         "l1": l1, "l2": l2, "area": float(m00), "elongation": elongation(mu20, mu11, mu02),
-        "edge_sigma": sigma,
+        "edge_sigma": sigma, "box_cx": float(box[0] + origin[0]), "box_cy": float(box[1] + origin[1]),
     }
 
 

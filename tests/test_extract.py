@@ -87,8 +87,9 @@ def test_frame_folder_gives_the_same_features_as_the_video(footage, tmp_path):
     folder.mkdir()
     for i, f in enumerate(clip.frames):
         cv2.imwrite(str(folder / f"frame_{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    a = extract.extract([footage / "clip_001.mp4"])["sequences"]
-    b = extract.extract([folder], fps=125.0)["sequences"]
+    a = extract.extract([footage / "clip_001.mp4"])["sequences"]  # the exposure from capture.json beside it
+    exposure = json.loads((footage / "capture.json").read_text())["exposure"]
+    b = extract.extract([folder], fps=125.0, exposure=exposure)["sequences"]
     assert [{**s, "source": ""} for s in a] == [{**s, "source": ""} for s in b]
 
 
@@ -204,10 +205,11 @@ def test_clip_with_no_moving_object(tmp_path):
     assert doc["rejected"][0]["reason"].startswith("no moving object found in 40 of 40 frames")
 
 
-def test_clip_with_two_objects(tmp_path):
+def test_clip_with_two_objects_all_along_is_ambiguous(tmp_path):
+    # nothing tells two leaves apart that fall side by side in every frame: no track to follow
     frames = make_frames(50, lambda k: falling(k, x0=60.0) + falling(k, x0=180.0))
     doc = extract.extract([write(tmp_path / "two.avi", frames)])
-    assert doc["rejected"][0]["reason"].startswith("more than one moving object in 50 of 50 frames")
+    assert doc["rejected"][0]["reason"].startswith("more than one moving object fits the track in 50 of 50 frames")
 
 
 def test_batch_with_one_bad_clip_keeps_the_good_ones(tmp_path, footage):
