@@ -68,8 +68,10 @@ SHADOW_DARKEST = 0.4
 SHADOW_CHROMA = 0.15
 #: Camera shifts below this (px) are a tripod's: a tenth of the centroid's own precision target.
 REGISTRATION_TOLERANCE = 0.1
-#: The region that continues the track lies within this many of the object's sizes of where it was predicted.
-TRACK_GATE = 0.5
+#: The region that continues the track lies within this many of the object's sizes (per frame since the last
+#: one tracked) of where it was predicted: a swing's turn moves a fast leaf about a third of its size off a
+#: straight line from one frame to the next, and other moving things are rarely that close.
+TRACK_GATE = 1.0
 
 
 def _batcher_pairs(n: int) -> list[tuple[int, int]]:
@@ -427,15 +429,18 @@ class Segmenter:
             shadow = shadow & (filled == 0)
         return Region(contour, _pixel_area(contour), centre, contrast, touches, shadow, box)
 
-    def coverage(self, frame: np.ndarray, background: np.ndarray, region: Region
+    def coverage(self, frame: np.ndarray, background: np.ndarray, region: Region, *, smear: float = 0.0
                  ) -> tuple[np.ndarray, tuple[int, int]]:
         """The object's soft coverage around ``region``: a (h, w) float64 crop and its (x, y) origin.
+
+        The object's contrast at a pixel is the largest difference within 3 px plus ``smear`` (the motion blur's
+        length, px), so that it reaches past a smeared edge onto the object itself.
 
         Where the region's shadow touches it, the background is darkened by the shadow's own ratio to the wall
         (spread over the object by normalised convolution), so the edge is measured against the shadowed wall.
         """
         x, y, w, h = cv2.boundingRect(region.contour)
-        m = 4  # room for the soft edge
+        m = 8 + int(np.ceil(smear))  # room for the soft edge, and for faint parts beyond the threshold
         x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, self.w), min(y + h + m, self.h)
         filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.drawContours(filled, [region.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
@@ -456,9 +461,22 @@ class Segmenter:
             parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             if parts:
                 cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
-            band = cv2.dilate(filled, self._grow, iterations=2)
+        # hysteresis: what differs by 3 σ and joins the region is the object too (a thin tip, smeared by the
+        # motion, may fall under the threshold in places)
+        faint = ((d > 3.0 * self.sigma) | (filled > 0)).astype(np.uint8)
+        n, labels = cv2.connectedComponents(faint, connectivity=8)
+        if n > 2:
+            joined = np.zeros(n, bool)
+            joined[np.unique(labels[filled > 0])] = True
+            joined[0] = False
+            support = joined[labels].astype(np.uint8)
+        else:
+            support = faint
+        band = cv2.dilate(support, self._grow, iterations=2)
         core = cv2.erode(filled, self._grow, iterations=3)
-        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((7, 7), np.uint8)), self.threshold - self.d0)
+        reach = 7 + 2 * int(np.ceil(smear))
+        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((reach, reach), np.uint8)),
+                              self.threshold - self.d0)
         alpha = np.clip(d / contrast, 0.0, 1.0).astype(np.float64)
         alpha[core > 0] = 1.0
         alpha[band == 0] = 0.0
@@ -673,20 +691,18 @@ def extract_clip(
         candidates.append(seg.regions(frame, b))
     picks, status = track(candidates)
     status = np.array(status, dtype=object)
-    alphas: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
-    for k, r in enumerate(picks):
-        if r is None:
-            continue
-        if r.touches:
-            status[k] = "border"
-            continue
-        alphas[k] = seg.coverage(np.ascontiguousarray(view[k]), backgrounds[k], r)
-    del backgrounds
     camera = np.zeros((len(frames), 2)) if shifts is None else shifts
-    offset = np.array([ox, oy], np.float64)
-    kept = np.array(sorted(alphas), dtype=int)
-    centres = np.array([_alpha_centroid(*alphas[k]) for k in kept]).reshape(-1, 2) - camera[kept] + offset
-    blur = _velocity(centres, kept) * (exposure or 0.0)
+    for k, r in enumerate(picks):
+        if r is not None and r.touches:
+            status[k] = "border"
+    kept = np.array([k for k, r in enumerate(picks) if r is not None and status[k] == "ok"], dtype=int)
+    centres = np.array([picks[k].centre for k in kept]).reshape(-1, 2) - camera[kept]
+    blur = _velocity(centres, kept) * (exposure or 0.0)  # the object's path during each exposure, px
+    alphas: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
+    for j, k in enumerate(kept):
+        alphas[k] = seg.coverage(np.ascontiguousarray(view[k]), backgrounds[k], picks[k],
+                                 smear=float(np.hypot(*blur[j])))
+    del backgrounds
     results: dict[int, dict] = {}
     for j, k in enumerate(kept):
         a, (x0, y0) = alphas[k]
@@ -726,12 +742,6 @@ def extract_clip(
         worst = max(counts, key=counts.get)
         res.rejected = f"{GAP_REASONS[worst]} in {counts[worst]} of {len(frames)} frames; no sequence left"
     return res
-
-
-def _alpha_centroid(alpha: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
-    ys, xs = np.indices(alpha.shape)
-    m = alpha.sum()
-    return np.array([(alpha * xs).sum() / m + 0.5 + origin[0], (alpha * ys).sum() / m + 0.5 + origin[1]])
 
 
 # ---------------------------------------------------------------------------------------------- overlay

@@ -313,15 +313,19 @@ def corrected_extents(
     return out[0], out[1], mid[0] * along + mid[1] * across
 
 
-def _one_region(alpha: np.ndarray) -> np.ndarray:
-    """``alpha`` with everything but its largest region above half coverage set to 0 (a restoration lifts the
-    odd noisy pixel of the edge's band over 1/2; the object is one region)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((alpha >= EXTENT_LEVEL).astype(np.uint8), connectivity=4)
-    if n <= 2:
+#: Islands of a restored mask smaller than this (px) are noise that the restoration lifted over half
+#: coverage: the smallest part of an outline that the pixel grid shows as a shape is 2x2.
+MIN_ISLAND = 4
+
+
+def _without_specks(alpha: np.ndarray) -> np.ndarray:
+    """``alpha`` with its islands above half coverage of fewer than ``MIN_ISLAND`` px set to 0."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((alpha >= EXTENT_LEVEL).astype(np.uint8), connectivity=8)
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < MIN_ISLAND)
+    small = small[small > 0]
+    if not len(small):
         return alpha
-    keep = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    inside = cv2.dilate((labels == keep).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    return np.where(inside | (alpha < EXTENT_LEVEL), alpha, 0.0)
+    return np.where(np.isin(labels, small), 0.0, alpha)
 
 
 def alpha_features(
@@ -366,7 +370,7 @@ def alpha_features(
     # the motion's box adds (L·cos)²/12 to the variance across an edge: L²/24 on average over directions
     sigma = float(np.sqrt(max(sigma * sigma - (bx * bx + by * by) / 24.0, PIXEL_VARIANCE)))
     sharp = restore_edges(a, sigma=sigma, blur=(bx, by))
-    pts = raw if sharp is a else edge_points(_one_region(sharp), EXTENT_LEVEL)
+    pts = raw if sharp is a else edge_points(_without_specks(sharp), EXTENT_LEVEL)
     # what is left is the pixel's own box, at the sharpest ends
     if len(pts):
         l1, l2, box = corrected_extents(pts, theta, sigma=float(np.sqrt(PIXEL_VARIANCE)))
