@@ -1,11 +1,13 @@
-"""Accuracy of `leafusd extract` against the exact truth of synthesized footage.
+"""Accuracy of `leafusd extract` against the exact truth of synthesized footage, condition by condition.
 
-Synthesizes footage with a seed the tests do not use, extracts it, and prints the median and 95th-percentile
-error of each feature against truth.json (theta modulo 180, only where the outline is elongated), and the
-fraction of frames tracked, on the default footage (H.264). Then compares the background models on a subset,
-which is how the default was chosen, and the same subset written losslessly (FFV1).
+Synthesizes footage with a seed and strengths the tests do not use, for each condition of a real shoot that
+`leafusd synth` can make (clean grey and colour, a cast shadow, mains flicker, camera shake, motion blur at
+60 fps, all of them together), extracts it, and prints the median and 95th-percentile error of each feature
+against truth.json (theta modulo 180, only where the outline is elongated), and the fraction of frames
+tracked. Then compares the background models on clean clips, which is how the default was chosen, and the same
+clips written losslessly (FFV1).
 
-    python bench/extract_accuracy.py [--clips 70] [--seed 20261212] [--subset 12]
+    python bench/extract_accuracy.py [--clips 24] [--seed 20261215] [--subset 12]
 """
 
 from __future__ import annotations
@@ -17,48 +19,68 @@ from pathlib import Path
 
 from leafusd import evaluate, extract, synth
 
-TARGETS = {"theta": 0.3, "l1": 0.7, "l2": 0.7, "cx": 0.3, "cy": 0.3, "dx": 0.15, "dy": 0.15}
+CLEAN = {"theta": 0.3, "l1": 0.7, "l2": 0.7, "cx": 0.3, "cy": 0.3, "dx": 0.15, "dy": 0.15}
+REAL = {"theta": 1.0, "l1": 1.5, "l2": 1.5, "cx": 1.0, "cy": 1.0, "dx": 0.4, "dy": 0.4}
+
+#: name -> (synthesize() options, targets, tracked target). Strengths differ from the tests' (seed 1234,
+#: shake 1.0-1.5, flicker 0.06-0.08) and from the `real` preset's.
+CONDITIONS = {
+    "clean grey": ({}, CLEAN, 0.99),
+    "clean colour": ({"color": True}, CLEAN, 0.99),
+    "shadow, colour": ({"color": True, "shadow": True}, REAL, 0.95),
+    "shadow, grey": ({"shadow": True}, REAL, 0.95),
+    "flicker 9%": ({"flicker": 0.09}, REAL, 0.95),
+    "shake 1.8 px": ({"shake": 1.8}, REAL, 0.95),
+    "motion blur, 60 fps, exposure 1/3": ({"fps": 60.0, "exposure": 1 / 3}, REAL, 0.95),
+    "all together (colour, shadow, flicker 9%, shake 1.8 px, exposure 0.45)": (
+        {"conditions": "real", "flicker": 0.09, "shake": 1.8, "exposure": 0.45}, REAL, 0.95),
+}
 
 
-def table(title: str, summary: dict) -> None:
+def table(title: str, summary: dict, targets: dict, tracked: float) -> None:
     print(f"\n{title}")
     print(f"  {'feature':8} {'median':>8} {'p95':>8} {'target':>8} {'frames':>7}")
     for k in ("theta", "l1", "l2", "cx", "cy", "dx", "dy"):
         v = summary[k]
-        ok = "ok" if v["median"] <= TARGETS[k] else "MISSED"
-        print(f"  {k:8} {v['median']:8.4f} {v['p95']:8.4f} {TARGETS[k]:8.2f} {v['n']:7d}  {ok}")
+        ok = "ok" if v["median"] <= targets[k] else "MISSED"
+        print(f"  {k:8} {v['median']:8.4f} {v['p95']:8.4f} {targets[k]:8.2f} {v['n']:7d}  {ok}")
     t = summary["tracked"]
-    print(f"  tracked  {100 * t['fraction']:.2f}% of {t['frames']} frames (target 99%)")
+    ok = "ok" if t["fraction"] >= tracked else "MISSED"
+    print(f"  tracked  {100 * t['fraction']:.2f}% of {t['frames']} frames (target {100 * tracked:.0f}%)  {ok}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--clips", type=int, default=70)
-    ap.add_argument("--seed", type=int, default=20261212)
+    ap.add_argument("--clips", type=int, default=24, help="clips per condition")
+    ap.add_argument("--seed", type=int, default=20261215)
     ap.add_argument("--subset", type=int, default=12, help="clips for the background and codec comparisons")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
+    print(f"units: theta in degrees, the rest in px (dx, dy in px per frame); ELONGATED = {evaluate.ELONGATED}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        t0 = time.perf_counter()
-        truth = synth.synthesize(root / "h264", clips=args.clips, seed=args.seed, jobs=args.jobs)
-        t1 = time.perf_counter()
-        doc = extract.extract([root / "h264"], jobs=2)
-        t2 = time.perf_counter()
-        print(f"{args.clips} clips, seed {args.seed}: synthesized in {t1 - t0:.1f} s, extracted in {t2 - t1:.1f} s")
-        print(f"units: theta in degrees, the rest in px (dx, dy in px per frame); ELONGATED = {evaluate.ELONGATED}")
-        table("median background (default), H.264 footage (default)", evaluate.summary(doc, truth))
-        if doc["rejected"]:
-            print("  rejected:", doc["rejected"])
+        for n, (name, (options, targets, tracked)) in enumerate(CONDITIONS.items()):
+            folder = root / f"c{n}"
+            t0 = time.perf_counter()
+            truth = synth.synthesize(folder, clips=args.clips, seed=args.seed, jobs=args.jobs, **options)
+            t1 = time.perf_counter()
+            doc = extract.extract([folder], jobs=args.jobs)
+            t2 = time.perf_counter()
+            table(f"{name}: {args.clips} clips, seed {args.seed} (synthesized in {t1 - t0:.0f} s, extracted in "
+                  f"{t2 - t1:.1f} s)", evaluate.summary(doc, truth), targets, tracked)
+            if doc["rejected"]:
+                print("  rejected:", doc["rejected"])
 
-        sub = sorted((root / "h264").glob("clip_*.mp4"))[: args.subset]
+        clean = root / "c0"
+        truth = synth.truth_features(clips=args.clips, seed=args.seed)
+        sub = sorted(clean.glob("clip_*.mp4"))[: args.subset]
         names = {p.name for p in sub}
         sub_truth = {**truth, "sequences": [s for s in truth["sequences"] if s["source"] in names]}
-        print(f"\nbackground models on {len(sub)} clips (median error; tracked)")
-        print(f"  {'model':8}" + "".join(f"{k:>8}" for k in TARGETS) + f"{'tracked':>9}")
+        print(f"\nbackground models on {len(sub)} clean grey clips (median error; tracked)")
+        print(f"  {'model':8}" + "".join(f"{k:>8}" for k in CLEAN) + f"{'tracked':>9}")
         for name in extract.BACKGROUNDS:
             s = evaluate.summary(extract.extract(sub, background=name), sub_truth)
-            print(f"  {name:8}" + "".join(f"{s[k]['median']:8.3f}" for k in TARGETS)
+            print(f"  {name:8}" + "".join(f"{s[k]['median']:8.3f}" for k in CLEAN)
                   + f"{100 * s['tracked']['fraction']:8.1f}%")
 
         synth.synthesize(root / "ffv1", clips=len(sub), seed=args.seed, codec="ffv1", jobs=args.jobs)
@@ -68,7 +90,7 @@ def main() -> None:
         mb = sum(p.stat().st_size for p in (root / "ffv1").glob("*.avi")) / len(sub) / 1e6
         mb264 = sum(p.stat().st_size for p in sub) / len(sub) / 1e6
         table(f"lossless FFV1 on the same {len(sub)} clips ({mb:.1f} MB a clip; H.264 {mb264:.2f} MB)",
-              evaluate.summary(lossless, sub_truth))
+              evaluate.summary(lossless, sub_truth), CLEAN, 0.99)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from .errors import InputError, LeafusdError
 
 EXAMPLES = {
     "synth": "leafusd synth footage/ --clips 70 --seed 1",
-    "extract": "leafusd extract footage/ -o features.json",
+    "extract": "leafusd extract footage/ -o features.json --overlay overlays/",
     "compare": "leafusd compare features.json footage/truth.json",
     "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
     "export": "leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "
@@ -91,6 +91,26 @@ def seed_type(text: str) -> int:
     return value
 
 
+def exposure_type(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number from 0 to 1; got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"is a share of the frame interval, from 0 to 1; got {text}")
+    return value
+
+
+def roi_type(text: str) -> tuple[int, int, int, int]:
+    try:
+        x, y, w, h = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be X,Y,W,H in px, e.g. 40,0,400,420; got {text!r}") from None
+    if min(x, y) < 0 or w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"needs X, Y >= 0 and W, H >= 16; got {text!r}")
+    return x, y, w, h
+
+
 def say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text)
@@ -113,11 +133,13 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 def cmd_extract(args: argparse.Namespace) -> int:
     from .exchange import jsonio
-    from .extract import extract
+    from .extract import extract, read_mask
 
+    mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:
         doc = extract(args.inputs, fps=args.fps, pixel_size=args.pixel_size, background=args.background,
-                      samples=args.samples, min_area=args.min_area, jobs=args.jobs, progress=bar)
+                      samples=args.samples, min_area=args.min_area, exposure=args.exposure, roi=args.roi,
+                      mask=mask, overlay=args.overlay, jobs=args.jobs, progress=bar)
     for r in doc["rejected"]:
         print(f"{r['source']}: {r['reason']}", file=sys.stderr)
     if not doc["sequences"]:
@@ -310,6 +332,15 @@ def build_parser() -> Parser:
                    help="background model (default median: the most accurate measured)")
     p.add_argument("--samples", type=int, default=15, help="frames in the median background (default 15)")
     p.add_argument("--min-area", type=int, default=40, help="smallest object region in px (default 40)")
+    p.add_argument("--exposure", type=exposure_type,
+                   help="shutter time as a share of the frame interval (0-1), for the motion blur; default: "
+                        "capture.json's, else 0 (no blur taken out)")
+    p.add_argument("--roi", type=roi_type, metavar="X,Y,W,H",
+                   help="use only this rectangle of the picture (px); features stay in full-frame pixels")
+    p.add_argument("--mask", metavar="IMAGE",
+                   help="image of the frame's size, white where the wall is; the rest is ignored")
+    p.add_argument("--overlay", metavar="DIR",
+                   help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
     p.add_argument("--jobs", type=int, default=1,
                    help="parallel processes: one clip decodes while another is segmented (default 1)")
     p.set_defaults(func=cmd_extract)

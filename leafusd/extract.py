@@ -60,7 +60,9 @@ from .exchange import jsonio, video
 from .features import MIN_SEQUENCE, alpha_features, sequence_record
 
 MERGE_RATIO = 1.6
-NOISE_SIGMAS = 8.0
+#: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
+#: in 3 million.
+NOISE_SIGMAS = 5.0
 #: The darkest cast shadow taken for one: it keeps 40% of the light (real ones take 15-60% away).
 SHADOW_DARKEST = 0.4
 #: How far a shadow's ratio to the wall may differ between channels (log units): the light that still reaches
@@ -187,6 +189,9 @@ class _Level:
         # the model frame(x + s) = g·b(x) + o, linearised in the step of s: columns -gx, -gy, b, 1
         self.a = np.stack([-gx[ys, xs], -gy[ys, xs], b[ys, xs], np.ones(k, np.float32)], axis=1).astype(np.float64)
         self.smooth, self.scale = smooth, scale
+        # the shift's covariance is σ²·(JᵀJ)⁻¹ over the gradients: its worst direction, per unit of noise
+        info = self.a[:, :2].T @ self.a[:, :2]
+        self.spread = float(np.sqrt(np.linalg.eigvalsh(np.linalg.inv(info + 1e-9 * np.eye(2))).max()))
 
     def solve(self, frame: np.ndarray, shift: np.ndarray, iterations: int) -> np.ndarray:
         f = cv2.GaussianBlur(frame, (0, 0), self.smooth)
@@ -226,6 +231,13 @@ class Registration:
         self.levels = [_Level(cv2.pyrDown(background), smooth=1.5, points=points // 2, scale=2.0),
                        _Level(background, smooth=1.0, points=points, scale=1.0)]
 
+    def precision(self, noise: float) -> float:
+        """Standard error (px) of a shift, at ``noise`` DN of sensor noise, in its worst direction.
+
+        Taken with the frame's noise unsmoothed, so an upper bound: the smoothing averages some of it away.
+        """
+        return noise * self.levels[1].spread
+
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """Shift (x, y) in px of ``frame`` ((h, w) float32, grey) against the background."""
         s = self.levels[0].solve(cv2.pyrDown(frame), np.zeros(2), 8)
@@ -237,6 +249,8 @@ def camera_shifts(
 ) -> tuple[np.ndarray | None, np.ndarray]:
     """Each frame's camera translation against the background, and the background of the registered frames.
 
+    A wall without texture cannot be registered (nor does shake change its picture): when a shift's standard
+    error would exceed ``REGISTRATION_TOLERANCE`` / 2, the result is ``(None, background)``.
     ``probes`` of the sampled frames are registered first: when every shift is within
     ``REGISTRATION_TOLERANCE`` the camera stood still, and the result is ``(None, background)``. Otherwise
     every sampled frame is registered, the background is taken again from them registered, and every frame is
@@ -249,7 +263,12 @@ def camera_shifts(
     background : (h, w, 3) uint8
     """
     idx = sample_indices(len(frames), samples)
-    reg = Registration(_gray32(background, conversion))
+    ref = _gray32(background, conversion)
+    reg = Registration(ref)
+    signed = (_gray32(frames[idx[len(idx) // 2]], conversion) - ref)[::2, ::2]
+    noise = 1.4826 * float(np.median(np.abs(signed - np.median(signed))))
+    if reg.precision(max(noise, 0.5)) > REGISTRATION_TOLERANCE / 2:
+        return None, background
     probe = idx[np.linspace(0, len(idx) - 1, min(probes, len(idx))).round().astype(int)]
     if all(np.abs(reg(_gray32(frames[i], conversion))).max() < REGISTRATION_TOLERANCE for i in probe):
         return None, background
@@ -265,10 +284,12 @@ _GAIN_GRID = (slice(4, None, 8), slice(4, None, 8))
 
 
 def frame_gain(frame: np.ndarray, background: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-    """Per-channel gain of ``frame`` against ``background``: the median ratio over a sparse pixel grid.
+    """Per-channel gain of ``frame`` against ``background``: the robust mean ratio over a sparse pixel grid.
 
-    The object covers few of the grid's pixels, so the median is the wall's. Pixels darker than 16 in the
-    background are skipped (their ratio is mostly noise), and so are those outside ``valid``.
+    The object covers few of the grid's pixels, so the median ratio is the wall's; the mean of the ratios
+    within 3 robust sigmas of it then resolves the gain below the integer steps of a ratio of two 8-bit
+    values. Pixels darker than 16 in the background are skipped (their ratio is mostly noise), and so are
+    those outside ``valid``.
 
     Returns
     -------
@@ -281,15 +302,26 @@ def frame_gain(frame: np.ndarray, background: np.ndarray, valid: np.ndarray | No
         use &= valid[_GAIN_GRID] > 0
     if np.count_nonzero(use) < 50:
         return np.ones(3)
-    return np.median(f[use] / b[use], axis=0).astype(np.float64)
+    r = (f[use] / b[use]).astype(np.float64)
+    med = np.median(r, axis=0)
+    spread = 3.0 * 1.4826 * np.median(np.abs(r - med), axis=0) + 1.0 / b[use].min(axis=0)
+    inside = np.abs(r - med) <= spread
+    return (r * inside).sum(axis=0) / np.maximum(inside.sum(axis=0), 1)
 
 
-def noise_floor(d: np.ndarray, valid: np.ndarray | None = None) -> tuple[float, float]:
-    """Median and robust sigma (1.4826 MAD) of a difference image; the object is a small part of it."""
-    sample = d[::2, ::2] if valid is None else d[::2, ::2][valid[::2, ::2] > 0]
-    sample = sample.ravel()
-    med = float(np.median(sample))
-    mad = float(np.median(np.abs(sample - med)))
+def noise_floor(d: np.ndarray, signed: np.ndarray, valid: np.ndarray | None = None) -> tuple[float, float]:
+    """The noise of a difference from the background: the median of ``d`` (its floor, which the coverage
+    starts above) and the robust sigma (1.4826 MAD) of ``signed``, the grey of the signed difference.
+
+    The signed difference is symmetric about 0 and, in colour, not confined to integers, so its MAD measures
+    the noise even when most absolute differences round to 0 (clean colour footage). The object is a small part
+    of the picture. The sigma is at least 0.5 DN, a quantisation step's worth.
+    """
+    sub = (slice(None, None, 2), slice(None, None, 2))
+    keep = slice(None) if valid is None else valid[sub] > 0
+    med = float(np.median(d[sub][keep]))
+    x = signed[sub][keep].ravel()
+    mad = float(np.median(np.abs(x - np.median(x))))
     return med, max(1.4826 * mad, 0.5)
 
 
@@ -364,9 +396,14 @@ class Segmenter:
         self._invalid = None if valid is None else (valid == 0)
         self.grey = all(int(cv2.absdiff(background[..., i], background[..., j]).max()) <= 2
                         for i, j in ((0, 1), (1, 2)))
-        self.d0, self.sigma = noise_floor(self.difference(sample_frame, background), valid)
+        self.d0, self.sigma = self.noise(sample_frame, background)
         self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+
+    def noise(self, frame: np.ndarray, background: np.ndarray) -> tuple[float, float]:
+        """Floor and sigma of ``frame``'s difference from ``background`` (:func:`noise_floor`)."""
+        signed = self._grey(frame.astype(np.float32) - background.astype(np.float32))
+        return noise_floor(self.difference(frame, background), signed, self.valid)
 
     def _grey(self, image: np.ndarray) -> np.ndarray:
         """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
@@ -448,12 +485,14 @@ class Segmenter:
         img = frame[y0:y1, x0:x1].astype(np.float32)
         bg = background[y0:y1, x0:x1].astype(np.float32)
         shadow = None
-        if region.shadow is not None:
-            shadow = self._crop(region, (x0, y0, x1, y1))
-            if shadow.any():
-                bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
+        if region.shadow is not None and self._crop(region, (x0, y0, x1, y1)).any():
+            # every shadowed pixel around the object, its soft rim too, not only the region's own
+            changed = self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
+            shadow = (shadow_pixels(img, bg, changed, grey=self.grey, sigma=self.sigma) & (filled == 0)
+                      | self._crop(region, (x0, y0, x1, y1)))
+            bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
         d = self._grey(cv2.absdiff(img, bg)) - self.d0
-        if shadow is not None and shadow.any():
+        if shadow is not None:
             # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
             # the object: only the outline of what still differs is
             still = ((d > self.threshold - self.d0) & (filled > 0)).astype(np.uint8)
@@ -461,9 +500,17 @@ class Segmenter:
             parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             if parts:
                 cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
-        # hysteresis: what differs by 3 σ and joins the region is the object too (a thin tip, smeared by the
-        # motion, may fall under the threshold in places)
-        faint = ((d > 3.0 * self.sigma) | (filled > 0)).astype(np.uint8)
+        reach = 7 + 2 * int(np.ceil(smear))
+        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((reach, reach), np.uint8)),
+                              self.threshold - self.d0)
+        coverage = np.clip(d / contrast, 0.0, 1.0)
+        # hysteresis: what joins the region with a quarter of the object's contrast (and beyond the noise) is
+        # the object too: a thin tip, smeared by the motion, falls under the threshold in places, and a quarter
+        # is half of its half-coverage level; a shadow's rim and a codec's ringing around the object are not
+        faint = ((d > 3.0 * self.sigma) & (coverage >= 0.25)) | (filled > 0)
+        if shadow is not None:
+            faint &= ~shadow | (filled > 0)
+        faint = faint.astype(np.uint8)
         n, labels = cv2.connectedComponents(faint, connectivity=8)
         if n > 2:
             joined = np.zeros(n, bool)
@@ -474,14 +521,11 @@ class Segmenter:
             support = faint
         band = cv2.dilate(support, self._grow, iterations=2)
         core = cv2.erode(filled, self._grow, iterations=3)
-        reach = 7 + 2 * int(np.ceil(smear))
-        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((reach, reach), np.uint8)),
-                              self.threshold - self.d0)
-        alpha = np.clip(d / contrast, 0.0, 1.0).astype(np.float64)
+        alpha = coverage.astype(np.float64)
         alpha[core > 0] = 1.0
         alpha[band == 0] = 0.0
         if shadow is not None:
-            alpha[shadow] = 0.0
+            alpha[shadow & (filled == 0)] = 0.0
         if self._invalid is not None:
             alpha[self._invalid[y0:y1, x0:x1]] = 0.0
         return alpha, (x0, y0)
@@ -545,32 +589,26 @@ def _cost(region: Region, history: list[tuple[int, Region]], frame: int) -> floa
     return dist + abs(float(np.log(region.area / r1.area))) + colour
 
 
-def track(candidates: list[list[Region]]) -> tuple[list[Region | None], list[str]]:
-    """One region per frame that continues the track, or None with the reason.
+def _near(region: Region, others: list[Region]) -> bool:
+    """Whether another region is within reach of touching ``region``: centres closer than their sizes."""
+    return any(o is not region and np.linalg.norm(o.centre - region.centre) < np.sqrt(o.area) + np.sqrt(region.area)
+               for o in others)
 
-    The track starts in the middle of the longest run of frames with a single region and grows forwards and
-    backwards. A frame's pick is the region within the gate (:func:`_cost`); where two fit and the better is
-    not twice as close, the frame is "ambiguous"; where regions move but none continues the track, it is
-    "lost". After three lost frames a region of the track's size may take it up again. Without any frame of
-    a single region, nothing tells the objects apart: every frame with regions is "ambiguous".
 
-    Returns
-    -------
-    picks : list of Region or None
-    reasons : list of str, "ok", "missing", "lost" or "ambiguous"
+def _grow(candidates: list[list[Region]], seed: int) -> tuple[list[Region | None], list[str]]:
+    """The track through ``candidates`` from the single region of frame ``seed``, forwards and backwards.
+
+    A region next to the track's that vanishes while the track's region grows has merged with it: those
+    frames are "merged" until the two part again or the region is back to its size before.
     """
     n = len(candidates)
     picks: list[Region | None] = [None] * n
     reasons = ["missing" if not c else "ambiguous" for c in candidates]
-    runs = _runs(np.array([len(c) == 1 for c in candidates], bool))
-    if not runs:
-        return picks, reasons
-    a, b = max(runs, key=lambda r: r[1] - r[0])
-    seed = (a + b) // 2
     picks[seed], reasons[seed] = candidates[seed][0], "ok"
     for step in (1, -1):
         history = [(seed, candidates[seed][0])]
         sizes = [candidates[seed][0].area]
+        last, last_near, merged_from = candidates[seed][0], False, None
         f = seed + step
         while 0 <= f < n:
             cands = candidates[f]
@@ -588,10 +626,54 @@ def track(candidates: list[list[Region]]) -> tuple[list[Region | None], list[str
                         1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
                     pick, reseed = cands[0], True
             if pick is not None:
-                picks[f], reasons[f] = pick, "ok"
-                history = [(f, pick)] if reseed else (history + [(f, pick)])[-2:]
-                sizes.append(pick.area)
+                near = _near(pick, cands)
+                if merged_from is not None and (near or pick.area <= 1.1 * merged_from):
+                    merged_from = None  # parted, or back to its own size
+                elif merged_from is None and last_near and not near and pick.area > 1.1 * last.area:
+                    merged_from = last.area
+                if merged_from is not None:
+                    reasons[f] = "merged"
+                else:
+                    picks[f], reasons[f] = pick, "ok"
+                    history = [(f, pick)] if reseed else (history + [(f, pick)])[-2:]
+                    sizes.append(pick.area)
+                    last, last_near = pick, near
             f += step
+    return picks, reasons
+
+
+def track(candidates: list[list[Region]], *, seeds: int = 4) -> tuple[list[Region | None], list[str]]:
+    """One region per frame that continues the track, or None with the reason.
+
+    A track starts in the middle of a run of frames with a single region and grows forwards and backwards.
+    A frame's pick is the region within the gate (:func:`_cost`); where two fit and the better is not twice
+    as close, the frame is "ambiguous"; where regions move but none continues the track, it is "lost"; where
+    another region joined it, it is "merged" (:func:`_grow`). After three lost frames a region of the track's
+    size may take it up again. The track is grown from the middle of each of the ``seeds`` longest runs (a
+    run may be two objects merged), and the one that follows an object through the most frames is kept,
+    completed where it could not choose by the others that agree with it wherever both picked (growing from
+    the other side of a crossing, they see it the other way round). Without any frame of a single region,
+    nothing tells the objects apart: every frame with regions is "ambiguous".
+
+    Returns
+    -------
+    picks : list of Region or None
+    reasons : list of str, "ok", "missing", "lost", "ambiguous" or "merged"
+    """
+    runs = _runs(np.array([len(c) == 1 for c in candidates], bool))
+    if not runs:
+        return [None] * len(candidates), ["missing" if not c else "ambiguous" for c in candidates]
+    runs = sorted(runs, key=lambda r: (r[0] - r[1], r[0]))[:seeds]  # longest first, then earliest
+    tracks = sorted((_grow(candidates, (a + b) // 2) for a, b in runs), key=lambda t: -t[1].count("ok"))
+    picks, reasons = (list(x) for x in tracks[0])
+    for other, other_reasons in tracks[1:]:
+        # a track from another seed that picked the same regions wherever both picked one follows the same
+        # object: where it could choose and the best could not (it came from the other side), it is right
+        both = [f for f, r in enumerate(reasons) if r == "ok" and other_reasons[f] == "ok"]
+        if both and all(picks[f] is other[f] for f in both):
+            for f, r in enumerate(other_reasons):
+                if r == "ok" and reasons[f] in ("ambiguous", "lost"):
+                    picks[f], reasons[f] = other[f], "ok"
     return picks, reasons
 
 
@@ -681,7 +763,7 @@ def extract_clip(
 
     mid = len(frames) // 2
     seg = Segmenter(bg, view[mid], min_area=min_area, order=clip.order, valid=valid)
-    seg.d0, seg.sigma = noise_floor(seg.difference(view[mid], frame_background(mid, None)), valid)
+    seg.d0, seg.sigma = seg.noise(view[mid], frame_background(mid, None))
     seg.threshold = seg.d0 + NOISE_SIGMAS * seg.sigma + 3.0
     backgrounds, candidates = [], []
     for k in range(len(frames)):
@@ -842,6 +924,8 @@ def read_mask(path: str | Path) -> np.ndarray:
     """A ``--mask`` image: (h, w) uint8, nonzero where the picture shows the wall (the alpha channel when it
     has one, else its grey level)."""
     p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such mask image")
     im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if im is None:
         raise InputError(f"{p}: not a readable mask image")
