@@ -4,7 +4,9 @@ Prints frames per second of: decoding alone (OpenCV into one reused buffer, the 
 leafusd's reader (decode, RGB, one array a clip); extraction pinned to one core; extraction with --jobs 2 on two
 cores, where one clip decodes while another is segmented; and the naive approach, a per-pixel float median of
 every frame, for context. Ratios are against one-core decoding; each figure is the median of --repeat runs.
-Targets: extraction at least 0.5x decode speed on one core, at least 0.9x with decoding overlapped.
+Targets: extraction at least 0.5x decode speed on one core, at least 0.9x with decoding overlapped, on tripod
+footage. Then the same clips shaken by the camera (1.5 px), which are registered frame by frame: their
+extraction should take at most twice as long as the tripod clips'.
 
     python bench/extract_speed.py [--clips 24] [--codec ffv1|h264|both] [--repeat 3]
 """
@@ -55,7 +57,7 @@ def naive(paths: list[Path]) -> None:
         bg = np.median(frames.astype(np.float32), axis=0).astype(np.uint8)
         seg = extract.Segmenter(bg, frames[len(frames) // 2])
         for f in frames:
-            seg(f)
+            seg.regions(f, bg)
 
 
 def on_cores(cores: set[int], fn):
@@ -68,7 +70,7 @@ def on_cores(cores: set[int], fn):
         os.sched_setaffinity(0, before)
 
 
-def bench(folder: Path, repeat: int) -> None:
+def bench(folder: Path, repeat: int) -> float:
     paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
     frames = sum(len(video.read_clip(p).frames) for p in paths)  # also warms the file cache
     one_core, two_cores = {0}, {0, 1}
@@ -89,6 +91,16 @@ def bench(folder: Path, repeat: int) -> None:
           "(target 0.9x; two cores, --jobs 2)")
     print(f"  naive float median          {fps['naive']:8.1f} fps  {fps['naive'] / fps['decode']:.2f}x decode "
           "(one core)")
+    return one
+
+
+def bench_shaken(folder: Path, repeat: int, tripod_seconds: float) -> None:
+    paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
+    frames = sum(len(video.read_clip(p).frames) for p in paths)
+    one = on_cores({0}, lambda: timed(lambda: extract.extract(paths, jobs=1), repeat))
+    print(f"\n{folder.name}: the same clips, shaken by 1.5 px, registered frame by frame")
+    print(f"  extract, one core           {frames / one:8.1f} fps  {one / tripod_seconds:.2f}x the tripod clips' time "
+          "(target at most 2x)")
 
 
 def main() -> None:
@@ -103,7 +115,10 @@ def main() -> None:
         for codec in codecs:
             folder = Path(tmp) / codec
             synth.synthesize(folder, clips=args.clips, seed=args.seed, codec=codec, jobs=2)
-            bench(folder, args.repeat)
+            tripod = bench(folder, args.repeat)
+            shaken = Path(tmp) / f"{codec}-shaken"
+            synth.synthesize(shaken, clips=args.clips, seed=args.seed, codec=codec, shake=1.5, jobs=2)
+            bench_shaken(shaken, args.repeat, tripod)
 
 
 if __name__ == "__main__":

@@ -282,7 +282,8 @@ def design_clip(
         if descent_nd <= 0:
             continue
         for _view in range(views_per_fall):
-            n = int(rng.integers(50, 91))
+            # 0.4-0.7 s of fall, as at the paper's 125 fps: a slower camera sees it in fewer frames
+            n = int(round(int(rng.integers(50, 91)) * min(1.0, fps / 125.0)))
             size_m = float(rng.uniform(*spec.size_m))
             px_per_unit = cam.focal * size_m / 2.0 / spec.distance_m
             # the time scale makes the clip fall at the kind's speed
