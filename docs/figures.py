@@ -39,6 +39,27 @@ def footage_strip(out: Path, *, seed: int = 3) -> None:
     cv2.imwrite(str(out), strip)
 
 
+def overlay_figure(out: Path, *, seed: int = 4) -> None:
+    """Three frames of `leafusd extract --overlay` on a clip with every real condition, cropped to the leaf."""
+    with tempfile.TemporaryDirectory() as tmp:
+        synth.synthesize(Path(tmp) / "clip", clips=1, seed=seed, conditions="real")
+        doc = extract.extract([Path(tmp) / "clip"], overlay=Path(tmp) / "overlay")
+        frames = video.read_clip(Path(tmp) / "overlay" / "clip_000.mp4").frames
+    seq = doc["sequences"][0]
+    n = len(seq["frames"])
+    tiles = []
+    for k in np.linspace(4, n - 5, 3).round().astype(int):
+        f, cx, cy = seq["frames"][k], seq["cx"][k], seq["cy"][k]
+        h, w = frames.shape[1:3]
+        x0, y0 = int(np.clip(cx - 80, 0, w - 160)), int(np.clip(cy - 70, 0, h - 140))
+        tile = cv2.cvtColor(frames[f, y0:y0 + 140, x0:x0 + 160], cv2.COLOR_RGB2BGR)
+        tile = cv2.resize(tile, (320, 280), interpolation=cv2.INTER_NEAREST)
+        cv2.putText(tile, f"frame {f}  l1 {seq['l1'][k]:.1f}  l2 {seq['l2'][k]:.1f}", (6, 272),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(str(out), np.concatenate(tiles, axis=1))
+
+
 def patterns_figure(out: Path, *, seed: int = 5) -> None:
     """Patterns learned from 30 synthesized falls, over their samples (the README's Fig. 5/6 picture)."""
     from leafusd import learn
@@ -84,6 +105,7 @@ def compositor_figures(png: Path, gif: Path) -> None:
 if __name__ == "__main__":
     (HERE / "images").mkdir(exist_ok=True)
     footage_strip(HERE / "images" / "footage.png")
+    overlay_figure(HERE / "images" / "extract_overlay.png")
     patterns_figure(HERE / "images" / "patterns.png")
     tracks_figure(HERE / "images" / "tracks.png")
     compositor_figures(HERE / "images" / "compositor_autumn_street.png", HERE / "images" / "autumn_street.gif")

@@ -245,7 +245,7 @@ class Registration:
 
 
 def camera_shifts(
-    frames: np.ndarray, background: np.ndarray, *, conversion: int, samples: int, probes: int = 5
+    frames: np.ndarray, background: np.ndarray, *, conversion: int, samples: int, probes: int = 3
 ) -> tuple[np.ndarray | None, np.ndarray]:
     """Each frame's camera translation against the background, and the background of the registered frames.
 
@@ -279,8 +279,9 @@ def camera_shifts(
     return np.array([reg(_gray32(f, conversion)) for f in frames]), background
 
 
-#: Every 8th pixel in both directions: enough for a gain to 0.05%, few enough to cost nothing.
-_GAIN_GRID = (slice(4, None, 8), slice(4, None, 8))
+#: Every 16th pixel in both directions: some 800 at 480x420, enough for a gain to 0.1%, few enough to cost
+#: little.
+_GAIN_GRID = (slice(8, None, 16), slice(8, None, 16))
 
 
 def frame_gain(frame: np.ndarray, background: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -300,13 +301,14 @@ def frame_gain(frame: np.ndarray, background: np.ndarray, valid: np.ndarray | No
     use = b.min(axis=2) >= 16
     if valid is not None:
         use &= valid[_GAIN_GRID] > 0
-    if np.count_nonzero(use) < 50:
+    if np.count_nonzero(use) < 30:
         return np.ones(3)
-    r = (f[use] / b[use]).astype(np.float64)
-    med = np.median(r, axis=0)
-    spread = 3.0 * 1.4826 * np.median(np.abs(r - med), axis=0) + 1.0 / b[use].min(axis=0)
-    inside = np.abs(r - med) <= spread
-    return (r * inside).sum(axis=0) / np.maximum(inside.sum(axis=0), 1)
+    r = np.ascontiguousarray((f[use] / b[use]).T)  # (3, n)
+    med = np.median(r, axis=1, keepdims=True)
+    dev = np.abs(r - med)
+    spread = 3.0 * 1.4826 * np.median(dev, axis=1, keepdims=True) + 1.0 / b[use].min()
+    inside = dev <= spread
+    return ((r * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)).astype(np.float64)
 
 
 def noise_floor(d: np.ndarray, signed: np.ndarray, valid: np.ndarray | None = None) -> tuple[float, float]:
@@ -798,7 +800,7 @@ def extract_clip(
                 del results[k]
     ok = status == "ok"
     if overlay:
-        res.overlay = draw_overlay(frames, clip.order, picks, results, alphas, camera, (ox, oy))
+        res.overlay = draw_overlay(frames, clip.order, picks, results, alphas, camera, (ox, oy), status)
     h, w = full_h, full_w
     runs = [(a, b) for a, b in _runs(ok) if b - a + 1 >= MIN_SEQUENCE]
     short = [(a, b) for a, b in _runs(ok) if b - a + 1 < MIN_SEQUENCE]
@@ -830,6 +832,7 @@ def extract_clip(
 def draw_overlay(
     frames: np.ndarray, order: str, picks: list[Region | None], features: dict[int, dict],
     alphas: dict[int, tuple[np.ndarray, tuple[int, int]]], camera: np.ndarray, offset: tuple[int, int],
+    status: np.ndarray,
 ) -> np.ndarray:
     """The clip's frames with what was measured drawn on them, (t, h, w, 3) uint8 RGB.
 
@@ -849,8 +852,11 @@ def draw_overlay(
             ys, xs = ys + y0 + offset[1], xs + x0 + offset[0]
             img[ys, xs] = (0.5 * img[ys, xs] + 0.5 * np.array([40, 90, 255])).astype(np.uint8)
         f = features.get(k)
+        label = f"frame {k}" if f is not None else f"frame {k}: left out ({status[k]})"
         if f is None:
             cv2.addWeighted(img, 0.6, np.zeros_like(img), 0.4, 0.0, dst=img)
+        cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        if f is None:
             continue
         shift = camera[k] - np.array(offset, np.float64)  # background coordinates -> this frame's
         a, (x0, y0) = alphas[k]

@@ -269,8 +269,12 @@ def end_curvature(along: np.ndarray, across: np.ndarray, *, depth: float) -> flo
     sel = along >= along.max() - depth
     if np.count_nonzero(sel) < 5:
         return 0.0
-    q = across[sel]
-    c2 = np.polyfit(q - q.mean(), along[sel], 2)[0]
+    q = across[sel] - across[sel].mean()
+    v = np.stack([q * q, q, np.ones_like(q)], axis=1)  # least squares along = c2·q² + c1·q + c0
+    try:
+        c2 = np.linalg.solve(v.T @ v, v.T @ along[sel])[0]
+    except np.linalg.LinAlgError:  # every point at one q: no parabola
+        return 0.0
     return float(max(-2.0 * c2, 0.0))
 
 
