@@ -207,7 +207,7 @@ class _Level:
             w = (np.abs(r) < 4.0 * (1.4826 * np.median(np.abs(r[w > 0])) + 1e-6)).astype(np.float64)
             step = np.clip(sol[:2] / max(sol[2], 1e-3), -1.0, 1.0) * self.scale
             shift = shift + step
-            if np.hypot(*step) < 2e-3:
+            if np.hypot(*step) < 5e-3:
                 break
         return shift
 
@@ -227,7 +227,7 @@ class Registration:
         The background in grey.
     """
 
-    def __init__(self, background: np.ndarray, *, points: int = 8000):
+    def __init__(self, background: np.ndarray, *, points: int = 5000):
         self.levels = [_Level(cv2.pyrDown(background), smooth=1.5, points=points // 2, scale=2.0),
                        _Level(background, smooth=1.0, points=points, scale=1.0)]
 
@@ -254,8 +254,7 @@ def camera_shifts(
     ``probes`` of the sampled frames are registered first: when every shift is within
     ``REGISTRATION_TOLERANCE`` the camera stood still, and the result is ``(None, background)``. Otherwise
     every sampled frame is registered, the background is taken again from them registered, and every frame is
-    registered to it. The first reference is the median of the unregistered frames, so the shifts are about
-    the median camera position.
+    registered to it. The shifts and the background are then given about the median camera position.
 
     Returns
     -------
@@ -276,7 +275,10 @@ def camera_shifts(
     registered = np.stack([shift_image(frames[i], -s) for i, s in zip(idx, first, strict=True)])
     background = median_background(registered, samples=len(idx))
     reg = Registration(_gray32(background, conversion))
-    return np.array([reg(_gray32(f, conversion)) for f in frames]), background
+    shifts = np.array([reg(_gray32(f, conversion)) for f in frames])
+    # the reference was only near the median camera position: move both to it
+    middle = np.median(shifts, axis=0)
+    return shifts - middle, shift_image(background, middle)
 
 
 #: Every 16th pixel in both directions: some 800 at 480x420, enough for a gain to 0.1%, few enough to cost
