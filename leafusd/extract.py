@@ -374,6 +374,38 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
     return cv2.medianBlur(shadow.astype(np.uint8), 3) > 0
 
 
+class FrameBackground:
+    """A frame's background, ``B_f(x) = gain · B(x - shift)``, made for the whole frame or for a crop of it.
+
+    ``fb[y0:y1, x0:x1]`` warps only that crop (the crop of the whole warp, to a rounding), so a clip's
+    frames keep their backgrounds without holding a full frame each.
+    """
+
+    def __init__(self, background: np.ndarray, shift: np.ndarray | None, gain: np.ndarray | None):
+        self.background, self.shift, self.gain = background, shift, gain
+
+    def _lit(self, image: np.ndarray) -> np.ndarray:
+        if self.gain is None:
+            return image
+        return cv2.multiply(image, tuple(float(x) for x in self.gain) + (0.0,), dtype=cv2.CV_8U)
+
+    def whole(self, moved: np.ndarray | None = None) -> np.ndarray:
+        """(h, w, 3) uint8; ``moved`` is the background already moved by the shift, when at hand."""
+        if moved is None:
+            moved = self.background if self.shift is None else shift_image(self.background, self.shift)
+        return self._lit(moved)
+
+    def __getitem__(self, key: tuple[slice, slice]) -> np.ndarray:
+        ys, xs = key
+        if self.shift is None:
+            return self._lit(self.background[ys, xs])
+        y0, x0 = ys.start or 0, xs.start or 0
+        m = np.array([[1.0, 0.0, self.shift[0] - x0], [0.0, 1.0, self.shift[1] - y0]])
+        crop = cv2.warpAffine(self.background, m, (xs.stop - x0, ys.stop - y0), flags=cv2.INTER_CUBIC,
+                              borderMode=cv2.BORDER_REFLECT)
+        return self._lit(crop)
+
+
 class Segmenter:
     """Per-frame segmentation against a background.
 
@@ -757,24 +789,22 @@ def extract_clip(
     shifts, bg = camera_shifts(view, bg, conversion=conversion, samples=samples)
     bright = float(np.percentile(bg[::4, ::4], 99))
 
-    def frame_background(k: int, sigma: float | None) -> np.ndarray:
-        b = bg if shifts is None else shift_image(bg, shifts[k])
-        g = frame_gain(view[k], b, valid)
+    def frame_gain_of(k: int, moved: np.ndarray, sigma: float | None) -> np.ndarray | None:
+        g = frame_gain(view[k], moved, valid)
         # a gain that moves no pixel by half the noise is not worth a pass over the frame
-        if sigma is not None and np.all(np.abs(g - 1.0) * bright < 0.5 * sigma):
-            return b
-        return cv2.multiply(b, tuple(float(x) for x in g) + (0.0,), dtype=cv2.CV_8U)
+        return None if sigma is not None and np.all(np.abs(g - 1.0) * bright < 0.5 * sigma) else g
 
     mid = len(frames) // 2
-    seg = Segmenter(bg, view[mid], min_area=min_area, order=clip.order, valid=valid)
-    seg.d0, seg.sigma = seg.noise(view[mid], frame_background(mid, None))
-    seg.threshold = seg.d0 + NOISE_SIGMAS * seg.sigma + 3.0
+    moved = bg if shifts is None else shift_image(bg, shifts[mid])
+    sample = FrameBackground(bg, None if shifts is None else shifts[mid], frame_gain_of(mid, moved, None))
+    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid)
     backgrounds, candidates = [], []
     for k in range(len(frames)):
-        b = frame_background(k, seg.sigma)
+        moved = bg if shifts is None else shift_image(bg, shifts[k])
+        fb = FrameBackground(bg, None if shifts is None else shifts[k], frame_gain_of(k, moved, seg.sigma))
         frame = np.ascontiguousarray(view[k]) if roi is not None else view[k]
-        backgrounds.append(b)
-        candidates.append(seg.regions(frame, b))
+        backgrounds.append(fb)  # each frame's background is made again later, only where it is needed
+        candidates.append(seg.regions(frame, fb.whole(moved)))
     picks, status = track(candidates)
     status = np.array(status, dtype=object)
     camera = np.zeros((len(frames), 2)) if shifts is None else shifts
@@ -788,7 +818,6 @@ def extract_clip(
     for j, k in enumerate(kept):
         alphas[k] = seg.coverage(np.ascontiguousarray(view[k]), backgrounds[k], picks[k],
                                  smear=float(np.hypot(*blur[j])))
-    del backgrounds
     results: dict[int, dict] = {}
     for j, k in enumerate(kept):
         a, (x0, y0) = alphas[k]
@@ -860,7 +889,7 @@ def draw_overlay(
         cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         if f is None:
             continue
-        shift = camera[k] - np.array(offset, np.float64)  # background coordinates -> this frame's
+        shift = camera[k]  # the features' coordinates (the median camera's, full frame) -> this frame's
         a, (x0, y0) = alphas[k]
         cs = cv2.findContours((a >= 0.5).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
         for c in cs:
