@@ -166,11 +166,11 @@ def _gray32(image: np.ndarray, conversion: int) -> np.ndarray:
     return cv2.cvtColor(image, conversion).astype(np.float32)
 
 
-def shift_image(image: np.ndarray, shift: np.ndarray) -> np.ndarray:
+def shift_image(image: np.ndarray, shift: np.ndarray, *, interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
     """``image`` moved by ``shift`` (px): ``out(x) = image(x - shift)``, bicubic, the border reflected."""
     h, w = image.shape[:2]
     m = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
-    return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    return cv2.warpAffine(image, m, (w, h), flags=interpolation, borderMode=cv2.BORDER_REFLECT)
 
 
 class _Level:
@@ -203,8 +203,10 @@ class _Level:
             aw = self.a * w[:, None]
             sol = np.linalg.solve(aw.T @ self.a + 1e-9 * np.eye(4), aw.T @ fs)
             r = fs - self.a @ sol
-            # the object, and whatever else moved, is far off the model: it gets no weight next time
-            w = (np.abs(r) < 4.0 * (1.4826 * np.median(np.abs(r[w > 0])) + 1e-6)).astype(np.float64)
+            # the object, and whatever else moved, is far off the model: it gets no weight next time (the scale is
+            # the mean absolute residual of the points kept, 1.2533 of it a Gaussian's sigma)
+            a = np.abs(r)
+            w = (a < 4.0 * (1.2533 * float(a[w > 0].mean()) + 1e-6)).astype(np.float64)
             step = np.clip(sol[:2] / max(sol[2], 1e-3), -1.0, 1.0) * self.scale
             shift = shift + step
             if np.hypot(*step) < 5e-3:
@@ -800,7 +802,8 @@ def extract_clip(
     seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid)
     backgrounds, candidates = [], []
     for k in range(len(frames)):
-        moved = bg if shifts is None else shift_image(bg, shifts[k])
+        # finding the regions needs no bicubic precision; measuring them (crops of FrameBackground) does
+        moved = bg if shifts is None else shift_image(bg, shifts[k], interpolation=cv2.INTER_LINEAR)
         fb = FrameBackground(bg, None if shifts is None else shifts[k], frame_gain_of(k, moved, seg.sigma))
         frame = np.ascontiguousarray(view[k]) if roi is not None else view[k]
         backgrounds.append(fb)  # each frame's background is made again later, only where it is needed
