@@ -39,7 +39,7 @@ def footage_strip(out: Path, *, seed: int = 3) -> None:
     cv2.imwrite(str(out), strip)
 
 
-def overlay_figure(out: Path, *, seed: int = 4) -> None:
+def overlay_figure(out: Path, *, seed: int = 8) -> None:
     """Three frames of `leafusd extract --overlay` on a clip with every real condition, cropped to the leaf."""
     with tempfile.TemporaryDirectory() as tmp:
         synth.synthesize(Path(tmp) / "clip", clips=1, seed=seed, conditions="real")

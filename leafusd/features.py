@@ -278,23 +278,18 @@ def end_curvature(along: np.ndarray, across: np.ndarray, *, depth: float) -> flo
     return float(max(-2.0 * c2, 0.0))
 
 
-def corrected_extents(
-    points: np.ndarray, theta: float, *, sigma: float, blur: tuple[float, float] = (0.0, 0.0)
-) -> tuple[float, float, np.ndarray]:
+def corrected_extents(points: np.ndarray, theta: float, *, sigma: float) -> tuple[float, float, np.ndarray]:
     """Extents of half-coverage edge points along and across ``theta``, each end corrected for its blunting.
 
     At each of the four ends the curvature comes from the points (:func:`end_curvature`) and the correction from
-    :func:`end_retreat`, with the across-variance of the blur: the edges' σ² plus, for motion blur of length L
-    along v, (L·(v·w))²/12 (a box entered by its variance), w the direction across the end.
+    :func:`end_retreat`, for an isotropic blur ``sigma``.
 
     Parameters
     ----------
     points : (n, 2) float
         Half-coverage edge points, x right, y down.
     sigma : float
-        Isotropic blur of the edges, px (:func:`edge_width` with the motion removed).
-    blur : (bx, by)
-        The object's displacement during the exposure, px.
+        Blur of the edges that is left, px (after :func:`restore_edges`, the pixel's own box).
 
     Returns
     -------
@@ -305,13 +300,11 @@ def corrected_extents(
     along = np.array([np.cos(t), -np.sin(t)])
     across = np.array([np.sin(t), np.cos(t)])
     p = np.asarray(points, dtype=np.float64)
-    blur_v = np.asarray(blur, dtype=np.float64)
+    depth = 1.0 + 2.0 * sigma  # the end's rounding by the blur, and a pixel
     out, mid = [], []
     for u, w in ((along, across), (across, along)):
         s, q = p @ u, p @ w
-        sigma_w = np.sqrt(sigma * sigma + (blur_v @ w) ** 2 / 12.0)
-        depth = 1.0 + 2.0 * sigma_w  # the end's rounding by the blur, and a pixel
-        hi, lo = (float(end_retreat(end_curvature(v, q, depth=depth), sigma_w)) for v in (s, -s))
+        hi, lo = (float(end_retreat(end_curvature(v, q, depth=depth), sigma)) for v in (s, -s))
         out.append(float(s.max() - s.min() + hi + lo))
         mid.append(0.5 * (s.max() + hi + s.min() - lo))
     return out[0], out[1], mid[0] * along + mid[1] * across
