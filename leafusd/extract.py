@@ -945,7 +945,9 @@ def _extract_path(job: tuple[Path, str, dict, int, Path | None]) -> tuple[ClipRe
         _BUFFER[0] = clip.frames.base
     res = extract_clip(clip, name=name, overlay=overlay_dir is not None, **options)
     if res.overlay is not None:
-        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, clip.fps or 25.0)
+        # an overlay is for the eye: a quick encode, without the grain-keeping settings of synthesized footage
+        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, clip.fps or 25.0, crf=18,
+                          preset="veryfast")
         res.overlay = None
     return res, clip.fps
 

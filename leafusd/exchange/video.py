@@ -183,10 +183,11 @@ def read_clip(
 
 
 def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264",
-                crf: int | None = None) -> None:
+                crf: int | None = None, preset: str = "medium") -> None:
     """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename).
 
     ``crf`` (H.264 only) trades size for quality; the default keeps camera-like sensor grain for the extractor.
+    ``preset`` (H.264 only) is x264's speed preset.
     """
     if codec not in CODECS:
         raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
@@ -194,7 +195,7 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
     t, h, w, _ = frames.shape
     with atomic_path(path, suffix=suffix) as tmp:
         if fourcc is None:
-            _write_h264(str(tmp), frames, fps, crf=crf)
+            _write_h264(str(tmp), frames, fps, crf=crf, preset=preset)
             return
         writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
         if not writer.isOpened():
@@ -206,7 +207,8 @@ def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, code
         writer.release()
 
 
-def _write_h264(path: str, frames: np.ndarray, fps: float, *, crf: int | None = None) -> None:
+def _write_h264(path: str, frames: np.ndarray, fps: float, *, crf: int | None = None,
+                preset: str = "medium") -> None:
     try:
         import imageio_ffmpeg
     except ImportError:
@@ -215,7 +217,7 @@ def _write_h264(path: str, frames: np.ndarray, fps: float, *, crf: int | None = 
     writer = imageio_ffmpeg.write_frames(
         path, (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
         output_params=["-crf", str(H264_CRF if crf is None else crf)] + (["-tune", "grain"] if crf is None else [])
-        + ["-preset", "medium", "-threads", "1"],
+        + ["-preset", preset, "-threads", "1"],
         ffmpeg_log_level="error",
     )
     writer.send(None)
