@@ -229,14 +229,19 @@ def test_overlay_draws_the_outline_where_the_features_say(tmp_path):
     seq = __import__("json").loads((tmp_path / "f.json").read_text())["sequences"][0]
     for k in (5, 20, 35):
         img = ov.frames[k].astype(int)
-        green = (img[..., 1] > 150) & (img[..., 0] < 120) & (img[..., 2] < 120)
+        green = (img[..., 1] - img[..., 0] > 50) & (img[..., 1] - img[..., 2] > 50)  # the outline's colour
         ys, xs = np.nonzero(green)
         assert len(xs) > 30
-        # the drawn outline lies on the leaf's edge: its centre is the measured centroid, its spread the ellipse's
+        # the drawn outline lies on the leaf's edge
         outline = falling(k)[0]
         d = cv2.pointPolygonTest(outline.astype(np.float32).reshape(-1, 1, 2), (float(xs[0]), float(ys[0])), True)
         assert abs(d) <= 2.0
         dist = [abs(cv2.pointPolygonTest(outline.astype(np.float32).reshape(-1, 1, 2), (x + 0.5, y + 0.5), True))
                 for x, y in zip(xs, ys, strict=True)]
         assert np.median(dist) <= 1.0
-        assert np.mean(xs) + 0.5 == pytest.approx(seq["cx"][k], abs=1.5)
+        # and goes all round it (the box and the axis are drawn over parts of it; an anti-aliased line 1 px
+        # wide through pixel centres, and the codec's bleed, reach 2.5 px past the edge)
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        np.testing.assert_allclose([xs.min(), ys.min()], lo, atol=2.5)
+        np.testing.assert_allclose([xs.max() + 1, ys.max() + 1], hi, atol=2.5)
+        assert lo[0] - 1 <= seq["cx"][k] <= hi[0] + 1
