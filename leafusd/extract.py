@@ -376,6 +376,13 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
     return cv2.medianBlur(shadow.astype(np.uint8), 3) > 0
 
 
+def is_grey(*frames: np.ndarray) -> bool:
+    """Whether frames come from a monochrome camera: in every one, every pixel's channels agree within 2 DN
+    (a codec's rounding). A colour camera's noise and a coloured object break that even before a neutral
+    wall, which is why the frames decide and not the background."""
+    return all(int(cv2.absdiff(f[..., i], f[..., j]).max()) <= 2 for f in frames for i, j in ((0, 1), (1, 2)))
+
+
 class FrameBackground:
     """A frame's background, ``B_f(x) = gain · B(x - shift)``, made for the whole frame or for a crop of it.
 
@@ -422,18 +429,20 @@ class Segmenter:
         Channel order of the frames and background (the features do not depend on it).
     valid : (h, w) uint8, optional
         Nonzero where the frame shows the wall (``--mask``); the object must not touch the rest.
+    grey : bool, optional
+        Whether the camera is monochrome (its shadow test has the luminance alone); default: ``is_grey`` of
+        the sample frame.
     """
 
     def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
-                 order: str = "rgb", valid: np.ndarray | None = None):
+                 order: str = "rgb", valid: np.ndarray | None = None, grey: bool | None = None):
         self.background = background
         self._gray = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[order]
         self.min_area = min_area
         self.h, self.w = background.shape[:2]
         self.valid = valid
         self._invalid = None if valid is None else (valid == 0)
-        self.grey = all(int(cv2.absdiff(background[..., i], background[..., j]).max()) <= 2
-                        for i, j in ((0, 1), (1, 2)))
+        self.grey = is_grey(sample_frame) if grey is None else grey
         self.d0, self.sigma = self.noise(sample_frame, background)
         self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
@@ -534,8 +543,8 @@ class Segmenter:
             # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
             # the object: only the outline of what still differs is
             still = ((d > self.threshold - self.d0) & (filled > 0)).astype(np.uint8)
-            filled = np.zeros_like(filled)
             parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+            filled = np.zeros_like(filled)
             if parts:
                 cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
         reach = 7 + 2 * int(np.ceil(smear))
@@ -776,7 +785,7 @@ def extract_clip(
         res.rejected = f"the mask is {mask.shape[1]}x{mask.shape[0]}, the video {full_w}x{full_h}"
         return res
     ox, oy = 0, 0
-    valid = None if mask is None else np.where(mask > 0, 255, 0).astype(np.uint8)
+    valid = None if mask is None else np.where(mask >= 128, 255, 0).astype(np.uint8)
     if roi is not None:
         ox, oy, rw, rh = roi
         if ox + rw > full_w or oy + rh > full_h:
@@ -786,6 +795,9 @@ def extract_clip(
         valid = None if valid is None else np.ascontiguousarray(valid[oy:oy + rh, ox:ox + rw])
     else:
         view = frames
+    if valid is not None and np.count_nonzero(valid) < 16 * 16:
+        res.rejected = "the mask leaves fewer than 256 wall pixels " + ("inside the ROI" if roi else "in the picture")
+        return res
     conversion = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[clip.order]
     bg = BACKGROUNDS[background](view, samples=samples)
     shifts, bg = camera_shifts(view, bg, conversion=conversion, samples=samples)
@@ -799,7 +811,8 @@ def extract_clip(
     mid = len(frames) // 2
     moved = bg if shifts is None else shift_image(bg, shifts[mid])
     sample = FrameBackground(bg, None if shifts is None else shifts[mid], frame_gain_of(mid, moved, None))
-    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid)
+    grey = is_grey(*(view[i] for i in sample_indices(len(frames), samples)))
+    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid, grey=grey)
     backgrounds, candidates = [], []
     for k in range(len(frames)):
         # finding the regions needs no bicubic precision; measuring them (crops of FrameBackground) does
@@ -824,6 +837,10 @@ def extract_clip(
     results: dict[int, dict] = {}
     for j, k in enumerate(kept):
         a, (x0, y0) = alphas[k]
+        if not a.any():  # all of the region was its own shadow: nothing of the object is left
+            status[k] = "lost"
+            del alphas[k]
+            continue
         origin = (x0 + ox - camera[k, 0], y0 + oy - camera[k, 1])
         results[k] = alpha_features(a, origin=origin, blur=(float(blur[j, 0]), float(blur[j, 1])))
     if results:
@@ -963,8 +980,9 @@ def _results(jobs: list[tuple], workers: int) -> Iterator[tuple[ClipResult | str
 
 
 def read_mask(path: str | Path) -> np.ndarray:
-    """A ``--mask`` image: (h, w) uint8, nonzero where the picture shows the wall (the alpha channel when it
-    has one, else its grey level)."""
+    """A ``--mask`` image: (h, w) uint8, at least 128 where the picture shows the wall (its alpha channel when
+    that varies, else its grey level: a JPEG's or an anti-aliased brush's grey edge counts as the half it is
+    nearer)."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such mask image")
@@ -972,9 +990,14 @@ def read_mask(path: str | Path) -> np.ndarray:
     if im is None:
         raise InputError(f"{p}: not a readable mask image")
     if im.ndim == 3:
-        im = im[..., 3] if im.shape[2] == 4 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)
-    if not np.any(im > 0):
-        raise InputError(f"{p}: the mask is black everywhere; white marks the wall to use")
+        alpha = im[..., 3] if im.shape[2] == 4 else None
+        # an alpha channel marks the wall only where it varies; an opaque one says nothing
+        varies = alpha is not None and alpha.min() != alpha.max()
+        im = alpha if varies else cv2.cvtColor(im[..., :3], cv2.COLOR_BGR2GRAY)
+    if im.dtype != np.uint8:  # 16-bit PNGs
+        im = (im >> 8).astype(np.uint8) if im.dtype == np.uint16 else np.clip(im, 0, 255).astype(np.uint8)
+    if not np.any(im >= 128):
+        raise InputError(f"{p}: the mask is dark everywhere; white marks the wall to use")
     return im
 
 

@@ -245,3 +245,51 @@ def test_overlay_draws_the_outline_where_the_features_say(tmp_path):
         np.testing.assert_allclose([xs.min(), ys.min()], lo, atol=2.5)
         np.testing.assert_allclose([xs.max() + 1, ys.max() + 1], hi, atol=2.5)
         assert lo[0] - 1 <= seq["cx"][k] <= hi[0] + 1
+
+
+# ------------------------------------------------------------------------------------------- found in review
+def test_a_dark_object_over_its_own_shadow_does_not_crash(tmp_path):
+    # the region is all shadow once the shadow is taken out in some frames: those frames are left out
+    rng = np.random.default_rng(49)
+    wall, ratio = rng.uniform(60, 200, 3), np.array([0.54285414, 0.65755181, 0.66464489])
+    frames = np.empty((25, 140, 160, 3), np.uint8)
+    for k in range(25):
+        img = np.ones((140, 160, 3)) * wall
+        cx, cy = 80 + 10 * np.sin(k / 5), 30 + 3 * k
+        s = synth.polygon_coverage(ellipse(cx - 5.44, cy - 5.12, 18.5, 7.7, 20 + 3 * k), 160, 140)[..., None]
+        img = img * (1 - s) + img * 0.603 * s
+        o = synth.polygon_coverage(ellipse(cx, cy, 15.4, 6.9, 20 + 3 * k), 160, 140)[..., None]
+        img = img * (1 - o) + wall * ratio * o + rng.normal(0, 2.9, img.shape)
+        frames[k] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    r = run_cli("extract", str(write(tmp_path / "dark.avi", frames)), "-o", str(tmp_path / "f.json"), "--quiet")
+    assert r.returncode in (0, 2) and "internal error" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_colour_leaf_on_a_neutral_wall_is_not_a_shadow(tmp_path):
+    # a colour camera before a grey wall: its frames are not grey, so the shadow test uses the colour
+    rng = np.random.default_rng(0)
+    frames = np.empty((30, H, W, 3), np.uint8)
+    for k in range(30):
+        a = synth.polygon_coverage(falling(k)[0], W, H)[..., None]
+        img = 128.0 * (1 - a) + np.array([60.0, 110.0, 40.0]) * a + rng.normal(0, 1.0, (H, W, 3))
+        frames[k] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    doc = extract.extract([write(tmp_path / "neutral.avi", frames)])
+    assert not doc["rejected"] and doc["clips"][0]["gaps"] == []
+    assert extract.is_grey(np.repeat(frames[0, ..., 1:2], 3, axis=2)) and not extract.is_grey(frames[0])
+
+
+def test_masks_from_paint_programs(tmp_path):
+    # an opaque alpha channel says nothing, so the grey level marks the wall; a JPEG's grey edge is halved
+    rgba = np.zeros((H, W, 4), np.uint8)
+    rgba[:, W // 2:, :3] = 255
+    rgba[..., 3] = 255
+    cv2.imwrite(str(tmp_path / "opaque.png"), rgba)
+    np.testing.assert_array_equal(extract.read_mask(tmp_path / "opaque.png") >= 128, rgba[..., 0] > 0)
+    cv2.imwrite(str(tmp_path / "m.jpg"), rgba[..., :3], [cv2.IMWRITE_JPEG_QUALITY, 90])
+    got = extract.read_mask(tmp_path / "m.jpg") >= 128
+    assert np.mean(got != (rgba[..., 0] > 0)) < 0.002
+    path = write(tmp_path / "c.avi", make_frames(20, falling))
+    only_right = np.zeros((H, W), np.uint8)
+    only_right[:, 200:] = 255
+    doc = extract.extract([path], mask=only_right, roi=(0, 0, 150, H))
+    assert doc["rejected"][0]["reason"] == "the mask leaves fewer than 256 wall pixels inside the ROI"
