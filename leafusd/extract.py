@@ -71,8 +71,9 @@ SHADOW_CHROMA = 0.15
 #: Camera shifts below this (px) are a tripod's: a tenth of the centroid's own precision target.
 REGISTRATION_TOLERANCE = 0.1
 #: The region that continues the track lies within this many of the object's sizes (per frame since the last
-#: one tracked) of where it was predicted: a swing's turn moves a fast leaf about a third of its size off a
-#: straight line from one frame to the next, and other moving things are rarely that close.
+#: one tracked) of where it was predicted. One size: the object cannot move farther than itself off its line
+#: from one frame to the next and still be the same, overlapping, blob; a swing's sharpest turn moves a fast
+#: leaf about a third of that. Other moving things within it are told apart by the cost (:func:`_cost`).
 TRACK_GATE = 1.0
 
 
@@ -266,9 +267,9 @@ def camera_shifts(
     idx = sample_indices(len(frames), samples)
     ref = _gray32(background, conversion)
     reg = Registration(ref)
-    signed = (_gray32(frames[idx[len(idx) // 2]], conversion) - ref)[::2, ::2]
-    noise = 1.4826 * float(np.median(np.abs(signed - np.median(signed))))
-    if reg.precision(max(noise, 0.5)) > REGISTRATION_TOLERANCE / 2:
+    signed = _gray32(frames[idx[len(idx) // 2]], conversion) - ref
+    noise = noise_floor(np.abs(signed), signed)[1]
+    if reg.precision(noise) > REGISTRATION_TOLERANCE / 2:
         return None, background
     probe = idx[np.linspace(0, len(idx) - 1, min(probes, len(idx))).round().astype(int)]
     if all(np.abs(reg(_gray32(frames[i], conversion))).max() < REGISTRATION_TOLERANCE for i in probe):
@@ -662,6 +663,9 @@ def _grow(candidates: list[list[Region]], seed: int) -> tuple[list[Region | None
             costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
             fits = [(c, i) for c, i in costs if np.isfinite(c)]
             pick, reseed = None, False
+            # the better of two is taken when it is twice as close to the prediction (in the summed relative
+            # differences of position, area and colour): each counts as one object size, one e-fold of area or
+            # the object's whole contrast
             if len(fits) == 1 or (len(fits) > 1 and fits[1][0] >= 2.0 * fits[0][0]):
                 pick = cands[fits[0][1]]
             elif len(fits) > 1:
@@ -950,9 +954,10 @@ def _capture_sidecar(paths: list[Path]) -> dict | None:
 _BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
 
 
-def _extract_path(job: tuple[Path, str, dict, int, Path | None]) -> tuple[ClipResult | str, float | None]:
+def _extract_path(job: tuple[Path, str, dict, int, Path | None, float | None]
+                  ) -> tuple[ClipResult | str, float | None]:
     """Decode and segment one input; returns its result (or why it was rejected) and its frame rate."""
-    path, name, options, threads, overlay_dir = job
+    path, name, options, threads, overlay_dir, fps = job
     try:
         # channel order does not matter to the features, so the frames stay as the decoder gives them
         clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
@@ -963,8 +968,8 @@ def _extract_path(job: tuple[Path, str, dict, int, Path | None]) -> tuple[ClipRe
     res = extract_clip(clip, name=name, overlay=overlay_dir is not None, **options)
     if res.overlay is not None:
         # an overlay is for the eye: a quick encode, without the grain-keeping settings of synthesized footage
-        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, clip.fps or 25.0, crf=18,
-                          preset="veryfast")
+        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, fps or clip.fps or 25.0,
+                          crf=18, preset="veryfast")
         res.overlay = None
     return res, clip.fps
 
@@ -1047,7 +1052,7 @@ def extract(
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
                "roi": roi, "mask": mask}
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
-    work = [(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir) for p in paths]
+    work = [(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps) for p in paths]
     for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):
         reason = r if isinstance(r, str) else r.rejected
         if reason:

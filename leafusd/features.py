@@ -146,30 +146,52 @@ def edge_points(alpha: np.ndarray, level: float = 0.5) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
-def edge_width(alpha: np.ndarray, edge_count: int) -> float:
+def outline_length(alpha: np.ndarray, level: float = 0.5) -> float:
+    """Length (px) of the ``level`` isoline of a coverage mask, from its crossings of 4-neighbour pairs.
+
+    A line whose unit normal is n crosses |n_x| horizontal and |n_y| vertical pairs per px of its length, so
+    each crossing stands for 1 / (|n_x| + |n_y|) px, with n the coverage's gradient there (averaged over the
+    pair).
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    gy, gx = np.gradient(a)
+    total = 0.0
+    for axis in (1, 0):
+        a0 = a[:, :-1] if axis == 1 else a[:-1, :]
+        a1 = a[:, 1:] if axis == 1 else a[1:, :]
+        i, j = np.nonzero((a0 >= level) != (a1 >= level))
+        i1, j1 = (i, j + 1) if axis == 1 else (i + 1, j)
+        nx = np.abs(gx[i, j] + gx[i1, j1])
+        ny = np.abs(gy[i, j] + gy[i1, j1])
+        norm = np.hypot(nx, ny)
+        total += float(np.where(norm > 0, norm / np.maximum(nx + ny, 1e-12), np.pi / 4).sum())
+    return total
+
+
+def edge_width(alpha: np.ndarray) -> float:
     """Blur of a soft mask's edges, as the σ of the Gaussian edge with the same 10-90% rise, in px.
 
     The pixels with coverage between 0.1 and 0.9 form a band along the outline whose mean width is the rise;
-    the outline's length is estimated from its half-coverage crossings, of which a line at angle φ has
-    |cos φ| + |sin φ| per px: 4/π on average over directions. Noise seldom crosses 0.1 or 0.9 of the object's
-    contrast, so the estimate needs no noise model. A pixel-sharp edge (a linear ramp one pixel wide) gives
-    0.8 / 2.563 = 0.31 px, close to the 0.29 px standard deviation of a pixel's area.
+    the outline's length is that of its half-coverage isoline (:func:`outline_length`). Noise seldom crosses
+    0.1 or 0.9 of the object's contrast, so the estimate needs no noise model. A pixel-sharp edge (a linear
+    ramp one pixel wide) gives 0.8 / 2.563 = 0.31 px, close to the 0.29 px standard deviation of a pixel's area.
 
     Parameters
     ----------
     alpha : (h, w) float
-    edge_count : int
-        Half-coverage crossings (:func:`edge_points` at 0.5).
     """
-    if edge_count <= 0:
+    length = outline_length(alpha)
+    if length <= 0:
         return 0.0
     band = np.count_nonzero((alpha > 0.1) & (alpha < 0.9))
-    return float(band / (edge_count * np.pi / 4.0) / RISE_10_90)
+    return float(band / length / RISE_10_90)
 
 
 #: Variance of a pixel's own box (1/12 px²): the blur that every sampled edge has.
 PIXEL_VARIANCE = 1.0 / 12.0
-#: Iterations of the edge restoration; each one takes the blur's Gaussian once more off the mask.
+#: Iterations of the edge restoration. After k of them a spatial frequency whose blur passes a share G of it is
+#: restored to 1 - (1 - G)^k: 10 bring back 90% wherever the blur keeps a fifth, which is the detail of a tip a
+#: blur's width across; finer detail than that is the noise's, which more iterations would only raise.
 RESTORE_ITERATIONS = 10
 
 
@@ -363,7 +385,7 @@ def alpha_features(
         mu20, mu11, mu02 = mu20 - m00 * bx * bx / 12.0, mu11 - m00 * bx * by / 12.0, mu02 - m00 * by * by / 12.0
     theta = principal_angle(mu20, mu11, mu02)
     raw = edge_points(a, EXTENT_LEVEL)
-    sigma = edge_width(a, len(raw))
+    sigma = edge_width(a)
     # the motion's box adds (L·cos)²/12 to the variance across an edge: L²/24 on average over directions
     sigma = float(np.sqrt(max(sigma * sigma - (bx * bx + by * by) / 24.0, PIXEL_VARIANCE)))
     sharp = restore_edges(a, sigma=sigma, blur=(bx, by))

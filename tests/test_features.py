@@ -156,3 +156,14 @@ def test_a_blurred_disc_is_restored_to_its_diameter():
     assert got["edge_sigma"] == pytest.approx(np.hypot(sigma, 0.29), abs=0.15)
     assert got["l1"] == pytest.approx(2 * radius, abs=0.05)
     assert F.end_retreat(1 / radius, sigma) == pytest.approx(sigma**2 / (2 * radius))
+
+
+@pytest.mark.parametrize("deg", [0.0, 22.0, 45.0, 67.0])
+def test_edge_width_does_not_depend_on_the_outlines_direction(deg):
+    import cv2
+
+    poly = rect(60.3, 57.8, 70.0, 24.0, deg)
+    blurred = cv2.GaussianBlur(coverage(poly[None], 0, 0, 120, 116), (0, 0), 2.0)
+    assert F.edge_width(blurred) == pytest.approx(np.hypot(2.0, 0.29), rel=0.06)
+    got, want = F.alpha_features(blurred), F.polygon_features(poly)
+    assert abs(got["l1"] - want["l1"]) <= 0.5 and abs(got["l2"] - want["l2"]) <= 0.5
