@@ -139,7 +139,8 @@ def cmd_extract(args: argparse.Namespace) -> int:
     with progress_bar("extract", not args.quiet) as bar:
         doc = extract(args.inputs, fps=args.fps, pixel_size=args.pixel_size, background=args.background,
                       samples=args.samples, min_area=args.min_area, exposure=args.exposure, roi=args.roi,
-                      mask=mask, overlay=args.overlay, jobs=args.jobs, progress=bar)
+                      mask=mask, shadow_chroma=args.shadow_chroma, overlay=args.overlay, jobs=args.jobs,
+                      progress=bar)
     for r in doc["rejected"]:
         print(f"{r['source']}: {r['reason']}", file=sys.stderr)
     if not doc["sequences"]:
@@ -293,7 +294,7 @@ def build_parser() -> Parser:
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
     from .exchange.video import CODECS
-    from .extract import BACKGROUNDS
+    from .extract import BACKGROUNDS, SHADOW_CHROMA
     from .synth import KINDS
 
     p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
@@ -339,6 +340,9 @@ def build_parser() -> Parser:
                    help="use only this rectangle of the picture (px); features stay in full-frame pixels")
     p.add_argument("--mask", metavar="IMAGE",
                    help="image of the frame's size, white where the wall is; the rest is ignored")
+    p.add_argument("--shadow-chroma", type=float, default=SHADOW_CHROMA, metavar="LOG",
+                   help="how far a cast shadow's colour may stray from the wall's, in log units (default "
+                        f"{SHADOW_CHROMA}: indoor light; 0.3 for shadows lit by a blue sky)")
     p.add_argument("--overlay", metavar="DIR",
                    help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
     p.add_argument("--jobs", type=int, default=1,

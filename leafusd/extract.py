@@ -65,8 +65,9 @@ MERGE_RATIO = 1.6
 NOISE_SIGMAS = 5.0
 #: The darkest cast shadow taken for one: it keeps 40% of the light (real ones take 15-60% away).
 SHADOW_DARKEST = 0.4
-#: How far a shadow's ratio to the wall may differ between channels (log units): the light that still reaches
-#: a shadow (sky, room) is not quite the colour of the light it lost.
+#: How far a shadow's ratio to the wall may differ between channels (log units), by default: the light that
+#: still reaches a shadow (the room's) is not quite the colour of the lamp's that it lost. Sky-lit shadows
+#: outdoors are bluer, by up to 0.3-0.5 (``--shadow-chroma``); leaves differ from their wall by 0.6 and more.
 SHADOW_CHROMA = 0.15
 #: Camera shifts below this (px) are a tripod's: a tenth of the centroid's own precision target.
 REGISTRATION_TOLERANCE = 0.1
@@ -347,12 +348,12 @@ class Region:
 
 
 def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray, *, grey: bool,
-                  sigma: float) -> np.ndarray:
+                  sigma: float, chroma: float = SHADOW_CHROMA) -> np.ndarray:
     """The changed pixels that are the wall in a cast shadow.
 
     A shadow divides the wall's light by a factor common to every channel: the pixel's ratio to the background
     is at least ``SHADOW_DARKEST`` and below 1, and in colour the channels' log-ratios agree within
-    ``SHADOW_CHROMA`` plus 4 σ of their noise. A 3x3 median makes the mask whole: it drops the odd pixel of an
+    ``chroma`` plus 4 σ of their noise. A 3x3 median makes the mask whole: it drops the odd pixel of an
     object's soft edge that is nearly the wall's colour, and fills the odd noisy one of a faint shadow.
 
     Parameters
@@ -373,7 +374,7 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
     if not grey:
         log = np.log(np.maximum(ratio, 1e-3))
         spread = log.max(axis=2) - log.min(axis=2)
-        shadow &= spread <= SHADOW_CHROMA + 4.0 * sigma / (background.min(axis=2) + 0.5)
+        shadow &= spread <= chroma + 4.0 * sigma / (background.min(axis=2) + 0.5)
     return cv2.medianBlur(shadow.astype(np.uint8), 3) > 0
 
 
@@ -433,10 +434,13 @@ class Segmenter:
     grey : bool, optional
         Whether the camera is monochrome (its shadow test has the luminance alone); default: ``is_grey`` of
         the sample frame.
+    shadow_chroma : float
+        How far a shadow's ratio to the wall may differ between channels, log units (:func:`shadow_pixels`).
     """
 
     def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
-                 order: str = "rgb", valid: np.ndarray | None = None, grey: bool | None = None):
+                 order: str = "rgb", valid: np.ndarray | None = None, grey: bool | None = None,
+                 shadow_chroma: float = SHADOW_CHROMA):
         self.background = background
         self._gray = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[order]
         self.min_area = min_area
@@ -444,6 +448,7 @@ class Segmenter:
         self.valid = valid
         self._invalid = None if valid is None else (valid == 0)
         self.grey = is_grey(sample_frame) if grey is None else grey
+        self.shadow_chroma = shadow_chroma
         self.d0, self.sigma = self.noise(sample_frame, background)
         self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
@@ -452,6 +457,9 @@ class Segmenter:
         """Floor and sigma of ``frame``'s difference from ``background`` (:func:`noise_floor`)."""
         signed = self._grey(frame.astype(np.float32) - background.astype(np.float32))
         return noise_floor(self.difference(frame, background), signed, self.valid)
+
+    def _shadow(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray) -> np.ndarray:
+        return shadow_pixels(image, background, changed, grey=self.grey, sigma=self.sigma, chroma=self.shadow_chroma)
 
     def _grey(self, image: np.ndarray) -> np.ndarray:
         """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
@@ -485,7 +493,7 @@ class Segmenter:
             cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
             moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
             changed = (inside > 0) & (self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
-            shadow = shadow_pixels(img, bg, changed, grey=self.grey, sigma=self.sigma) & moving
+            shadow = self._shadow(img, bg, changed) & moving
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
@@ -536,7 +544,7 @@ class Segmenter:
         if region.shadow is not None and self._crop(region, (x0, y0, x1, y1)).any():
             # every shadowed pixel around the object, its soft rim too, not only the region's own
             changed = self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
-            shadow = (shadow_pixels(img, bg, changed, grey=self.grey, sigma=self.sigma) & (filled == 0)
+            shadow = (self._shadow(img, bg, changed) & (filled == 0)
                       | self._crop(region, (x0, y0, x1, y1)))
             bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
         d = self._grey(cv2.absdiff(img, bg)) - self.d0
@@ -763,7 +771,7 @@ def _velocity(centres: np.ndarray, frames: np.ndarray) -> np.ndarray:
 def extract_clip(
     clip: video.Clip, *, name: str | None = None, background: str = "median", samples: int = 15,
     min_area: int = 40, exposure: float | None = None, roi: tuple[int, int, int, int] | None = None,
-    mask: np.ndarray | None = None, overlay: bool = False,
+    mask: np.ndarray | None = None, shadow_chroma: float = SHADOW_CHROMA, overlay: bool = False,
 ) -> ClipResult:
     """Segment and track one decoded clip and split it into sequences of tracked frames.
 
@@ -816,7 +824,8 @@ def extract_clip(
     moved = bg if shifts is None else shift_image(bg, shifts[mid])
     sample = FrameBackground(bg, None if shifts is None else shifts[mid], frame_gain_of(mid, moved, None))
     grey = is_grey(*(view[i] for i in sample_indices(len(frames), samples)))
-    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid, grey=grey)
+    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid, grey=grey,
+                    shadow_chroma=shadow_chroma)
     backgrounds, candidates = [], []
     for k in range(len(frames)):
         # finding the regions needs no bicubic precision; measuring them (crops of FrameBackground) does
@@ -1010,7 +1019,8 @@ def extract(
     inputs: list[str | Path], *, fps: float | None = None, pixel_size: float | None = None,
     background: str = "median", samples: int = 15, min_area: int = 40, exposure: float | None = None,
     roi: tuple[int, int, int, int] | None = None, mask: np.ndarray | None = None,
-    overlay: str | Path | None = None, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+    shadow_chroma: float = SHADOW_CHROMA, overlay: str | Path | None = None, jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Extract features from videos or frame folders; return a leafusd.features document.
 
@@ -1019,7 +1029,8 @@ def extract(
 
     ``exposure`` is the shutter's share of the frame interval; when None it comes from a ``capture.json``
     beside the inputs, else it is taken as 0 (no motion blur is taken out). ``roi`` (x, y, w, h) and ``mask``
-    (:func:`read_mask`) restrict the picture. ``overlay`` names a folder for one annotated MP4 a clip.
+    (:func:`read_mask`) restrict the picture. ``shadow_chroma`` is how far a shadow's colour may stray from the
+    wall's (:func:`shadow_pixels`). ``overlay`` names a folder for one annotated MP4 a clip.
 
     Raises
     ------
@@ -1032,6 +1043,8 @@ def extract(
         raise InputError(f"--samples must be at least 3; got {samples}")
     if exposure is not None and not 0.0 <= exposure <= 1.0:
         raise InputError(f"the exposure is a share of the frame interval, from 0 to 1; got {exposure}")
+    if not 0.0 <= shadow_chroma <= 1.0:
+        raise InputError(f"the shadow's chroma tolerance is in log units, from 0 to 1; got {shadow_chroma}")
     if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
         raise InputError(f"the ROI must be x, y, w, h with w and h at least 16 px; got {roi}")
     paths = video.list_inputs(inputs)
@@ -1050,7 +1063,7 @@ def extract(
     rates = set()
     names = clip_names(paths)
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
-               "roi": roi, "mask": mask}
+               "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
     work = [(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps) for p in paths]
     for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):

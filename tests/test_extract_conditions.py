@@ -293,3 +293,26 @@ def test_masks_from_paint_programs(tmp_path):
     only_right[:, 200:] = 255
     doc = extract.extract([path], mask=only_right, roi=(0, 0, 150, H))
     assert doc["rejected"][0]["reason"] == "the mask leaves fewer than 256 wall pixels inside the ROI"
+
+
+@pytest.mark.parametrize("chroma, ratio, tol", [
+    (extract.SHADOW_CHROMA, [0.6, 0.6, 0.6], 0.3),  # lamp and room of one colour
+    (0.3, [0.58, 0.62, 0.7], 0.3),  # the sky fills a shadow with bluer light: --shadow-chroma 0.3
+])
+def test_shadow_chroma_tolerance(tmp_path, chroma, ratio, tol):
+    rng = np.random.default_rng(8)
+    wall = np.array([150.0, 140.0, 120.0])
+    frames, polys = np.empty((30, H, W, 3), np.uint8), []
+    for k in range(30):
+        cx, cy = 110 + 10 * np.sin(k / 5), 40 + 3 * k
+        s = cv2.GaussianBlur(synth.polygon_coverage(ellipse(cx + 10, cy + 8, 18, 8, 20), W, H), (0, 0), 1.5)
+        img = np.ones((H, W, 3)) * wall
+        img = img * (1 - s[..., None]) + img * np.array(ratio) * s[..., None]
+        polys.append(ellipse(cx, cy, 18, 8, 20))
+        a = synth.polygon_coverage(polys[-1], W, H)[..., None]
+        img = img * (1 - a) + np.array([220.0, 190.0, 40.0]) * a + rng.normal(0, 1.5, img.shape)
+        frames[k] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    doc = extract.extract([write(tmp_path / "c.avi", frames)], shadow_chroma=chroma)
+    (seq,) = doc["sequences"]
+    err = [abs(seq["l2"][j] - synth.polygon_features(polys[k])["l2"]) for j, k in enumerate(seq["frames"])]
+    assert len(err) == 30 and np.median(err) <= tol
