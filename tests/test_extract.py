@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from leafusd import evaluate, extract
+from leafusd.errors import InputError
 from leafusd.exchange import jsonio, video
 from leafusd.synth import polygon_coverage
 
@@ -98,7 +99,7 @@ def test_frame_folder_without_a_frame_rate_is_refused(tmp_path):
     folder.mkdir()
     for i, f in enumerate(make_frames(20, falling)):
         cv2.imwrite(str(folder / f"{i:03d}.png"), f)
-    with pytest.raises(Exception, match="frame rate is unknown.*--fps"):
+    with pytest.raises(InputError, match="frame rate is unknown.*--fps"):
         extract.extract([folder])
 
 
@@ -234,5 +235,5 @@ def test_nothing_usable_writes_nothing(tmp_path):
 
 
 def test_bad_options(tmp_path):
-    with pytest.raises(Exception, match="--background must be one of cnt, gsoc, median, mog2"):
+    with pytest.raises(InputError, match="--background must be one of cnt, gsoc, median, mog2"):
         extract.extract([tmp_path], background="mean")

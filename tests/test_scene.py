@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from leafusd import scene
+from leafusd.errors import InputError
 from leafusd.exchange import jsonio, scenefile
 
 SAMPLES = jsonio.SCHEMA_DIR.parent / "samples"
@@ -191,7 +192,7 @@ def test_command_line_overrides_win(patterns):
 def test_bad_scene_files_name_the_key(tmp_path, text, message):
     f = tmp_path / "bad.toml"
     f.write_text(text + "\n")
-    with pytest.raises(Exception, match=None) as e:
+    with pytest.raises(InputError) as e:
         scenefile.load_scene(f)
     assert message in str(e.value) and "bad.toml" in str(e.value)
 
@@ -199,13 +200,13 @@ def test_bad_scene_files_name_the_key(tmp_path, text, message):
 def test_sprite_that_is_not_an_image(tmp_path):
     (tmp_path / "leaf.png").write_text("not a png")
     (tmp_path / "s.toml").write_text('[[species]]\nname = "x"\nsprite = "leaf.png"\n')
-    with pytest.raises(Exception, match="species\\[0\\]: .*leaf.png: not an image"):
+    with pytest.raises(InputError, match="species\\[0\\]: .*leaf.png: not an image"):
         scenefile.load_scene(tmp_path / "s.toml")
 
 
 def test_patterns_that_do_not_fall_cannot_fill_a_shot(patterns):
     upward = {**patterns, "patterns": [{**p, "dy": [-abs(v) - 0.1 for v in p["dy"]]} for p in patterns["patterns"]]}
-    with pytest.raises(Exception, match="duration: these patterns do not fall"):
+    with pytest.raises(InputError, match="duration: these patterns do not fall"):
         scene.build_tracks(upward, scenefile.load_scene(None))
 
 
@@ -241,16 +242,16 @@ def test_image_plane_projection_of_the_frame_corners():
 def test_species_names_must_be_safe_and_unique(tmp_path):
     sprite = SAMPLES / "sprites" / "maple_00.png"
     (tmp_path / "a.toml").write_text(f'[[species]]\nname = "2-maple"\nsprite = "{sprite}"\n')
-    with pytest.raises(Exception, match=r"species\[0\]\.name: '2-maple' does not match"):
+    with pytest.raises(InputError, match=r"species\[0\]\.name: '2-maple' does not match"):
         scenefile.load_scene(tmp_path / "a.toml")
     (tmp_path / "b.toml").write_text(f'[[species]]\nname = "m"\nsprite = "{sprite}"\n' * 2)
-    with pytest.raises(Exception, match="species names must differ"):
+    with pytest.raises(InputError, match="species names must differ"):
         scenefile.load_scene(tmp_path / "b.toml")
 
 
 def test_a_negative_seed_is_refused(tmp_path):
     (tmp_path / "s.toml").write_text("seed = -1\n")
-    with pytest.raises(Exception, match="seed: -1 is less than the minimum of 0"):
+    with pytest.raises(InputError, match="seed: -1 is less than the minimum of 0"):
         scenefile.load_scene(tmp_path / "s.toml")
 
 

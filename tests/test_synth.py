@@ -142,11 +142,11 @@ def test_default_h264_clips_are_small_and_complete(footage):
 
 
 def test_bad_options_are_clear():
-    with pytest.raises(Exception, match="--kind must be one of leaf, paper, petal"):
+    with pytest.raises(InputError, match="--kind must be one of leaf, paper, petal"):
         synth.synthesize("/tmp/unused", kind="rock")
-    with pytest.raises(Exception, match="--clips must be at least 1"):
+    with pytest.raises(InputError, match="--clips must be at least 1"):
         synth.synthesize("/tmp/unused", clips=0)
-    with pytest.raises(Exception, match="--size must look like 480x420"):
+    with pytest.raises(InputError, match="--size must look like 480x420"):
         synth.parse_size("big")
 
 
