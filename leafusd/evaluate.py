@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .features import FEATURES
+
 #: Above this ratio of principal moments the principal axis is well defined and theta is compared.
 ELONGATED = 1.5
-COMPARED = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
+COMPARED = FEATURES
 
 
 def _by_frame(doc: dict) -> dict[tuple[str, int], dict[str, float]]:

@@ -57,7 +57,7 @@ import numpy as np
 from . import __version__
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
-from .features import MIN_SEQUENCE, alpha_features, sequence_record
+from .features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
 
 MERGE_RATIO = 1.6
 #: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
@@ -872,7 +872,7 @@ def extract_clip(
     for k, (a, b) in enumerate(runs):
         seq_id = stem if len(runs) == 1 and a == 0 and b == len(frames) - 1 else f"{stem}#{k}"
         per = {key: np.array([results[j][key] for j in range(a, b + 1)])
-               for key in ("cx", "cy", "theta", "l1", "l2", "elongation")}
+               for key in MEASURED}
         res.sequences.append(sequence_record(seq_id, clip.source, (w, h), np.arange(a, b + 1), per))
     gaps = [(a, b, str(status[a])) for a, b in _runs(~ok)] + [(a, b, "short") for a, b in short]
     for a, b, reason in sorted(gaps):

@@ -13,7 +13,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-FEATURES = ("cx", "cy", "theta", "l1", "l2", "dx", "dy")
+#: The paper's features of a frame: what a pattern is made of, in this order.
+PATTERN_FEATURES = ("theta", "l1", "l2", "dx", "dy")
+#: The columns of a sequence: the centroid, then the paper's features.
+FEATURES = ("cx", "cy", *PATTERN_FEATURES)
+#: What one frame's outline or mask gives before a sequence derives dx and dy from cx and cy.
+MEASURED = ("cx", "cy", "theta", "l1", "l2", "elongation")
 
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2
@@ -400,6 +405,11 @@ def alpha_features(
         "l1": l1, "l2": l2, "area": float(m00), "elongation": elongation(mu20, mu11, mu02),
         "edge_sigma": sigma, "box_cx": float(box[0] + origin[0]), "box_cy": float(box[1] + origin[1]),
     }
+
+
+def pattern_array(pattern: dict) -> np.ndarray:
+    """(N, 5) float64 of one pattern (or sequence): its ``PATTERN_FEATURES`` as columns."""
+    return np.stack([np.asarray(pattern[k], dtype=np.float64) for k in PATTERN_FEATURES], axis=1)
 
 
 def unwrap_theta(theta: np.ndarray) -> np.ndarray:

@@ -30,9 +30,10 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
-from .features import recentre_theta
+from .features import FEATURES, PATTERN_FEATURES, recentre_theta
+from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 
-DIMS = ("theta", "l1", "l2", "dx", "dy")
+DIMS = PATTERN_FEATURES
 
 
 def parse_sigma(text: str | float | tuple[float, float]) -> float | tuple[float, float]:
@@ -63,7 +64,7 @@ def check_features(doc: dict, source: str = "features") -> None:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
     for s in doc["sequences"]:
         n = len(s["frames"])
-        for k in ("cx", "cy", *DIMS):
+        for k in FEATURES:
             if len(s[k]) != n:
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
             if not np.all(np.isfinite(s[k])):
@@ -200,9 +201,6 @@ def learn(
     return doc
 
 
-def pattern_array(pattern: dict) -> np.ndarray:
-    """(N, 5) float64 of one pattern (or sequence): theta, l1, l2, dx, dy."""
-    return np.stack([np.asarray(pattern[k], dtype=np.float64) for k in DIMS], axis=1)
 
 
 # ---------------------------------------------------------------------------------------------- the σ claim

@@ -8,7 +8,7 @@ import numpy as np
 
 from .errors import InputError
 from .exchange import jsonio
-from .features import recentre_theta
+from .features import PATTERN_FEATURES, recentre_theta
 
 LABELS = {"theta": "θ (deg)", "l1": "L1 (px)", "l2": "L2 (px)", "dx": "dx (px/frame)", "dy": "dy (px/frame)"}
 
@@ -36,7 +36,7 @@ def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None =
     fig = plt.figure(figsize=(15, 8), dpi=100)
     grid = fig.add_gridspec(2, 6)
     colours = plt.cm.viridis(np.linspace(0, 0.9, min(limit, len(series))))
-    for j, key in enumerate(("theta", "l1", "l2", "dx", "dy")):
+    for j, key in enumerate(PATTERN_FEATURES):
         ax = fig.add_subplot(grid[0, j] if j < 3 else grid[1, j - 3])
         for s, c in zip(series[:limit], colours, strict=False):
             v = recentre_theta(s[key]) if key == "theta" else np.asarray(s[key])

@@ -52,8 +52,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
-from .features import recentre_theta
-from .learn import pattern_array
+from .features import pattern_array, recentre_theta
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)

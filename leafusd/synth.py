@@ -35,7 +35,7 @@ import numpy as np
 from . import __version__, physics
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
-from .features import polygon_features, polygon_moments, sequence_record
+from .features import MEASURED, polygon_features, polygon_moments, sequence_record
 
 SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 
@@ -711,7 +711,7 @@ def parse_size(text: str) -> tuple[int, int]:
 def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
     """The truth of one clip, a features ``sequences[]`` entry, from its exact outlines ((n, k, 2) image px)."""
     feats = [polygon_features(o) for o in outlines]
-    per_frame = {k: np.array([f[k] for f in feats]) for k in ("cx", "cy", "theta", "l1", "l2", "elongation")}
+    per_frame = {k: np.array([f[k] for f in feats]) for k in MEASURED}
     return sequence_record(name, file, size, np.arange(len(outlines)), per_frame)
 
 

@@ -288,3 +288,14 @@ def test_bleed_gives_transparent_texels_the_nearest_leaf_colour():
         beside = [tuple(rgba[y + dy, x + dx, :3]) for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0))
                   if solid[y + dy, x + dx]]
         assert tuple(out[y, x, :3]) in beside
+
+
+def test_the_scene_does_not_load_the_learning_stage():
+    # scene builds tracks from patterns: it needs their columns, not the SOM (nor numba's start-up)
+    import subprocess
+    import sys
+
+    code = "import sys, leafusd.scene; print('numba' in sys.modules, 'leafusd.learn' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "False"]
