@@ -541,11 +541,11 @@ class Segmenter:
         img = frame[y0:y1, x0:x1].astype(np.float32)
         bg = background[y0:y1, x0:x1].astype(np.float32)
         shadow = None
-        if region.shadow is not None and self._crop(region, (x0, y0, x1, y1)).any():
+        own = None if region.shadow is None else self._crop(region, (x0, y0, x1, y1))
+        if own is not None and own.any():
             # every shadowed pixel around the object, its soft rim too, not only the region's own
             changed = self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
-            shadow = (self._shadow(img, bg, changed) & (filled == 0)
-                      | self._crop(region, (x0, y0, x1, y1)))
+            shadow = self._shadow(img, bg, changed) & (filled == 0) | own
             bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
         d = self._grey(cv2.absdiff(img, bg)) - self.d0
         if shadow is not None:
@@ -902,7 +902,7 @@ def draw_overlay(
 
     Green: the outline (the coverage's half-coverage contour). White: the l1 x l2 box along theta. Yellow: the
     principal axis through the centroid, and the centroid's path so far. Blue tint: the suppressed shadow.
-    Frames left out are dimmed, with the reason written on them.
+    Frames left out are dimmed, with the reason written on them; the path starts again after them.
     """
     out = frames.copy() if order == "rgb" else frames[..., ::-1].copy()
     sub = 4  # drawing in 1/16 px for sub-pixel lines
@@ -918,6 +918,7 @@ def draw_overlay(
         f = features.get(k)
         label = f"frame {k}" if f is not None else f"frame {k}: left out ({status[k]})"
         if f is None:
+            path = []  # the centroid's path starts again after a gap
             cv2.addWeighted(img, 0.6, np.zeros_like(img), 0.4, 0.0, dst=img)
         cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         if f is None:
@@ -1041,6 +1042,8 @@ def extract(
     check_choice("--background", background, BACKGROUNDS)
     if samples < 3:
         raise InputError(f"--samples must be at least 3; got {samples}")
+    if min_area < 1:
+        raise InputError(f"--min-area must be at least 1 px; got {min_area}")
     if exposure is not None and not 0.0 <= exposure <= 1.0:
         raise InputError(f"the exposure is a share of the frame interval, from 0 to 1; got {exposure}")
     if not 0.0 <= shadow_chroma <= 1.0:

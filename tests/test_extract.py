@@ -237,3 +237,7 @@ def test_nothing_usable_writes_nothing(tmp_path):
 def test_bad_options(tmp_path):
     with pytest.raises(InputError, match="--background must be one of cnt, gsoc, median, mog2"):
         extract.extract([tmp_path], background="mean")
+    with pytest.raises(InputError, match="--min-area must be at least 1 px; got 0"):
+        extract.extract([tmp_path], min_area=0)
+    with pytest.raises(InputError, match="--samples must be at least 3; got 2"):
+        extract.extract([tmp_path], samples=2)
