@@ -280,6 +280,11 @@ def build_parser() -> Parser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     common.add_argument("--quiet", action="store_true", help="no progress bars, no summary")
+    # the same flags after the command; without a default of their own, they keep what came before it
+    after = argparse.ArgumentParser(add_help=False)
+    after.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    after.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress bars, no summary")
 
     top = Parser(prog="leafusd", parents=[common], formatter_class=argparse.RawDescriptionHelpFormatter,
                  allow_abbrev=False,
@@ -289,7 +294,7 @@ def build_parser() -> Parser:
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
 
     def add(name: str, helptext: str) -> Parser:
-        return sub.add_parser(name, parents=[common], help=helptext, description=helptext, allow_abbrev=False,
+        return sub.add_parser(name, parents=[after], help=helptext, description=helptext, allow_abbrev=False,
                               epilog=f"example:\n  {EXAMPLES[name]}",
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
@@ -429,6 +434,10 @@ def build_parser() -> Parser:
     return top
 
 
+#: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
+INTERNAL_ERROR = 3
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -455,8 +464,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"leafusd {args.command}: internal error: {type(e).__name__}: {e} "
-              "(this is a bug; --debug shows the traceback)", file=sys.stderr)
-        return 1
+              "(this is a bug in leafusd: please report it with the command and --debug's traceback)",
+              file=sys.stderr)
+        return INTERNAL_ERROR
 
 
 if __name__ == "__main__":

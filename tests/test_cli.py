@@ -83,3 +83,26 @@ def test_synth_reports_what_it_wrote(tmp_path):
     assert r.returncode == 0 and "wrote 1 clips" in r.stdout
     r = run_cli("synth", str(tmp_path / "g"), "--clips", "1", "--size", "huge")
     assert r.returncode == 2 and "--size must look like 480x420" in r.stderr
+
+
+def test_an_internal_error_has_its_own_exit_code_and_asks_for_a_report(monkeypatch, capsys):
+    from leafusd import cli
+
+    def broken(args):
+        raise ZeroDivisionError("division by zero")
+
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    parser._subparsers._group_actions[0].choices["compare"].set_defaults(func=broken)
+    assert cli.main(["compare", "a.json", "b.json"]) == 3
+    err = capsys.readouterr().err
+    assert "internal error: ZeroDivisionError: division by zero" in err and "please report it" in err
+    assert "Traceback" not in err
+
+
+def test_debug_works_before_and_after_the_command(tmp_path):
+    for args in (["--debug", "extract"], ["extract", "--debug"]):
+        r = run_cli(*args, str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
+        assert r.returncode == 2 and "Traceback" in r.stderr, args
+    r = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
