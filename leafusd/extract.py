@@ -157,6 +157,10 @@ BACKGROUNDS: dict[str, Callable[..., np.ndarray]] = {
 }
 
 
+#: OpenCV's grey conversion for each channel order a clip may have.
+GREY_CONVERSION = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}
+
+
 def sample_indices(t: int, samples: int) -> np.ndarray:
     """The frames a background takes: up to ``samples`` evenly spaced, an odd count (one middle value)."""
     idx = np.unique(np.linspace(0, t - 1, min(t, samples)).round().astype(int))
@@ -441,8 +445,7 @@ class Segmenter:
     def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
                  order: str = "rgb", valid: np.ndarray | None = None, grey: bool | None = None,
                  shadow_chroma: float = SHADOW_CHROMA):
-        self.background = background
-        self._gray = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[order]
+        self._gray = GREY_CONVERSION[order]
         self.min_area = min_area
         self.h, self.w = background.shape[:2]
         self.valid = valid
@@ -810,7 +813,7 @@ def extract_clip(
     if valid is not None and np.count_nonzero(valid) < 16 * 16:
         res.rejected = "the mask leaves fewer than 256 wall pixels " + ("inside the ROI" if roi else "in the picture")
         return res
-    conversion = {"rgb": cv2.COLOR_RGB2GRAY, "bgr": cv2.COLOR_BGR2GRAY}[clip.order]
+    conversion = GREY_CONVERSION[clip.order]
     bg = BACKGROUNDS[background](view, samples=samples)
     shifts, bg = camera_shifts(view, bg, conversion=conversion, samples=samples)
     bright = float(np.percentile(bg[::4, ::4], 99))
@@ -824,7 +827,7 @@ def extract_clip(
     moved = bg if shifts is None else shift_image(bg, shifts[mid])
     sample = FrameBackground(bg, None if shifts is None else shifts[mid], frame_gain_of(mid, moved, None))
     grey = is_grey(*(view[i] for i in sample_indices(len(frames), samples)))
-    seg = Segmenter(sample.whole(), view[mid], min_area=min_area, order=clip.order, valid=valid, grey=grey,
+    seg = Segmenter(sample.whole(moved), view[mid], min_area=min_area, order=clip.order, valid=valid, grey=grey,
                     shadow_chroma=shadow_chroma)
     backgrounds, candidates = [], []
     for k in range(len(frames)):
