@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from leafusd import export
-from leafusd.exchange import gltf, image, jsonio, scenefile
+from leafusd.exchange import gltf_write, image, jsonio, scenefile
+from leafusd.exchange.layout import AssetNames, ExportLayout
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,19 +46,17 @@ def run_scene(scene: str, leaves: int, repeat: int) -> None:
     # the textures, written once as an export writes them; the timing is the .glb writer's
     summary = export.export(patterns, cfg, tmp, formats=["usda"], name="prep")
     tracks = summary["tracks"]
-    species = [s.name for s in cfg.species]
-    pairs = [(f"textures/{n}_front.png", f"textures/{n}_back.png") for n in species]
     plate = None
     if cfg.background is not None:
         bg = image.read_rgb(tmp / "textures" / "background.png")
-        plate = ("textures/background.png", bg.shape[1] / bg.shape[0])
+        plate = bg.shape[1] / bg.shape[0]
+    layout = ExportLayout.of(tracks, AssetNames.of(cfg, "bench"), folder=tmp, plate_aspect=plate)
     runs, floor_runs = [], []
     payload = np.concatenate([tracks.position.astype(np.float32).ravel(), tracks.orientation.astype(np.float32).ravel(),
                               tracks.scale.astype(np.float32).ravel()])
     for k in range(repeat):
         t = time.perf_counter()
-        gltf.write_gltf(tmp / f"run{k}.glb", tracks, species=species, textures=pairs, folder=tmp, background=plate,
-                        name="bench")
+        gltf_write.write_gltf(tmp / f"run{k}.glb", layout)
         runs.append(time.perf_counter() - t)
         t = time.perf_counter()
         with open(tmp / f"floor{k}.bin", "wb") as f:

@@ -21,21 +21,23 @@ import json, os, resource, statistics, sys, tempfile, time
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from leafusd import scene
-from leafusd.exchange import jsonio, scenefile, usd
+from leafusd.exchange import jsonio, scenefile, usd_write
+from leafusd.exchange.layout import AssetNames, ExportLayout
 
 root, form, leaves, repeat = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 patterns = jsonio.read(f"{root}/samples/patterns/maple.json", "leafusd.patterns")
 cfg = scenefile.load_scene(f"{root}/samples/scenes/autumn_street.toml", leaves=leaves, duration=10.0, fps=30)
 tracks = scene.build_tracks(patterns, cfg)
-species = [s.name for s in cfg.species]
-textures = [(f"textures/{n}_front.png", f"textures/{n}_back.png") for n in species]
 tmp = tempfile.mkdtemp()
+names = AssetNames.of(cfg)
+layout = ExportLayout(tracks=tracks, name=names.name, folder=tmp, species=names.species, textures=names.textures,
+                      background=None, instancing=form)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 runs = []
 for k in range(repeat):
     path = f"{tmp}/s{k}.usdc"
     t = time.perf_counter()
-    usd.write_stage(path, tracks, species=species, textures=textures, instancing=form)
+    usd_write.write_stage(path, layout)
     runs.append(time.perf_counter() - t)
 size = os.path.getsize(path)
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

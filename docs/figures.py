@@ -97,9 +97,9 @@ def compositor_figures(png: Path, gif: Path) -> None:
         export.export(jsonio.read(samples / "patterns" / "maple.json", "leafusd.patterns"), cfg, tmp,
                       formats=["glb"])
         glb = Path(tmp) / "autumn_street.glb"
-        render.render(glb, Path(tmp) / "frame", frames="120", size="960x540")
+        render.render(glb, Path(tmp) / "frame", frames=range(120, 121), size=(960, 540))
         cv2.imwrite(str(png), cv2.imread(str(Path(tmp) / "frame" / "frame_00120.png")))
-        render.render(glb, gif, frames="0:120", size="480x270")
+        render.render(glb, gif, frames=range(120), size=(480, 270))
 
 
 if __name__ == "__main__":

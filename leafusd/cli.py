@@ -1,7 +1,11 @@
 """The ``leafusd`` command: a thin layer over the Python API.
 
-Exit codes: 0 ok, 1 validation failed, 2 bad usage or bad input. Errors name the file and the problem;
-``--debug`` shows the traceback.
+The CLI parses: every option becomes a typed value here (sizes are tuples, frame runs are slices), and the core
+takes those. Options common to commands come from one builder each (``-o``, ``--jobs``, ``--seed``, ``--json``;
+``--quiet`` and ``--debug`` everywhere). The core's errors name its parameters; the CLI shows the option instead.
+
+Exit codes: 0 ok, 1 validation failed, 2 bad usage or bad input, 3 a bug in leafusd. Errors name the file and the
+problem; ``--debug`` shows the traceback.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from . import __version__
 from .errors import InputError, LeafusdError
 
 EXAMPLES = {
-    "synth": "leafusd synth footage/ --clips 70 --seed 1",
+    "synth": "leafusd synth -o footage/ --clips 70 --seed 1",
     "extract": "leafusd extract footage/ -o features.json --overlay overlays/",
     "compare": "leafusd compare features.json footage/truth.json",
     "learn": "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1",
@@ -111,23 +115,95 @@ def roi_type(text: str) -> tuple[int, int, int, int]:
     return x, y, w, h
 
 
+MAX_SIDE = 16384
+
+
+def size_type(text: str) -> tuple[int, int]:
+    """argparse type of --size: ``WxH`` in px, each side 1 to MAX_SIDE (each command checks its own least)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want WxH in px, e.g. 480x420; got {text!r}") from None
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"each side must be 1 to {MAX_SIDE} px; got {text!r}")
+    return w, h
+
+
+def frames_type(text: str) -> slice:
+    """argparse type of --frames: ``A:B`` (B excluded), ``A:`` (to the end) or ``N``, 0-based, as a slice."""
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            run = slice(int(a) if a else 0, int(b) if b else None)
+        else:
+            run = slice(int(text), int(text) + 1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"want A:B, A: or N (0-based frame numbers), got {text!r}") from None
+    if run.start < 0 or (run.stop is not None and run.stop <= run.start):
+        raise argparse.ArgumentTypeError(f"want 0 <= A < B, got {text!r}")
+    return run
+
+
+def stem_type(text: str) -> str:
+    """argparse type of --name: a file name stem."""
+    from .exchange.layout import check_stem
+
+    try:
+        return check_stem(text)
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text)
 
 
+def report(args: argparse.Namespace, summary: dict, text: str) -> None:
+    """A command's summary: as JSON with --json, else as a sentence (unless --quiet)."""
+    if getattr(args, "json", False):
+        print(json.dumps(summary, indent=2))
+    else:
+        say(args, text)
+
+
+# ---------------------------------------------------------------------------------------------- shared options
+def add_output(p: argparse.ArgumentParser, helptext: str, *, required: bool = True) -> None:
+    p.add_argument("-o", "--output", required=required, help=helptext)
+
+
+def add_jobs(p: argparse.ArgumentParser, helptext: str, *, default: int = 1) -> None:
+    p.add_argument("--jobs", type=int, default=default, help=f"{helptext} (default {default})")
+
+
+def add_seed(p: argparse.ArgumentParser, default: int | None, helptext: str = "random seed") -> None:
+    p.add_argument("--seed", type=seed_type, default=default,
+                   help=f"{helptext} (default {default})" if default is not None else helptext)
+
+
+def add_json(p: argparse.ArgumentParser, helptext: str = "print the summary as JSON") -> None:
+    p.add_argument("--json", action="store_true", help=helptext)
+
+
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_synth(args: argparse.Namespace) -> int:
-    from .synth import parse_size, synthesize
+    from .synth import synthesize
 
+    if args.out_dir and args.output and args.out_dir != args.output:
+        raise InputError(f"two output folders: {args.out_dir} and -o {args.output}; give one")
+    out = args.output or args.out_dir
+    if out is None:
+        raise InputError("give the output folder: -o OUT_DIR (or OUT_DIR)")
     with progress_bar("synth", not args.quiet) as bar:
-        truth = synthesize(args.out_dir, clips=args.clips, seed=args.seed, fps=args.fps,
-                           size=parse_size(args.size), kind=args.kind, codec=args.codec,
+        truth = synthesize(out, clips=args.clips, seed=args.seed, fps=args.fps,
+                           size=args.size, kind=args.kind, codec=args.codec,
                            jobs=args.jobs, progress=bar, conditions=args.conditions, color=args.color,
                            shadow=args.shadow, flicker=args.flicker, shake=args.shake, exposure=args.exposure,
                            intruder=args.intruder)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
-    say(args, f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {args.out_dir}")
+    report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
+                  "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},
+           f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {out}")
     return 0
 
 
@@ -148,7 +224,9 @@ def cmd_extract(args: argparse.Namespace) -> int:
     jsonio.write(args.output, doc, "leafusd.features")
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
-    say(args, f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
+    report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
+                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"]},
+           f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
               f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
               + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))
     return 2 if doc["rejected"] else 0
@@ -182,7 +260,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
                 alpha0=args.alpha, steps=args.steps, subset=args.subset, seed=args.seed,
                 source=str(args.features))
     jsonio.write(args.output, doc, "leafusd.patterns")
-    say(args, f"wrote {len(doc['patterns'])} patterns of {args.neurons} neurons, learned from "
+    report(args, {"output": str(args.output), "patterns": len(doc["patterns"]), "neurons": args.neurons,
+                  "sequences": len(features["sequences"])},
+           f"wrote {len(doc['patterns'])} patterns of {args.neurons} neurons, learned from "
               f"{len(features['sequences'])} sequences, to {args.output}")
     return 0
 
@@ -201,30 +281,21 @@ def cmd_export(args: argparse.Namespace) -> int:
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, formats=formats, name=args.name, instancing=args.instancing,
                          force=args.force, package=args.package, progress=bar)
-    say(args, f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
+    report(args, {k: v for k, v in summary.items() if k != "tracks"},
+           f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
               f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
               f"({summary['instancing']})")
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plot import plot_file
+    from .plot import plot_file, plot_scene_file
 
     if str(args.file).endswith(".toml"):
-        from .exchange import jsonio, scenefile
-        from .plot import plot_tracks
-        from .scene import build_tracks
-
-        cfg = scenefile.load_scene(args.file)
-        source = args.patterns or cfg.patterns_file
-        if source is None:
-            raise InputError(f"{args.file}: names no patterns file; pass --patterns")
-        tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)
-        plot_tracks(tracks, args.output, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s",
-                    limit=args.limit or 300)
+        plot_scene_file(args.file, args.output, patterns=args.patterns, limit=args.limit or 300)
     else:
         plot_file(args.file, args.output, samples=args.samples, limit=args.limit or 8)
-    say(args, f"wrote {args.output}")
+    report(args, {"output": str(args.output)}, f"wrote {args.output}")
     return 0
 
 
@@ -242,8 +313,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     where = [args.output] if args.output else []
     if args.reference_out:
         where.append(f"reference frames {summary['reference']['frames']} to {args.reference_out}")
-    say(args, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
-              f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
+    report(args, summary, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
+                          f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
     return 0
 
 
@@ -294,24 +365,30 @@ def build_parser() -> Parser:
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
 
     def add(name: str, helptext: str) -> Parser:
-        return sub.add_parser(name, parents=[after], help=helptext, description=helptext, allow_abbrev=False,
-                              epilog=f"example:\n  {EXAMPLES[name]}",
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+        p = sub.add_parser(name, parents=[after], help=helptext, description=helptext, allow_abbrev=False,
+                           epilog=f"example:\n  {EXAMPLES[name]}", formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.set_defaults(parser=p)
+        return p
 
+    from . import exchange
+    from .exchange.layout import AUTO_POINTINSTANCER, INSTANCING
     from .exchange.video import CODECS
+    from .export import PACKAGES
     from .extract import BACKGROUNDS, SHADOW_CHROMA
     from .synth import KINDS
 
     p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
-    p.add_argument("out_dir", metavar="OUT_DIR")
+    p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")
+    add_output(p, "output folder for the clips, truth.json and capture.json", required=False)
     p.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
-    p.add_argument("--seed", type=seed_type, default=0, help="random seed (default 0)")
+    add_seed(p, 0)
     p.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
-    p.add_argument("--size", default="480x420", help="WIDTHxHEIGHT in px (default 480x420)")
+    p.add_argument("--size", type=size_type, default=(480, 420), help="WIDTHxHEIGHT in px (default 480x420)")
     p.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
     p.add_argument("--codec", default="h264", choices=sorted(CODECS),
                    help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
-    p.add_argument("--jobs", type=int, default=1, help="clips rendered in parallel processes (default 1)")
+    add_jobs(p, "clips rendered in parallel processes")
+    add_json(p)
     g = p.add_argument_group("real-camera conditions (all off by default; none changes the motion or the truth)")
     g.add_argument("--conditions", default="clean", choices=["clean", "real"],
                    help="preset: clean (default, none) or real (--color --shadow --flicker 0.06 --shake 1 "
@@ -331,7 +408,7 @@ def build_parser() -> Parser:
 
     p = add("extract", "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="video files, folders of videos, frame folders")
-    p.add_argument("-o", "--output", required=True, help="features JSON to write")
+    add_output(p, "features JSON to write")
     p.add_argument("--fps", type=float, help="frame rate, for frame folders (videos carry theirs)")
     p.add_argument("--pixel-size", type=float, help="metres per pixel, kept in the output for later stages")
     p.add_argument("--background", default="median", choices=sorted(BACKGROUNDS),
@@ -350,19 +427,19 @@ def build_parser() -> Parser:
                         f"{SHADOW_CHROMA}: indoor light; 0.3 for shadows lit by a blue sky)")
     p.add_argument("--overlay", metavar="DIR",
                    help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="parallel processes: one clip decodes while another is segmented (default 1)")
+    add_jobs(p, "parallel processes: one clip decodes while another is segmented")
+    add_json(p)
     p.set_defaults(func=cmd_extract)
 
     p = add("compare", "Compare extracted features with ground truth: median and 95th-percentile errors.")
     p.add_argument("features")
     p.add_argument("truth")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_json(p, "print the table as JSON")
     p.set_defaults(func=cmd_compare)
 
     p = add("learn", "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns.")
     p.add_argument("features", metavar="FEATURES", help="features JSON (from leafusd extract)")
-    p.add_argument("-o", "--output", required=True, help="patterns JSON to write")
+    add_output(p, "patterns JSON to write")
     p.add_argument("--networks", type=int, default=50, help="networks, one pattern each (default 50)")
     p.add_argument("--neurons", type=int, default=70, help="neurons per network (default 70)")
     p.add_argument("--sigma", default="3:15",
@@ -370,38 +447,43 @@ def build_parser() -> Parser:
     p.add_argument("--alpha", type=float, default=0.5, help="start learning rate, decays to 0.01 (default 0.5)")
     p.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
     p.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
-    p.add_argument("--seed", type=seed_type, default=0, help="random seed (default 0)")
+    add_seed(p, 0)
+    add_json(p)
     p.set_defaults(func=cmd_learn)
 
     p = add("export", "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) "
                       "assets.")
     p.add_argument("input", metavar="INPUT", nargs="?",
                    help="patterns JSON, features JSON or videos (default: the scene's patterns file)")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output(p, "output folder")
     p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
-    p.add_argument("--format", default="usda,usdc,usdz,glb,gltf",
-                   help="comma-separated: usda, usdc, usdz, glb, gltf (default all)")
-    p.add_argument("--name", help="file name stem (default: the scene's name)")
-    p.add_argument("--instancing", default="auto", choices=["auto", "xform", "pointinstancer"],
-                   help="xform (one prim per leaf), pointinstancer, or auto (above 2000 leaves)")
+    formats = exchange.writable()
+    p.add_argument("--format", default=",".join(formats),
+                   help=f"comma-separated: {', '.join(formats)} (default all)")
+    p.add_argument("--name", type=stem_type, help="file name stem (default: the scene's name)")
+    p.add_argument("--instancing", default="auto", choices=sorted(INSTANCING),
+                   help=f"xform (one prim per leaf), pointinstancer, or auto (above {AUTO_POINTINSTANCER} leaves)")
     p.add_argument("--leaves", type=int, help="override the scene's leaf count")
     p.add_argument("--layers", type=int, help="override the scene's layer count")
     p.add_argument("--fps", type=float, help="override the output frame rate")
     p.add_argument("--duration", type=float, help="override the shot length, seconds")
-    p.add_argument("--seed", type=seed_type, help="override the scene's seed")
+    add_seed(p, None, "override the scene's seed")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
-    p.add_argument("--package", choices=["upm"], help="also write a Unity package (com.leafusd.<name>/)")
+    p.add_argument("--package", choices=sorted(PACKAGES), help="also write a Unity package (com.leafusd.<name>/)")
+    add_json(p)
     p.set_defaults(func=cmd_export)
 
     p = add("render", "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF.")
-    p.add_argument("file", metavar="FILE", help=".usda, .usdc, .usdz, .glb or .gltf")
-    p.add_argument("-o", "--output", help="a folder (frame_00000.png, ...), a .mp4 (H.264) or a .gif (preview)")
-    p.add_argument("--frames", help="A:B (B excluded), A: or N; 0-based (default: all)")
-    p.add_argument("--size", help="WxH in pixels (default: 720 px high, at the camera's aspect)")
+    readable = [s for f in exchange.formats() if f.reader is not None for s in f.suffixes]
+    p.add_argument("file", metavar="FILE", help=", ".join(readable))
+    add_output(p, "a folder (frame_00000.png, ...), a .mp4 (H.264) or a .gif (preview)", required=False)
+    p.add_argument("--frames", type=frames_type, help="A:B (B excluded), A: or N; 0-based (default: all)")
+    p.add_argument("--size", type=size_type, help="WxH in pixels (default: 720 px high, at the camera's aspect)")
     p.add_argument("--background", help="an image to fill the frame behind every card")
-    p.add_argument("--jobs", type=int, default=1, help="processes rendering frames in parallel (default 1)")
+    add_jobs(p, "processes rendering frames in parallel")
     p.add_argument("--reference-out", metavar="REF_DIR",
                    help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
+    add_json(p)
     p.set_defaults(func=cmd_render)
 
     p = add("validate", "Validate an export folder: USD and glTF validation, renders of every format against "
@@ -409,7 +491,7 @@ def build_parser() -> Parser:
     p.add_argument("folder", metavar="OUT_DIR", help="a folder that `leafusd export` wrote")
     p.add_argument("--reference", metavar="REF_DIR", help="reference renders from `leafusd render --reference-out`")
     p.add_argument("--min-psnr", type=float, default=40.0, help="least PSNR against the reference, dB (default 40)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_json(p, "print the report as JSON")
     p.set_defaults(func=cmd_validate)
 
     p = add("demo", "Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the "
@@ -419,19 +501,40 @@ def build_parser() -> Parser:
     p.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's, 200)")
     p.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
     p.add_argument("--networks", type=int, default=50, help="SOMs to train (default 50)")
-    p.add_argument("--seed", type=seed_type, default=1, help="random seed of footage and learning (default 1)")
-    p.add_argument("--jobs", type=int, default=2, help="processes for synthesis, extraction, rendering (default 2)")
-    p.add_argument("--json", action="store_true", help="print a machine-readable summary")
+    add_seed(p, 1, "random seed of footage and learning")
+    add_jobs(p, "processes for synthesis, extraction, rendering", default=2)
+    add_json(p)
     p.set_defaults(func=cmd_demo)
 
     p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
     p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")
     p.add_argument("--patterns", help="patterns for a scene TOML that names none")
-    p.add_argument("-o", "--output", required=True, help="PNG to write")
+    add_output(p, "PNG to write")
     p.add_argument("--samples", help="features file to show under a patterns file's feature space")
-    p.add_argument("--limit", type=int, help="sequences or patterns drawn (default 8), or leaves (default 300)")
+    p.add_argument("--limit", type=int,
+                   help="sequences or patterns drawn (default 8), or leaves (default 300)")
+    add_json(p)
     p.set_defaults(func=cmd_plot)
     return top
+
+
+#: Where a core parameter and its option's destination differ in name.
+PARAMETER_DEST = {"alpha0": "alpha", "formats": "format", "out_dir": "output"}
+
+
+def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
+    """An error's message with the parameter it names spelled as the command's option: ``min_area must be``
+    becomes ``--min-area must be``, and ``pass force=True`` becomes ``pass --force``."""
+    text, parameter = str(error), error.parameter
+    if not parameter:
+        return text
+    dest = PARAMETER_DEST.get(parameter, parameter)
+    flags = [a.option_strings[-1] for a in parser._actions if a.dest == dest and a.option_strings]
+    if not flags:
+        return text
+    if re.match(rf"{re.escape(parameter)}\b", text):
+        return flags[0] + text[len(parameter):]
+    return re.sub(rf"\b{re.escape(parameter)}=\S+", flags[0], text, count=1)
 
 
 #: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
@@ -449,7 +552,7 @@ def main(argv: list[str] | None = None) -> int:
     except LeafusdError as e:
         if args.debug:
             traceback.print_exc()
-        print(f"leafusd {args.command}: error: {e}", file=sys.stderr)
+        print(f"leafusd {args.command}: error: {as_option(e, args.parser)}", file=sys.stderr)
         return e.exit_code
     except OSError as e:  # e.g. an output folder that cannot be written
         if args.debug:

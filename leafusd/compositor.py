@@ -1,8 +1,8 @@
 """The reference software compositor: textured cards under an animated hierarchy, seen through a camera.
 
-It draws what an exported *file* says, not the in-memory scene: the readers (``exchange.usd.read_render_scene``,
-``exchange.gltf.read_render_scene``) turn a file into a :class:`RenderScene` of plain arrays, and this module
-projects and composites it. So a bug in a writer shows up in the renders.
+It draws what an exported *file* says, not the in-memory scene: each format's reader (:mod:`leafusd.exchange`)
+turns a file into a :class:`~leafusd.renderscene.RenderScene` of plain arrays, and this module projects and
+composites it. So a bug in a writer shows up in the renders.
 
 Drawing rules
 -------------
@@ -23,97 +23,13 @@ Drawing rules
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import cv2
 import numpy as np
 
 from .errors import InputError
+from .renderscene import BLEND_CUTOFF, Camera, Card, RenderScene, default_camera
 
-#: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
-DEFAULT_FOV = 40.0
-
-
-@dataclass
-class Card:
-    """One textured mesh of a file.
-
-    points : (n, 3) float64, local vertices
-    uv : (n, 2) float64, texture coordinates in image space (0, 0 top left, 1, 1 bottom right)
-    faces : (t, 3) int, triangles (a quad is two, 0-1-2 and 0-2-3, with its corners in order)
-    texture : (h, w, 4) uint8 RGBA, sRGB
-    cutoff : alpha cutoff in [0, 1] for cut-outs, or None for opaque
-    world : (F, 4, 4) float64 world matrices (column vectors) at each output frame
-    visible : (F,) bool
-    """
-
-    name: str
-    points: np.ndarray
-    uv: np.ndarray
-    faces: np.ndarray
-    texture: np.ndarray
-    cutoff: float | None
-    world: np.ndarray
-    visible: np.ndarray
-    quad: bool = field(init=False)
-
-    def __post_init__(self):
-        # a quad with its corners in order is warped with one homography
-        self.quad = len(self.points) == 4 and np.array_equal(self.faces, [[0, 1, 2], [0, 2, 3]])
-
-
-@dataclass
-class Camera:
-    """world : (4, 4) float64, camera to world (looking along its -Z, up +Y); fov : vertical, degrees."""
-
-    world: np.ndarray
-    fov: float
-    aspect: float
-    near: float = 0.01
-    default: bool = False
-
-
-@dataclass
-class RenderScene:
-    name: str
-    fps: float
-    frames: int
-    cards: list[Card]
-    camera: Camera
-    source: str = ""
-
-
-def default_camera(cards: list[Card], aspect: float = 16 / 9) -> Camera:
-    """A camera for a file that has none: looking along -Z at the cards' bounds at frame 0, framing them."""
-    corners = [(c.world[0] @ np.c_[c.points, np.ones(len(c.points))].T).T[:, :3] for c in cards if c.visible[0]]
-    if not corners:
-        corners = [(c.world[0] @ np.c_[c.points, np.ones(len(c.points))].T).T[:, :3] for c in cards]
-    pts = np.concatenate(corners)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre = (lo + hi) / 2
-    half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect, 1e-3) * 1.1
-    distance = half / np.tan(np.radians(DEFAULT_FOV) / 2)
-    world = np.eye(4)
-    world[:3, 3] = [centre[0], centre[1], hi[2] + distance]
-    return Camera(world=world, fov=DEFAULT_FOV, aspect=aspect, default=True)
-
-
-def parse_frames(text: str | None, frames: int) -> range:
-    """``A:B`` (B exclusive), ``A:`` or ``N`` against a file of ``frames`` frames."""
-    if not text:
-        return range(frames)
-    try:
-        if ":" in text:
-            a, b = text.split(":", 1)
-            start, stop = int(a) if a else 0, int(b) if b else frames
-        else:
-            start = int(text)
-            stop = start + 1
-    except ValueError:
-        raise InputError(f"--frames: want A:B, A: or N (0-based frame numbers), got {text!r}") from None
-    if not 0 <= start < stop <= frames:
-        raise InputError(f"--frames {text}: outside the animation, which has frames 0 to {frames - 1}")
-    return range(start, stop)
+__all__ = ["Camera", "Card", "Compositor", "RenderScene", "cover", "default_camera", "psnr"]
 
 
 class Compositor:
@@ -124,7 +40,7 @@ class Compositor:
         self.scene = scene
         self.width, self.height = size
         if self.width < 2 or self.height < 2:
-            raise InputError(f"--size {self.width}x{self.height}: too small")
+            raise InputError(f"size {self.width}x{self.height}: too small to draw (at least 2x2 px)", parameter="size")
         cam = scene.camera
         self.view = np.linalg.inv(cam.world)
         # the vertical field of view spans the height; pixels are square, so a frame wider than the camera's
@@ -141,7 +57,9 @@ class Compositor:
                 tex = tex.copy()
                 tex[..., 3] = 255
             h, w = tex.shape[:2]
-            cutoff = 0.5 if c.cutoff is None else float(c.cutoff)  # alpha >= cutoff, in 8-bit steps
+            # alpha >= cutoff, in 8-bit steps; an opaque card's outline is cut where the warp's empty border
+            # blends into its edge, as a blended one is
+            cutoff = BLEND_CUTOFF if c.cutoff is None else float(c.cutoff)
             # at least 1: the warp's border is alpha 0, which a cutoff of 0 must not draw
             self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32),
                                    max(1, int(np.ceil(cutoff * 255 - 1e-9)))))

@@ -22,7 +22,7 @@ from .errors import InputError
 from .resources import resource_dir
 
 SCENE = resource_dir("samples") / "scenes" / "autumn_street.toml"
-PREVIEW_SIZE = "960x540"
+PREVIEW_SIZE = (960, 540)
 GIF_SECONDS = 4.0
 
 #: a progress factory: label -> context manager yielding a ``progress(done, total)`` callback or None
@@ -33,12 +33,12 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
          duration: float | None = None, networks: int = 50, seed: int = 1, jobs: int = 2,
          progress: ProgressFactory | None = None) -> dict:
     """Run the pipeline into ``out_dir``; return a summary (files, counts, validation, seconds per stage)."""
-    from . import export, learn, render, synth, validate
+    from . import exchange, export, learn, render, synth, validate
     from .exchange import jsonio, scenefile
     from .extract import extract
 
     if clips < 1:
-        raise InputError(f"--clips must be at least 1, got {clips}")
+        raise InputError(f"clips must be at least 1, got {clips}", parameter="clips")
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)
     out = Path(out_dir)
@@ -81,7 +81,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
 
     t = time.perf_counter()
     with bars("export") as bar:
-        summary = export.export(patterns, cfg, out / "export", formats=list(export.FORMATS), force=True,
+        summary = export.export(patterns, cfg, out / "export", formats=exchange.writable(), force=True,
                                 progress=bar)
     stage("export", f"{summary['leaves']} leaves, {summary['frames']} frames ({summary['instancing']})", t,
           path=out / "export")
@@ -91,8 +91,9 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     with bars("render") as bar:
         render.render(glb, out / "preview.mp4", size=PREVIEW_SIZE, jobs=jobs, progress=bar)
         gif_frames = max(1, min(summary["frames"], round(GIF_SECONDS * summary["fps"])))
-        render.render(glb, out / "preview.gif", frames=f"0:{gif_frames}", size="480x270")
-    stage("render", f"{summary['frames']} frames at {PREVIEW_SIZE}; GIF of the first {gif_frames}", t,
+        render.render(glb, out / "preview.gif", frames=range(gif_frames), size=(480, 270))
+    size = f"{PREVIEW_SIZE[0]}x{PREVIEW_SIZE[1]}"
+    stage("render", f"{summary['frames']} frames at {size}; GIF of the first {gif_frames}", t,
           path=out / "preview.mp4", gif=out / "preview.gif")
 
     t = time.perf_counter()

@@ -4,9 +4,18 @@ from __future__ import annotations
 
 
 class LeafusdError(Exception):
-    """Base class. ``exit_code`` is what the CLI returns."""
+    """Base class. ``exit_code`` is what the CLI returns.
+
+    ``parameter`` names the keyword argument at fault, as the message spells it; the CLI shows its option there
+    instead (``min_area must be ...`` is ``--min-area must be ...`` on the command line), so the core's messages
+    speak of its own parameters and only the CLI knows option names.
+    """
 
     exit_code = 2
+
+    def __init__(self, message: str = "", *, parameter: str | None = None):
+        super().__init__(message)
+        self.parameter = parameter
 
 
 class InputError(LeafusdError):
@@ -25,5 +34,5 @@ def check_choice(name: str, value: str, choices: dict | list | tuple) -> str:
     """Return ``value`` if it is one of ``choices``, else raise with the valid choices listed."""
     if value not in choices:
         valid = ", ".join(sorted(choices))
-        raise InputError(f"{name} must be one of {valid}; got {value!r}")
+        raise InputError(f"{name} must be one of {valid}; got {value!r}", parameter=name)
     return value

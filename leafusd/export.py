@@ -1,35 +1,33 @@
 """``leafusd export``: from patterns (or features, or videos) to asset files in one folder.
 
-The folder holds ``<name>.usda``, ``<name>.usdc``, ``<name>.usdz``, ``<name>.glb`` and ``<name>.gltf`` (with
-``<name>.bin``), with the textures they share under ``textures/``, so the folder can be moved as a whole.
+The folder holds ``<name>.<suffix>`` for each format chosen from the registry (:mod:`leafusd.exchange`; by
+default ``.usda``, ``.usdc``, ``.usdz``, ``.glb`` and ``.gltf`` with ``<name>.bin``), with the textures they share
+under ``textures/``, so the folder can be moved as a whole. The names and paths are the
+:class:`~leafusd.exchange.layout.ExportLayout`'s, worked out once and handed to every writer.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
+from . import exchange
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
+from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
 
-FORMATS = ("usda", "usdc", "usdz", "glb", "gltf")
 PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
-INSTANCING = {"xform": "one Xform per leaf", "pointinstancer": "one UsdGeom.PointInstancer",
-              "auto": "pointinstancer above AUTO_POINTINSTANCER leaves, else xform"}
 
 
 def parse_formats(text: str) -> list[str]:
+    """Format names from a comma-separated list (``usdc,glb``), each one the registry writes."""
     chosen = [f.strip().lower().lstrip(".") for f in text.split(",") if f.strip()]
-    for f in chosen:
-        check_choice("--format", f, FORMATS)
     if not chosen:
-        raise InputError("--format names no format")
-    return chosen
+        raise InputError("the format list names no format", parameter="formats")
+    return [exchange.get(f).name for f in chosen]
 
 
 def load_input(path: str | Path, *, seed: int = 0) -> dict:
@@ -65,86 +63,64 @@ def _writable(out: Path, outputs: list[Path], force: bool) -> None:
         raise InputError(f"{out}: the output folder is not writable")
     existing = [str(p.relative_to(out)) for p in outputs if p.exists()]
     if existing and not force:
-        raise InputError(f"{out}: already holds {', '.join(existing)}; pass --force to overwrite")
+        raise InputError(f"{out}: already holds {', '.join(existing)}; pass force=True to overwrite", parameter="force")
 
 
-def textures(cfg: SceneConfig, out: Path) -> tuple[list[str], list[tuple[str, str]], tuple[str, float] | None]:
-    """Write every species' front and back textures (deriving missing backs) and the plate under textures/."""
-    names, pairs = [], []
-    for sp in cfg.species:
+def write_textures(cfg: SceneConfig, names: AssetNames, out: Path) -> float | None:
+    """Write every species' front and back textures (deriving missing backs) and the plate where ``names`` puts
+    them. Returns the plate's width / height, or None without one."""
+    for sp, (front_path, back_path) in zip(cfg.species, names.textures, strict=True):
         upright = image.read_rgba(sp.sprite)
         back = image.read_rgba(sp.sprite_back) if sp.sprite_back else derive_back(upright)
-        front, back = bleed(lengthwise(upright)), bleed(lengthwise(back))
-        safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name)
-        names.append(safe)
-        rel = (f"textures/{safe}_front.png", f"textures/{safe}_back.png")
-        image.write_png(out / rel[0], front, compression=9)
-        image.write_png(out / rel[1], back, compression=9)
-        pairs.append(rel)
-    plate = None
-    if cfg.background is not None:
-        bg = image.read_rgb(cfg.background)
-        image.write_png(out / "textures" / "background.png", bg, compression=9)
-        plate = ("textures/background.png", bg.shape[1] / bg.shape[0])
-    return names, pairs, plate
+        image.write_png(out / front_path, bleed(lengthwise(upright)), compression=9)
+        image.write_png(out / back_path, bleed(lengthwise(back)), compression=9)
+    if names.background is None:
+        return None
+    bg = image.read_rgb(cfg.background)
+    image.write_png(out / names.background, bg, compression=9)
+    return bg.shape[1] / bg.shape[0]
 
 
 def export(
     patterns: dict, cfg: SceneConfig, out_dir: str | Path, *, formats: list[str], name: str | None = None,
     instancing: str = "auto", force: bool = False, package: str | None = None, progress=None,
 ) -> dict:
-    """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary."""
-    from .exchange import gltf, usd
+    """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary.
 
-    check_choice("--instancing", instancing, INSTANCING)
+    ``formats`` are registry names (:func:`leafusd.exchange.writable`); they are written in the registry's order.
+    """
+    from .exchange.layout import resolve_instancing
+
+    chosen = [exchange.get(f) for f in formats]
+    if not chosen:
+        raise InputError("the format list names no format", parameter="formats")
+    resolve_instancing(instancing, 0)  # refuse a bad option before any work
     if package is not None:
-        check_choice("--package", package, PACKAGES)
-    name = name or cfg.name
-    if not name or name in (".", "..") or any(c in name for c in '/\\:') or name.startswith("."):
-        raise InputError(f"--name {name!r}: a file name stem, without folders (no /, \\, : or leading .)")
+        check_choice("package", package, PACKAGES)
+    names = AssetNames.of(cfg, check_stem(name) if name is not None else None)
     out = Path(out_dir)
-    safe = ["".join(c if c.isalnum() or c in "_-" else "_" for c in sp.name) for sp in cfg.species]
-    shared = [out / "textures" / f"{n}_{side}.png" for n in safe for side in ("front", "back")]
-    if cfg.background is not None:
-        shared.append(out / "textures" / "background.png")
-    outputs = [out / f"{name}.{f}" for f in formats] + ([out / f"{name}.bin"] if "gltf" in formats else [])
+    steps = [f for f in exchange.formats() if f in chosen]
+    outputs = [out / file for f in steps for file in f.files(names.name)]
     if package == "upm":
         from .exchange import upm
 
-        if "glb" not in formats:
-            raise InputError("--package upm needs the .glb: add glb to --format")
-        outputs.append(out / upm.package_name(name))
-    _writable(out, outputs + shared, force)
+        if "glb" not in [f.name for f in steps]:
+            raise InputError("a Unity package needs the .glb: add glb to the formats", parameter="formats")
+        outputs.append(out / upm.package_name(names.name))
+    _writable(out, outputs + [out / t for t in names.texture_files()], force)
     tracks: Tracks = build_tracks(patterns, cfg)
-    mode = instancing
-    if mode == "auto":
-        mode = "pointinstancer" if len(tracks.ids) > usd.AUTO_POINTINSTANCER else "xform"
-    species, pairs, plate = textures(cfg, out)
+    layout = ExportLayout.of(tracks, names, folder=out, plate_aspect=write_textures(cfg, names, out),
+                             instancing=instancing)
     written = []
-    steps = [f for f in FORMATS if f in formats]
-    for n, f in enumerate(steps, 1):
-        target = out / f"{name}.{f}"
-        if f in gltf.FORMATS:
-            gltf.write_gltf(target, tracks, species=species, textures=pairs, folder=out, background=plate, name=name)
-        elif f == "usdz":  # ARKit: the Xform form, packaged from a .usdc in a scratch folder beside the textures
-            scratch = Path(tempfile.mkdtemp(prefix=".usdz-", dir=out))
-            try:
-                src = scratch / f"{name}.usdc"
-                up = [(f"../{a}", f"../{b}") for a, b in pairs]
-                usd.write_stage(src, tracks, species=species, textures=up, name=name, instancing="xform",
-                                background=(f"../{plate[0]}", plate[1]) if plate else None)
-                usd.write_usdz(src, target)
-            finally:
-                shutil.rmtree(scratch, ignore_errors=True)
-        else:
-            usd.write_stage(target, tracks, species=species, textures=pairs, background=plate, instancing=mode,
-                            name=name)
+    for n, fmt in enumerate(steps, 1):
+        target = out / fmt.files(names.name)[0]
+        fmt.write(target, layout)
         written.append(str(target))
         if progress:
             progress(n, len(steps))
     if package == "upm":
         assets = [Path(f) for f in written if Path(f).suffix in (".glb", ".usdz")]
-        written.append(str(upm.write_package(out, name, assets, leaves=len(tracks.ids), frames=tracks.frames,
-                                              fps=tracks.fps)))
-    return {"name": name, "folder": str(out), "files": written, "leaves": len(tracks.ids), "frames": tracks.frames,
-            "fps": tracks.fps, "instancing": mode, "tracks": tracks}
+        written.append(str(upm.write_package(out, names.name, assets, leaves=len(tracks.ids),
+                                              frames=tracks.frames, fps=tracks.fps)))
+    return {"name": names.name, "folder": str(out), "files": written, "leaves": len(tracks.ids),
+            "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing, "tracks": tracks}

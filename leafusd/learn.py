@@ -46,15 +46,15 @@ def parse_sigma(text: str | float | tuple[float, float]) -> float | tuple[float,
         try:
             parts = [float(p) for p in str(text).split(":")]
         except ValueError:
-            raise InputError(f"--sigma must be a number or A:B; got {text!r}") from None
+            raise InputError(f"sigma must be a number or A:B; got {text!r}", parameter="sigma") from None
         if len(parts) not in (1, 2):
-            raise InputError(f"--sigma must be a number or A:B; got {text!r}")
+            raise InputError(f"sigma must be a number or A:B; got {text!r}", parameter="sigma")
         value = parts[0] if len(parts) == 1 else (parts[0], parts[1])
     ends = value if isinstance(value, tuple) else (value,)
     if not all(np.isfinite(e) and e > 0 for e in ends):
-        raise InputError(f"--sigma must be > 0; got {text!r}")
+        raise InputError(f"sigma must be > 0; got {text!r}", parameter="sigma")
     if isinstance(value, tuple) and value[0] > value[1]:
-        raise InputError(f"--sigma A:B needs A <= B; got {text!r}")
+        raise InputError(f"sigma A:B needs A <= B; got {text!r}", parameter="sigma")
     return value
 
 
@@ -149,19 +149,19 @@ def learn(
         A bad option (named), or a features document that cannot be learned from.
     """
     check_features(features, source)
-    for name, value, low in (("--networks", networks, 1), ("--neurons", neurons, 2), ("--steps", steps, 1),
-                             ("--subset", subset, 1)):
+    for name, value, low in (("networks", networks, 1), ("neurons", neurons, 2), ("steps", steps, 1),
+                             ("subset", subset, 1)):
         if not isinstance(value, int | np.integer) or value < low:
-            raise InputError(f"{name} must be an integer >= {low}; got {value!r}")
-    for name, value in (("--alpha", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
+            raise InputError(f"{name} must be an integer >= {low}; got {value!r}", parameter=name)
+    for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
         if not (np.isfinite(value) and value > 0):
-            raise InputError(f"{name} must be > 0; got {value!r}")
+            raise InputError(f"{name} must be > 0; got {value!r}", parameter=name)
     sigma = parse_sigma(sigma)
     if seed < 0:
-        raise InputError(f"--seed must be a non-negative integer; got {seed}")
+        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     count = len(features["sequences"])
     if subset > count:
-        raise InputError(f"--subset {subset} is larger than the {count} sequences in {source}")
+        raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
     samples, seq, _, rest = training_matrix(features)
     mean, std = samples.mean(axis=0), samples.std(axis=0)
     std[std == 0] = 1.0  # a constant feature stays constant

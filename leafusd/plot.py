@@ -106,6 +106,21 @@ def plot_tracks(tracks, out: str | Path, *, title: str = "", limit: int = 300) -
     _save(fig, Path(out))
 
 
+def plot_scene_file(path: str | Path, out: str | Path, *, patterns: str | Path | None = None,
+                    limit: int = 300) -> None:
+    """Build a scene TOML's tracks from ``patterns`` (default: the patterns file the scene names) and draw their
+    paths to ``out`` (PNG) with :func:`plot_tracks`."""
+    from .exchange import scenefile
+    from .scene import build_tracks
+
+    cfg = scenefile.load_scene(path)
+    source = patterns or cfg.patterns_file
+    if source is None:
+        raise InputError(f"{path}: names no patterns file; pass patterns=PATH", parameter="patterns")
+    tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)
+    plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s", limit=limit)
+
+
 def _save(fig, out: Path) -> None:
     import matplotlib.pyplot as plt
 

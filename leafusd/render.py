@@ -13,43 +13,43 @@ from pathlib import Path
 
 import numpy as np
 
-from .compositor import Compositor, RenderScene, parse_frames
+from . import exchange
+from .compositor import Compositor
 from .errors import InputError
 from .exchange import image, jsonio
+from .renderscene import RenderScene
 
-USD_SUFFIXES = (".usda", ".usdc", ".usdz", ".usd")
-GLTF_SUFFIXES = (".glb", ".gltf")
 DEFAULT_HEIGHT = 720
-GIF_WIDTH = 480  # a preview: frames are scaled down to this width and every other one is kept
 
 
-def read_scene(path: str | os.PathLike, *, fps: float | None = None) -> RenderScene:
-    """Any file leafusd exports (or one of the same structure) as a RenderScene."""
+def read_scene(path: str | os.PathLike) -> RenderScene:
+    """Any file of a registered format that reads (see :mod:`leafusd.exchange`) as a RenderScene."""
     p = Path(path)
+    fmt = exchange.for_path(p)  # an unknown suffix is refused before the file is looked for
     if not p.is_file():
         raise InputError(f"{p}: no such file")
-    suffix = p.suffix.lower()
-    if suffix in USD_SUFFIXES:
-        from .exchange import usd
-
-        return usd.read_render_scene(p)
-    if suffix in GLTF_SUFFIXES:
-        from .exchange import gltf
-
-        return gltf.read_render_scene(p, fps=fps)
-    raise InputError(f"{p}: not a file the compositor reads (want {', '.join(USD_SUFFIXES + GLTF_SUFFIXES)})")
+    return fmt.read(p)
 
 
-def parse_size(text: str | None, scene: RenderScene) -> tuple[int, int]:
-    if not text:
-        return round(DEFAULT_HEIGHT * scene.camera.aspect / 2) * 2, DEFAULT_HEIGHT
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"--size: want WxH, e.g. 1280x720, got {text!r}") from None
-    if w < 2 or h < 2 or w > 16384 or h > 16384:
-        raise InputError(f"--size {text}: each side must be 2 to 16384 px")
-    return w, h
+def default_size(scene: RenderScene) -> tuple[int, int]:
+    """``DEFAULT_HEIGHT`` px high at the camera's aspect, the width even (as H.264 needs)."""
+    return round(DEFAULT_HEIGHT * scene.camera.aspect / 2) * 2, DEFAULT_HEIGHT
+
+
+def frame_range(frames: range | slice | None, count: int) -> range:
+    """The frames to draw of a file of ``count`` frames: all for None; a slice's open end is the last frame.
+    Refused unless it is a non-empty run of frames inside the animation."""
+    if frames is None:
+        return range(count)
+    if isinstance(frames, slice):
+        if frames.step not in (None, 1):
+            raise InputError(f"frames: a run of consecutive frames, not every {frames.step}th", parameter="frames")
+        start = 0 if frames.start is None else frames.start
+        frames = range(start, count if frames.stop is None else frames.stop)
+    if frames.step != 1 or not 0 <= frames.start < frames.stop <= count:
+        raise InputError(f"frames {frames.start}:{frames.stop}: outside the animation, which has frames 0 to "
+                         f"{count - 1}", parameter="frames")
+    return frames
 
 
 _WORKER: tuple | None = None  # (compositor, output array or PNG folder, frame numbers), inherited by forked workers
@@ -128,7 +128,7 @@ def output_kind(out: str | os.PathLike) -> str:
 
 
 def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list[str]:
-    """Rendered frames as an .mp4 (H.264) or a .gif preview (every other frame, at most GIF_WIDTH wide)."""
+    """Rendered frames as an .mp4 (H.264) or a .gif preview (see :func:`leafusd.exchange.gif.write_gif`)."""
     out = Path(out)
     suffix = output_kind(out)
     if suffix == ".mp4":
@@ -139,26 +139,9 @@ def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list
         video.write_video(out, frames, fps, codec="h264", crf=18)
         return [str(out)]
     if suffix == ".gif":
-        import cv2
-        from PIL import Image
+        from .exchange import gif
 
-        step = 2 if len(frames) > 1 else 1
-        scale = min(1.0, GIF_WIDTH / frames.shape[2])
-        size = (round(frames.shape[2] * scale), round(frames.shape[1] * scale))
-        small = [Image.fromarray(cv2.resize(f, size, interpolation=cv2.INTER_AREA)) for f in frames[::step]]
-        # one palette for the whole preview and no dithering, and each frame after the first holds only the pixels
-        # that changed (the rest is the transparent index, drawn over the frame before): the backdrop costs once
-        palette = small[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-        indexed = [np.asarray(im.quantize(palette=palette, dither=Image.Dither.NONE)) for im in small]
-        pictures = []
-        for k, idx in enumerate(indexed):
-            data = idx if k == 0 else np.where(idx != indexed[k - 1], idx, 255).astype(np.uint8)
-            pic = Image.fromarray(data, mode="P")
-            pic.putpalette(palette.getpalette()[: 3 * 255] + [0, 0, 0])
-            pictures.append(pic)
-        with jsonio.atomic_path(out) as tmp:
-            pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:], loop=0, disposal=1,
-                             transparency=255, duration=round(1000.0 * step / fps), optimize=False)
+        gif.write_gif(out, frames, fps)
         return [str(out)]
     raise InputError(f"{out}: write_frames writes an .mp4 or a .gif; frames for a folder go to render_folder")
 
@@ -186,22 +169,26 @@ def write_reference(ref_dir: str | os.PathLike, scene: RenderScene, source: Path
     return manifest
 
 
-def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: str | None = None,
-           size: str | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
+def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: range | slice | None = None,
+           size: tuple[int, int] | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
            reference_out: str | os.PathLike | None = None, progress=None) -> dict:
-    """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary."""
+    """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary.
+
+    ``frames`` is a range of 0-based frames, or a slice whose open end is the animation's end (default all);
+    ``size`` is (width, height) in px (default :func:`default_size`).
+    """
     if reference_out is not None and background is not None:
-        raise InputError("--reference-out renders what the file shows, so that `leafusd validate` can compare; "
-                         "it does not take --background")
-    scene = read_scene(path)
-    chosen = parse_frames(frames, scene.frames)
-    wh = parse_size(size, scene)
-    plate = image.read_rgb(background) if background else None
+        raise InputError("a reference set renders what the file shows, so that `leafusd validate` can compare; "
+                         "it takes no background=IMAGE", parameter="background")
     if jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {jobs}")
+        raise InputError(f"jobs must be at least 1, got {jobs}", parameter="jobs")
+    kind = output_kind(out) if out is not None else None
+    scene = read_scene(path)
+    chosen = frame_range(frames, scene.frames)
+    wh = default_size(scene) if size is None else (int(size[0]), int(size[1]))
+    plate = image.read_rgb(background) if background else None
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
                "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
-    kind = output_kind(out) if out is not None else None
     if kind == "folder":
         summary["outputs"] = render_folder(scene, chosen, wh, Path(out), background=plate, jobs=jobs,
                                            progress=progress)

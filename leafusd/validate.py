@@ -1,11 +1,12 @@
 """``leafusd validate``: one command that a CI can run on an export folder.
 
-For every asset in the folder it runs the checks that apply, each a small class that collects findings rather
-than raising (as OpenUSD's complianceChecker rules do):
+Each check is a small :class:`Check` with a ``name``, a ``describe()`` and a ``run(folder)`` that collects
+:class:`Finding` objects rather than raising (as OpenUSD's complianceChecker rules do):
 
-- :class:`UsdValidation`: usd-core's UsdValidation framework (and the package rules for a .usdz);
-- :class:`KhronosValidation`: the Khronos glTF-Validator, where Node.js and the ``gltf-validator`` package are
-  found; otherwise the check says it was skipped and why;
+- one :class:`FormatValidation` per validator that the format registry (:mod:`leafusd.exchange`) names:
+  ``usd-validation`` (usd-core's UsdValidation, and the package rules for a .usdz) and ``gltf-validator`` (the
+  Khronos glTF-Validator, where Node.js and the ``gltf-validator`` package are found; otherwise the check says
+  it was skipped and why);
 - :class:`FormatsAgree`: the compositor renders every asset at every frame (small, ``CHECK_SIZE``), and each
   must match the .usdc's renders frame by frame (PSNR at least ``AGREE_PSNR``);
 - :class:`MatchesReference`: with ``--reference``, the renders must match reference renders approved earlier
@@ -16,26 +17,20 @@ A check's status is ``pass``, ``fail`` or ``skip``; the command exits 1 when any
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import subprocess
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from . import exchange
 from .compositor import psnr
 from .errors import InputError
 from .exchange import image, jsonio
 
-ASSET_SUFFIXES = (".usda", ".usdc", ".usdz", ".glb", ".gltf")
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0
 CHECK_SIZE = (320, 180)
-VALIDATOR_HINT = ("the Khronos glTF-Validator needs Node.js and the npm package gltf-validator: `npm install "
-                  "gltf-validator` and set LEAFUSD_NODE_MODULES to the node_modules folder")
 
 
 @dataclass
@@ -47,80 +42,80 @@ class Finding:
     messages: list[str] = field(default_factory=list)
 
 
-def node_modules() -> Path | None:
-    """Where ``gltf-validator`` is installed: $LEAFUSD_NODE_MODULES, a source checkout's tests/interop, or npm's
-    global root."""
-    candidates = []
-    if os.environ.get("LEAFUSD_NODE_MODULES"):
-        candidates.append(Path(os.environ["LEAFUSD_NODE_MODULES"]))
-    candidates.append(Path(__file__).resolve().parent.parent / "tests" / "interop" / "node_modules")
-    if shutil.which("npm"):
-        r = subprocess.run(["npm", "root", "-g"], capture_output=True, text=True)
-        if r.returncode == 0 and r.stdout.strip():
-            candidates.append(Path(r.stdout.strip()))
-    return next((c for c in candidates if (c / "gltf-validator").is_dir()), None)
+def assets_in(folder: Path) -> list[Path]:
+    """The assets of an export folder: every file with a suffix that an export writes, hidden files aside."""
+    suffixes = exchange.asset_suffixes()
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in suffixes and not p.name.startswith("."))
 
 
-def gltf_reports(paths: list[Path]) -> list[dict]:
-    """The Khronos validator's JSON report of each glTF file. Raises InputError when it cannot run."""
-    modules = node_modules()
-    if shutil.which("node") is None or modules is None:
-        raise InputError(VALIDATOR_HINT)
-    script = resources.files("leafusd") / "data" / "gltf_validate.cjs"
-    r = subprocess.run(["node", str(script), *map(str, paths)], capture_output=True, text=True,
-                       env={**os.environ, "NODE_PATH": str(modules)})
-    if r.returncode != 0:
-        raise InputError(f"the glTF-Validator failed: {r.stderr.strip()[-500:]}")
-    return [json.loads(line) for line in r.stdout.splitlines()]
+def _failure(check: str, asset: Path, e: Exception) -> Finding:
+    detail = str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
+    return Finding(check, asset.name, "fail", detail)
 
 
-class UsdValidation:
-    name = "usd-validation"
+class Check:
+    """One rule over an export folder. ``run`` returns its findings; a broken asset is a finding, not a crash."""
 
-    def run(self, asset: Path, findings: list[Finding]) -> None:
-        if asset.suffix.lower() not in (".usda", ".usdc", ".usdz"):
-            return
-        from .exchange import usd
+    name = "check"
 
-        errors = usd.validate(asset)
-        findings.append(Finding(self.name, asset.name, "fail" if errors else "pass",
-                                f"{len(errors)} errors from {usd.validator_count(usdz=asset.suffix == '.usdz')} "
-                                "validators", errors))
+    def describe(self) -> str:
+        raise NotImplementedError
+
+    def run(self, folder: Path) -> list[Finding]:
+        raise NotImplementedError
 
 
-class KhronosValidation:
-    name = "gltf-validator"
+class AssetCheck(Check):
+    """A check made of one test per asset (``check_asset``), so that one broken asset does not lose the report
+    on the others."""
 
-    def __init__(self):
-        self._reports: dict[str, dict] = {}
-        self._skip: str | None = None
+    def check_asset(self, asset: Path) -> list[Finding]:
+        raise NotImplementedError
 
-    def prepare(self, assets: list[Path]) -> None:
-        gltfs = [a for a in assets if a.suffix.lower() in (".glb", ".gltf")]
-        if not gltfs:
-            return
-        try:
-            for a, rep in zip(gltfs, gltf_reports(gltfs), strict=True):
-                self._reports[a.name] = rep
-        except InputError as e:
-            self._skip = str(e)
+    def run(self, folder: Path) -> list[Finding]:
+        findings = []
+        for asset in assets_in(folder):
+            try:
+                findings += self.check_asset(asset)
+            except Exception as e:  # noqa: BLE001 - a finding about this asset
+                findings.append(_failure(self.name, asset, e))
+        return findings
 
-    def run(self, asset: Path, findings: list[Finding]) -> None:
-        if asset.suffix.lower() not in (".glb", ".gltf"):
-            return
-        if self._skip:
-            findings.append(Finding(self.name, asset.name, "skip", self._skip))
-            return
-        report = self._reports[asset.name]
-        if "error" in report:  # the validator could not read this file at all
-            findings.append(Finding(self.name, asset.name, "fail", f"the validator cannot read it: {report['error']}"))
-            return
-        issues = report["issues"]
-        bad = [f"{m['code']}: {m['message']} ({m.get('pointer', '')})" for m in issues["messages"]
-               if m["severity"] <= 1]
-        status = "fail" if issues["numErrors"] or issues["numWarnings"] else "pass"
-        findings.append(Finding(self.name, asset.name, status,
-                                f"{issues['numErrors']} errors, {issues['numWarnings']} warnings", bad))
+
+class FormatValidation(Check):
+    """A format's own validator (from the registry) on every asset of its formats, in one call per validator."""
+
+    def __init__(self, name: str, formats: list[exchange.Format]):
+        self.name, self.formats = name, formats
+
+    def describe(self) -> str:
+        return f"the {self.name} validator on {', '.join('.' + f.name for f in self.formats)} assets"
+
+    def run(self, folder: Path) -> list[Finding]:
+        findings = []
+        assets = assets_in(folder)
+        by_validator: dict[object, tuple[exchange.Format, list[Path]]] = {}
+        for fmt in self.formats:
+            mine = [a for a in assets if a.suffix.lower() in fmt.suffixes]
+            by_validator.setdefault(fmt.validator, (fmt, []))[1].extend(mine)
+        for fmt, mine in by_validator.values():
+            try:
+                reports = fmt.validate(mine)
+            except Exception as e:  # noqa: BLE001 - the validator broke: every asset it was given fails
+                findings += [_failure(self.name, a, e) for a in mine]
+                continue
+            findings += [Finding(self.name, a.name, r.status, r.detail, r.messages)
+                         for a, r in zip(mine, reports, strict=True)]
+        return findings
+
+
+def format_validations() -> list[FormatValidation]:
+    """One check per validator that the registered formats name, in registration order."""
+    groups: dict[str, list[exchange.Format]] = {}
+    for fmt in exchange.formats():
+        if fmt.check and fmt.writer is not None:
+            groups.setdefault(fmt.check, []).append(fmt)
+    return [FormatValidation(name, fmts) for name, fmts in groups.items()]
 
 
 class _Renders:
@@ -160,95 +155,106 @@ class _Renders:
         return self._done[key]
 
 
-class FormatsAgree:
+class FormatsAgree(AssetCheck):
     name = "formats-agree"
 
-    def __init__(self, renders: _Renders, first: Path):
-        self.renders, self.first = renders, first
-        scene = renders.scene(first)
-        self.frames = [] if isinstance(scene, str) else list(range(scene.frames))
+    def __init__(self, renders: _Renders):
+        self.renders = renders
 
-    def run(self, asset: Path, findings: list[Finding]) -> None:
+    def describe(self) -> str:
+        return (f"every asset renders like the .usdc, frame by frame at {CHECK_SIZE[0]}x{CHECK_SIZE[1]} (PSNR at "
+                f"least {AGREE_PSNR:g} dB)")
+
+    def run(self, folder: Path) -> list[Finding]:
+        assets = assets_in(folder)
+        if not assets:
+            return []
+        self.first = next((a for a in assets if a.suffix == ".usdc"), assets[0])
+        scene = self.renders.scene(self.first)
+        if isinstance(scene, str):
+            return [Finding(self.name, self.first.name, "fail", scene)]
+        self.frames = list(range(scene.frames))
+        return super().run(folder)
+
+    def check_asset(self, asset: Path) -> list[Finding]:
         if asset == self.first:
-            return
+            return []
         want = self.renders.get(self.first, self.frames, CHECK_SIZE)
         got = self.renders.get(asset, self.frames, CHECK_SIZE)
         if isinstance(want, str) or isinstance(got, str):
-            findings.append(Finding(self.name, asset.name, "fail", want if isinstance(want, str) else got))
-            return
+            return [Finding(self.name, asset.name, "fail", want if isinstance(want, str) else got)]
         if got.shape != want.shape:
-            findings.append(Finding(self.name, asset.name, "fail", f"has {len(got)} frames where "
-                                    f"{self.first.name} has {len(want)}"))
-            return
+            return [Finding(self.name, asset.name, "fail", f"has {len(got)} frames where {self.first.name} has "
+                            f"{len(want)}")]
         scores = [psnr(a, b) for a, b in zip(got, want, strict=True)]
         worst = int(np.argmin(scores))
-        findings.append(Finding(self.name, asset.name, "pass" if scores[worst] >= AGREE_PSNR else "fail",
-                                f"renders against {self.first.name}, frame by frame ({len(scores)} frames at "
-                                f"{CHECK_SIZE[0]}x{CHECK_SIZE[1]}): worst PSNR {_db(scores[worst])} at frame "
-                                f"{self.frames[worst]} (at least {AGREE_PSNR:g} dB)"))
+        return [Finding(self.name, asset.name, "pass" if scores[worst] >= AGREE_PSNR else "fail",
+                        f"renders against {self.first.name}, frame by frame ({len(scores)} frames at "
+                        f"{CHECK_SIZE[0]}x{CHECK_SIZE[1]}): worst PSNR {_db(scores[worst])} at frame "
+                        f"{self.frames[worst]} (at least {AGREE_PSNR:g} dB)")]
 
 
-class MatchesReference:
+class MatchesReference(AssetCheck):
     name = "reference"
 
     def __init__(self, renders: _Renders, ref_dir: Path, min_psnr: float):
         self.renders, self.ref_dir, self.min_psnr = renders, ref_dir, min_psnr
         self.manifest = jsonio.read(ref_dir / "manifest.json", "leafusd.reference")
 
-    def run(self, asset: Path, findings: list[Finding]) -> None:
+    def describe(self) -> str:
+        return (f"the asset named by {self.ref_dir / 'manifest.json'} renders like its reference frames (PSNR at "
+                f"least {self.min_psnr:g} dB)")
+
+    def run(self, folder: Path) -> list[Finding]:
+        findings = super().run(folder)
+        if not findings:
+            findings.append(Finding(self.name, "-", "fail", f"no asset in {folder} is the reference's "
+                                    f"{self.manifest['source']}"))
+        return findings
+
+    def check_asset(self, asset: Path) -> list[Finding]:
         m = self.manifest
         if asset.stem != m["name"] and asset.name != m["source"]:
-            return
+            return []
         size = (m["size"][0], m["size"][1])
         got = self.renders.get(asset, m["frames"], size)
         if isinstance(got, str):
-            findings.append(Finding(self.name, asset.name, "fail", got))
-            return
+            return [Finding(self.name, asset.name, "fail", got)]
         scores = []
         for img, file in zip(got, m["files"], strict=True):
             want = image.read_rgb(self.ref_dir / file)
             scores.append(psnr(img, want) if want.shape == img.shape else -np.inf)
         worst = min(scores)
-        findings.append(Finding(self.name, asset.name, "pass" if worst >= self.min_psnr else "fail",
-                                f"against {self.ref_dir} at frames {m['frames']}: worst PSNR {_db(worst)} "
-                                f"(at least {self.min_psnr:g} dB)"))
+        return [Finding(self.name, asset.name, "pass" if worst >= self.min_psnr else "fail",
+                        f"against {self.ref_dir} at frames {m['frames']}: worst PSNR {_db(worst)} "
+                        f"(at least {self.min_psnr:g} dB)")]
 
 
 def _db(value: float) -> str:
     return "identical" if value == np.inf else f"{value:.1f} dB"
 
 
+def checks(*, reference: str | os.PathLike | None = None, min_psnr: float = MIN_PSNR) -> list[Check]:
+    """The checks ``validate`` runs, in order."""
+    renders = _Renders()
+    chosen: list[Check] = [*format_validations(), FormatsAgree(renders)]
+    if reference is not None:
+        chosen.append(MatchesReference(renders, Path(reference), min_psnr))
+    return chosen
+
+
 def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None = None,
              min_psnr: float = MIN_PSNR) -> list[Finding]:
-    """Every check on every asset of an export folder."""
+    """Every check on every asset of an export folder: the findings, asset by asset."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
-    assets = sorted(p for p in folder.iterdir() if p.suffix.lower() in ASSET_SUFFIXES and not p.name.startswith("."))
+    assets = assets_in(folder)
     if not assets:
-        raise InputError(f"{folder}: holds no .usda, .usdc, .usdz, .glb or .gltf asset")
-    renders = _Renders()
-    khronos = KhronosValidation()
-    khronos.prepare(assets)
-    first = next((a for a in assets if a.suffix == ".usdc"), assets[0])
-    checks: list = [UsdValidation(), khronos, FormatsAgree(renders, first)]
-    findings: list[Finding] = []
-    first_scene = renders.scene(first)
-    if isinstance(first_scene, str):
-        findings.append(Finding("formats-agree", first.name, "fail", first_scene))
-    if reference is not None:
-        checks.append(MatchesReference(renders, Path(reference), min_psnr))
-    for asset in assets:
-        for check in checks:
-            try:
-                check.run(asset, findings)
-            except Exception as e:  # noqa: BLE001 - one broken asset must not lose the report on the others
-                detail = str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
-                findings.append(Finding(check.name, asset.name, "fail", detail))
-    if reference is not None and not any(f.check == "reference" for f in findings):
-        findings.append(Finding("reference", "-", "fail", f"no asset in {folder} is the reference's "
-                                f"{checks[-1].manifest['source']}"))
-    return findings
+        raise InputError(f"{folder}: holds no {', '.join(exchange.asset_suffixes())} asset")
+    findings = [f for check in checks(reference=reference, min_psnr=min_psnr) for f in check.run(folder)]
+    order = {a.name: n for n, a in enumerate(assets)}
+    return sorted(findings, key=lambda f: order.get(f.asset, len(order)))  # stable: by asset, then by check
 
 
 def report_text(findings: list[Finding]) -> str:

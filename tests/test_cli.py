@@ -7,7 +7,7 @@ import pytest
 
 from leafusd.exchange import jsonio
 
-from .conftest import run_cli
+from .conftest import ROOT, run_cli
 
 COMMANDS = ["synth", "extract", "compare"]
 
@@ -82,7 +82,7 @@ def test_synth_reports_what_it_wrote(tmp_path):
     r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--seed", "3")
     assert r.returncode == 0 and "wrote 1 clips" in r.stdout
     r = run_cli("synth", str(tmp_path / "g"), "--clips", "1", "--size", "huge")
-    assert r.returncode == 2 and "--size must look like 480x420" in r.stderr
+    assert r.returncode == 2 and "argument --size: want WxH in px, e.g. 480x420" in r.stderr
 
 
 def test_an_internal_error_has_its_own_exit_code_and_asks_for_a_report(monkeypatch, capsys):
@@ -106,3 +106,50 @@ def test_debug_works_before_and_after_the_command(tmp_path):
         assert r.returncode == 2 and "Traceback" in r.stderr, args
     r = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_the_core_names_its_parameters_and_the_cli_shows_the_option(tmp_path):
+    from leafusd import learn
+    from leafusd.errors import InputError
+
+    features = jsonio.read(ROOT / "samples" / "features" / "maple_small.json", "leafusd.features")
+    with pytest.raises(InputError, match=r"^neurons must be an integer >= 2; got 1$") as err:
+        learn.learn(features, neurons=1)
+    assert err.value.parameter == "neurons"
+    r = run_cli("learn", str(ROOT / "samples" / "features" / "maple_small.json"), "-o", str(tmp_path / "p.json"),
+                "--neurons", "1")
+    assert r.returncode == 2 and "error: --neurons must be an integer >= 2; got 1" in r.stderr
+    r = run_cli("learn", str(ROOT / "samples" / "features" / "maple_small.json"), "-o", str(tmp_path / "p.json"),
+                "--alpha", "0")
+    assert r.returncode == 2 and "error: --alpha must be > 0" in r.stderr
+
+
+def test_as_option_rewrites_only_the_parameter_it_is_told(tmp_path):
+    from leafusd import cli
+    from leafusd.errors import InputError
+
+    export = cli.build_parser()._subparsers._group_actions[0].choices["export"]
+    force = InputError(f"{tmp_path}/force/x: already holds a.usda; pass force=True to overwrite", parameter="force")
+    assert cli.as_option(force, export) == f"{tmp_path}/force/x: already holds a.usda; pass --force to overwrite"
+    assert cli.as_option(InputError("name 'a/b': a stem", parameter="name"), export) == "--name 'a/b': a stem"
+    assert cli.as_option(InputError("steps must be > 0", parameter="steps"), export) == "steps must be > 0"
+    assert cli.as_option(InputError("formats: none"), export) == "formats: none"
+
+
+def test_synth_takes_o_like_every_command_and_prints_json(tmp_path):
+    r = run_cli("synth", "-o", str(tmp_path / "a"), "--clips", "1", "--seed", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["clips"] == 1 and summary["folder"] == str(tmp_path / "a")
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(summary["files"])
+    r = run_cli("synth", str(tmp_path / "b"), "-o", str(tmp_path / "c"), "--clips", "1")
+    assert r.returncode == 2 and "two output folders" in r.stderr and not (tmp_path / "c").exists()
+    r = run_cli("synth", "--clips", "1")
+    assert r.returncode == 2 and "-o OUT_DIR" in r.stderr
+
+
+@pytest.mark.parametrize("command", ["synth", "extract", "compare", "learn", "export", "plot", "render", "validate",
+                                     "demo"])
+def test_every_command_with_a_summary_takes_json_and_quiet(command):
+    r = run_cli(command, "--help")
+    assert r.returncode == 0 and "--json" in r.stdout and "--quiet" in r.stdout

@@ -14,9 +14,9 @@ import pytest
 from modelref import assert_close, model_matrix
 
 from leafusd import export
-from leafusd import validate as leafusd_validate
 from leafusd.errors import InputError
-from leafusd.exchange import gltf, jsonio, scenefile, usd
+from leafusd.exchange import gltf_validate, gltf_write, jsonio, scenefile, usd_read
+from leafusd.exchange.layout import ALPHA_CUTOFF, ExportLayout
 
 from .conftest import run_cli, sample_tinygltf
 
@@ -50,7 +50,7 @@ def scenes(tmp_path_factory):
 def validate(paths: list[Path]) -> list[dict]:
     """The Khronos validator's reports, through the wrapper that `leafusd validate` runs."""
     node_env()
-    return leafusd_validate.gltf_reports(paths)
+    return gltf_validate.gltf_reports(paths)
 
 
 def read_glb(path: Path) -> tuple[dict, bytes]:
@@ -123,7 +123,7 @@ def test_layout_names_metadata_and_materials(scenes):
         if m["name"] == "background":
             assert m.get("alphaMode", "OPAQUE") == "OPAQUE"
         else:
-            assert m["alphaMode"] == "MASK" and m["alphaCutoff"] == gltf.ALPHA_CUTOFF
+            assert m["alphaMode"] == "MASK" and m["alphaCutoff"] == ALPHA_CUTOFF
     cam = doc["cameras"][0]["perspective"]
     assert cam["yfov"] == pytest.approx(np.radians(tracks.camera["fov"]))
     assert cam["aspectRatio"] == pytest.approx(tracks.camera["aspect"])
@@ -231,7 +231,7 @@ def test_threejs_agrees_with_the_model(scenes, scene):
     assert check_loader(tracks, data["nodes"], times) == len(tracks.ids) * len(times)
     assert data["animations"][0]["tracks"] >= 3 * len(tracks.ids)
     front = data["materials"][f"{tracks.ids[0]}_front"]
-    assert front["alphaTest"] == gltf.ALPHA_CUTOFF and front["map"]["png"] and front["type"] == "MeshBasicMaterial"
+    assert front["alphaTest"] == ALPHA_CUTOFF and front["map"]["png"] and front["type"] == "MeshBasicMaterial"
     assert data["cameras"][0]["fov"] == pytest.approx(tracks.camera["fov"], abs=1e-4)
 
 
@@ -240,7 +240,7 @@ def test_usd_and_gltf_are_one_scene(scenes, tinygltf, scene):
     """Every leaf at every frame: the .usdc read with pxr equals the .glb read with tinygltf."""
     folder, tracks = scenes[scene]
     frames = np.arange(tracks.frames, dtype=float)
-    from_usd = usd.read_leaf_transforms(folder / f"{scene}.usdc", tracks.ids, frames)  # row vectors
+    from_usd = usd_read.read_leaf_transforms(folder / f"{scene}.usdc", tracks.ids, frames)  # row vectors
     data = sample_tinygltf(tinygltf, folder / f"{scene}.glb", frames / tracks.fps)
     from_gltf = np.array([data["nodes"][leaf] for leaf in tracks.ids]).reshape(len(tracks.ids), len(frames), 4, 4)
     np.testing.assert_allclose(np.swapaxes(from_usd, -1, -2), from_gltf, atol=1e-5)
@@ -254,7 +254,8 @@ def test_zero_leaves_is_refused(tmp_path):
     tracks = summary["tracks"]
     empty = type(tracks)(**{**tracks.__dict__, "ids": []})
     with pytest.raises(InputError, match="no leaves"):
-        gltf.build(empty, species=["a"], textures=[("a.png", "b.png")], folder=tmp_path)
+        gltf_write.build(ExportLayout(tracks=empty, name="x", folder=tmp_path, species=("a",),
+                                      textures=(("a.png", "b.png"),), background=None))
 
 
 def test_a_missing_texture_names_the_file_and_leaves_nothing(tmp_path):
@@ -262,15 +263,17 @@ def test_a_missing_texture_names_the_file_and_leaves_nothing(tmp_path):
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=2, duration=0.2)
     tracks = export.export(patterns, cfg, tmp_path / "ok", formats=["usda"])["tracks"]
     with pytest.raises(InputError, match="gone.png"):
-        gltf.write_gltf(tmp_path / "x.glb", tracks, species=["a", "b", "c"], folder=tmp_path,
-                        textures=[("gone.png", "gone.png")] * 3)
+        gltf_write.write_gltf(tmp_path / "x.glb", ExportLayout(
+            tracks=tracks, name="x", folder=tmp_path, species=("a", "b", "c"),
+            textures=(("gone.png", "gone.png"),) * 3, background=None))
     assert list(tmp_path.glob("x*")) == [] and list(tmp_path.glob(".x*")) == []
 
 
 def test_a_wrong_suffix_is_refused(tmp_path, scenes):
     _, tracks = scenes["autumn_street"]
     with pytest.raises(InputError, match="must end in .glb or .gltf"):
-        gltf.write_gltf(tmp_path / "x.obj", tracks, species=[], textures=[], folder=tmp_path)
+        gltf_write.write_gltf(tmp_path / "x.obj", ExportLayout(tracks=tracks, name="x", folder=tmp_path, species=(),
+                                                               textures=(), background=None))
 
 
 def test_cli_exports_gltf_and_refuses_an_unknown_format(tmp_path):

@@ -72,7 +72,7 @@ def test_package_needs_the_glb_and_force(tmp_path, package):
     cfg = scenefile.load_scene(SCENE, leaves=3, duration=0.2)
     with pytest.raises(InputError, match="needs the .glb"):
         export.export(patterns, cfg, tmp_path, formats=["usdc"], package="upm")
-    with pytest.raises(InputError, match="--package must be one of upm"):
+    with pytest.raises(InputError, match="package must be one of upm"):
         export.export(patterns, cfg, tmp_path, formats=["glb"], package="unreal")
     r = run_cli("export", str(PATTERNS), "-o", str(package.parent), "--scene", str(SCENE), "--leaves", "6",
                 "--duration", "0.5", "--format", "glb", "--package", "upm")

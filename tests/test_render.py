@@ -195,7 +195,9 @@ def test_reference_out_then_validate(samples, tmp_path):
 
 
 def test_validate_says_when_it_skips_the_gltf_validator(samples, monkeypatch):
-    monkeypatch.setattr(validate, "node_modules", lambda: None)
+    from leafusd.exchange import gltf_validate
+
+    monkeypatch.setattr(gltf_validate, "node_modules", lambda: None)
     findings = validate.validate(samples["autumn_street_tilt"])
     skipped = [f for f in findings if f.check == "gltf-validator"]
     assert skipped and all(f.status == "skip" and "npm install gltf-validator" in f.detail for f in skipped)
@@ -288,7 +290,7 @@ def test_a_corrupt_glb_is_refused(samples, tmp_path):
         r = run_cli("render", str(tmp_path / name), "-o", str(tmp_path / "o"))
         assert r.returncode == 2 and name in r.stderr and "Traceback" not in r.stderr, r.stderr
     (tmp_path / "x.obj").write_bytes(b"")
-    with pytest.raises(InputError, match="not a file the compositor reads"):
+    with pytest.raises(InputError, match="not a file leafusd reads"):
         render.read_scene(tmp_path / "x.obj")
 
 

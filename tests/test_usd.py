@@ -8,7 +8,8 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from leafusd import export, scene
-from leafusd.exchange import jsonio, scenefile, usd
+from leafusd.exchange import jsonio, layout, scenefile, usd_read, usd_validate, usd_write
+from leafusd.exchange.layout import ExportLayout
 
 from .conftest import run_cli
 
@@ -54,9 +55,10 @@ def test_small_rotations_survive_usds_orient_evaluation(tmp_path):
     tracks = scene.build_tracks(patterns, cfg)
     for angle in (5e-4, 2e-3):
         tracks.orientation[0, :] = [np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)]
-        usd.write_stage(tmp_path / "s.usdc", tracks, species=[s.name for s in cfg.species],
-                        textures=[("a.png", "b.png")] * len(cfg.species))
-        m = usd.read_leaf_transforms(tmp_path / "s.usdc", tracks.ids[:1], np.array([0.0]))[0, 0]
+        layout = ExportLayout(tracks=tracks, name="s", folder=tmp_path, species=tuple(s.name for s in cfg.species),
+                              textures=(("a.png", "b.png"),) * len(cfg.species), background=None)
+        usd_write.write_stage(tmp_path / "s.usdc", layout)
+        m = usd_read.read_leaf_transforms(tmp_path / "s.usdc", tracks.ids[:1], np.array([0.0]))[0, 0]
         got = np.arctan2(m[0, 1] / tracks.scale[0, 0, 0], m[0, 0] / tracks.scale[0, 0, 0])
         assert got == pytest.approx(angle, abs=1e-8)
 
@@ -93,7 +95,7 @@ def test_round_trip_gives_the_scene_models_transforms(exported):
     tracks = summary["tracks"]
     frames = np.arange(tracks.frames)
     for suffix in ("usda", "usdc"):
-        got = usd.read_leaf_transforms(out / f"autumn_street.{suffix}", tracks.ids, frames)
+        got = usd_read.read_leaf_transforms(out / f"autumn_street.{suffix}", tracks.ids, frames)
         for i in range(len(tracks.ids)):
             want = model_matrices(tracks, i, frames, hidden_scale_zero=True)
             assert_transform(np.transpose(got[i], (0, 2, 1)), want)
@@ -102,7 +104,7 @@ def test_round_trip_gives_the_scene_models_transforms(exported):
 def test_fractional_time_codes_interpolate_between_frames(exported):
     out, summary = exported
     tracks = summary["tracks"]
-    got = usd.read_leaf_transforms(out / "autumn_street.usdc", tracks.ids[:3], np.array([10.5]))
+    got = usd_read.read_leaf_transforms(out / "autumn_street.usdc", tracks.ids[:3], np.array([10.5]))
     for i in range(3):
         mid = 0.5 * (tracks.position[i, 10] + tracks.position[i, 11])
         np.testing.assert_allclose(got[i, 0, 3, :3], mid, atol=2e-6)
@@ -149,9 +151,9 @@ def test_cards_have_uvs_normals_extents_and_cutout_materials(exported):
 
 def test_every_stage_passes_usd_validation(exported):
     out, _ = exported
-    assert usd.validator_count(usdz=False) >= 26 and usd.validator_count(usdz=True) >= 29
+    assert usd_validate.validator_count(usdz=False) >= 26 and usd_validate.validator_count(usdz=True) >= 29
     for suffix in ("usda", "usdc", "usdz"):
-        assert usd.validate(out / f"autumn_street.{suffix}") == []
+        assert usd_validate.validate(out / f"autumn_street.{suffix}") == []
 
 
 def test_usdz_is_self_contained_with_a_usdc_root(exported, tmp_path):
@@ -160,14 +162,14 @@ def test_usdz_is_self_contained_with_a_usdc_root(exported, tmp_path):
     assert names[0] == "autumn_street.usdc" and sum(n.endswith(".png") for n in names) == 7
     moved = tmp_path / "elsewhere.usdz"
     shutil.copy(out / "autumn_street.usdz", moved)  # no textures beside it
-    assert usd.validate(moved) == []
+    assert usd_validate.validate(moved) == []
 
 
 def test_the_folder_can_be_moved(exported, tmp_path):
     out, _ = exported
     dst = tmp_path / "moved"
     shutil.copytree(out, dst)
-    assert usd.validate(dst / "autumn_street.usda") == []
+    assert usd_validate.validate(dst / "autumn_street.usda") == []
 
 
 def test_validation_catches_a_missing_texture(exported, tmp_path):
@@ -175,7 +177,7 @@ def test_validation_catches_a_missing_texture(exported, tmp_path):
     dst = tmp_path / "broken"
     shutil.copytree(out, dst)
     (dst / "textures" / "background.png").unlink()
-    errors = usd.validate(dst / "autumn_street.usda")
+    errors = usd_validate.validate(dst / "autumn_street.usda")
     assert any("background.png" in e for e in errors)
 
 
@@ -185,7 +187,7 @@ def test_pointinstancer_form(tmp_path):
     summary = export.export(patterns, cfg, tmp_path, formats=["usdc"], instancing="pointinstancer")
     tracks = summary["tracks"]
     path = tmp_path / "autumn_street.usdc"
-    assert usd.validate(path) == []
+    assert usd_validate.validate(path) == []
     stage = Usd.Stage.Open(str(path))
     inst = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Leaves/instancer"))
     assert inst.GetOrientationsAttr().GetTypeName() == Sdf.ValueTypeNames.QuathArray
@@ -208,7 +210,7 @@ def test_pointinstancer_form(tmp_path):
 
 
 def test_auto_instancing_switches_above_the_documented_count(tmp_path, monkeypatch):
-    monkeypatch.setattr(usd, "AUTO_POINTINSTANCER", 10)
+    monkeypatch.setattr(layout, "AUTO_POINTINSTANCER", 10)
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     small = export.export(patterns, scenefile.load_scene(SCENE, leaves=10, duration=1.0), tmp_path / "a",
                           formats=["usda"])
@@ -231,7 +233,7 @@ def test_tilt_mode_exports_and_validates(tmp_path):
                 str(SAMPLES / "scenes" / "cherry_blossom.toml"), "--leaves", "8", "--duration", "1", "--quiet")
     assert r.returncode == 0, r.stderr
     for suffix in ("usda", "usdc", "usdz"):
-        assert usd.validate(tmp_path / f"cherry_blossom.{suffix}") == []
+        assert usd_validate.validate(tmp_path / f"cherry_blossom.{suffix}") == []
 
 
 # ------------------------------------------------------------------------------------------- bad input
@@ -274,7 +276,7 @@ def test_no_half_written_stage_on_failure(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(usd, "_camera", boom)
+    monkeypatch.setattr(usd_write, "_camera", boom)
     with pytest.raises(RuntimeError):
         export.export(patterns, cfg, tmp_path, formats=["usda"], instancing="xform")
     assert list(tmp_path.glob("*.usda")) == [] and list(tmp_path.glob(".*.usda")) == []
@@ -287,7 +289,7 @@ def test_export_from_features_and_from_videos(tmp_path, footage):
     r = run_cli("export", str(footage), "-o", str(tmp_path / "v"), "--leaves", "4", "--duration", "0.5",
                 "--format", "usda", "--quiet")
     assert r.returncode == 0, r.stderr
-    assert usd.validate(tmp_path / "v" / "leaffall.usda") == []
+    assert usd_validate.validate(tmp_path / "v" / "leaffall.usda") == []
 
 
 def test_scene_model_is_what_usd_gets(exported):

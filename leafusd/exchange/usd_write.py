@@ -1,4 +1,4 @@
-"""USD stages of a scene's tracks (.usda, .usdc, .usdz), and their validation. The only module that imports pxr.
+"""Writing USD stages of an export (.usda, .usdc, .usdz). Only the ``usd_*`` modules import pxr.
 
 Stage layout
 ------------
@@ -9,7 +9,8 @@ is output frame f):
 - ``/World/Background``: the plate as an unlit-looking textured card behind the deepest layer (also named in the
   layer's customLayerData as ``leafusd:background``).
 - ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
-  opacity, with ``opacityThreshold`` 0.5 for cut-outs. Textures sit beside the stage under ``textures/``.
+  opacity, with ``opacityThreshold`` (the layout's cut-off, 0.5) for cut-outs. Textures sit beside the stage
+  under ``textures/``.
 - Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate`` (float3), ``orient`` (quatd: USD
   evaluates a quatf near identity through acos of its float real part, up to 3e-4 rad off) and ``scale`` (float3) at
   every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
@@ -25,8 +26,10 @@ is output frame f):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -36,19 +39,16 @@ from ..errors import InputError
 from ..scene import card_geometry
 
 try:
-    from pxr import Ar, Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdUtils, UsdValidation, Vt
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, Vt
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
 from . import usdtext
 from .jsonio import atomic_path
+from .layout import ExportLayout
 
-#: ``auto`` instancing picks the PointInstancer above this many leaves.
-AUTO_POINTINSTANCER = 2000
 #: A show/hide step is authored as two samples this many frames apart, so it does not fade over a frame.
 STEP = 1e-3
-
-OPACITY_THRESHOLD = 0.5
 FOCAL_MM = 35.0
 
 
@@ -70,7 +70,8 @@ def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_ba
     return mesh
 
 
-def _material(stage: Usd.Stage, path: str, texture: str, *, cutout: bool) -> UsdShade.Material:
+def _material(stage: Usd.Stage, path: str, texture: str, *, cutoff: float | None) -> UsdShade.Material:
+    """A UsdPreviewSurface of ``texture``; a cut-out at alpha ``cutoff``, or opaque when it is None."""
     material = UsdShade.Material.Define(stage, path)
     shader = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
     shader.CreateIdAttr("UsdPreviewSurface")
@@ -89,10 +90,10 @@ def _material(stage: Usd.Stage, path: str, texture: str, *, cutout: bool) -> Usd
     rgb = tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
     shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
     shader.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
-    if cutout:
+    if cutoff is not None:
         alpha = tex.CreateOutput("a", Sdf.ValueTypeNames.Float)
         shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(alpha)
-        shader.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(OPACITY_THRESHOLD)
+        shader.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(cutoff)
     material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
     return material
 
@@ -101,14 +102,15 @@ def _bind(prim: Usd.Prim, material: UsdShade.Material) -> None:
     UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
 
 
-def _camera(stage: Usd.Stage, tracks) -> None:
+def _camera(stage: Usd.Stage, layout: ExportLayout) -> None:
+    tracks = layout.tracks
     cam = UsdGeom.Camera.Define(stage, "/World/Camera")
     fov, aspect = tracks.camera["fov"], tracks.camera["aspect"]
     vertical = 2.0 * FOCAL_MM * np.tan(np.radians(fov) / 2.0)
     cam.CreateFocalLengthAttr(FOCAL_MM)
     cam.CreateVerticalApertureAttr(float(vertical))
     cam.CreateHorizontalApertureAttr(float(vertical * aspect))
-    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 1000.0))
+    cam.CreateClippingRangeAttr(Gf.Vec2f(*layout.clip))
     cam.CreateProjectionAttr(UsdGeom.Tokens.perspective)
     UsdGeom.Xformable(cam).AddTranslateOp().Set(Gf.Vec3d(*tracks.camera["position"]))
 
@@ -118,7 +120,7 @@ def _background(stage: Usd.Stage, tracks, texture: str, aspect_image: float) -> 
     xf = UsdGeom.Xform.Define(stage, "/World/Background")
     xf.AddTranslateOp().Set(Gf.Vec3d(*centre.tolist()))
     mesh = _mesh(stage, "/World/Background/plate", w, h)
-    _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutout=False))
+    _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutoff=None))
 
 
 def _stage_metadata(stage: Usd.Stage, tracks, name: str) -> None:
@@ -199,21 +201,23 @@ def _card_mesh(name: str, body: str, side: tuple[bool, list[int]] | None) -> str
     return "\n".join(lines) + "\n}"
 
 
-def _leaves_text(tracks, species: list[str]) -> str:
+def _leaves_text(layout: ExportLayout) -> str:
     """``/World/Leaves`` of the Xform form as USD text: each leaf Xform with its metadata, its time-sampled
     translate, orient, scale and visibility, and its two card meshes."""
-    sprite_mode = tracks.mode == "sprite"
+    tracks, species, sides = layout.tracks, layout.species, layout.side_shown
     scale = tracks.exported_scale().astype(np.float32)
     translate = usdtext.frame_samples(tracks.position.astype(np.float32))
     # quatd, not quatf: USD turns an orient into a matrix through acos(real part), which a float32 real part
     # near 1 leaves up to 3e-4 rad off for small rotations; (w, x, y, z), as USD text spells quaternions
-    orient = usdtext.frame_samples(tracks.orientation)
+    orient = usdtext.frame_samples(layout.rotation_wxyz)
     scales = usdtext.frame_samples(scale)
+    turned = not layout.sides_face_camera
     cards = [(_card_text(card_geometry(length, width), f"/World/Looks/{name}_front"),
-              _card_text(card_geometry(length, width, facing_back=not sprite_mode), f"/World/Looks/{name}_back"))
+              _card_text(card_geometry(length, width, facing_back=turned), f"/World/Looks/{name}_back"))
              for (length, width), name in zip(tracks.card, species, strict=True)]
-    visible, front = tracks.visible, tracks.front
-    visible_changes, front_changes = _changes(visible), _changes(front)
+    visible = tracks.visible
+    visible_changes = _changes(visible)
+    side_changes = [_changes(shown) for shown in sides] if sides is not None else None
     parts = ['#usda 1.0\ndef Xform "World"\n{\ndef Scope "Leaves"\n{']
     for i, leaf in enumerate(tracks.ids):
         k = int(tracks.species[i])
@@ -233,21 +237,22 @@ def _leaves_text(tracks, species: list[str]) -> str:
             f"quatd xformOp:orient.timeSamples = {{\n{orient[i]}\n}}",
             f"float3 xformOp:scale.timeSamples = {{\n{steps}{scales[i]}\n}}",
             'uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:orient", "xformOp:scale"]',
-            _card_mesh(f"{leaf}_front", cards[k][0], (front[i, 0], front_changes[i]) if sprite_mode else None),
-            _card_mesh(f"{leaf}_back", cards[k][1], (not front[i, 0], front_changes[i]) if sprite_mode else None),
+            *(_card_mesh(f"{leaf}_{side}", cards[k][s], None if sides is None else
+                         (bool(sides[s][i, 0]), side_changes[s][i])) for s, side in enumerate(("front", "back"))),
             "}",
         ]
     parts.append("}\n}\n")
     return "\n".join(parts)
 
 
-def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple]) -> None:
+def _instancer(stage: Usd.Stage, layout: ExportLayout, looks: list[tuple]) -> None:
+    tracks = layout.tracks
     UsdGeom.Scope.Define(stage, "/World/Leaves")
     inst = UsdGeom.PointInstancer.Define(stage, "/World/Leaves/instancer")
     protos = UsdGeom.Scope.Define(stage, "/World/Leaves/instancer/Prototypes")
     targets = []
-    sprite_mode = tracks.mode == "sprite"
-    for k, name in enumerate(species):
+    sprite_mode = layout.sides_face_camera
+    for k, name in enumerate(layout.species):
         length, width = tracks.card[k]
         if sprite_mode:  # one prototype per side: protoIndices swap them
             for side, back in (("front", False), ("back", True)):
@@ -275,12 +280,11 @@ def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple])
             out[:, s: s + 512] = np.swapaxes(a[s: s + 512], 0, 1)
         return out
 
-    quat = by_frame(tracks.orientation[..., [1, 2, 3, 0]], np.float16)  # (x, y, z, w): Vt's quath layout
+    quat = by_frame(layout.rotation_xyzw, np.float16)  # Vt's quath layout
     pos = by_frame(tracks.position, np.float32)
     scale = by_frame(tracks.scale, np.float32)
     vel = by_frame(tracks.velocity, np.float32)
-    side = np.where(tracks.front, 0, 1) if sprite_mode else np.zeros(tracks.front.shape, dtype=np.int64)
-    proto = by_frame(tracks.species[:, None] * (2 if sprite_mode else 1) + side, np.int32)
+    proto = by_frame(tracks.species[:, None] * (2 if sprite_mode else 1) + layout.side_index, np.int32)
     hidden = by_frame(~tracks.visible, bool)
     ids = np.arange(n, dtype=np.int64)
     with Sdf.ChangeBlock():
@@ -294,49 +298,40 @@ def _instancer(stage: Usd.Stage, tracks, species: list[str], looks: list[tuple])
             layer.SetTimeSample(paths[5], time, Vt.Int64Array.FromNumpy(ids[hidden[f]]))
 
 
-def write_stage(
-    path: str | os.PathLike, tracks, *, species: list[str], textures: list[tuple[str, str]],
-    background: tuple[str, float] | None = None, instancing: str = "xform", name: str = "leaffall",
-) -> None:
-    """Author the tracks as a USD stage at ``path`` (.usda or .usdc), atomically.
-
-    Parameters
-    ----------
-    species : names, one per species index of the tracks
-    textures : (front, back) texture paths relative to the stage, one pair per species
-    background : (texture path relative to the stage, width / height of the image), or None
-    instancing : "xform" or "pointinstancer"
-    """
+def write_stage(path: str | os.PathLike, layout: ExportLayout) -> None:
+    """Author an export as a USD stage at ``path`` (.usda or .usdc), atomically, in the layout's instancing form
+    (``xform`` or ``pointinstancer``), with texture paths relative to the stage as the layout gives them."""
     path = Path(path)
-    if instancing not in ("xform", "pointinstancer"):
-        raise InputError(f"--instancing must be one of auto, pointinstancer, xform; got {instancing!r}")
+    if layout.instancing not in ("xform", "pointinstancer"):
+        raise InputError(f"instancing must be one of pointinstancer, xform; got {layout.instancing!r}")
+    tracks, name = layout.tracks, layout.name
     with atomic_path(path) as tmp:
-        if instancing == "xform":  # the leaves first, read from USD text (see _leaves_text), then the rest
-            layer = Sdf.Layer.CreateAnonymous(".usda")
-            layer.ImportFromString(_leaves_text(tracks, species))
+        if layout.instancing == "xform":  # the leaves first, read from USD text (see _leaves_text), then the rest
+            stage_layer = Sdf.Layer.CreateAnonymous(".usda")
+            stage_layer.ImportFromString(_leaves_text(layout))
             # compose only what the Usd API authors next, not the thousands of leaves
             mask = Usd.StagePopulationMask([Sdf.Path(f"/World/{p}") for p in ("Looks", "Camera", "Background")])
-            stage = Usd.Stage.OpenMasked(layer, mask)
+            stage = Usd.Stage.OpenMasked(stage_layer, mask)
         else:
             stage = Usd.Stage.CreateNew(str(tmp))
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
         _stage_metadata(stage, tracks, name)
         UsdGeom.Scope.Define(stage, "/World/Looks")
-        looks = [(_material(stage, f"/World/Looks/{n}_front", f, cutout=True),
-                  _material(stage, f"/World/Looks/{n}_back", b, cutout=True)) for n, (f, b) in zip(
-                      species, textures, strict=True)]
-        _camera(stage, tracks)
-        data = {"leafusd:name": name, "leafusd:mode": tracks.mode, "leafusd:instancing": instancing}
-        if background is not None:
-            _background(stage, tracks, background[0], background[1])
-            data["leafusd:background"] = background[0]
+        looks = [(_material(stage, f"/World/Looks/{n}_front", f, cutoff=layout.cutoff),
+                  _material(stage, f"/World/Looks/{n}_back", b, cutoff=layout.cutoff)) for n, (f, b) in zip(
+                      layout.species, layout.textures, strict=True)]
+        _camera(stage, layout)
+        data = {"leafusd:name": name, "leafusd:mode": tracks.mode, "leafusd:instancing": layout.instancing}
+        if layout.background is not None:
+            _background(stage, tracks, *layout.background)
+            data["leafusd:background"] = layout.background[0]
         stage.GetRootLayer().customLayerData = data
-        if instancing == "pointinstancer":
-            _instancer(stage, tracks, species, looks)
-        if instancing == "xform":  # into a layer of the file's own format (Save refuses text data as .usdc)
+        if layout.instancing == "pointinstancer":
+            _instancer(stage, layout, looks)
+        if layout.instancing == "xform":  # into a layer of the file's own format (Save refuses text data as .usdc)
             saved = Sdf.Layer.CreateNew(str(tmp))
-            saved.TransferContent(layer)
+            saved.TransferContent(stage_layer)
             saved.Save()
         else:
             stage.GetRootLayer().Save()
@@ -372,231 +367,16 @@ def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
             raise InputError(f"{path}: UsdUtils could not package {source}: {quiet.text.strip()}")
 
 
-# ---------------------------------------------------------------------------------------------- validation
-def validate(path: str | os.PathLike, *, usdz: bool | None = None) -> list[str]:
-    """Run every UsdValidation validator that loads; return the errors (warnings are not errors).
-
-    A .usdz also gets the package validators (keyword ``UsdzValidators``: root layer, file types, encapsulation),
-    the checks ARKit's packaging rules make. Each finding is ``"<validator>: <message> (<site>)"``.
-    """
-    usdz = str(path).lower().endswith(".usdz") if usdz is None else usdz
-    registry = UsdValidation.ValidationRegistry()
-    names = [m.name for m in registry.GetAllValidatorMetadata()
-             if usdz or "UsdzValidators" not in list(m.GetKeywords())]
-    validators = registry.GetOrLoadValidatorsByName(names)
-    try:
-        stage = open_stage(path)
-    except InputError as e:
-        return [str(e)]
-    errors = UsdValidation.ValidationContext(list(validators)).Validate(stage)
-    found = [f"{path}: USD cannot resolve the asset {a!r}" for a in _unresolved_assets(stage)]
-    for e in errors:
-        if e.GetType() == UsdValidation.ValidationErrorType.Error:
-            sites = "; ".join(str(s.GetPrim().GetPath()) if s.IsPrim() else str(s.GetLayer().identifier)
-                              for s in e.GetSites()) if e.GetSites() else ""
-            validator = e.GetValidator()
-            vname = validator.GetMetadata().name if validator else e.GetName()
-            found.append(f"{vname}: {e.GetMessage()}" + (f" ({sites})" if sites else ""))
-    return found
 
 
-def validator_count(*, usdz: bool) -> int:
-    registry = UsdValidation.ValidationRegistry()
-    return sum(1 for m in registry.GetAllValidatorMetadata() if usdz or "UsdzValidators" not in list(m.GetKeywords()))
-
-
-def open_stage(path: str | os.PathLike) -> Usd.Stage:
-    """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file."""
-    try:
-        stage = Usd.Stage.Open(str(path))
-    except Tf.ErrorException as e:
-        detail = " ".join(str(e).split())
-        raise InputError(f"{path}: USD cannot open the file ({detail[-300:]})") from None
-    if stage is None:
-        raise InputError(f"{path}: USD cannot open the file")
-    return stage
-
-
-def _unresolved_assets(stage: Usd.Stage) -> list[str]:
-    """Texture (asset-valued) inputs whose file USD's resolver cannot find."""
-    missing = []
-    for prim in stage.Traverse():
-        for attr in prim.GetAttributes():
-            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
-                value = attr.Get()
-                if value and value.path and not value.resolvedPath:
-                    missing.append(value.path)
-    return missing
-
-
-# ---------------------------------------------------------------------------------------------- reading back
-def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: np.ndarray) -> np.ndarray:
-    """World matrices (row-vector convention, as USD) of leaves at (fractional) time codes: (L, F, 4, 4)."""
-    stage = open_stage(path)
-    out = np.empty((len(leaf_ids), len(frames), 4, 4))
-    for j, f in enumerate(frames):
-        cache = UsdGeom.XformCache(Usd.TimeCode(float(f)))
-        for i, leaf in enumerate(leaf_ids):
-            prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
-            out[i, j] = np.array(cache.GetLocalToWorldTransform(prim))
-    return out
-
-
-def _texture_of(prim: Usd.Prim) -> tuple[str | None, float | None, tuple | None]:
-    """The bound material's texture file (resolved), its opacity threshold (None: opaque) and its constant
-    diffuse colour when it has no texture."""
-    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
-    if not material:
-        return None, None, None
-    surface = material.ComputeSurfaceSource()[0]
-    if not surface:
-        return None, None, None
-    file, threshold, colour = None, None, None
-    diffuse = surface.GetInput("diffuseColor")
-    if diffuse:
-        source = diffuse.GetConnectedSource()
-        if source and source[0]:
-            tex = UsdShade.Shader(source[0].GetPrim())
-            f = tex.GetInput("file")
-            if f and f.Get() is not None:
-                asset = f.Get()
-                file = asset.resolvedPath or asset.path
-                if not asset.resolvedPath:
-                    raise InputError(f"{prim.GetStage().GetRootLayer().identifier}: the texture {asset.path!r} of "
-                                     f"{prim.GetPath()} cannot be found")
-        elif diffuse.Get() is not None:
-            colour = tuple(diffuse.Get())
-    opacity = surface.GetInput("opacity")
-    if opacity and (opacity.HasConnectedSource() or (opacity.Get() is not None and opacity.Get() < 1)):
-        thr = surface.GetInput("opacityThreshold")
-        threshold = float(thr.Get()) if thr and thr.Get() is not None and thr.Get() > 0 else 0.5
-    return file, threshold, colour
-
-
-def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """points (n, 3), uv (n, 2) in image space (v down) and triangles (t, 3) of a mesh; face-varying UVs are
-    split per corner."""
-    points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
-    counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
-    indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
-    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
-    uv = np.zeros((len(points), 2))
-    if st and st.HasValue():
-        values = np.array(st.ComputeFlattened(time), dtype=np.float64).reshape(-1, 2)
-        if st.GetInterpolation() == UsdGeom.Tokens.faceVarying and len(values) == len(indices):
-            points, uv, indices = points[indices], values, np.arange(len(indices))
-        elif len(values) == len(points):
-            uv = values
-    uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])  # USD's v runs up the image
-    faces, start = [], 0
-    for c in counts:  # fans
-        faces += [[indices[start], indices[start + j], indices[start + j + 1]] for j in range(1, c - 1)]
-        start += c
-    return points, uv, np.array(faces, dtype=np.int64).reshape(-1, 3)
-
-
-def _read_texture(resolved: str) -> np.ndarray:
-    """A texture by its resolved path, a file or a file inside a .usdz (``pkg.usdz[inner.png]``): RGBA uint8."""
-    from . import image
-
-    asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
-    if not asset:
-        raise InputError(f"{resolved}: cannot read the texture (missing)")
-    return image.decode_rgba(asset.GetBuffer(), resolved)
-
-
-def read_render_scene(path: str | os.PathLike):
-    """A stage as a :class:`leafusd.compositor.RenderScene`: every mesh (and every PointInstancer instance of a
-    prototype mesh) as a textured card, with its world matrix and visibility at each time code from the start to
-    the end, through pxr's xform cache; the first camera."""
-    from ..compositor import Camera, Card, RenderScene, default_camera
-
+def write_usdz_asset(path: str | os.PathLike, layout: ExportLayout) -> None:
+    """An export as an ARKit .usdz: the Xform form (ARKit has no PointInstancer), written as a .usdc in a scratch
+    folder inside the export folder, beside the textures it names, then packaged with them."""
     path = Path(path)
-    stage = open_stage(path)
-    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
-    if not stage.HasAuthoredTimeCodeRange():
-        start, end = 0.0, 0.0
-    frames = int(round(end - start)) + 1
-    times = [Usd.TimeCode(start + f) for f in range(frames)]
-    caches = [UsdGeom.XformCache(t) for t in times]
-    textures: dict[str, np.ndarray] = {}
-
-    def texture(prim):
-        file, threshold, colour = _texture_of(prim)
-        if file is None:
-            rgb = np.clip(np.array(colour or (1.0, 1.0, 1.0)) * 255, 0, 255).astype(np.uint8)
-            return np.concatenate([rgb, [255]]).astype(np.uint8).reshape(1, 1, 4), threshold
-        if file not in textures:
-            textures[file] = _read_texture(file)
-        return textures[file], threshold
-
-    cards = []
-    instancers = []
-    it = iter(Usd.PrimRange(stage.GetPseudoRoot()))
-    for prim in it:
-        if prim.IsA(UsdGeom.PointInstancer):
-            instancers.append(UsdGeom.PointInstancer(prim))
-            it.PruneChildren()  # prototypes are drawn only as instances
-            continue
-        if not prim.IsA(UsdGeom.Mesh):
-            continue
-        mesh = UsdGeom.Mesh(prim)
-        points, uv, faces = _mesh_card_geometry(mesh, Usd.TimeCode.Default())
-        if not len(faces):
-            continue
-        tex, threshold = texture(prim)
-        img = UsdGeom.Imageable(prim)
-        world = np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
-        visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
-        cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex, cutoff=threshold,
-                          world=world, visible=visible))
-    for inst in instancers:
-        targets = inst.GetPrototypesRel().GetTargets()
-        protos = []  # per prototype: its meshes (local-to-prototype matrix, card geometry, texture)
-        for target in targets:
-            root = stage.GetPrimAtPath(target)
-            meshes = []
-            for p in Usd.PrimRange(root):
-                if p.IsA(UsdGeom.Mesh):
-                    rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
-                        else np.eye(4)
-                    meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
-                                   texture(p)))
-            protos.append(meshes)
-        parent = np.array([np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches])  # (F, 4, 4)
-        # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
-        xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
-            t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)) for t in times])
-        xforms = parent[:, None] @ np.swapaxes(xforms, -1, -2)
-        proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
-        count = proto_index.shape[1] if frames else 0
-        ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
-        shown = np.ones((frames, count), bool)  # not in invisibleIds
-        for f, t in enumerate(times):
-            hidden = np.array(invisible_attr.Get(t) or [], dtype=np.int64)
-            if hidden.size:
-                ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
-                shown[f] = ~np.isin(ids, hidden)
-        for i in range(count):
-            for pidx in np.unique(proto_index[:, i]).tolist():
-                visible = (proto_index[:, i] == pidx) & shown[:, i]
-                for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
-                    cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
-                                      faces=faces, texture=tex, cutoff=threshold, world=xforms[:, i] @ rel,
-                                      visible=visible))
-    if not cards:
-        raise InputError(f"{path}: the stage has no mesh to draw")
-    camera = None
-    for prim in stage.Traverse():
-        if prim.IsA(UsdGeom.Camera):
-            gf = UsdGeom.Camera(prim).GetCamera(times[0])
-            m = np.array(gf.transform).T
-            m[:3, :3] /= np.linalg.norm(m[:3, :3], axis=0)
-            camera = Camera(world=m, fov=float(gf.GetFieldOfView(Gf.Camera.FOVVertical)), aspect=float(gf.aspectRatio),
-                            near=float(gf.clippingRange.min))
-            break
-    if camera is None:
-        camera = default_camera(cards)
-    data = stage.GetRootLayer().customLayerData
-    return RenderScene(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),
-                       frames=frames, cards=cards, camera=camera, source=str(path))
+    scratch = Path(tempfile.mkdtemp(prefix=".usdz-", dir=layout.folder))
+    try:
+        src = scratch / f"{layout.name}.usdc"
+        write_stage(src, dataclasses.replace(layout.seen_from(".."), instancing="xform"))
+        write_usdz(src, path)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)

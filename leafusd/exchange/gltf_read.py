@@ -1,0 +1,265 @@
+"""Reading glTF 2.0 files (.glb, .gltf) back into the renderer-neutral :class:`~leafusd.renderscene.RenderScene`:
+the node hierarchy, the first animation sampled in numpy (LINEAR, STEP and CUBICSPLINE), the textures and the
+first camera. pygltflib parses the container.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import pygltflib as gl
+except ImportError:  # pragma: no cover - pygltflib is a dependency
+    raise ImportError("reading glTF needs pygltflib: pip install pygltflib") from None
+
+from ..errors import InputError
+from ..renderscene import BLEND_CUTOFF, DEFAULT_ASPECT, Card, RenderScene, SceneBuilder, camera_at, flat_texture
+from . import image
+
+#: The frame rate of a file that does not say its own (leafusd writes ``scenes[0].extras.leafusd.fps``).
+DEFAULT_FPS = 30.0
+
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+class _Reader:
+    """The arrays of a glTF file: accessors as (count, n) float64, images as RGBA uint8."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        try:
+            self.doc = gl.GLTF2.load(str(path))
+        except Exception as e:  # pygltflib raises whatever its parser meets
+            raise InputError(f"{path}: not a readable glTF file ({type(e).__name__}: {e})") from None
+        if self.doc is None or not self.doc.asset or not str(self.doc.asset.version).startswith("2"):
+            raise InputError(f"{path}: not a glTF 2.0 file")
+        self._buffers: dict[int, bytes] = {}
+
+    def buffer(self, index: int) -> bytes:
+        if index not in self._buffers:
+            buf = self.doc.buffers[index]
+            if buf.uri is None:
+                data = self.doc.binary_blob()
+                if data is None:
+                    raise InputError(f"{self.path}: buffer {index} has no data (a GLB without its BIN chunk)")
+            elif buf.uri.startswith("data:"):
+                data = self.doc.decode_data_uri(buf.uri)
+            else:
+                try:
+                    data = (self.path.parent / buf.uri).read_bytes()
+                except OSError as e:
+                    raise InputError(f"{self.path.parent / buf.uri}: cannot read the buffer ({e.strerror})") from None
+            if len(data) < buf.byteLength:
+                raise InputError(f"{self.path}: buffer {index} holds {len(data)} bytes, not {buf.byteLength}")
+            self._buffers[index] = bytes(data)
+        return self._buffers[index]
+
+    def view_bytes(self, index: int) -> bytes:
+        v = self.doc.bufferViews[index]
+        start = v.byteOffset or 0
+        return self.buffer(v.buffer)[start: start + v.byteLength]
+
+    def accessor(self, index: int) -> np.ndarray:
+        acc = self.doc.accessors[index]
+        n = _WIDTH[acc.type]
+        dtype = np.dtype(_COMPONENTS[acc.componentType])
+        if acc.bufferView is None:
+            return np.zeros((acc.count, n))
+        v = self.doc.bufferViews[acc.bufferView]
+        data = self.buffer(v.buffer)
+        start = (v.byteOffset or 0) + (acc.byteOffset or 0)
+        stride = v.byteStride or n * dtype.itemsize
+        if start + stride * (acc.count - 1) + n * dtype.itemsize > len(data):
+            raise InputError(f"{self.path}: accessor {index} reaches past the end of its buffer")
+        rows = np.ndarray((acc.count, n), dtype, buffer=data, offset=start, strides=(stride, dtype.itemsize))
+        out = rows.astype(np.float64)
+        if acc.normalized and dtype.kind in "iu":
+            out = np.maximum(out / np.iinfo(dtype).max, -1.0)
+        return out
+
+    def image(self, index: int) -> np.ndarray:
+        im = self.doc.images[index]
+        if im.bufferView is not None:
+            data, where = self.view_bytes(im.bufferView), f"{self.path} image {index}"
+        elif im.uri and im.uri.startswith("data:"):
+            data, where = self.doc.decode_data_uri(im.uri), f"{self.path} image {index}"
+        elif im.uri:
+            file = self.path.parent / im.uri
+            try:
+                data = file.read_bytes()
+            except OSError as e:
+                raise InputError(f"{file}: cannot read the texture ({e.strerror})") from None
+            where = str(file)
+        else:
+            raise InputError(f"{self.path}: image {index} has neither data nor a URI")
+        return image.decode_rgba(data, where)
+
+
+def sample(times: np.ndarray, inputs: np.ndarray, outputs: np.ndarray, interpolation: str, *,
+           rotation: bool = False) -> np.ndarray:
+    """A glTF animation sampler at ``times`` (T,): inputs (K,), outputs (K, n) (CUBICSPLINE: (3K, n), in-tangent,
+    value, out-tangent per key). LINEAR rotations slerp (shortest arc); values are held outside the keys. (T, n)"""
+    interpolation = interpolation or "LINEAR"
+    k = len(inputs)
+    values = outputs.reshape(k, 3, -1)[:, 1] if interpolation == "CUBICSPLINE" else outputs
+    if k == 1:
+        return np.repeat(values[:1], len(times), axis=0)
+    i = np.clip(np.searchsorted(inputs, times, side="right") - 1, 0, k - 2)
+    dt = inputs[i + 1] - inputs[i]
+    u = np.clip((times - inputs[i]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)[:, None]
+    if interpolation == "STEP":
+        j = np.clip(np.searchsorted(inputs, times, side="right") - 1, 0, k - 1)
+        return values[j].copy()
+    if interpolation == "CUBICSPLINE":
+        tri = outputs.reshape(k, 3, -1)
+        p0, m0 = tri[i, 1], tri[i, 2] * dt[:, None]
+        p1, m1 = tri[i + 1, 1], tri[i + 1, 0] * dt[:, None]
+        u2, u3 = u * u, u * u * u
+        out = (2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * m1
+        return out / np.linalg.norm(out, axis=1, keepdims=True) if rotation else out
+    if interpolation != "LINEAR":
+        raise InputError(f"animation interpolation must be LINEAR, STEP or CUBICSPLINE, not {interpolation!r}")
+    a, b = values[i], values[i + 1]
+    if not rotation:
+        return (1 - u) * a + u * b
+    d = np.sum(a * b, axis=1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    angle = np.arccos(np.clip(d, -1.0, 1.0))
+    small = angle < 1e-9
+    sin = np.where(small, 1.0, np.sin(angle))
+    wa = np.where(small, 1 - u, np.sin((1 - u) * angle) / sin)
+    wb = np.where(small, u, np.sin(u * angle) / sin)
+    q = wa * a + wb * b
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Column-vector matrices T·R·S from (F, 3), (F, 4) quaternions (x, y, z, w) and (F, 3): (F, 4, 4)."""
+    x, y, z, w = (r / np.linalg.norm(r, axis=1, keepdims=True)).T
+    m = np.zeros((len(t), 4, 4))
+    m[:, 0, 0], m[:, 0, 1], m[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    m[:, 2, 0], m[:, 2, 1], m[:, 2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    m[:, :3, :3] *= s[:, None, :]
+    m[:, :3, 3] = t
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def read_render_scene(path: str | os.PathLike) -> RenderScene:
+    """A glTF file as a :class:`~leafusd.renderscene.RenderScene`: every mesh primitive as a textured card with
+    its world matrix at each output frame (the first animation, sampled in numpy), and the first camera, at the
+    file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, or its JSON breaks the structure glTF requires (an index out of range, an
+        unknown accessor type or component type, a malformed value); the message names the file.
+    """
+    try:
+        return _read_render_scene(Path(path))
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as e:
+        raise InputError(f"{path}: not a well-formed glTF file ({type(e).__name__}: {e})") from None
+
+
+def _read_render_scene(path: Path) -> RenderScene:
+    r = _Reader(path)
+    doc = r.doc
+    scene_index = doc.scene or 0
+    if not doc.scenes:
+        raise InputError(f"{path}: the glTF file has no scene")
+    scene = doc.scenes[scene_index]
+    meta = (scene.extras or {}).get("leafusd", {}) if isinstance(scene.extras, dict) else {}
+    fps = float(meta.get("fps") or DEFAULT_FPS)
+    anim = doc.animations[0] if doc.animations else None
+    end = 0.0
+    if anim:
+        end = max(float(r.accessor(s.input)[:, 0].max()) for s in anim.samplers)
+    frames = int(meta.get("frames") or (round(end * fps) + 1))
+    times = np.arange(frames) / fps
+
+    # local matrices: static from the node, animated paths sampled
+    n = len(doc.nodes)
+    trs = []
+    for node in doc.nodes:
+        if node.matrix and len(node.matrix) == 16:
+            trs.append(np.array(node.matrix, dtype=np.float64).reshape(4, 4).T)  # column-major in the file
+        else:
+            trs.append([np.array(node.translation or [0, 0, 0], np.float64),
+                        np.array(node.rotation or [0, 0, 0, 1], np.float64),
+                        np.array(node.scale or [1, 1, 1], np.float64)])
+    animated: dict[int, dict[str, np.ndarray]] = {}
+    if anim:
+        for ch in anim.channels:
+            target = ch.target
+            if target.node is None or target.path not in ("translation", "rotation", "scale"):
+                continue  # weights and extensions are not drawn
+            smp = anim.samplers[ch.sampler]
+            values = sample(times, r.accessor(smp.input)[:, 0], r.accessor(smp.output), smp.interpolation,
+                            rotation=target.path == "rotation")
+            animated.setdefault(target.node, {})[target.path] = values
+    local = np.empty((n, frames, 4, 4))
+    for k in range(n):
+        if isinstance(trs[k], np.ndarray):
+            local[k] = trs[k]
+            continue
+        t, q, s = trs[k]
+        paths = animated.get(k, {})
+        local[k] = trs_matrices(paths.get("translation", np.tile(t, (frames, 1))),
+                                paths.get("rotation", np.tile(q, (frames, 1))),
+                                paths.get("scale", np.tile(s, (frames, 1))))
+    world = np.full((n, frames, 4, 4), np.nan)
+    stack = [(k, np.broadcast_to(np.eye(4), (frames, 4, 4))) for k in scene.nodes]
+    seen: set[int] = set()
+    while stack:
+        k, parent = stack.pop()
+        if k in seen:  # glTF node trees are trees: a node reached twice is a cycle or a shared child
+            raise InputError(f"{path}: node {k} is reached twice in the node hierarchy (a cycle or a shared child)")
+        seen.add(k)
+        world[k] = parent @ local[k]
+        stack.extend((c, world[k]) for c in doc.nodes[k].children or [])
+
+    scene = SceneBuilder(path, kind="glTF file")
+    for k, node in enumerate(doc.nodes):
+        if node.mesh is None or np.isnan(world[k]).any():
+            continue
+        for p, prim in enumerate(doc.meshes[node.mesh].primitives):
+            if (prim.mode if prim.mode is not None else 4) != 4 or prim.attributes.POSITION is None:
+                continue
+            points = r.accessor(prim.attributes.POSITION)
+            uv = (r.accessor(prim.attributes.TEXCOORD_0) if prim.attributes.TEXCOORD_0 is not None
+                  else np.zeros((len(points), 2)))
+            faces = (r.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None
+                     else np.arange(len(points))).reshape(-1, 3)
+            texture, cutoff = flat_texture(), None
+            if prim.material is not None:
+                mat = doc.materials[prim.material]
+                pbr = mat.pbrMetallicRoughness
+                factor = np.array(pbr.baseColorFactor if pbr and pbr.baseColorFactor else [1, 1, 1, 1])
+                if pbr and pbr.baseColorTexture is not None:
+                    source = doc.textures[pbr.baseColorTexture.index].source
+                    texture = scene.texture(source, lambda source=source: r.image(source))
+                if not np.allclose(factor, 1.0):
+                    texture = np.clip(texture * factor, 0, 255).astype(np.uint8)
+                if mat.alphaMode in ("MASK", "BLEND"):  # BLEND is drawn as a cut-out at 0.5
+                    cutoff = float(mat.alphaCutoff if mat.alphaCutoff is not None and mat.alphaMode == "MASK"
+                                   else BLEND_CUTOFF)
+            name = node.name or f"node_{k}"
+            scene.cards.append(Card(
+                name=name if len(doc.meshes[node.mesh].primitives) == 1 else f"{name}/{p}", points=points, uv=uv,
+                faces=faces, texture=texture, cutoff=cutoff, world=world[k], visible=np.ones(frames, bool)))
+    for k, node in enumerate(doc.nodes):
+        if node.camera is not None and not np.isnan(world[k]).any():
+            cam = doc.cameras[node.camera]
+            if cam.type == "perspective" and cam.perspective is not None:
+                scene.camera = camera_at(world[k][0], fov=np.degrees(cam.perspective.yfov),
+                                         aspect=cam.perspective.aspectRatio or DEFAULT_ASPECT,
+                                         near=cam.perspective.znear or 0.01)
+                break
+    return scene.finish(name=str(meta.get("name") or path.stem), fps=fps, frames=frames)

@@ -1,0 +1,296 @@
+"""Writing glTF 2.0 assets (.glb, .gltf) of an export, with pygltflib.
+
+pygltflib holds the object model and writes the container (JSON, GLB chunks and their padding). The arrays, the
+accessors' min/max and the 4-byte alignment of every buffer view are laid out here, since pygltflib leaves them
+to its caller. (trimesh writes glTF geometry but has no animation API.)
+
+Asset layout, the same scene as the USD stage
+---------------------------------------------
+glTF is Y-up in metres, as the scene is; output frame f is at time f / fps.
+
+- ``World`` (the scene's one root) with children ``Camera`` (a perspective camera at the scene camera, looking
+  along -Z), ``Background`` (translated; child ``plate``, the plate's card, when the scene has one) and ``Leaves``.
+- ``Leaves/leaf_NNNN``: one node per leaf with ``extras.leafusd`` = ``layer``, ``depthCoefficient``,
+  ``species``, ``appearFrame``, ``patterns``; children ``leaf_NNNN_front`` and ``leaf_NNNN_back``, single-sided
+  card meshes (in sprite mode both face the camera; in tilt mode they are back to back and the card turns over).
+- One animation: translation, rotation and scale of every leaf at every output frame, LINEAR, on one shared time
+  accessor; the leaf's scale is zero while it is hidden, as in the USD stage. Each side node has a STEP scale
+  channel of 0 or 1: it shows while the leaf is visible and that side is the one shown. A side that never
+  changes has no channel.
+- Materials: ``KHR_materials_unlit``, the sprite as ``baseColorTexture``, ``alphaMode`` MASK with
+  ``alphaCutoff`` the layout's cut-off, 0.5 (the USD materials' ``opacityThreshold``); the plate is OPAQUE.
+- The scene's ``extras.leafusd`` holds ``name``, ``mode``, ``fps``, ``frames`` and ``background``.
+
+A .glb embeds its textures; a .gltf has ``<name>.bin`` beside it and names the textures by relative URI
+(``textures/…``, the files that the USD stages use too).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..scene import card_geometry
+from .jsonio import atomic_path, atomic_write_bytes
+from .layout import ALPHA_CUTOFF, ExportLayout
+
+try:
+    import pygltflib as gl
+except ImportError:  # pragma: no cover - pygltflib is a dependency
+    raise ImportError("glTF export needs pygltflib: pip install pygltflib") from None
+
+__all__ = ["ALPHA_CUTOFF", "build", "key_times", "write_gltf"]
+
+TYPES = {1: gl.SCALAR, 2: gl.VEC2, 3: gl.VEC3, 4: gl.VEC4}
+UNLIT = "KHR_materials_unlit"
+
+
+class _Blob:
+    """The binary buffer under construction: buffer views appended at 4-byte aligned offsets."""
+
+    def __init__(self, doc: gl.GLTF2):
+        self.doc = doc
+        self.parts: list[bytes] = []
+        self.size = 0
+
+    def view(self, data: bytes, *, target: int | None = None, stride: int | None = None) -> int:
+        pad = -self.size % 4
+        if pad:
+            self.parts.append(b"\0" * pad)
+            self.size += pad
+        self.doc.bufferViews.append(gl.BufferView(buffer=0, byteOffset=self.size, byteLength=len(data),
+                                                  target=target, byteStride=stride))
+        self.parts.append(data)
+        self.size += len(data)
+        return len(self.doc.bufferViews) - 1
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts) + b"\0" * (-self.size % 4)
+
+
+def _accessor(doc: gl.GLTF2, view: int, offset: int, array: np.ndarray, *, bounds: bool,
+              component: int = gl.FLOAT) -> int:
+    """An accessor of ``array`` (count, n) or (count,) at ``offset`` in buffer view ``view``."""
+    count = array.shape[0]
+    n = 1 if array.ndim == 1 else array.shape[1]
+    acc = gl.Accessor(bufferView=view, byteOffset=offset, componentType=component, count=count, type=TYPES[n],
+                      normalized=None)
+    if bounds:  # required for positions and animation inputs; as float32, exactly the stored values
+        flat = array.reshape(count, n)
+        acc.min = [v.item() for v in flat.min(axis=0)]
+        acc.max = [v.item() for v in flat.max(axis=0)]
+        if component == gl.FLOAT:
+            acc.min = [float(np.float32(v)) for v in acc.min]
+            acc.max = [float(np.float32(v)) for v in acc.max]
+    doc.accessors.append(acc)
+    return len(doc.accessors) - 1
+
+
+def key_times(frames: int, fps: float) -> np.ndarray:
+    """The times of output frames 0..F-1 as float32, each rounded down, so that a player at exactly f / fps is
+    at or past key f (a STEP key rounded up would switch a frame late). (F,) float32"""
+    exact = np.arange(frames) / fps
+    t = exact.astype(np.float32)
+    late = t.astype(np.float64) > exact
+    t[late] = np.nextafter(t[late], np.float32(-np.inf))
+    return t
+
+
+def _short(values) -> list[float]:
+    """Float32 values as the shortest decimals that read back as the same float32s (JSON needs no more)."""
+    return [float(np.format_float_positional(v, unique=True)) for v in np.asarray(values, dtype=np.float32).ravel()]
+
+
+def _continuous(quats: np.ndarray) -> np.ndarray:
+    """Quaternions (L, F, 4) with each one in the hemisphere of the one before, so that loaders which interpolate
+    component-wise (Blender's f-curves) turn the short way, as slerp does."""
+    q = quats.copy()
+    dots = np.einsum("lfk,lfk->lf", q[:, 1:], q[:, :-1])
+    flips = np.cumsum(dots < 0, axis=1) % 2 == 1
+    q[:, 1:][flips] *= -1.0
+    return q
+
+
+def _material(doc: gl.GLTF2, name: str, texture: int, *, cutoff: float | None) -> int:
+    """An unlit material of ``texture``: a MASK cut-out at ``cutoff``, or OPAQUE when it is None."""
+    doc.materials.append(gl.Material(
+        name=name,
+        pbrMetallicRoughness=gl.PbrMetallicRoughness(baseColorTexture=gl.TextureInfo(index=texture),
+                                                     metallicFactor=0.0, roughnessFactor=1.0),
+        alphaMode=gl.MASK if cutoff is not None else gl.OPAQUE, alphaCutoff=cutoff,
+        doubleSided=False, extensions={UNLIT: {}}))
+    return len(doc.materials) - 1
+
+
+def _textures(doc: gl.GLTF2, blob: _Blob, folder: Path, files: list[str], *, embed: bool) -> list[int]:
+    """One texture per file (relative to ``folder``), embedded in the buffer or named by URI."""
+    doc.samplers.append(gl.Sampler(magFilter=gl.LINEAR, minFilter=gl.LINEAR_MIPMAP_LINEAR, wrapS=gl.CLAMP_TO_EDGE,
+                                   wrapT=gl.CLAMP_TO_EDGE))
+    out = []
+    for rel in files:
+        if embed:
+            try:
+                data = (folder / rel).read_bytes()
+            except OSError as e:
+                raise InputError(f"{folder / rel}: cannot read the texture ({e.strerror})") from None
+            doc.images.append(gl.Image(bufferView=blob.view(data), mimeType="image/png", name=Path(rel).stem))
+        else:
+            doc.images.append(gl.Image(uri=rel, name=Path(rel).stem))
+        doc.textures.append(gl.Texture(sampler=0, source=len(doc.images) - 1))
+        out.append(len(doc.textures) - 1)
+    return out
+
+
+def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]:
+    """The glTF document and its binary buffer for an export.
+
+    ``embed`` puts the textures in the buffer (.glb) rather than naming them by URI relative to the layout's
+    folder (.gltf).
+    """
+    tracks, species, textures, background = layout.tracks, layout.species, layout.textures, layout.background
+    folder, name = layout.folder, layout.name
+    n_leaves, frames = len(tracks.ids), tracks.frames
+    if n_leaves == 0:
+        raise InputError("the scene has no leaves to export")
+    doc = gl.GLTF2(asset=gl.Asset(version="2.0", generator="leafusd"), extensionsUsed=[UNLIT], scene=0)
+    blob = _Blob(doc)
+    files = [f for pair in textures for f in pair] + ([background[0]] if background else [])
+    tex = _textures(doc, blob, folder, files, embed=embed)
+
+    # geometry: one card mesh per species and side, and the plate
+    cards = []
+    for k in range(len(species)):
+        length, width = tracks.card[k]
+        cards += [card_geometry(length, width),
+                  card_geometry(length, width, facing_back=not layout.sides_face_camera)]
+    if background:
+        centre, w, h = tracks.background_card(background[1])
+        cards.append(card_geometry(w, h))
+    vertex = []
+    for pts, st, normal in cards:
+        uv = np.column_stack([st[:, 0], 1.0 - st[:, 1]])  # glTF's v runs down the image
+        vertex.append((pts, np.tile(normal, (4, 1)), uv.astype(np.float32)))
+    # one buffer view per attribute (each with its stride, as glTF asks of shared vertex views) and the indices
+    views = [blob.view(b"".join(block[j].tobytes() for block in vertex), target=gl.ARRAY_BUFFER, stride=stride)
+             for j, stride in enumerate((12, 12, 8))]
+    iview = blob.view(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16).tobytes(), target=gl.ELEMENT_ARRAY_BUFFER)
+    indices = _accessor(doc, iview, 0, np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16), bounds=False,
+                        component=gl.UNSIGNED_SHORT)
+    for m, block in enumerate(vertex):
+        attrs = [_accessor(doc, views[j], m * a.nbytes, a, bounds=j == 0) for j, a in enumerate(block)]
+        if m < 2 * len(species):
+            mesh_name = f"{species[m // 2]}_{('front', 'back')[m % 2]}"
+            material = _material(doc, mesh_name, tex[m], cutoff=layout.cutoff)
+        else:
+            mesh_name, material = "plate", _material(doc, "background", tex[-1], cutoff=None)
+        doc.meshes.append(gl.Mesh(name=mesh_name, primitives=[gl.Primitive(
+            attributes=gl.Attributes(POSITION=attrs[0], NORMAL=attrs[1], TEXCOORD_0=attrs[2]),
+            indices=indices, material=material)]))
+
+    # nodes: World, Camera, Background (+ plate), Leaves, then each leaf and its two sides
+    cam = tracks.camera
+    doc.cameras.append(gl.Camera(type="perspective", name="Camera", perspective=gl.Perspective(
+        yfov=float(np.radians(cam["fov"])), aspectRatio=float(cam["aspect"]), znear=layout.clip[0],
+        zfar=layout.clip[1])))
+    nodes = doc.nodes
+    nodes.append(gl.Node(name="World", children=[]))
+    nodes.append(gl.Node(name="Camera", camera=0, translation=[float(v) for v in cam["position"]]))
+    nodes[0].children.append(1)
+    if background:
+        nodes.append(gl.Node(name="Background", translation=centre.tolist(), children=[3]))
+        nodes.append(gl.Node(name="plate", mesh=len(doc.meshes) - 1))
+        nodes[0].children.append(2)
+    leaves_node = len(nodes)
+    nodes.append(gl.Node(name="Leaves", children=[]))
+    nodes[0].children.append(leaves_node)
+
+    position = tracks.position.astype(np.float32)
+    rotation = _continuous(layout.rotation_xyzw).astype(np.float32)
+    rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
+    scale = tracks.exported_scale().astype(np.float32)
+    times = key_times(frames, tracks.fps)
+    # the side keys: one input per leaf (frame 0 and each frame where either side changes) and a 0/1 VEC3
+    # output per side; a side that always shows has no channel. Outputs are shared: a value sequence (say
+    # 1, 0, 1, 0, ... over 59 keys) is stored once, with one accessor, for every side that plays it
+    side_keys = []  # per leaf: None, or (key times, [output key or None for front and back])
+    outputs: dict[bytes, np.ndarray] = {}
+    for front, back in layout.side_masks():
+        change = np.flatnonzero(np.r_[True, (front[1:] != front[:-1]) | (back[1:] != back[:-1])])
+        keys = []
+        for shown in (front, back):
+            if change.size == 1 and shown[0]:
+                keys.append(None)
+                continue
+            values = np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1)
+            keys.append(outputs.setdefault(values.tobytes(), values).tobytes())
+        side_keys.append(None if keys == [None, None] else (times[change], keys))
+    # all animation data in one view: the time input, every leaf's T, R, S, the shared side outputs, the key times
+    parts = [times, position, rotation, scale, *outputs.values()] + [keys[0] for keys in side_keys if keys]
+    offsets = np.cumsum([0] + [p.nbytes for p in parts[:-1]]).tolist()
+    output_part = {key: 4 + j for j, key in enumerate(outputs)}
+    output_accessor: dict[bytes, int] = {}
+    aview = blob.view(b"".join(p.tobytes() for p in parts))
+    time_acc = _accessor(doc, aview, 0, times, bounds=True)
+    anim = gl.Animation(name=name, samplers=[], channels=[])
+
+    def channel(node: int, path: str, inp: int, out: int, interpolation: str | None = None) -> None:
+        anim.samplers.append(gl.AnimationSampler(input=inp, output=out, interpolation=interpolation))
+        anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
+                                                 target=gl.AnimationChannelTarget(node=node, path=path)))
+
+    next_part = 4 + len(outputs)
+    for i, leaf in enumerate(tracks.ids):
+        node = len(nodes)
+        k = int(tracks.species[i])
+        nodes.append(gl.Node(
+            name=leaf, children=[node + 1, node + 2], translation=_short(position[i, 0]),
+            rotation=_short(rotation[i, 0]), scale=_short(scale[i, 0]),
+            extras={"leafusd": {"layer": int(tracks.layer[i]), "depthCoefficient": _short(tracks.coefficient[i])[0],
+                                "species": species[k], "appearFrame": int(tracks.appear[i]),
+                                "patterns": list(tracks.patterns[i])}}))
+        nodes[leaves_node].children.append(node)
+        for part, path in ((1, "translation"), (2, "rotation"), (3, "scale")):
+            row = parts[part][i]
+            channel(node, path, time_acc, _accessor(doc, aview, offsets[part] + i * row.nbytes, row, bounds=False))
+        keys = side_keys[i]
+        for s, side in enumerate(("front", "back")):
+            hidden_at_0 = keys is not None and keys[1][s] is not None and outputs[keys[1][s]][0, 0] == 0.0
+            nodes.append(gl.Node(name=f"{leaf}_{side}", mesh=2 * k + s, scale=[0.0, 0.0, 0.0] if hidden_at_0 else None))
+        if keys is None:
+            continue
+        inp = _accessor(doc, aview, offsets[next_part], keys[0], bounds=True)
+        next_part += 1
+        for s, key in enumerate(keys[1]):
+            if key is None:
+                continue
+            if key not in output_accessor:
+                output_accessor[key] = _accessor(doc, aview, offsets[output_part[key]], outputs[key], bounds=False)
+            channel(node + 1 + s, "scale", inp, output_accessor[key], gl.ANIM_STEP)
+    doc.animations.append(anim)
+    doc.scenes.append(gl.Scene(name=name, nodes=[0], extras={"leafusd": {
+        "name": name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(frames),
+        "background": background[0] if background else None}}))
+    data = blob.bytes()
+    doc.buffers.append(gl.Buffer(byteLength=len(data)))
+    return doc, data
+
+
+def write_gltf(path: str | os.PathLike, layout: ExportLayout) -> None:
+    """Write an export as ``path`` (.glb, or .gltf with ``<stem>.bin`` beside it), atomically."""
+    path = Path(path)
+    fmt = path.suffix.lower()
+    if fmt not in (".glb", ".gltf"):
+        raise InputError(f"{path}: a glTF asset must end in .glb or .gltf")
+    doc, data = build(layout, embed=fmt == ".glb")
+    if fmt == ".glb":
+        doc.set_binary_blob(data)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(b"".join(doc.save_to_bytes()))
+    else:
+        bin_path = path.with_suffix(".bin")
+        doc.buffers[0].uri = bin_path.name
+        atomic_write_bytes(bin_path, data)
+        atomic_write_bytes(path, doc.gltf_to_json().encode("utf-8"))

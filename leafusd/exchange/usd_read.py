@@ -1,0 +1,188 @@
+"""Reading USD stages back (.usda, .usdc, .usdz, .usd) into the renderer-neutral
+:class:`~leafusd.renderscene.RenderScene`, through pxr's own composition and xform cache."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+try:
+    from pxr import Ar, Gf, Tf, Usd, UsdGeom, UsdShade
+except ImportError:  # pragma: no cover - usd-core is a dependency
+    raise ImportError("reading USD needs usd-core: pip install usd-core") from None
+
+from ..errors import InputError
+from ..renderscene import BLEND_CUTOFF, Card, RenderScene, SceneBuilder, camera_at, flat_texture
+from . import image
+
+
+def open_stage(path: str | os.PathLike) -> Usd.Stage:
+    """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file."""
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as e:
+        detail = " ".join(str(e).split())
+        raise InputError(f"{path}: USD cannot open the file ({detail[-300:]})") from None
+    if stage is None:
+        raise InputError(f"{path}: USD cannot open the file")
+    return stage
+
+
+def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: np.ndarray) -> np.ndarray:
+    """World matrices (row-vector convention, as USD) of leaves at (fractional) time codes: (L, F, 4, 4)."""
+    stage = open_stage(path)
+    out = np.empty((len(leaf_ids), len(frames), 4, 4))
+    for j, f in enumerate(frames):
+        cache = UsdGeom.XformCache(Usd.TimeCode(float(f)))
+        for i, leaf in enumerate(leaf_ids):
+            prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
+            out[i, j] = np.array(cache.GetLocalToWorldTransform(prim))
+    return out
+
+
+def _texture_of(prim: Usd.Prim) -> tuple[str | None, float | None, tuple | None]:
+    """The bound material's texture file (resolved), its opacity threshold (None: opaque) and its constant
+    diffuse colour when it has no texture."""
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    if not material:
+        return None, None, None
+    surface = material.ComputeSurfaceSource()[0]
+    if not surface:
+        return None, None, None
+    file, threshold, colour = None, None, None
+    diffuse = surface.GetInput("diffuseColor")
+    if diffuse:
+        source = diffuse.GetConnectedSource()
+        if source and source[0]:
+            tex = UsdShade.Shader(source[0].GetPrim())
+            f = tex.GetInput("file")
+            if f and f.Get() is not None:
+                asset = f.Get()
+                file = asset.resolvedPath or asset.path
+                if not asset.resolvedPath:
+                    raise InputError(f"{prim.GetStage().GetRootLayer().identifier}: the texture {asset.path!r} of "
+                                     f"{prim.GetPath()} cannot be found")
+        elif diffuse.Get() is not None:
+            colour = tuple(diffuse.Get())
+    opacity = surface.GetInput("opacity")
+    if opacity and (opacity.HasConnectedSource() or (opacity.Get() is not None and opacity.Get() < 1)):
+        thr = surface.GetInput("opacityThreshold")
+        threshold = float(thr.Get()) if thr and thr.Get() is not None and thr.Get() > 0 else BLEND_CUTOFF
+    return file, threshold, colour
+
+
+def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """points (n, 3), uv (n, 2) in image space (v down) and triangles (t, 3) of a mesh; face-varying UVs are
+    split per corner."""
+    points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+    counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
+    indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    uv = np.zeros((len(points), 2))
+    if st and st.HasValue():
+        values = np.array(st.ComputeFlattened(time), dtype=np.float64).reshape(-1, 2)
+        if st.GetInterpolation() == UsdGeom.Tokens.faceVarying and len(values) == len(indices):
+            points, uv, indices = points[indices], values, np.arange(len(indices))
+        elif len(values) == len(points):
+            uv = values
+    uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])  # USD's v runs up the image
+    faces, start = [], 0
+    for c in counts:  # fans
+        faces += [[indices[start], indices[start + j], indices[start + j + 1]] for j in range(1, c - 1)]
+        start += c
+    return points, uv, np.array(faces, dtype=np.int64).reshape(-1, 3)
+
+
+def _read_texture(resolved: str) -> np.ndarray:
+    """A texture by its resolved path, a file or a file inside a .usdz (``pkg.usdz[inner.png]``): RGBA uint8."""
+    asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+    if not asset:
+        raise InputError(f"{resolved}: cannot read the texture (missing)")
+    return image.decode_rgba(asset.GetBuffer(), resolved)
+
+
+def read_render_scene(path: str | os.PathLike) -> RenderScene:
+    """A stage as a :class:`~leafusd.renderscene.RenderScene`: every mesh (and every PointInstancer instance of a
+    prototype mesh) as a textured card, with its world matrix and visibility at each time code from the start to
+    the end, through pxr's xform cache; the first camera."""
+    path = Path(path)
+    stage = open_stage(path)
+    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    if not stage.HasAuthoredTimeCodeRange():
+        start, end = 0.0, 0.0
+    frames = int(round(end - start)) + 1
+    times = [Usd.TimeCode(start + f) for f in range(frames)]
+    caches = [UsdGeom.XformCache(t) for t in times]
+    scene = SceneBuilder(path, kind="stage")
+
+    def texture(prim):
+        file, threshold, colour = _texture_of(prim)
+        if file is None:
+            return flat_texture(colour), threshold
+        return scene.texture(file, lambda: _read_texture(file)), threshold
+
+    cards = scene.cards
+    instancers = []
+    it = iter(Usd.PrimRange(stage.GetPseudoRoot()))
+    for prim in it:
+        if prim.IsA(UsdGeom.PointInstancer):
+            instancers.append(UsdGeom.PointInstancer(prim))
+            it.PruneChildren()  # prototypes are drawn only as instances
+            continue
+        if not prim.IsA(UsdGeom.Mesh):
+            continue
+        mesh = UsdGeom.Mesh(prim)
+        points, uv, faces = _mesh_card_geometry(mesh, Usd.TimeCode.Default())
+        if not len(faces):
+            continue
+        tex, threshold = texture(prim)
+        img = UsdGeom.Imageable(prim)
+        world = np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
+        visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
+        cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex, cutoff=threshold,
+                          world=world, visible=visible))
+    for inst in instancers:
+        targets = inst.GetPrototypesRel().GetTargets()
+        protos = []  # per prototype: its meshes (local-to-prototype matrix, card geometry, texture)
+        for target in targets:
+            root = stage.GetPrimAtPath(target)
+            meshes = []
+            for p in Usd.PrimRange(root):
+                if p.IsA(UsdGeom.Mesh):
+                    rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
+                        else np.eye(4)
+                    meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
+                                   texture(p)))
+            protos.append(meshes)
+        parent = np.array([np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches])  # (F, 4, 4)
+        # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
+        xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
+            t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)) for t in times])
+        xforms = parent[:, None] @ np.swapaxes(xforms, -1, -2)
+        proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
+        count = proto_index.shape[1] if frames else 0
+        ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
+        shown = np.ones((frames, count), bool)  # not in invisibleIds
+        for f, t in enumerate(times):
+            hidden = np.array(invisible_attr.Get(t) or [], dtype=np.int64)
+            if hidden.size:
+                ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
+                shown[f] = ~np.isin(ids, hidden)
+        for i in range(count):
+            for pidx in np.unique(proto_index[:, i]).tolist():
+                visible = (proto_index[:, i] == pidx) & shown[:, i]
+                for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
+                    cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
+                                      faces=faces, texture=tex, cutoff=threshold, world=xforms[:, i] @ rel,
+                                      visible=visible))
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Camera):
+            gf = UsdGeom.Camera(prim).GetCamera(times[0])
+            scene.camera = camera_at(np.array(gf.transform).T, fov=gf.GetFieldOfView(Gf.Camera.FOVVertical),
+                                     aspect=gf.aspectRatio, near=gf.clippingRange.min)
+            break
+    data = stage.GetRootLayer().customLayerData
+    return scene.finish(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),
+                        frames=frames)
