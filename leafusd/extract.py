@@ -45,8 +45,7 @@ median) are left out, and the clip is split into sequences around them. Nothing 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -58,6 +57,7 @@ from . import __version__
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
 from .features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
+from .parallel import check_jobs, ordered_map
 
 MERGE_RATIO = 1.6
 #: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
@@ -987,16 +987,6 @@ def _extract_path(job: tuple[Path, str, dict, int, Path | None, float | None]
     return res, clip.fps
 
 
-def _results(jobs: list[tuple], workers: int) -> Iterator[tuple[ClipResult | str, float | None]]:
-    """Results in input order; with ``workers > 1`` clips are decoded and segmented in parallel processes, so
-    one clip's decoding overlaps another's segmentation on the other core."""
-    if workers <= 1 or len(jobs) <= 1:
-        yield from map(_extract_path, jobs)
-        return
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        yield from pool.map(_extract_path, jobs)
-
-
 def read_mask(path: str | Path) -> np.ndarray:
     """A ``--mask`` image: (h, w) uint8, at least 128 where the picture shows the wall (its alpha channel when
     that varies, else its grey level: a JPEG's or an anti-aliased brush's grey edge counts as the half it is
@@ -1043,6 +1033,7 @@ def extract(
         on their frame rate.
     """
     check_choice("--background", background, BACKGROUNDS)
+    check_jobs(jobs)
     if samples < 3:
         raise InputError(f"--samples must be at least 3; got {samples}")
     if min_area < 1:
@@ -1072,7 +1063,10 @@ def extract(
                "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
     work = [(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps) for p in paths]
-    for n, (path, (r, clip_fps)) in enumerate(zip(paths, _results(work, jobs), strict=True), 1):
+    # results come in input order as they are done, so one clip's decoding overlaps another's segmentation on
+    # the other core, and a clip's result is folded in here and let go before the last clip is done
+    results = ordered_map(_extract_path, work, jobs=jobs, progress=progress)
+    for path, (r, clip_fps) in zip(paths, results, strict=True):
         reason = r if isinstance(r, str) else r.rejected
         if reason:
             doc["rejected"].append({"source": str(path), "reason": reason})
@@ -1082,8 +1076,6 @@ def extract(
                                  "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
             if clip_fps:
                 rates.add(round(float(clip_fps), 3))
-        if progress:
-            progress(n, len(paths))
     if fps is None:
         if len(rates) > 1:
             raise InputError(f"the clips have different frame rates ({sorted(rates)}); extract them separately")

@@ -6,9 +6,7 @@ It reads the file (see :mod:`leafusd.compositor`), never the in-memory scene.
 from __future__ import annotations
 
 import mmap
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +14,7 @@ import numpy as np
 from .compositor import Compositor, RenderScene, parse_frames
 from .errors import InputError
 from .exchange import image, jsonio
+from .parallel import check_jobs, ordered_map
 
 USD_SUFFIXES = (".usda", ".usdc", ".usdz", ".usd")
 GLTF_SUFFIXES = (".glb", ".gltf")
@@ -55,7 +54,7 @@ def parse_size(text: str | None, scene: RenderScene) -> tuple[int, int]:
 _WORKER: tuple | None = None  # (compositor, output array or PNG folder, frame numbers), inherited by forked workers
 
 
-def _render_block(block: tuple[int, int]) -> int:
+def _render_block(block: tuple[int, int]) -> None:
     comp, out, numbers = _WORKER
     for n in range(*block):
         img = comp.render(numbers[n])
@@ -63,7 +62,6 @@ def _render_block(block: tuple[int, int]) -> int:
             image.write_png(out / f"frame_{numbers[n]:05d}.png", img)
         else:
             out[n] = img
-    return block[1] - block[0]
 
 
 def _run_blocks(comp: Compositor, out, numbers: list[int], jobs: int, progress) -> None:
@@ -73,19 +71,11 @@ def _run_blocks(comp: Compositor, out, numbers: list[int], jobs: int, progress) 
     blocks = [(a, min(a + step, len(numbers))) for a in range(0, len(numbers), step)]
     _WORKER = (comp, out, numbers)
     try:
-        if jobs <= 1:
-            done = 0
-            for b in blocks:
-                done += _render_block(b)
-                if progress:
-                    progress(done, len(numbers))
-            return
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
-            done = 0
-            for count in pool.map(_render_block, blocks):
-                done += count
-                if progress:
-                    progress(done, len(numbers))
+        # fork: the workers inherit _WORKER, and with it the shared map the frames are written into; progress
+        # counts frames
+        for _ in ordered_map(_render_block, blocks, jobs=jobs, progress=progress, weights=[b - a for a, b in blocks],
+                             context="fork"):
+            pass
     finally:
         _WORKER = None
 
@@ -94,6 +84,7 @@ def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
     """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
     straight into shared memory."""
+    check_jobs(jobs)
     comp = Compositor(scene, size, background=background)
     numbers = list(frames)
     shape = (len(numbers), size[1], size[0], 3)
@@ -111,6 +102,7 @@ def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> list[str]:
     """Frames of ``scene`` as ``folder/frame_NNNNN.png`` (0-based frame numbers); ``jobs`` processes render and
     encode them."""
+    check_jobs(jobs)
     folder.mkdir(parents=True, exist_ok=True)
     numbers = list(frames)
     _run_blocks(Compositor(scene, size, background=background), folder, numbers, jobs, progress)

@@ -24,7 +24,6 @@ from __future__ import annotations
 import colorsys
 import math
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
@@ -36,6 +35,7 @@ from . import __version__, physics
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
 from .features import MEASURED, polygon_features, polygon_moments, sequence_record
+from .parallel import check_jobs, ordered_map
 
 SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 
@@ -803,6 +803,7 @@ def synthesize(
                            intruder=intruder)
     if clips < 1:
         raise InputError(f"--clips must be at least 1; got {clips}")
+    check_jobs(jobs)
     if not fps > 0:
         raise InputError(f"--fps must be > 0; got {fps}")
     out = Path(out_dir)
@@ -818,18 +819,7 @@ def synthesize(
         raise InputError(f"--seed must be a non-negative integer; got {seed}")
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
-    results = []
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for n, r in enumerate(pool.map(_make_clip, work), 1):
-                results.append(r)
-                if progress:
-                    progress(n, clips)
-    else:
-        for n, w in enumerate(work, 1):
-            results.append(_make_clip(w))
-            if progress:
-                progress(n, clips)
+    results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
     sequences = [r[0] for r in results]
     params = [r[1] for r in results]
     truth = _truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")

@@ -100,16 +100,36 @@ def test_sigma_claim(samples):
     assert small["follow"] < 0.7 * large["follow"]
 
 
-def test_plot_draws_features_and_patterns(features_file, tmp_path):
+def _pixels_of(img: np.ndarray, rgb: np.ndarray) -> int:
+    """Pixels of ``img`` (RGB) within 2 levels of the colour ``rgb`` (0-255)."""
+    return int(np.count_nonzero(np.abs(img.astype(np.int16) - rgb.round()).max(axis=2) <= 2))
+
+
+def test_plot_draws_features_and_patterns(features_file, samples, tmp_path):
+    import matplotlib
+
     patterns = tmp_path / "p.json"
     assert run_cli("learn", str(features_file), "-o", str(patterns), "--networks", "4", "--neurons", "20",
                    "--steps", "500", "--quiet").returncode == 0
-    for src, extra in ((features_file, []), (patterns, ["--samples", str(features_file)])):
+    learned = len(jsonio.read(patterns, "leafusd.patterns")["patterns"])
+    # plot_file draws the first 8 series, coloured viridis(0 ... 0.9) in order
+    for src, extra, curves in ((features_file, [], min(8, len(samples["sequences"]))),
+                               (patterns, ["--samples", str(features_file)], learned)):
         png = tmp_path / f"{src.stem}.png"
         r = run_cli("plot", str(src), "-o", str(png), *extra)
         assert r.returncode == 0, r.stderr
-        img = cv2.imread(str(png))
-        assert img is not None and img.shape[0] >= 600 and img.std() > 10
+        img = cv2.cvtColor(cv2.imread(str(png)), cv2.COLOR_BGR2RGB)
+        # a 15 x 8 in figure at 100 dpi, on a 2 x 6 grid: theta, L1, L2 above and dx, dy below in the left
+        # half (one 250 x 400 px cell each, the sixth empty), the (theta, L1, L2) space in the right half
+        assert img.shape == (800, 1500, 3)
+        colours = matplotlib.colormaps["viridis"](np.linspace(0, 0.9, curves))[:, :3] * 255
+        panels = {"theta": img[:400, :250], "l1": img[:400, 250:500], "l2": img[:400, 500:750],
+                  "dx": img[400:, :250], "dy": img[400:, 250:500], "space": img[:, 750:]}
+        # each series' curve in each panel (a curve across a panel is a few hundred pixels of its colour); a
+        # different number of curves would have other colours, all but the first and the last
+        for name, panel in panels.items():
+            assert min(_pixels_of(panel, c) for c in colours) >= 20, (src.name, name)
+        assert max(_pixels_of(img[400:, 500:750], c) for c in colours) == 0
 
 
 # ------------------------------------------------------------------------------------------- bad input
