@@ -24,7 +24,6 @@ from __future__ import annotations
 import colorsys
 import math
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
@@ -36,6 +35,7 @@ from . import __version__, physics
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
 from .features import MEASURED, polygon_features, polygon_moments, sequence_record
+from .parallel import check_jobs, ordered_map
 
 SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 
@@ -319,7 +319,7 @@ def design_clip(
             if inside and facing.min() >= MIN_FACING and travel >= MIN_TRAVEL * size:
                 return p, fall
     raise InputError(
-        f"cannot fit a {kind} clip in a {cam.width}x{cam.height} frame; use a larger --size")
+        f"cannot fit a {kind} clip in a {cam.width}x{cam.height} frame; use a larger size=WxH", parameter="size")
 
 
 # ---------------------------------------------------------------------------------------------- rendering
@@ -459,20 +459,20 @@ def make_conditions(
     shake: float | None = None, exposure: float | None = None, intruder: bool | None = None,
 ) -> Conditions:
     """The preset's conditions with every argument that is not None put over them; checks the values."""
-    check_choice("--conditions", preset, PRESETS)
+    check_choice("conditions", preset, PRESETS)
     given = {"color": color, "shadow": shadow, "flicker": flicker, "shake": shake, "exposure": exposure,
              "intruder": intruder}
     c = {**PRESETS[preset], **{k: v for k, v in given.items() if v is not None}}
     cond = Conditions(**{k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items()},
                       preset=preset)
     if not 0.0 <= cond.flicker <= MAX_FLICKER:
-        raise InputError(f"--flicker must be a fraction from 0 to {MAX_FLICKER} (e.g. 0.06 for 6%); "
-                         f"got {cond.flicker:g}")
+        raise InputError(f"flicker must be a fraction from 0 to {MAX_FLICKER} (e.g. 0.06 for 6%); "
+                         f"got {cond.flicker:g}", parameter="flicker")
     if not 0.0 <= cond.shake <= MAX_SHAKE:
-        raise InputError(f"--shake must be from 0 to {MAX_SHAKE:g} px; got {cond.shake:g}")
+        raise InputError(f"shake must be from 0 to {MAX_SHAKE:g} px; got {cond.shake:g}", parameter="shake")
     if not 0.0 < cond.exposure <= 1.0:
-        raise InputError("--exposure must be in (0, 1], the fraction of the frame interval the shutter is open; "
-                         f"got {cond.exposure:g}")
+        raise InputError("exposure must be in (0, 1], the fraction of the frame interval the shutter is open; "
+                         f"got {cond.exposure:g}", parameter="exposure")
     return cond
 
 
@@ -698,14 +698,8 @@ def render_clip(
 
 
 # ---------------------------------------------------------------------------------------------- the command
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"--size must look like 480x420; got {text!r}") from None
-    if w < 64 or h < 64:
-        raise InputError(f"--size must be at least 64x64; got {text!r}")
-    return w, h
+#: The smallest frame side: a clip's margins and a leaf of the smallest size must fit.
+MIN_SIDE = 64
 
 
 def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
@@ -763,7 +757,7 @@ def truth_features(
 
     Fast (the falling-plate model and the outline only), for tests and benchmarks of the later stages.
     """
-    check_choice("--kind", kind, KINDS)
+    check_choice("kind", kind, KINDS)
     width, height = size
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     sequences = []
@@ -797,39 +791,31 @@ def synthesize(
     -------
     The truth document (leafusd.features).
     """
-    check_choice("--kind", kind, KINDS)
-    check_choice("--codec", codec, video.CODECS)
+    check_choice("kind", kind, KINDS)
+    check_choice("codec", codec, video.CODECS)
     cond = make_conditions(conditions, color=color, shadow=shadow, flicker=flicker, shake=shake, exposure=exposure,
                            intruder=intruder)
     if clips < 1:
-        raise InputError(f"--clips must be at least 1; got {clips}")
+        raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
+    check_jobs(jobs)
     if not fps > 0:
-        raise InputError(f"--fps must be > 0; got {fps}")
+        raise InputError(f"fps must be > 0; got {fps}", parameter="fps")
+    width, height = size
+    if width < MIN_SIDE or height < MIN_SIDE:
+        raise InputError(f"size must be at least {MIN_SIDE}x{MIN_SIDE} px; got {width}x{height}", parameter="size")
+    if codec == "h264" and (width % 2 or height % 2):
+        raise InputError(f"size {width}x{height}: H.264 (4:2:0) needs an even width and height; use an even size or "
+                         "the lossless ffv1 codec", parameter="size")
+    if seed < 0:
+        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
-    width, height = size
-    if codec == "h264" and (width % 2 or height % 2):
-        raise InputError(f"--size {width}x{height}: H.264 (4:2:0) needs an even width and height; "
-                         "use an even size or --codec ffv1")
-    if seed < 0:
-        raise InputError(f"--seed must be a non-negative integer; got {seed}")
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
-    results = []
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for n, r in enumerate(pool.map(_make_clip, work), 1):
-                results.append(r)
-                if progress:
-                    progress(n, clips)
-    else:
-        for n, w in enumerate(work, 1):
-            results.append(_make_clip(w))
-            if progress:
-                progress(n, clips)
+    results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
     sequences = [r[0] for r in results]
     params = [r[1] for r in results]
     truth = _truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")

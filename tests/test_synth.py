@@ -142,12 +142,20 @@ def test_default_h264_clips_are_small_and_complete(footage):
 
 
 def test_bad_options_are_clear():
-    with pytest.raises(InputError, match="--kind must be one of leaf, paper, petal"):
+    with pytest.raises(InputError, match="^kind must be one of leaf, paper, petal"):
         synth.synthesize("/tmp/unused", kind="rock")
-    with pytest.raises(InputError, match="--clips must be at least 1"):
+    with pytest.raises(InputError, match="^clips must be at least 1"):
         synth.synthesize("/tmp/unused", clips=0)
-    with pytest.raises(InputError, match="--size must look like 480x420"):
-        synth.parse_size("big")
+    with pytest.raises(InputError, match=r"^size must be at least 64x64 px; got 63x420"):
+        synth.synthesize("/tmp/unused", size=(63, 420))
+
+
+def test_the_cli_refuses_a_bad_size_by_its_option(tmp_path):
+    r = run_cli("synth", "-o", str(tmp_path / "s"), "--clips", "1", "--size", "63x420")
+    assert r.returncode == 2 and "error: --size must be at least 64x64 px; got 63x420" in r.stderr
+    r = run_cli("synth", "-o", str(tmp_path / "s"), "--clips", "1", "--size", "161x140")
+    assert r.returncode == 2 and "--size 161x140: H.264 (4:2:0) needs an even width and height" in r.stderr
+    assert "ffv1 codec" in r.stderr and not (tmp_path / "s").exists()
 
 
 # ---------------------------------------------------------------------------------------------- camera conditions
@@ -332,11 +340,11 @@ def test_presets_are_overridden_by_explicit_values():
 
 
 @pytest.mark.parametrize(("options", "message"), [
-    ({"shake": -1}, "--shake must be from 0 to 3 px; got -1"),
-    ({"flicker": 0.6}, "--flicker must be a fraction from 0 to 0.5"),
-    ({"exposure": 0}, r"--exposure must be in \(0, 1\]"),
-    ({"exposure": 1.5}, r"--exposure must be in \(0, 1\]"),
-    ({"conditions": "dusk"}, "--conditions must be one of clean, real"),
+    ({"shake": -1}, "^shake must be from 0 to 3 px; got -1"),
+    ({"flicker": 0.6}, "^flicker must be a fraction from 0 to 0.5"),
+    ({"exposure": 0}, r"^exposure must be in \(0, 1\]"),
+    ({"exposure": 1.5}, r"^exposure must be in \(0, 1\]"),
+    ({"conditions": "dusk"}, "^conditions must be one of clean, real"),
 ])
 def test_bad_condition_values_are_clear(options, message, tmp_path):
     with pytest.raises(InputError, match=message):
