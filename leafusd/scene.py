@@ -47,6 +47,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -61,6 +62,8 @@ FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
 
 @dataclass
 class Species:
+    """A kind of falling object (a scene file's ``[[species]]`` entry); its sprite's aspect comes from the image."""
+
     name: str
     sprite: Path | None
     sprite_back: Path | None = None
@@ -71,8 +74,22 @@ class Species:
 
 
 @dataclass
+class LayerSpacing:
+    """Depth layers spaced evenly from ``near`` to ``far`` (metres), as a scene file's ``[layers]`` gives them."""
+
+    count: int = 5
+    near: float = 4.0
+    far: float = 9.0
+
+    def depths(self) -> list[float]:
+        """The layers' depths, nearest first."""
+        return list(np.linspace(self.near, self.far, self.count)) if self.count > 1 else [self.near]
+
+
+@dataclass
 class SceneConfig:
-    """A scene with every default filled in (see schemas/scene.schema.json)."""
+    """A scene with every default filled in. These defaults are the scene file's: a key it leaves out keeps the
+    field's default here (schemas/scene.schema.json states the same ones, and a test keeps them equal)."""
 
     name: str = "leaffall"
     seed: int = 0
@@ -87,7 +104,7 @@ class SceneConfig:
     aspect: float = 16.0 / 9.0
     ground: float = 0.0
     landing: str = "rest"
-    depths: list[float] = field(default_factory=lambda: list(np.linspace(4.0, 9.0, 5)))
+    depths: list[float] = field(default_factory=lambda: LayerSpacing().depths())
     coefficients: list[float] | None = None
     at_start: float = 0.3
     appear_window: float = 0.8
@@ -152,7 +169,6 @@ class Tracks:
     @property
     def times(self) -> np.ndarray:
         return np.arange(self.frames) / self.fps
-
 
     def exported_scale(self) -> np.ndarray:
         """The leaf scale that the exports write: ``scale``, and zero where the leaf is hidden. (L, F, 3)"""
@@ -421,14 +437,299 @@ def frame_extent(cfg: SceneConfig, depth: np.ndarray) -> tuple[np.ndarray, np.nd
     return half_h * cfg.aspect, half_h
 
 
-def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
-    """The scene's per-leaf tracks. The same patterns, config and seed give identical tracks.
+# ---------------------------------------------------------------------------------------------- build_tracks steps
+class Placement(NamedTuple):
+    """Where and when each of L leaves enters the shot (drawn by :func:`place_leaves`)."""
 
-    Raises
-    ------
-    InputError
-        The patterns cannot fill the shot (they do not fall), or the scale is unknown.
+    species: np.ndarray  # (L,) int64, index into SceneConfig.species
+    layer: np.ndarray  # (L,) int64
+    coefficient: np.ndarray  # (L,) float64, c_k of the leaf's layer
+    speed: np.ndarray  # (L,) float64, the species' motion coefficient
+    depth: np.ndarray  # (L,) float64, metres in front of the camera
+    appear: np.ndarray  # (L,) int64, first visible frame
+    x0: np.ndarray  # (L,) float64, metres, where it appears
+    y0: np.ndarray  # (L,) float64, metres
+
+
+class Chains(NamedTuple):
+    """The chain of patterns each of L leaves plays, and where in it each of F output frames falls."""
+
+    order: np.ndarray  # (L, J + 1) int64, pattern indices, from :func:`chain`
+    pieces: np.ndarray  # (L, 2 J + 1) int64, atlas piece ids, from :func:`chain`
+    offset: np.ndarray  # (L,) float64, capture frame of the chain at which the leaf appears
+    tau: np.ndarray  # (L, F) float64, capture frame of the chain at each output frame
+
+
+class Motion(NamedTuple):
+    """World motion of L leaves over F output frames, before the sides and the card's orientation."""
+
+    x: np.ndarray  # (L, F) float64, metres
+    y: np.ndarray  # (L, F) float64, metres, up
+    vx: np.ndarray  # (L, F) float64, m/s
+    vy: np.ndarray  # (L, F) float64, m/s
+    swing: np.ndarray  # (L, F) float64, m/s, the leaf's own horizontal velocity, without wind
+    values: np.ndarray  # (L, F, 5) float64, pattern features (theta, l1, l2, dx, dy) at each frame
+    alive: np.ndarray  # (L, F) bool, at or after the leaf's first frame
+
+
+def card_sizes(species: list[Species], *, rest_length: float, pixel_size: float) -> np.ndarray:
+    """Length and width (m) of each species' card, (S, 2) float64: the samples' rest length times the species'
+    ``size``, and its sprite's aspect across."""
+    card_len = np.array([s.size for s in species]) * rest_length * pixel_size
+    return np.stack([card_len, card_len * np.array([s.aspect for s in species])], axis=1)
+
+
+def place_leaves(cfg: SceneConfig, *, depths: np.ndarray, coefficients: np.ndarray, card_length: np.ndarray,
+                 rng: np.random.Generator) -> Placement:
+    """Draw each leaf's species, layer, depth, first frame and first position.
+
+    ``appear.at_start`` of the leaves are inside the frame at frame 0; the others appear just above the frame (a
+    card's length above it) at a random frame before ``appear.window`` of the shot.
+
+    Parameters
+    ----------
+    depths, coefficients : (K,) float64
+        Depth (m) and coefficient of each layer.
+    card_length : (S,) float64
+        Card length of each species, metres.
+    rng
+        Draws, in this order: species, layer, depth jitter, who starts inside, first frame, x, y.
     """
+    n, frames = cfg.leaves, cfg.frames
+    weights = np.array([s.weight for s in cfg.species])
+    species = rng.choice(len(cfg.species), size=n, p=weights / weights.sum())
+    layer = rng.integers(0, len(depths), size=n)
+    c = coefficients[layer]
+    speed = np.array([s.speed for s in cfg.species])[species]
+    # jitter within a layer, less than the gap to the next, so the layers' order holds
+    depth = depths[layer] + rng.uniform(-0.1, 0.1, n) * np.diff(np.r_[depths, depths[-1] + 1.0]).min()
+    half_w, half_h = frame_extent(cfg, depth)
+    top = cfg.camera_height + half_h
+    bottom = np.maximum(cfg.camera_height - half_h, cfg.ground)
+    starts_inside = rng.random(n) < cfg.at_start
+    appear = np.where(starts_inside, 0, np.floor(rng.uniform(0, cfg.appear_window, n) * frames)).astype(np.int64)
+    margin = card_length[species] * c
+    x0 = rng.uniform(-1.1, 1.1, n) * half_w
+    y0 = np.where(starts_inside, rng.uniform(bottom, top), top + margin)
+    return Placement(species, layer, c, speed, depth, appear, x0, y0)
+
+
+def draw_chains(ps: PatternSet, appear: np.ndarray, *, frames: int, per_output: float,
+                rng: np.random.Generator) -> Chains:
+    """Draw, for every leaf, a chain of patterns long enough for the rest of the shot.
+
+    Each chain is entered at a random frame of its first pattern (mid-pattern, so the leaves do not start in
+    step); from the leaf's first frame on, every output frame advances ``per_output`` capture frames.
+
+    Parameters
+    ----------
+    appear : (L,) int64
+        First visible frame of each leaf.
+    frames : int
+        Output frames F.
+    per_output : float
+        Capture frames per output frame.
+    rng
+        Draws, in this order: first pattern, entry frame, the join choices (:func:`chain`).
+    """
+    n = len(appear)
+    needed = (frames - appear) * per_output + 2.0
+    first = rng.integers(0, len(ps.segments), size=n)
+    offset = rng.uniform(0.0, 1.0, n) * (ps.lengths[first] - ps.blend - 1)  # start mid-pattern
+    atlas = ps.atlas
+    step_min = int((atlas.length[atlas.join] + atlas.length[atlas.core]).min())  # frames a join adds, at least
+    joins = int(np.ceil((needed.max() + offset.max()) / step_min)) + 1
+    order, pieces = chain(ps, first, joins, rng)
+    f = np.arange(frames)[None, :]
+    tau = offset[:, None] + np.maximum(f - appear[:, None], 0) * per_output
+    return Chains(order, pieces, offset, tau)
+
+
+def play_chains(ps: PatternSet, chains: Chains) -> tuple[np.ndarray, np.ndarray]:
+    """Features of each leaf's chain at its output frames, and its motion since it appeared.
+
+    Returns
+    -------
+    values : (L, F, 5) float64
+        theta, l1, l2, dx, dy (:func:`sample_chains`).
+    moved : (L, F, 2) float64
+        Summed dx, dy since the chain's entry frame, capture pixels (image y down).
+    """
+    values, moved = sample_chains(ps, chains.pieces, chains.tau)
+    moved -= sample_chains(ps, chains.pieces, chains.offset[:, None])[1]
+    return values, moved
+
+
+def to_world(placed: Placement, values: np.ndarray, moved: np.ndarray, wind: np.ndarray, *, pixel_size: float,
+             capture_fps: float, slow_motion: float, fps: float) -> Motion:
+    """Pattern motion to world motion: pixels to metres and image y down to world Y up, scaled by the layer's
+    coefficient and the species' speed, plus the wind (scaled by the layer's coefficient) since the leaf appeared.
+
+    Parameters
+    ----------
+    values : (L, F, 5) float64
+        Features at each output frame (:func:`play_chains`).
+    moved : (L, F, 2) float64
+        Capture pixels moved since the leaf appeared.
+    wind : (F, 2) float64
+        Wind velocity at each output frame, m/s (:func:`wind_field`).
+    pixel_size : float
+        Metres per capture pixel.
+    capture_fps, slow_motion, fps : float
+        Capture frame rate, the scene's slow motion and its output frame rate.
+    """
+    c, appear = placed.coefficient, placed.appear
+    k = (c * placed.speed * pixel_size)[:, None]
+    wind_cum = np.concatenate([np.zeros((1, 2)), np.cumsum(wind[:-1], axis=0) / fps])  # ∫ wind dt at frames
+    since = wind_cum[None] - wind_cum[appear][:, None]  # (L, F, 2) wind travel since appearing
+    alive = np.arange(values.shape[1])[None, :] >= appear[:, None]
+    x = placed.x0[:, None] + k * moved[..., 0] + c[:, None] * since[..., 0] * alive
+    y = placed.y0[:, None] - k * moved[..., 1] + c[:, None] * since[..., 1] * alive
+    to_mps = k * capture_fps / slow_motion
+    swing = to_mps * values[..., 3] * alive
+    vx = swing + c[:, None] * wind[None, :, 0] * alive
+    vy = (-to_mps * values[..., 4] + c[:, None] * wind[None, :, 1]) * alive
+    return Motion(x, y, vx, vy, swing, values, alive)
+
+
+def land_on_ground(motion: Motion, *, ground: float, landing: str) -> tuple[Motion, np.ndarray, np.ndarray]:
+    """Stop each leaf at the first frame it is at or below the ground: from then on it stays where it landed,
+    still, in the pose it had (``landing = "rest"``), or is hidden (``"remove"``).
+
+    Returns
+    -------
+    motion : Motion
+        With every landed frame held.
+    land : (L,) int64
+        The frame each leaf lands, -1 if it does not in the shot.
+    visible : (L, F) bool
+        Appeared, and not removed.
+    """
+    x, y, alive = motion.x, motion.y, motion.alive
+    n, frames = x.shape
+    f = np.arange(frames)[None, :]
+    below = (y <= ground) & alive
+    land = np.where(below.any(axis=1), below.argmax(axis=1), -1)
+    landed = (land[:, None] >= 0) & (f >= land[:, None])
+    hold = np.where(land >= 0, land, frames - 1)
+    rows = np.arange(n)[:, None]
+    held = Motion(
+        x=np.where(landed, x[rows, hold[:, None]], x),
+        y=np.where(landed, ground, y),
+        vx=np.where(landed, 0.0, motion.vx),
+        vy=np.where(landed, 0.0, motion.vy),
+        swing=np.where(landed, 0.0, motion.swing),
+        values=np.where(landed[..., None], motion.values[rows, hold[:, None]], motion.values),
+        alive=alive,
+    )
+    return held, land, alive & ~(landed & (landing == "remove"))
+
+
+def choose_sides(swing: np.ndarray, *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The side each leaf shows: a random one first, swapped wherever the swing changes sign between output frames
+    (as in the paper; a zero swing keeps the previous sign).
+
+    Parameters
+    ----------
+    swing : (L, F) float64
+        The leaf's own horizontal velocity.
+    rng
+        Draws the first side.
+
+    Returns
+    -------
+    front : (L, F) bool
+        The front is shown.
+    flips : (L, F) bool
+        The side swaps at this frame (never at frame 0).
+    """
+    n, frames = swing.shape
+    sign = np.sign(swing)
+    for j in range(1, frames):
+        sign[:, j] = np.where(sign[:, j] == 0, sign[:, j - 1], sign[:, j])
+    flips = np.zeros((n, frames), dtype=bool)
+    flips[:, 1:] = (sign[:, 1:] * sign[:, :-1]) < 0
+    front = (rng.random(n) < 0.5)[:, None] ^ (np.cumsum(flips, axis=1) % 2 == 1)
+    return front, flips
+
+
+def orient_sprite(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray, front: np.ndarray,
+                  flips: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sprite mode: the card turns by theta about the view axis and is resized by ``l1 / rest_l1`` and
+    ``l2 / rest_l2``; the sides swap instantly, as chosen.
+
+    Parameters
+    ----------
+    values : (L, F, 5) float64
+        theta (degrees), l1, l2 (capture pixels), dx, dy.
+    coefficient : (L,) float64
+    rest : (2,) float64
+        The samples' rest l1 and l2, capture pixels.
+    front, flips : (L, F) bool
+        From :func:`choose_sides`.
+
+    Returns
+    -------
+    orientation : (L, F, 4) float64
+        Unit quaternions (w, x, y, z).
+    scale : (L, F, 3) float64
+        Of the species' card.
+    front : (L, F) bool
+        The side shown.
+    """
+    c = coefficient[:, None]
+    cz = c * np.ones((1, values.shape[1]))
+    scale = np.stack([c * values[..., 1] / rest[0], c * values[..., 2] / rest[1], cz], axis=-1)
+    return quat_z(values[..., 0]), scale, front
+
+
+def orient_tilt(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray, front: np.ndarray,
+                flips: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tilt mode: the card turns by theta about the view axis and tilts about its principal axis by
+    ``arccos(l2 / rest_l2)``, past 90° while its back is shown; each turn-over is spread over ``FLIP_FRAMES``
+    output frames, so the angle never jumps. Its length is resized by ``l1 / rest_l1``, its width not at all.
+
+    Parameters and returns as :func:`orient_sprite`; ``front`` is returned as the side that faces the camera.
+    """
+    c = coefficient[:, None]
+    cz = c * np.ones((1, values.shape[1]))
+    lean = np.arccos(np.clip(values[..., 2] / rest[1], 0.0, 1.0))
+    tilt = spread_turn_overs(np.where(front, lean, np.pi - lean), flips)
+    half = tilt / 2.0
+    zero = np.zeros_like(half)
+    orientation = quat_mul(quat_z(values[..., 0]), np.stack([np.cos(half), np.sin(half), zero, zero], axis=-1))
+    scale = np.stack([c * values[..., 1] / rest[0], cz, cz], axis=-1)
+    return orientation, scale, np.cos(tilt) >= 0
+
+
+def spread_turn_overs(tilt: np.ndarray, flips: np.ndarray) -> np.ndarray:
+    """Replace each turn-over step of ``tilt`` (L, F) float64 radians, at the frames ``flips`` (L, F) bool, by a
+    ramp over the ``FLIP_FRAMES`` frames from the flip on. Returns (L, F) float64."""
+    steps = np.zeros_like(tilt)
+    steps[:, 1:] = np.where(flips[:, 1:], np.diff(tilt, axis=1), 0.0)
+    total = np.cumsum(steps, axis=1)
+    delayed = np.zeros_like(total)
+    delayed[:, FLIP_FRAMES:] = total[:, :-FLIP_FRAMES]
+    return tilt - total + np.cumsum((total - delayed) / FLIP_FRAMES, axis=1)
+
+
+#: How the card shows the pattern's angle and size, by ``SceneConfig.mode`` (see "Sides" above).
+MODES = {"sprite": orient_sprite, "tilt": orient_tilt}
+#: What ``SceneConfig.landing`` can say.
+LANDINGS = ("rest", "remove")
+
+
+def played_patterns(ps: PatternSet, chains: Chains) -> list[list[str]]:
+    """The ids of the patterns each leaf plays in the shot, each once, in the order the leaf first plays it."""
+    ends = np.cumsum(ps.atlas.length[chains.pieces], axis=1)
+    n, k = chains.pieces.shape
+    last = np.array([np.searchsorted(ends[i], chains.tau[i].max(), side="right") for i in range(n)])
+    return [list(dict.fromkeys(ps.ids[p] for p in chains.order[i, : min(last[i], k - 1) // 2 + 1]))
+            for i in range(n)]
+
+
+def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
+    """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
         raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "
@@ -439,116 +740,58 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     coeff = cfg.layer_coefficients
     if len(coeff) != len(depths):
         raise InputError(f"layers.coefficients: {len(coeff)} values for {len(depths)} layers")
+    if cfg.mode not in MODES:
+        raise InputError(f"mode: {cfg.mode!r} is not one of {list(MODES)}")
+    if cfg.landing not in LANDINGS:
+        raise InputError(f"ground.landing: {cfg.landing!r} is not one of {list(LANDINGS)}")
+    return pixel_size, depths, coeff
+
+
+def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
+    """The scene's per-leaf tracks. The same patterns, config and seed give identical tracks.
+
+    The steps: :func:`place_leaves`, :func:`draw_chains` and :func:`play_chains`, :func:`wind_field`,
+    :func:`to_world`, :func:`land_on_ground`, :func:`choose_sides`, then the mode's ``MODES`` entry
+    (:func:`orient_sprite` or :func:`orient_tilt`) turns the features into the card's orientation and scale.
+
+    Raises
+    ------
+    InputError
+        The patterns cannot fill the shot (they do not fall), the scale is unknown, or an option is not one
+        this knows.
+    """
+    pixel_size, depths, coeff = _checked(patterns, cfg)
+    orient = MODES[cfg.mode]
     ps = prepare_patterns(patterns)
     descent = np.array([s[:, 4].mean() for s in ps.segments])
     if descent.mean() <= 0:
         raise InputError("duration: these patterns do not fall (mean dy <= 0), so no chain of them can fill "
                          f"a {cfg.duration} s shot or reach the ground")
-    rng = np.random.default_rng([cfg.seed, 4])
-    n, frames = cfg.leaves, cfg.frames
-    times = np.arange(frames) / cfg.fps
     capture_fps = float(patterns["fps"])
     rest = np.asarray(patterns["rest_size"], dtype=np.float64)
-
-    weights = np.array([s.weight for s in cfg.species])
-    species = rng.choice(len(cfg.species), size=n, p=weights / weights.sum())
-    layer = rng.integers(0, len(depths), size=n)
-    c = coeff[layer]
-    speed = np.array([s.speed for s in cfg.species])[species]
-    depth = depths[layer] + rng.uniform(-0.1, 0.1, n) * np.diff(np.r_[depths, depths[-1] + 1.0]).min()
-    half_w, half_h = frame_extent(cfg, depth)
-    top = cfg.camera_height + half_h
-    bottom = np.maximum(cfg.camera_height - half_h, cfg.ground)
-    starts_inside = rng.random(n) < cfg.at_start
-    appear = np.where(starts_inside, 0, np.floor(rng.uniform(0, cfg.appear_window, n) * frames)).astype(np.int64)
-    card_len = np.array([s.size for s in cfg.species]) * rest[0] * pixel_size
-    card = np.stack([card_len, card_len * np.array([s.aspect for s in cfg.species])], axis=1)
-    margin = card_len[species] * c
-    x0 = rng.uniform(-1.1, 1.1, n) * half_w
-    y0 = np.where(starts_inside, rng.uniform(bottom, top), top + margin)
-
-    # chains long enough for the rest of the shot
     per_output = capture_fps / (cfg.fps * cfg.slow_motion)  # capture frames per output frame
-    needed = (frames - appear) * per_output + 2.0
-    first = rng.integers(0, len(ps.segments), size=n)
-    offset = rng.uniform(0.0, 1.0, n) * (ps.lengths[first] - ps.blend - 1)  # start mid-pattern
-    atlas = ps.atlas
-    step_min = int((atlas.length[atlas.join] + atlas.length[atlas.core]).min())  # frames a join adds, at least
-    joins = int(np.ceil((needed.max() + offset.max()) / step_min)) + 1
-    order, pieces = chain(ps, first, joins, rng)
-    f = np.arange(frames)[None, :]
-    tau = offset[:, None] + np.maximum(f - appear[:, None], 0) * per_output
-    values, moved = sample_chains(ps, pieces, tau)
-    start_moved = sample_chains(ps, pieces, offset[:, None])[1]
-    moved -= start_moved
 
-    # world motion: pixels to metres, image y down to world Y up, scaled by layer and species
-    k = (c * speed * pixel_size)[:, None]
-    wind = wind_field(cfg, times, rng)
-    wind_cum = np.concatenate([np.zeros((1, 2)), np.cumsum(wind[:-1], axis=0) / cfg.fps])  # ∫ wind dt at frames
-    since = wind_cum[None] - wind_cum[appear][:, None]  # (L, F, 2) wind travel since appearing
-    alive = f >= appear[:, None]
-    x = x0[:, None] + k * moved[..., 0] + c[:, None] * since[..., 0] * alive
-    y = y0[:, None] - k * moved[..., 1] + c[:, None] * since[..., 1] * alive
-    to_mps = k * capture_fps / cfg.slow_motion
-    swing = to_mps * values[..., 3] * alive
-    vx = swing + c[:, None] * wind[None, :, 0] * alive
-    vy = (-to_mps * values[..., 4] + c[:, None] * wind[None, :, 1]) * alive
+    # every draw comes from this one generator, in this order, so a seed gives one scene
+    rng = np.random.default_rng([cfg.seed, 4])
+    card = card_sizes(cfg.species, rest_length=rest[0], pixel_size=pixel_size)
+    placed = place_leaves(cfg, depths=depths, coefficients=coeff, card_length=card[:, 0], rng=rng)
+    chains = draw_chains(ps, placed.appear, frames=cfg.frames, per_output=per_output, rng=rng)
+    values, moved = play_chains(ps, chains)
+    wind = wind_field(cfg, np.arange(cfg.frames) / cfg.fps, rng)
+    motion = to_world(placed, values, moved, wind, pixel_size=pixel_size, capture_fps=capture_fps,
+                      slow_motion=cfg.slow_motion, fps=cfg.fps)
+    motion, land, visible = land_on_ground(motion, ground=cfg.ground, landing=cfg.landing)
+    front, flips = choose_sides(motion.swing, rng=rng)
+    orientation, scale, front = orient(motion.values, placed.coefficient, rest, front, flips)
 
-    # the ground: the first frame at or below it, then still
-    below = (y <= cfg.ground) & alive
-    land = np.where(below.any(axis=1), below.argmax(axis=1), -1)
-    landed = (land[:, None] >= 0) & (f >= land[:, None])
-    hold = np.where(land >= 0, land, frames - 1)
-    rows = np.arange(n)[:, None]
-    x = np.where(landed, x[rows, hold[:, None]], x)
-    y = np.where(landed, cfg.ground, y)
-    values = np.where(landed[..., None], values[rows, hold[:, None]], values)
-    vx = np.where(landed, 0.0, vx)
-    vy = np.where(landed, 0.0, vy)
-    swing = np.where(landed, 0.0, swing)
-    visible = alive & ~(landed & (cfg.landing == "remove"))
-
-    # sides: swap wherever the swing changes sign between output frames
-    sign = np.sign(swing)
-    for j in range(1, frames):  # a zero keeps the previous sign
-        sign[:, j] = np.where(sign[:, j] == 0, sign[:, j - 1], sign[:, j])
-    flips = np.zeros((n, frames), dtype=bool)
-    flips[:, 1:] = (sign[:, 1:] * sign[:, :-1]) < 0
-    front = (rng.random(n) < 0.5)[:, None] ^ (np.cumsum(flips, axis=1) % 2 == 1)
-
-    theta, l1, l2 = values[..., 0], values[..., 1], values[..., 2]
-    cz = c[:, None] * np.ones((1, frames))
-    orient = quat_z(theta)
-    if cfg.mode == "sprite":
-        scale = np.stack([c[:, None] * l1 / rest[0], c[:, None] * l2 / rest[1], cz], axis=-1)
-    else:
-        lean = np.arccos(np.clip(l2 / rest[1], 0.0, 1.0))
-        tilt = np.where(front, lean, np.pi - lean)
-        steps = np.zeros_like(tilt)
-        steps[:, 1:] = np.where(flips[:, 1:], np.diff(tilt, axis=1), 0.0)
-        # replace each turn-over step by a ramp over the FLIP_FRAMES frames from the flip on
-        total = np.cumsum(steps, axis=1)
-        delayed = np.zeros_like(total)
-        delayed[:, FLIP_FRAMES:] = total[:, :-FLIP_FRAMES]
-        tilt = tilt - total + np.cumsum((total - delayed) / FLIP_FRAMES, axis=1)
-        half = tilt / 2.0
-        zero = np.zeros_like(half)
-        orient = quat_mul(orient, np.stack([np.cos(half), np.sin(half), zero, zero], axis=-1))
-        scale = np.stack([c[:, None] * l1 / rest[0], cz, cz], axis=-1)
-        front = np.cos(tilt) >= 0
-
-    position = np.stack([x, y, np.broadcast_to(-depth[:, None], x.shape)], axis=-1)
-    velocity = np.stack([vx, vy, np.zeros_like(vx)], axis=-1)
-    # the patterns each leaf actually plays in the shot
-    ends = np.cumsum(atlas.length[pieces], axis=1)
-    last = np.array([np.searchsorted(ends[i], tau[i].max(), side="right") for i in range(n)])
-    used = [list(dict.fromkeys(ps.ids[p] for p in order[i, : min(last[i], pieces.shape[1] - 1) // 2 + 1]))
-            for i in range(n)]  # each once, in the order the leaf first plays it
+    x, y = motion.x, motion.y
+    position = np.stack([x, y, np.broadcast_to(-placed.depth[:, None], x.shape)], axis=-1)
+    velocity = np.stack([motion.vx, motion.vy, np.zeros_like(motion.vx)], axis=-1)
     camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect}
     return Tracks(
-        fps=cfg.fps, mode=cfg.mode, ids=[f"leaf_{i:04d}" for i in range(n)], species=species, layer=layer,
-        coefficient=c, appear=appear, land=land, patterns=used, position=position, orientation=orient,
-        scale=scale, velocity=velocity, swing=swing, visible=visible, front=front, card=card, camera=camera,
+        fps=cfg.fps, mode=cfg.mode, ids=[f"leaf_{i:04d}" for i in range(cfg.leaves)], species=placed.species,
+        layer=placed.layer, coefficient=placed.coefficient, appear=placed.appear, land=land,
+        patterns=played_patterns(ps, chains), position=position, orientation=orientation, scale=scale,
+        velocity=velocity, swing=motion.swing, visible=visible, front=front, card=card, camera=camera,
         depths=depths, coefficients=coeff,
     )

@@ -1,5 +1,9 @@
 """Scene synthesis: layers, sides, long falls, wind, species, determinism, and bad scene files."""
 
+import re
+import tomllib
+from dataclasses import MISSING, fields
+
 import numpy as np
 import pytest
 
@@ -116,11 +120,52 @@ def test_wind_shifts_the_mean_motion_by_its_amount(patterns):
     np.testing.assert_allclose(drift, 0.7 * calm.coefficient * (calm.frames - 1) / calm.fps, rtol=1e-9)
 
 
-def test_gusts_come_and_go(patterns):
-    cfg = scene.SceneConfig(gusts=2, gust_velocity=(2.0, 0.0), gust_duration=1.0, duration=10.0)
-    w = scene.wind_field(cfg, np.arange(300) / 30.0, np.random.default_rng(1))
-    assert w[:, 0].max() == pytest.approx(2.0, abs=0.05) or w[:, 0].max() > 2.0
-    assert w[:, 0].min() == 0.0
+@pytest.mark.parametrize("gusts", [1, 3, 8])  # 8 in 10 s: some overlap
+def test_gusts_come_and_go_at_their_times(gusts):
+    # the model: each gust is a raised-cosine bump of gust_velocity, gust_duration long, centred on a time drawn
+    # uniformly over the shot, on top of the constant wind
+    cfg = scene.SceneConfig(duration=10.0, wind=(0.3, -0.1), gusts=gusts, gust_velocity=(2.0, 0.5), gust_duration=1.0)
+    centres = np.random.default_rng(1).uniform(0.0, cfg.duration, cfg.gusts)  # the draws wind_field makes
+    dt = 1e-3
+    t = np.arange(-1.0, cfg.duration + 1.0, dt)
+    w = scene.wind_field(cfg, t, np.random.default_rng(1))
+    wind, gust, half = np.array(cfg.wind), np.array(cfg.gust_velocity), cfg.gust_duration / 2
+
+    u = (t[:, None] - centres[None]) / cfg.gust_duration  # (T, G), a gust lasts while |u| < 1/2
+    bumps = np.where(np.abs(u) < 0.5, 0.5 + 0.5 * np.cos(2 * np.pi * u), 0.0).sum(axis=1)
+    np.testing.assert_allclose(w, wind + gust * bumps[:, None], rtol=0, atol=1e-12)
+    calm = ~(np.abs(u) < 0.5).any(axis=1)
+    assert calm.any() and np.array_equal(w[calm], np.broadcast_to(wind, w[calm].shape))  # exactly, between gusts
+    # at its centre a gust adds its full velocity (and the tails of any gust it overlaps)
+    peak = scene.wind_field(cfg, centres, np.random.default_rng(1))
+    others = [sum(0.5 + 0.5 * np.cos(2 * np.pi * (c - d) / cfg.gust_duration) for d in centres
+                  if d != c and abs(c - d) < half) for c in centres]
+    np.testing.assert_allclose(peak, wind + gust * (1.0 + np.array(others))[:, None], rtol=0, atol=1e-12)
+
+    # timing read off the field alone: it leaves the constant wind within a sample of each gust's start, and is
+    # back within a sample of its end (gusts that overlap make one spell)
+    gusty = (w != wind).any(axis=1)
+    edges = np.flatnonzero(np.diff(gusty.astype(int)))
+    starts, ends = t[edges[::2] + 1], t[edges[1::2]]
+    spells = []
+    for a, b in sorted(zip(centres - half, centres + half, strict=True)):
+        if spells and a < spells[-1][1]:
+            spells[-1][1] = max(spells[-1][1], b)
+        else:
+            spells.append([a, b])
+    assert len(starts) == len(ends) == len(spells)
+    np.testing.assert_allclose(starts, [a for a, _ in spells], rtol=0, atol=dt)
+    np.testing.assert_allclose(ends, [b for _, b in spells], rtol=0, atol=dt)
+    assert np.all((starts + ends) / 2 >= 0.0) and np.all((starts + ends) / 2 <= cfg.duration)  # within the shot
+
+
+def test_no_gusts_no_draws():
+    # without gusts the field is the constant wind and takes nothing from the generator (the sides drawn after it
+    # stay the same)
+    rng = np.random.default_rng(3)
+    state = rng.bit_generator.state
+    w = scene.wind_field(scene.SceneConfig(wind=(0.4, 0.1)), np.arange(50) / 30.0, rng)
+    assert np.array_equal(w, np.tile([0.4, 0.1], (50, 1))) and rng.bit_generator.state == state
 
 
 def test_petals_fall_at_their_coefficient(patterns):
@@ -161,18 +206,161 @@ def test_same_scene_and_seed_same_tracks_other_seed_other(patterns):
     assert not np.array_equal(a.position, c.position)
 
 
-def test_sample_scenes_load(patterns):
-    for name in ("autumn_street", "cherry_blossom"):
-        cfg = scenefile.load_scene(SAMPLES / "scenes" / f"{name}.toml")
-        assert cfg.name == name and cfg.background.is_file() and cfg.species
-        t = scene.build_tracks(patterns, cfg)
-        assert t.visible.any()
+def binomial_bound(n: int, p: float) -> float:
+    """Four standard deviations of a count of n draws that each succeed with probability p."""
+    return 4.0 * np.sqrt(n * p * (1.0 - p))
+
+
+@pytest.mark.parametrize("name", ["autumn_street", "cherry_blossom"])
+def test_sample_scenes_follow_their_settings(name):
+    path = SAMPLES / "scenes" / f"{name}.toml"
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    cfg = scenefile.load_scene(path)
+    assert cfg.name == name and cfg.background.is_file()
+    assert [s.name for s in cfg.species] == [s["name"] for s in doc["species"]]
+    t = scene.build_tracks(jsonio.read(cfg.patterns_file, "leafusd.patterns"), cfg)
+    n, frames = doc["leaves"], round(doc["duration"] * doc["fps"])
+    assert len(t.ids) == n and t.frames == frames and t.mode == doc["mode"]
+
+    # layers: evenly spaced from near to far, c_k = d_0 / d_k, leaves shared evenly, each near its layer's depth
+    layers = doc["layers"]
+    depths = np.linspace(layers["near"], layers["far"], layers["count"])
+    np.testing.assert_allclose(t.depths, depths, rtol=1e-15)
+    np.testing.assert_allclose(t.coefficient, depths[0] / depths[t.layer], rtol=1e-15)
+    counts = np.bincount(t.layer, minlength=layers["count"])
+    assert len(counts) == layers["count"]
+    assert np.all(np.abs(counts - n / len(depths)) <= binomial_bound(n, 1 / len(depths)))
+    jitter = 0.1 * np.diff(np.r_[depths, depths[-1] + 1.0]).min()  # within a layer, less than the gap to the next
+    assert np.all(np.abs(-t.position[..., 2] - depths[t.layer][:, None]) <= jitter + 1e-12)
+    # species: shared by weight
+    weights = np.array([s.get("weight", dataclass_defaults(scene.Species)["weight"]) for s in doc["species"]])
+    share = weights / weights.sum()
+    per_species = np.bincount(t.species, minlength=len(weights))
+    assert np.all(np.abs(per_species - n * share) <= [binomial_bound(n, p) for p in share])
+
+    # appearing: at_start of the leaves at frame 0 (and those whose random start rounds to it), all of them by
+    # the window's end, the late ones above the frame
+    at_start, window = doc["appear"]["at_start"], doc["appear"]["window"]
+    p0 = at_start + (1 - at_start) / (window * frames)
+    assert abs(t.visible[:, 0].sum() - n * p0) <= binomial_bound(n, p0)
+    assert t.appear.max() < window * frames
+    rows = np.arange(n)
+    first = t.position[rows, t.appear]
+    half_w, half_h = scene.frame_extent(cfg, -first[:, 2])
+    late = t.appear > 0
+    assert np.all(first[late, 1] > cfg.camera_height + half_h[late])
+    assert np.all(np.abs(first[:, 0]) <= 1.1 * half_w)
+
+    # landing: a leaf is visible from its first frame on; on the ground it rests, still, or is removed
+    f = np.arange(frames)[None, :]
+    landed = (t.land[:, None] >= 0) & (f >= t.land[:, None])
+    removed = landed if doc["ground"]["landing"] == "remove" else np.zeros_like(landed)
+    np.testing.assert_array_equal(t.visible, (f >= t.appear[:, None]) & ~removed)
+    ground = doc["ground"].get("height", scene.SceneConfig().ground)
+    alive = f >= t.appear[:, None]
+    assert np.all(t.position[..., 1][landed] == ground) and np.all(t.position[..., 1][alive & ~landed] > ground)
+    for i in np.flatnonzero(t.land >= 0):
+        assert np.array_equal(t.position[i, t.land[i]:], np.broadcast_to(t.position[i, t.land[i]],
+                                                                         t.position[i, t.land[i]:].shape))
+    assert (t.land >= 0).any()  # the shot is long enough for some to land, so the checks above are not empty
 
 
 def test_command_line_overrides_win(patterns):
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=12, layers=3, fps=24,
                                duration=2.0, seed=99)
     assert (cfg.leaves, len(cfg.depths), cfg.fps, cfg.duration, cfg.seed) == (12, 3, 24, 2.0, 99)
+
+
+# ------------------------------------------------------------------------------------------- defaults
+def dataclass_defaults(cls) -> dict:
+    return {f.name: f.default if f.default is not MISSING else f.default_factory() for f in fields(cls)
+            if f.default is not MISSING or f.default_factory is not MISSING}
+
+
+def schema_properties(schema: dict, path: tuple = ()):
+    """Every (key path, property) of a schema; an array's items share the array's path."""
+    for key, prop in schema.get("properties", {}).items():
+        yield path + (key,), prop
+        yield from schema_properties(prop, path + (key,))
+    if "items" in schema:
+        yield from schema_properties(schema["items"], path)
+
+
+def test_the_schema_states_the_dataclass_defaults():
+    stated = {path: prop["default"] for path, prop in schema_properties(jsonio.load_schema("scene.schema.json"))
+              if "default" in prop}
+    config, layers, species = (dataclass_defaults(c) for c in (scene.SceneConfig, scene.LayerSpacing, scene.Species))
+    expected = {keys: config[name] for keys, name in scenefile.KEYS.items()}
+    expected |= {("layers", key): value for key, value in layers.items()}
+    expected |= {("species", key): species[key] for key in scenefile.SPECIES_KEYS}
+    # None: the key has no value of its own (pixel_size comes from the patterns); [x, y] pairs are tuples here
+    expected = {k: list(v) if isinstance(v, tuple) else v for k, v in expected.items() if v is not None}
+    assert stated == expected
+
+
+def test_the_schema_descriptions_leave_the_numbers_to_the_defaults():
+    for path, prop in schema_properties(jsonio.load_schema("scene.schema.json")):
+        text = prop.get("description", "")
+        assert not re.search(r"\bdefault:? *\[?-?\d", text, re.IGNORECASE), (path, text)
+        if "(default)" in text:  # an option named as the default is the stated one
+            assert text.startswith(f"{prop['default']} (default)"), (path, text)
+
+
+def test_a_scene_file_without_keys_gets_the_dataclass_defaults(tmp_path):
+    (tmp_path / "empty.toml").write_text("")
+    cfg, plain = scenefile.load_scene(tmp_path / "empty.toml"), scene.SceneConfig()
+    for f in fields(scene.SceneConfig):
+        if f.name not in ("name", "species"):
+            assert getattr(cfg, f.name) == getattr(plain, f.name), f.name
+    assert cfg.name == "empty" and scenefile.load_scene(None).name == plain.name
+    assert [s.name for s in cfg.species] == [s["name"] for s in scenefile.DEFAULT_SPECIES]
+    sp = dataclass_defaults(scene.Species)
+    assert all(getattr(cfg.species[0], key) == sp[key] for key in scenefile.SPECIES_KEYS)
+
+
+def test_every_scene_key_sets_its_field(tmp_path):
+    sprite = SAMPLES / "sprites" / "maple_00.png"
+    (tmp_path / "all.toml").write_text(f"""seed = 4
+fps = 25
+duration = 3.5
+leaves = 7
+mode = "tilt"
+slow_motion = 2.0
+pixel_size = 0.002
+[camera]
+height = 2.5
+fov = 30.0
+aspect = 1.5
+[ground]
+height = -0.5
+landing = "remove"
+[layers]
+count = 3
+near = 2.0
+far = 5.0
+[appear]
+at_start = 0.6
+window = 0.5
+[wind]
+velocity = [0.2, 0.1]
+gusts = 4
+gust_velocity = [0.5, 0.3]
+gust_duration = 0.75
+[[species]]
+name = "x"
+sprite = "{sprite}"
+size = 0.5
+speed = 0.7
+weight = 3.0
+""")
+    cfg = scenefile.load_scene(tmp_path / "all.toml")
+    doc = tomllib.loads((tmp_path / "all.toml").read_text())
+    for keys, name in scenefile.KEYS.items():
+        value = doc[keys[0]] if len(keys) == 1 else doc[keys[0]][keys[1]]
+        assert getattr(cfg, name) == (tuple(value) if isinstance(value, list) else value), name
+        assert getattr(cfg, name) != getattr(scene.SceneConfig(), name), name  # so the check above means something
+    assert cfg.depths == [2.0, 3.5, 5.0]
+    assert (cfg.species[0].size, cfg.species[0].speed, cfg.species[0].weight) == (0.5, 0.7, 3.0)
 
 
 # ------------------------------------------------------------------------------------------- bad scenes
@@ -210,16 +398,49 @@ def test_patterns_that_do_not_fall_cannot_fill_a_shot(patterns):
         scene.build_tracks(upward, scenefile.load_scene(None))
 
 
-def test_plot_draws_a_scenes_tracks(tmp_path):
+def test_plot_draws_a_scenes_tracks_coloured_by_layer(tmp_path):
     import cv2
+    import matplotlib
 
     from .conftest import run_cli
 
-    png = tmp_path / "tracks.png"
-    r = run_cli("plot", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "-o", str(png))
-    assert r.returncode == 0, r.stderr
-    img = cv2.imread(str(png))
-    assert img is not None and img.shape[1] >= 900 and img.std() > 10
+    path = SAMPLES / "scenes" / "cherry_blossom.toml"
+    cfg = scenefile.load_scene(path)
+    t = scene.build_tracks(jsonio.read(cfg.patterns_file, "leafusd.patterns"), cfg)
+    images = {}
+    for limit in ([], ["--limit", "1"]):
+        png = tmp_path / f"tracks{len(limit)}.png"
+        r = run_cli("plot", str(path), "-o", str(png), *limit)
+        assert r.returncode == 0, r.stderr
+        images[len(limit)] = cv2.imread(str(png))[..., ::-1].astype(np.float64)  # RGB
+    every, one = images[0], images[2]
+
+    # 10 in wide and 10 / aspect + 0.8 in tall (the title's room), at 100 dpi
+    h, w = every.shape[:2]
+    assert w == 1000 and abs(h - 100 * (10 / cfg.aspect + 0.8)) < 1
+    # the axes' box (its spines, the longest dark lines) has the frame's aspect: x spans ±aspect, y ±1
+    dark = every.max(axis=2) < 80
+    cols = np.flatnonzero(dark.sum(axis=0) >= dark.sum(axis=0).max() / 2)
+    rows = np.flatnonzero(dark.sum(axis=1) >= dark.sum(axis=1).max() / 2)
+    left, right, top, bottom = cols.min(), cols.max(), rows.min(), rows.max()
+    assert abs((right - left) - cfg.aspect * (bottom - top)) <= 2 * (1 + cfg.aspect)  # a pixel at each spine
+
+    # a leaf's path is drawn in its layer's colour at alpha 0.8 over white (the legend's lines are opaque);
+    # 8-bit compositing rounds each channel, so a few levels either way
+    colours = matplotlib.colormaps["plasma"](np.linspace(0.0, 0.85, len(t.depths)))[:, :3] * 255
+
+    def drawn(img: np.ndarray) -> list[np.ndarray]:
+        return [np.abs(img - (0.8 * c + 0.2 * 255)).max(axis=2) <= 4 for c in colours]
+
+    k = t.layer[0]
+    others = [j for j in range(len(colours)) if j != k]
+    full, single = [m.sum() for m in drawn(every)], [m.sum() for m in drawn(one)]
+    assert single[k] > max(single[j] for j in others)  # one leaf drawn: its layer's colour only (and the legend's
+    assert all(full[j] > single[j] for j in others)  # edges); every leaf drawn: every layer's colour
+    for m in drawn(every):  # clipped to the frame
+        ys, xs = np.nonzero(m)
+        assert xs.min() >= left and xs.max() <= right and ys.min() >= top and ys.max() <= bottom
+
     bare = tmp_path / "bare.toml"
     bare.write_text("leaves = 5\n")
     r = run_cli("plot", str(bare), "-o", str(tmp_path / "x.png"))
@@ -249,6 +470,18 @@ def test_species_names_must_be_safe_and_unique(tmp_path):
         scenefile.load_scene(tmp_path / "b.toml")
 
 
+def test_modes_and_landings_are_the_schemas_and_others_are_refused(patterns):
+    props = jsonio.load_schema("scene.schema.json")["properties"]
+    assert list(scene.MODES) == props["mode"]["enum"]
+    assert list(scene.LANDINGS) == props["ground"]["properties"]["landing"]["enum"]
+    for key, value, message in (("mode", "3d", "mode: '3d' is not one of ['sprite', 'tilt']"),
+                                ("landing", "bounce", "ground.landing: 'bounce' is not one of ['rest', 'remove']")):
+        cfg = scenefile.load_scene(None, leaves=3, duration=0.5)
+        setattr(cfg, key, value)  # past the file's schema, as a caller building a SceneConfig may
+        with pytest.raises(InputError, match=re.escape(message)):
+            scene.build_tracks(patterns, cfg)
+
+
 def test_a_negative_seed_is_refused(tmp_path):
     (tmp_path / "s.toml").write_text("seed = -1\n")
     with pytest.raises(InputError, match="seed: -1 is less than the minimum of 0"):
@@ -270,24 +503,6 @@ def test_tilt_turn_overs_complete_even_at_the_start(patterns):
     settled = t.visible & ~recent
     assert settled.sum() > 1000
     np.testing.assert_allclose(np.angle(np.exp(1j * (tilt - target)))[settled], 0.0, atol=1e-9)
-
-
-def test_bleed_gives_transparent_texels_the_nearest_leaf_colour():
-    from leafusd import sprites
-    from leafusd.exchange import image
-
-    rgba = image.read_rgba(SAMPLES / "sprites" / "maple_03.png")
-    out = sprites.bleed(rgba)
-    solid = rgba[..., 3] >= 128
-    assert np.array_equal(out[..., 3], rgba[..., 3]) and np.array_equal(out[solid], rgba[solid])
-    leaf_colours = {tuple(c) for c in rgba[solid][:, :3]}
-    assert all(tuple(c) in leaf_colours for c in out[~solid][::97, :3])
-    # next to the cut-out's edge a transparent texel takes the colour of a leaf texel beside it
-    ys, xs = np.nonzero(~solid[1:-1, 1:-1] & solid[1:-1, 2:])
-    for y, x in zip(ys[:50] + 1, xs[:50] + 1, strict=True):
-        beside = [tuple(rgba[y + dy, x + dx, :3]) for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0))
-                  if solid[y + dy, x + dx]]
-        assert tuple(out[y, x, :3]) in beside
 
 
 def test_the_scene_does_not_load_the_learning_stage():

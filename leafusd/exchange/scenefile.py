@@ -4,18 +4,34 @@ from __future__ import annotations
 
 import os
 import tomllib
+from dataclasses import fields
 from pathlib import Path
 
 import jsonschema
-import numpy as np
 
 from ..errors import InputError
-from ..scene import SceneConfig, Species
+from ..scene import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 from .image import read_rgba
 from .jsonio import load_schema
 
 PACKAGED_SPRITES = Path(__file__).resolve().parent.parent / "data" / "sprites"
+#: The species of a scene that names none (SceneConfig has none: a species needs its sprite read).
+DEFAULT_SPECIES = [{"name": "maple", "sprite": str(PACKAGED_SPRITES / "leaf_03.png")}]
+
+#: Scene-file keys (a top-level key, or a table and its key) and the SceneConfig field each sets. A key the file
+#: leaves out keeps the field's default; ``[layers]`` and ``[[species]]`` are read into LayerSpacing and Species.
+KEYS: dict[tuple[str, ...], str] = {
+    ("seed",): "seed", ("fps",): "fps", ("duration",): "duration", ("leaves",): "leaves", ("mode",): "mode",
+    ("slow_motion",): "slow_motion", ("pixel_size",): "pixel_size",
+    ("camera", "height"): "camera_height", ("camera", "fov"): "fov", ("camera", "aspect"): "aspect",
+    ("ground", "height"): "ground", ("ground", "landing"): "landing",
+    ("appear", "at_start"): "at_start", ("appear", "window"): "appear_window",
+    ("wind", "velocity"): "wind", ("wind", "gusts"): "gusts", ("wind", "gust_velocity"): "gust_velocity",
+    ("wind", "gust_duration"): "gust_duration",
+}
+#: The Species fields a ``[[species]]`` entry may set besides its name and sprites.
+SPECIES_KEYS = ("size", "speed", "weight")
 
 
 def _where(err: jsonschema.ValidationError) -> str:
@@ -73,65 +89,55 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
             doc[key] = value
     validate_scene(doc, source + " (with the command-line overrides)" if overrides else source)
 
-    cfg = SceneConfig()
-    cfg.name = doc.get("name", Path(path).stem if path else "leaffall").replace(" ", "_")
-    for key in ("seed", "fps", "duration", "leaves", "mode", "slow_motion", "pixel_size"):
-        if key in doc:
-            setattr(cfg, key, doc[key])
-    cam = doc.get("camera", {})
-    cfg.camera_height = cam.get("height", cfg.camera_height)
-    cfg.fov = cam.get("fov", cfg.fov)
-    cfg.aspect = cam.get("aspect", cfg.aspect)
-    ground = doc.get("ground", {})
-    cfg.ground = ground.get("height", cfg.ground)
-    cfg.landing = ground.get("landing", cfg.landing)
+    given: dict = {}  # SceneConfig fields the file sets; the others keep the dataclass's defaults
+    if "name" in doc or path is not None:
+        given["name"] = (doc["name"] if "name" in doc else Path(path).stem).replace(" ", "_")
+    for keys, name in KEYS.items():
+        table = doc if len(keys) == 1 else doc.get(keys[0], {})
+        if keys[-1] in table:
+            value = table[keys[-1]]
+            given[name] = tuple(value) if isinstance(value, list) else value  # [x, y] pairs are tuples
     layers = doc.get("layers", {})
     if "depths" in layers:
-        cfg.depths = [float(d) for d in layers["depths"]]
-        if any(b <= a for a, b in zip(cfg.depths, cfg.depths[1:], strict=False)):
+        given["depths"] = [float(d) for d in layers["depths"]]
+        if any(b <= a for a, b in zip(given["depths"], given["depths"][1:], strict=False)):
             raise InputError(f"{source}: layers.depths must increase, nearest first")
     else:
-        count = layers.get("count", 5)
-        near, far = layers.get("near", 4.0), layers.get("far", 9.0)
-        if far < near:
-            raise InputError(f"{source}: layers.far ({far}) is nearer than layers.near ({near})")
-        cfg.depths = list(np.linspace(near, far, count)) if count > 1 else [near]
+        spacing = LayerSpacing(**{f.name: layers[f.name] for f in fields(LayerSpacing) if f.name in layers})
+        if spacing.far < spacing.near:
+            raise InputError(f"{source}: layers.far ({spacing.far}) is nearer than layers.near ({spacing.near})")
+        given["depths"] = spacing.depths()
     if "coefficients" in layers:
-        if len(layers["coefficients"]) != len(cfg.depths):
+        if len(layers["coefficients"]) != len(given["depths"]):
             raise InputError(f"{source}: layers.coefficients has {len(layers['coefficients'])} values for "
-                             f"{len(cfg.depths)} layers")
-        cfg.coefficients = [float(v) for v in layers["coefficients"]]
-    appear = doc.get("appear", {})
-    cfg.at_start = appear.get("at_start", cfg.at_start)
-    cfg.appear_window = appear.get("window", cfg.appear_window)
-    wind = doc.get("wind", {})
-    cfg.wind = tuple(wind.get("velocity", cfg.wind))
-    cfg.gusts = wind.get("gusts", cfg.gusts)
-    cfg.gust_velocity = tuple(wind.get("gust_velocity", cfg.gust_velocity))
-    cfg.gust_duration = wind.get("gust_duration", cfg.gust_duration)
+                             f"{len(given['depths'])} layers")
+        given["coefficients"] = [float(v) for v in layers["coefficients"]]
     if "background" in doc:
-        cfg.background = _existing(base, doc["background"], "background", source)
+        given["background"] = _existing(base, doc["background"], "background", source)
     if "patterns" in doc:
-        cfg.patterns_file = base / doc["patterns"]
-    specs = doc.get("species") or [{"name": "maple", "sprite": str(PACKAGED_SPRITES / "leaf_03.png")}]
-    for i, sp in enumerate(specs):
-        front = _existing(base, sp["sprite"], f"species[{i}].sprite", source)
-        back = _existing(base, sp["sprite_back"], f"species[{i}].sprite_back", source) if "sprite_back" in sp \
-            else None
-        try:
-            rgba = read_rgba(front)
-            if back is not None and read_rgba(back).shape[:2] != rgba.shape[:2]:
-                raise InputError(f"{back}: the back sprite's size differs from the front's")
-        except InputError as e:
-            raise InputError(f"{source}: species[{i}]: {e}") from None
-        if rgba[..., 3].max() == 0:
-            raise InputError(f"{source}: species[{i}].sprite: {front.name} is fully transparent")
-        cfg.species.append(Species(name=sp["name"], sprite=front, sprite_back=back, size=sp.get("size", 1.0),
-                                   speed=sp.get("speed", 1.0), weight=sp.get("weight", 1.0), aspect=aspect(rgba)))
+        given["patterns_file"] = base / doc["patterns"]
+    given["species"] = [_species(base, sp, i, source) for i, sp in enumerate(doc.get("species") or DEFAULT_SPECIES)]
+    cfg = SceneConfig(**given)
     names = [sp.name for sp in cfg.species]
     if len(set(names)) != len(names):
         raise InputError(f"{source}: species names must differ; got {names}")
     return cfg
+
+
+def _species(base: Path, sp: dict, i: int, source: str) -> Species:
+    """One ``[[species]]`` entry, its sprites checked and its card's aspect read from the front sprite."""
+    front = _existing(base, sp["sprite"], f"species[{i}].sprite", source)
+    back = _existing(base, sp["sprite_back"], f"species[{i}].sprite_back", source) if "sprite_back" in sp else None
+    try:
+        rgba = read_rgba(front)
+        if back is not None and read_rgba(back).shape[:2] != rgba.shape[:2]:
+            raise InputError(f"{back}: the back sprite's size differs from the front's")
+    except InputError as e:
+        raise InputError(f"{source}: species[{i}]: {e}") from None
+    if rgba[..., 3].max() == 0:
+        raise InputError(f"{source}: species[{i}].sprite: {front.name} is fully transparent")
+    options = {key: sp[key] for key in SPECIES_KEYS if key in sp}  # the others keep Species' defaults
+    return Species(name=sp["name"], sprite=front, sprite_back=back, aspect=aspect(rgba), **options)
 
 
 def _existing(base: Path, value: str, key: str, source: str) -> Path:
