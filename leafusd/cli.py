@@ -129,8 +129,11 @@ def size_type(text: str) -> tuple[int, int]:
     return w, h
 
 
-def frames_type(text: str) -> slice:
-    """argparse type of --frames: ``A:B`` (B excluded), ``A:`` (to the end) or ``N``, 0-based, as a slice."""
+def frames_type(text: str) -> slice | None:
+    """argparse type of --frames: ``A:B`` (B excluded), ``A:`` (to the end) or ``N``, 0-based, as a slice; empty
+    means every frame."""
+    if not text.strip():
+        return None
     try:
         if ":" in text:
             a, b = text.split(":", 1)
@@ -142,6 +145,30 @@ def frames_type(text: str) -> slice:
     if run.start < 0 or (run.stop is not None and run.stop <= run.start):
         raise argparse.ArgumentTypeError(f"want 0 <= A < B, got {text!r}")
     return run
+
+
+def sigma_type(text: str) -> float | tuple[float, float]:
+    """argparse type of --sigma: ``S`` or ``A:B`` (a range drawn from per network); learn checks the values."""
+    try:
+        parts = [float(p) for p in text.split(":")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or A:B; got {text!r}") from None
+    if len(parts) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"must be a number or A:B; got {text!r}")
+    return parts[0] if len(parts) == 1 else (parts[0], parts[1])
+
+
+def formats_type(text: str) -> list[str]:
+    """argparse type of --format: a comma-separated list of the formats leafusd writes (the registry's)."""
+    from . import exchange
+
+    chosen = [f for f in (part.strip() for part in text.split(",")) if f]
+    if not chosen:
+        raise argparse.ArgumentTypeError("names no format")
+    try:
+        return [exchange.get(f).name for f in chosen]
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def stem_type(text: str) -> str:
@@ -189,7 +216,7 @@ def add_json(p: argparse.ArgumentParser, helptext: str = "print the summary as J
 def cmd_synth(args: argparse.Namespace) -> int:
     from .synth import synthesize
 
-    if args.out_dir and args.output and args.out_dir != args.output:
+    if args.out_dir and args.output and Path(args.out_dir).resolve() != Path(args.output).resolve():
         raise InputError(f"two output folders: {args.out_dir} and -o {args.output}; give one")
     out = args.output or args.out_dir
     if out is None:
@@ -253,10 +280,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_learn(args: argparse.Namespace) -> int:
     from .exchange import jsonio
-    from .learn import learn, parse_sigma
+    from .learn import learn
 
     features = jsonio.read(args.features, "leafusd.features")
-    doc = learn(features, networks=args.networks, neurons=args.neurons, sigma=parse_sigma(args.sigma),
+    doc = learn(features, networks=args.networks, neurons=args.neurons, sigma=args.sigma,
                 alpha0=args.alpha, steps=args.steps, subset=args.subset, seed=args.seed,
                 source=str(args.features))
     jsonio.write(args.output, doc, "leafusd.patterns")
@@ -269,9 +296,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from .exchange import scenefile
-    from .export import export, load_input, parse_formats
+    from .export import export, load_input
 
-    formats = parse_formats(args.format)
+    formats = args.format
     cfg = scenefile.load_scene(args.scene, leaves=args.leaves, layers=args.layers, fps=args.fps,
                                duration=args.duration, seed=args.seed)
     source = args.input or cfg.patterns_file
@@ -307,8 +334,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     with progress_bar("render", not args.quiet) as bar:
         summary = render(args.file, args.output, frames=args.frames, size=args.size, background=args.background,
                          jobs=args.jobs, reference_out=args.reference_out, progress=bar)
-    if summary["default_camera"]:
-        say(args, f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)")
+    if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON
+        print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
+              file=sys.stderr if args.json else sys.stdout)
     first, last = summary["frames"]
     where = [args.output] if args.output else []
     if args.reference_out:
@@ -319,12 +347,14 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import report_text, validate
+    from .validate import checks, report_text, validate
 
     findings = validate(args.folder, reference=args.reference, min_psnr=args.min_psnr)
     failed = any(f.status == "fail" for f in findings)
     if args.json:
-        print(json.dumps({"folder": str(args.folder), "passed": not failed,
+        rules = [{"check": c.name, "rule": c.describe()} for c in checks(reference=args.reference,
+                                                                          min_psnr=args.min_psnr)]
+        print(json.dumps({"folder": str(args.folder), "passed": not failed, "rules": rules,
                           "checks": [f.__dict__ for f in findings]}, indent=2))
     elif not args.quiet or failed:
         print(report_text(findings))
@@ -442,7 +472,7 @@ def build_parser() -> Parser:
     add_output(p, "patterns JSON to write")
     p.add_argument("--networks", type=int, default=50, help="networks, one pattern each (default 50)")
     p.add_argument("--neurons", type=int, default=70, help="neurons per network (default 70)")
-    p.add_argument("--sigma", default="3:15",
+    p.add_argument("--sigma", type=sigma_type, default="3:15",
                    help="start radius of the neighbourhood in neurons: S, or A:B drawn per network (default 3:15)")
     p.add_argument("--alpha", type=float, default=0.5, help="start learning rate, decays to 0.01 (default 0.5)")
     p.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
@@ -458,7 +488,7 @@ def build_parser() -> Parser:
     add_output(p, "output folder")
     p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
     formats = exchange.writable()
-    p.add_argument("--format", default=",".join(formats),
+    p.add_argument("--format", type=formats_type, default=formats,
                    help=f"comma-separated: {', '.join(formats)} (default all)")
     p.add_argument("--name", type=stem_type, help="file name stem (default: the scene's name)")
     p.add_argument("--instancing", default="auto", choices=sorted(INSTANCING),
@@ -532,8 +562,9 @@ def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
     flags = [a.option_strings[-1] for a in parser._actions if a.dest == dest and a.option_strings]
     if not flags:
         return text
-    if re.match(rf"{re.escape(parameter)}\b", text):
-        return flags[0] + text[len(parameter):]
+    # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
+    # spelled as a keyword argument, name=VALUE
+    text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
     return re.sub(rf"\b{re.escape(parameter)}=\S+", flags[0], text, count=1)
 
 

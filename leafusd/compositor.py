@@ -27,9 +27,13 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from .renderscene import BLEND_CUTOFF, Camera, Card, RenderScene, default_camera
+from .renderscene import Camera, Card, RenderScene, default_camera
 
 __all__ = ["Camera", "Card", "Compositor", "RenderScene", "cover", "default_camera", "psnr"]
+
+
+#: Where an opaque card's outline is drawn: at half coverage of its edge texels by the warp's empty border.
+OPAQUE_EDGE = 0.5
 
 
 class Compositor:
@@ -57,9 +61,9 @@ class Compositor:
                 tex = tex.copy()
                 tex[..., 3] = 255
             h, w = tex.shape[:2]
-            # alpha >= cutoff, in 8-bit steps; an opaque card's outline is cut where the warp's empty border
-            # blends into its edge, as a blended one is
-            cutoff = BLEND_CUTOFF if c.cutoff is None else float(c.cutoff)
+            # alpha >= cutoff, in 8-bit steps; an opaque card's outline is where the warp's empty border is
+            # blended in halfway
+            cutoff = OPAQUE_EDGE if c.cutoff is None else float(c.cutoff)
             # at least 1: the warp's border is alpha 0, which a cutoff of 0 must not draw
             self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32),
                                    max(1, int(np.ceil(cutoff * 255 - 1e-9)))))

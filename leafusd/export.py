@@ -22,19 +22,18 @@ from .sprites import bleed, derive_back, lengthwise
 PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
 
 
-def parse_formats(text: str) -> list[str]:
-    """Format names from a comma-separated list (``usdc,glb``), each one the registry writes."""
-    chosen = [f.strip().lower().lstrip(".") for f in text.split(",") if f.strip()]
-    if not chosen:
-        raise InputError("the format list names no format", parameter="formats")
-    return [exchange.get(f).name for f in chosen]
-
-
 def load_input(path: str | Path, *, seed: int = 0) -> dict:
     """A patterns document from a patterns file, a features file (learned with the defaults) or videos."""
+    try:
+        return _load_input(Path(path), seed=seed)
+    except InputError as e:
+        e.parameter = None  # a parameter of extract's or learn's, which are not export's own options
+        raise
+
+
+def _load_input(p: Path, *, seed: int) -> dict:
     from . import learn
 
-    p = Path(path)
     if p.is_file() and p.suffix.lower() == ".json":
         try:
             fmt = json.loads(p.read_text(encoding="utf-8")).get("format")
@@ -93,7 +92,7 @@ def export(
 
     chosen = [exchange.get(f) for f in formats]
     if not chosen:
-        raise InputError("the format list names no format", parameter="formats")
+        raise InputError("formats names no format", parameter="formats")
     resolve_instancing(instancing, 0)  # refuse a bad option before any work
     if package is not None:
         check_choice("package", package, PACKAGES)
@@ -105,7 +104,7 @@ def export(
         from .exchange import upm
 
         if "glb" not in [f.name for f in steps]:
-            raise InputError("a Unity package needs the .glb: add glb to the formats", parameter="formats")
+            raise InputError("a Unity package needs the .glb: add glb to formats=LIST", parameter="formats")
         outputs.append(out / upm.package_name(names.name))
     _writable(out, outputs + [out / t for t in names.texture_files()], force)
     tracks: Tracks = build_tracks(patterns, cfg)

@@ -1039,11 +1039,13 @@ def extract(
     if min_area < 1:
         raise InputError(f"min_area must be at least 1 px; got {min_area}", parameter="min_area")
     if exposure is not None and not 0.0 <= exposure <= 1.0:
-        raise InputError(f"the exposure is a share of the frame interval, from 0 to 1; got {exposure}")
+        raise InputError(f"exposure is a share of the frame interval, from 0 to 1; got {exposure}",
+                         parameter="exposure")
     if not 0.0 <= shadow_chroma <= 1.0:
-        raise InputError(f"the shadow's chroma tolerance is in log units, from 0 to 1; got {shadow_chroma}")
+        raise InputError(f"shadow_chroma is the shadow's chroma tolerance in log units, from 0 to 1; got "
+                         f"{shadow_chroma}", parameter="shadow_chroma")
     if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
-        raise InputError(f"the ROI must be x, y, w, h with w and h at least 16 px; got {roi}")
+        raise InputError(f"roi must be x, y, w, h with w and h at least 16 px; got {roi}", parameter="roi")
     paths = video.list_inputs(inputs)
     side = _capture_sidecar(paths)
     if exposure is None and side is not None:

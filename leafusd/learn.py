@@ -36,25 +36,15 @@ from .features import pattern_array as pattern_array  # learn.pattern_array, as 
 DIMS = PATTERN_FEATURES
 
 
-def parse_sigma(text: str | float | tuple[float, float]) -> float | tuple[float, float]:
-    """``"4"`` -> 4.0; ``"2:12"`` -> (2.0, 12.0). Both ends must be > 0, and A <= B."""
-    if isinstance(text, int | float):
-        value: float | tuple[float, float] = float(text)
-    elif isinstance(text, tuple):
-        value = (float(text[0]), float(text[1]))
-    else:
-        try:
-            parts = [float(p) for p in str(text).split(":")]
-        except ValueError:
-            raise InputError(f"sigma must be a number or A:B; got {text!r}", parameter="sigma") from None
-        if len(parts) not in (1, 2):
-            raise InputError(f"sigma must be a number or A:B; got {text!r}", parameter="sigma")
-        value = parts[0] if len(parts) == 1 else (parts[0], parts[1])
+def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, float]:
+    """``sigma`` as a float, or a (low, high) pair of floats drawn between per network; both ends > 0, low <= high."""
+    value: float | tuple[float, float] = (float(sigma[0]), float(sigma[1])) if isinstance(sigma, tuple | list) \
+        else float(sigma)
     ends = value if isinstance(value, tuple) else (value,)
     if not all(np.isfinite(e) and e > 0 for e in ends):
-        raise InputError(f"sigma must be > 0; got {text!r}", parameter="sigma")
+        raise InputError(f"sigma must be > 0; got {sigma!r}", parameter="sigma")
     if isinstance(value, tuple) and value[0] > value[1]:
-        raise InputError(f"sigma A:B needs A <= B; got {text!r}", parameter="sigma")
+        raise InputError(f"sigma A:B needs A <= B; got {sigma!r}", parameter="sigma")
     return value
 
 
@@ -90,7 +80,7 @@ def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     rows, seq, time = [], [], []
     for i, s in enumerate(doc["sequences"]):
         theta = recentre_theta(s["theta"])
-        rows.append(np.c_[theta, s["l1"], s["l2"], s["dx"], s["dy"]])
+        rows.append(np.c_[theta, *(s[k] for k in PATTERN_FEATURES[1:])])
         seq.append(np.full(len(theta), i))
         time.append(np.linspace(0.0, 1.0, len(theta)))
     samples = np.concatenate(rows).astype(np.float64)
@@ -156,7 +146,7 @@ def learn(
     for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
         if not (np.isfinite(value) and value > 0):
             raise InputError(f"{name} must be > 0; got {value!r}", parameter=name)
-    sigma = parse_sigma(sigma)
+    sigma = check_sigma(sigma)
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     count = len(features["sequences"])

@@ -1,6 +1,7 @@
 """``leafusd render``: draw an exported file with the reference compositor, to PNG frames, an MP4 or a GIF.
 
-It reads the file (see :mod:`leafusd.compositor`), never the in-memory scene.
+It reads the file with its format's reader (the registry, :mod:`leafusd.exchange`) and draws it with
+:mod:`leafusd.compositor`, never the in-memory scene.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def frame_range(frames: range | slice | None, count: int) -> range:
     Refused unless it is a non-empty run of frames inside the animation."""
     if frames is None:
         return range(count)
+    if not isinstance(frames, range | slice):
+        raise TypeError(f"frames must be a range or a slice of frame numbers, not {type(frames).__name__}")
     if isinstance(frames, slice):
         if frames.step not in (None, 1):
             raise InputError(f"frames: a run of consecutive frames, not every {frames.step}th", parameter="frames")
@@ -176,6 +179,9 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: ra
     kind = output_kind(out) if out is not None else None
     scene = read_scene(path)
     chosen = frame_range(frames, scene.frames)
+    if size is not None and not (isinstance(size, tuple | list) and len(size) == 2
+                                 and all(isinstance(v, int) for v in size)):
+        raise TypeError(f"size must be (width, height) in px, two ints; got {size!r}")
     wh = default_size(scene) if size is None else (int(size[0]), int(size[1]))
     plate = image.read_rgb(background) if background else None
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),

@@ -765,8 +765,8 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     ps = prepare_patterns(patterns)
     descent = np.array([s[:, 4].mean() for s in ps.segments])
     if descent.mean() <= 0:
-        raise InputError("duration: these patterns do not fall (mean dy <= 0), so no chain of them can fill "
-                         f"a {cfg.duration} s shot or reach the ground")
+        raise InputError("these patterns do not fall (mean dy <= 0), so no chain of them can fill a "
+                         f"{cfg.duration} s shot or reach the ground")
     capture_fps = float(patterns["fps"])
     rest = np.asarray(patterns["rest_size"], dtype=np.float64)
     per_output = capture_fps / (cfg.fps * cfg.slow_motion)  # capture frames per output frame

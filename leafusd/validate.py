@@ -48,9 +48,13 @@ def assets_in(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in suffixes and not p.name.startswith("."))
 
 
+def _why(e: Exception) -> str:
+    """What went wrong, for a finding: an InputError says it; anything else is named by its class."""
+    return str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
+
+
 def _failure(check: str, asset: Path, e: Exception) -> Finding:
-    detail = str(e) if isinstance(e, InputError) else f"{type(e).__name__}: {e}"
-    return Finding(check, asset.name, "fail", detail)
+    return Finding(check, asset.name, "fail", _why(e))
 
 
 class Check:
@@ -89,7 +93,7 @@ class FormatValidation(Check):
         self.name, self.formats = name, formats
 
     def describe(self) -> str:
-        return f"the {self.name} validator on {', '.join('.' + f.name for f in self.formats)} assets"
+        return f"the {self.name} validator on {', '.join(f.suffixes[0] for f in self.formats)} assets"
 
     def run(self, folder: Path) -> list[Finding]:
         findings = []
@@ -100,12 +104,15 @@ class FormatValidation(Check):
             by_validator.setdefault(fmt.validator, (fmt, []))[1].extend(mine)
         for fmt, mine in by_validator.values():
             try:
-                reports = fmt.validate(mine)
-            except Exception as e:  # noqa: BLE001 - the validator broke: every asset it was given fails
-                findings += [_failure(self.name, a, e) for a in mine]
-                continue
-            findings += [Finding(self.name, a.name, r.status, r.detail, r.messages)
-                         for a, r in zip(mine, reports, strict=True)]
+                reports = list(zip(mine, fmt.validate(mine), strict=True))
+            except Exception:  # noqa: BLE001 - the batch broke: one asset at a time, so only the bad one fails
+                reports = []
+                for a in mine:
+                    try:
+                        reports += [(a, fmt.validate([a])[0])]
+                    except Exception as e:  # noqa: BLE001 - a finding about this asset
+                        findings.append(_failure(self.name, a, e))
+            findings += [Finding(self.name, a.name, r.status, r.detail, r.messages) for a, r in reports]
         return findings
 
 
@@ -162,19 +169,19 @@ class FormatsAgree(AssetCheck):
         self.renders = renders
 
     def describe(self) -> str:
-        return (f"every asset renders like the .usdc, frame by frame at {CHECK_SIZE[0]}x{CHECK_SIZE[1]} (PSNR at "
-                f"least {AGREE_PSNR:g} dB)")
+        return (f"every asset renders like the {exchange.reference_suffix()}, frame by frame at "
+                f"{CHECK_SIZE[0]}x{CHECK_SIZE[1]} (PSNR at least {AGREE_PSNR:g} dB)")
 
     def run(self, folder: Path) -> list[Finding]:
         assets = assets_in(folder)
         if not assets:
             return []
-        self.first = next((a for a in assets if a.suffix == ".usdc"), assets[0])
+        self.first = next((a for a in assets if a.suffix == exchange.reference_suffix()), assets[0])
         scene = self.renders.scene(self.first)
-        if isinstance(scene, str):
-            return [Finding(self.name, self.first.name, "fail", scene)]
-        self.frames = list(range(scene.frames))
-        return super().run(folder)
+        self.frames = [] if isinstance(scene, str) else list(range(scene.frames))
+        # an unreadable reference is its own finding; every other asset then fails against it in check_asset
+        first = [Finding(self.name, self.first.name, "fail", scene)] if isinstance(scene, str) else []
+        return first + super().run(folder)
 
     def check_asset(self, asset: Path) -> list[Finding]:
         if asset == self.first:

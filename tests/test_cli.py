@@ -134,6 +134,9 @@ def test_as_option_rewrites_only_the_parameter_it_is_told(tmp_path):
     assert cli.as_option(InputError("name 'a/b': a stem", parameter="name"), export) == "--name 'a/b': a stem"
     assert cli.as_option(InputError("steps must be > 0", parameter="steps"), export) == "steps must be > 0"
     assert cli.as_option(InputError("formats: none"), export) == "formats: none"
+    patterns = InputError("patterns/x.toml: names no patterns file; pass patterns=PATH", parameter="patterns")
+    plot = cli.build_parser()._subparsers._group_actions[0].choices["plot"]
+    assert cli.as_option(patterns, plot) == "patterns/x.toml: names no patterns file; pass --patterns"
 
 
 def test_synth_takes_o_like_every_command_and_prints_json(tmp_path):

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from leafusd import exchange, export, render, validate
+from leafusd import cli, exchange, export, render, validate
 from leafusd.compositor import psnr
 from leafusd.errors import InputError
 from leafusd.exchange import image, jsonio, scenefile
@@ -91,12 +92,17 @@ def test_validate_and_the_cli_see_a_registered_format(toy, tmp_path):
     findings = validate.validate(tmp_path)
     agree = [f for f in findings if f.check == "formats-agree" and f.asset == "cherry_blossom.toy"]
     assert len(agree) == 1 and agree[0].status == "pass", agree
-    assert export.parse_formats("usdc,toy") == ["usdc", "toy"]
+    assert cli.formats_type("usdc, .TOY") == ["usdc", "toy"]
+    export_help = cli.build_parser()._subparsers._group_actions[0].choices["export"].format_help()
+    assert "toy" in export_help
 
 
 def test_an_unregistered_format_is_refused_with_the_valid_ones(tmp_path):
-    with pytest.raises(InputError, match="format must be one of glb, gltf, usda, usdc, usdz; got 'toy'"):
-        export.parse_formats("usdc,toy")
+    valid = "format must be one of glb, gltf, usda, usdc, usdz; got"
+    with pytest.raises(argparse.ArgumentTypeError, match=f"{valid} 'toy'"):
+        cli.formats_type("usdc,toy")
+    with pytest.raises(InputError, match=f"{valid} 'usd'"):
+        export.export({}, None, tmp_path, formats=["usd"])  # read only: refused before any work
     (tmp_path / "x.toy").write_text("{}")
     with pytest.raises(InputError, match=r"x\.toy: not a file leafusd reads \(want \.usda"):
         render.read_scene(tmp_path / "x.toy")

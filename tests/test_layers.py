@@ -31,7 +31,7 @@ LAYERS = [
     ("cli", ["leafusd.cli"]),
 ]
 LAYER = {module: n for n, (_, modules) in enumerate(LAYERS) for module in modules}
-#: Modules that only these may import: pxr stays in the USD modules, and nothing below draws.
+#: Third-party packages that only these modules may import: pxr stays in the USD modules.
 ONLY = {"pxr": ("leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate")}
 
 

@@ -23,9 +23,13 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
+
+if TYPE_CHECKING:  # the registry itself loads neither the layout's scene nor the renderer's model
+    from ..renderscene import RenderScene
+    from .layout import ExportLayout
 
 
 @dataclass
@@ -48,6 +52,7 @@ class Format:
     suffixes : lower case with the dot; an asset is written with the first
     side_files : suffixes of files written beside the asset with its stem (a .gltf's ``.bin``)
     check : the name of the validator's check in ``leafusd validate``
+    reference : the format ``validate`` compares the other formats' renders with (one format says so)
     """
 
     name: str
@@ -57,23 +62,27 @@ class Format:
     reader: Ref | None = None
     validator: Ref | None = None
     check: str | None = None
+    reference: bool = False
     side_files: tuple[str, ...] = ()
 
     def files(self, stem: str) -> list[str]:
         """The file names an export of this format named ``stem`` writes."""
         return [stem + self.suffixes[0]] + [stem + s for s in self.side_files]
 
-    def write(self, path: str | Path, layout) -> None:
+    def write(self, path: str | Path, layout: ExportLayout) -> None:
+        """Write ``layout`` as ``path`` with this format's writer."""
         if self.writer is None:
             raise InputError(f"{path}: leafusd reads {self.name} files but does not write them")
         _resolve(self.writer)(Path(path), layout)
 
-    def read(self, path: str | Path):
+    def read(self, path: str | Path) -> RenderScene:
+        """Read ``path`` with this format's reader."""
         if self.reader is None:
             raise InputError(f"{path}: leafusd writes {self.name} files but cannot read them back")
         return _resolve(self.reader)(Path(path))
 
     def validate(self, paths: list[Path]) -> list[Report]:
+        """This format's validator on ``paths``: one report each."""
         if self.validator is None:
             return [Report("skip", f"{self.name} has no validator") for _ in paths]
         return _resolve(self.validator)(list(paths))
@@ -103,6 +112,7 @@ def register(fmt: Format, *, replace: bool = False) -> Format:
 
 
 def unregister(name: str) -> None:
+    """Take a format out of the table (a test's toy format, say); unknown names are ignored."""
     _REGISTRY.pop(name, None)
 
 
@@ -116,11 +126,12 @@ def writable() -> list[str]:
     return [f.name for f in _REGISTRY.values() if f.writer is not None]
 
 
-def get(name: str) -> Format:
-    """The format called ``name`` (``--format``'s spelling, case and a leading dot ignored)."""
+def get(name: str, *, writing: bool = True) -> Format:
+    """The format called ``name`` (case and a leading dot ignored); with ``writing``, only one leafusd writes."""
     key = name.strip().lower().lstrip(".")
-    if key not in _REGISTRY:
-        raise InputError(f"format must be one of {', '.join(sorted(writable()))}; got {name!r}", parameter="format")
+    usable = [f.name for f in _REGISTRY.values() if f.writer is not None or not writing]
+    if key not in usable:
+        raise InputError(f"format must be one of {', '.join(sorted(usable))}; got {name!r}", parameter="format")
     return _REGISTRY[key]
 
 
@@ -133,6 +144,11 @@ def for_path(path: str | Path, *, reading: bool = True) -> Format:
             return f
     want = ", ".join(s for f in usable for s in f.suffixes)
     raise InputError(f"{path}: not a file leafusd {'reads' if reading else 'writes'} (want {want})")
+
+
+def reference_suffix() -> str:
+    """The suffix of the format whose renders ``validate`` holds the others to."""
+    return next(f.suffixes[0] for f in _REGISTRY.values() if f.reference)
 
 
 def asset_suffixes() -> tuple[str, ...]:
@@ -148,7 +164,7 @@ _GLTF_CHECK = "leafusd.exchange.gltf_validate:reports"
 register(Format("usda", (".usda",), "USD text", writer="leafusd.exchange.usd_write:write_stage", reader=_USD_READ,
                 validator=_USD_CHECK, check="usd-validation"))
 register(Format("usdc", (".usdc",), "USD crate (binary)", writer="leafusd.exchange.usd_write:write_stage",
-                reader=_USD_READ, validator=_USD_CHECK, check="usd-validation"))
+                reader=_USD_READ, validator=_USD_CHECK, check="usd-validation", reference=True))
 register(Format("usdz", (".usdz",), "USD package for ARKit (a .usdc and its textures)",
                 writer="leafusd.exchange.usd_write:write_usdz_asset", reader=_USD_READ, validator=_USD_CHECK,
                 check="usd-validation"))

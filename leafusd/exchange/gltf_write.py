@@ -18,7 +18,8 @@ glTF is Y-up in metres, as the scene is; output frame f is at time f / fps.
   channel of 0 or 1: it shows while the leaf is visible and that side is the one shown. A side that never
   changes has no channel.
 - Materials: ``KHR_materials_unlit``, the sprite as ``baseColorTexture``, ``alphaMode`` MASK with
-  ``alphaCutoff`` the layout's cut-off, 0.5 (the USD materials' ``opacityThreshold``); the plate is OPAQUE.
+  ``alphaCutoff`` the layout's cut-off (``layout.ALPHA_CUTOFF``, the USD materials' ``opacityThreshold``); the
+  plate is OPAQUE.
 - The scene's ``extras.leafusd`` holds ``name``, ``mode``, ``fps``, ``frames`` and ``background``.
 
 A .glb embeds its textures; a .gltf has ``<name>.bin`` beside it and names the textures by relative URI
@@ -35,14 +36,12 @@ import numpy as np
 from ..errors import InputError
 from ..scene import card_geometry
 from .jsonio import atomic_path, atomic_write_bytes
-from .layout import ALPHA_CUTOFF, ExportLayout
+from .layout import ExportLayout
 
 try:
     import pygltflib as gl
 except ImportError:  # pragma: no cover - pygltflib is a dependency
     raise ImportError("glTF export needs pygltflib: pip install pygltflib") from None
-
-__all__ = ["ALPHA_CUTOFF", "build", "key_times", "write_gltf"]
 
 TYPES = {1: gl.SCALAR, 2: gl.VEC2, 3: gl.VEC3, 4: gl.VEC4}
 UNLIT = "KHR_materials_unlit"
@@ -161,11 +160,7 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
     tex = _textures(doc, blob, folder, files, embed=embed)
 
     # geometry: one card mesh per species and side, and the plate
-    cards = []
-    for k in range(len(species)):
-        length, width = tracks.card[k]
-        cards += [card_geometry(length, width),
-                  card_geometry(length, width, facing_back=not layout.sides_face_camera)]
+    cards = [card for k in range(len(species)) for card in layout.side_cards(k)]
     if background:
         centre, w, h = tracks.background_card(background[1])
         cards.append(card_geometry(w, h))

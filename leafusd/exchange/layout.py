@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, check_choice
-from ..scene import SceneConfig, Tracks
+from ..scene import SceneConfig, Tracks, card_geometry
 
 #: The alpha at and above which a leaf's texel is drawn (glTF MASK ``alphaCutoff``, USD ``opacityThreshold``).
 ALPHA_CUTOFF = 0.5
@@ -135,6 +135,13 @@ class ExportLayout:
         if not self.sides_face_camera:
             return np.zeros(self.tracks.front.shape, dtype=np.int64)
         return np.where(self.tracks.front, 0, 1)
+
+    def side_cards(self, species: int) -> tuple[tuple, tuple]:
+        """The front and back card of a species, each ``(points, st, normal)`` of :func:`card_geometry`: in sprite
+        mode both face the camera (+Z); otherwise the back is turned to face -Z, back to back with the front."""
+        length, width = self.tracks.card[species]
+        return (card_geometry(length, width),
+                card_geometry(length, width, facing_back=not self.sides_face_camera))
 
     def side_masks(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per leaf, where its front and back cards show, the leaf's visibility included: (F,) bool each."""

@@ -51,7 +51,7 @@ def manifest(name: str, *, leaves: int, frames: int, fps: float, usdz: bool = Tr
 def write_package(out: Path, name: str, assets: list[Path], *, leaves: int, frames: int, fps: float) -> Path:
     """Write ``out/com.leafusd.<name>/`` with ``assets`` (a .glb, and a .usdz if exported) under Runtime/."""
     if not any(a.suffix == ".glb" for a in assets):
-        raise InputError("a Unity package needs the .glb: add glb to the formats", parameter="formats")
+        raise InputError("a Unity package needs the .glb: add glb to formats=LIST", parameter="formats")
     usdz = any(a.suffix == ".usdz" for a in assets)
     doc = manifest(name, leaves=leaves, frames=frames, fps=fps, usdz=usdz)
     check_schema(doc, "upm-package.schema.json", source="package.json")

@@ -9,8 +9,8 @@ is output frame f):
 - ``/World/Background``: the plate as an unlit-looking textured card behind the deepest layer (also named in the
   layer's customLayerData as ``leafusd:background``).
 - ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
-  opacity, with ``opacityThreshold`` (the layout's cut-off, 0.5) for cut-outs. Textures sit beside the stage
-  under ``textures/``.
+  opacity, with ``opacityThreshold`` the layout's cut-off (``layout.ALPHA_CUTOFF``) for cut-outs. Textures sit
+  beside the stage under ``textures/``.
 - Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate`` (float3), ``orient`` (quatd: USD
   evaluates a quatf near identity through acos of its float real part, up to 3e-4 rad off) and ``scale`` (float3) at
   every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
@@ -52,10 +52,10 @@ STEP = 1e-3
 FOCAL_MM = 35.0
 
 
-def _mesh(stage: Usd.Stage, path: str, length: float, width: float, *, facing_back: bool = False) -> UsdGeom.Mesh:
-    """The card of :func:`card_geometry` as a UsdGeom.Mesh at ``path``."""
+def _mesh(stage: Usd.Stage, path: str, geometry: tuple) -> UsdGeom.Mesh:
+    """A card, ``(points, st, normal)`` of :func:`card_geometry`, as a UsdGeom.Mesh at ``path``."""
     mesh = UsdGeom.Mesh.Define(stage, path)
-    pts, st, normal = card_geometry(length, width, facing_back=facing_back)
+    pts, st, normal = geometry
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
     mesh.CreateFaceVertexCountsAttr([4])
     mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
@@ -119,7 +119,7 @@ def _background(stage: Usd.Stage, tracks, texture: str, aspect_image: float) -> 
     centre, w, h = tracks.background_card(aspect_image)
     xf = UsdGeom.Xform.Define(stage, "/World/Background")
     xf.AddTranslateOp().Set(Gf.Vec3d(*centre.tolist()))
-    mesh = _mesh(stage, "/World/Background/plate", w, h)
+    mesh = _mesh(stage, "/World/Background/plate", card_geometry(w, h))
     _bind(mesh.GetPrim(), _material(stage, "/World/Looks/background", texture, cutoff=None))
 
 
@@ -211,10 +211,9 @@ def _leaves_text(layout: ExportLayout) -> str:
     # near 1 leaves up to 3e-4 rad off for small rotations; (w, x, y, z), as USD text spells quaternions
     orient = usdtext.frame_samples(layout.rotation_wxyz)
     scales = usdtext.frame_samples(scale)
-    turned = not layout.sides_face_camera
-    cards = [(_card_text(card_geometry(length, width), f"/World/Looks/{name}_front"),
-              _card_text(card_geometry(length, width, facing_back=turned), f"/World/Looks/{name}_back"))
-             for (length, width), name in zip(tracks.card, species, strict=True)]
+    cards = [tuple(_card_text(card, f"/World/Looks/{name}_{side}")
+                   for card, side in zip(layout.side_cards(k), ("front", "back"), strict=True))
+             for k, name in enumerate(species)]
     visible = tracks.visible
     visible_changes = _changes(visible)
     side_changes = [_changes(shown) for shown in sides] if sides is not None else None
@@ -253,17 +252,17 @@ def _instancer(stage: Usd.Stage, layout: ExportLayout, looks: list[tuple]) -> No
     targets = []
     sprite_mode = layout.sides_face_camera
     for k, name in enumerate(layout.species):
-        length, width = tracks.card[k]
+        cards = layout.side_cards(k)
         if sprite_mode:  # one prototype per side: protoIndices swap them
-            for side, back in (("front", False), ("back", True)):
-                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", length, width)
-                _bind(m.GetPrim(), looks[k][int(back)])
+            for s, side in enumerate(("front", "back")):
+                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", cards[s])
+                _bind(m.GetPrim(), looks[k][s])
                 targets.append(m.GetPath())
         else:  # tilt mode: the card turns over, both sides in one prototype
             xf = UsdGeom.Xform.Define(stage, f"{protos.GetPath()}/{name}")
-            for side, back in (("front", False), ("back", True)):
-                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", length, width, facing_back=back)
-                _bind(m.GetPrim(), looks[k][int(back)])
+            for s, side in enumerate(("front", "back")):
+                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", cards[s])
+                _bind(m.GetPrim(), looks[k][s])
             targets.append(xf.GetPath())
     inst.CreatePrototypesRel().SetTargets(targets)
     n = len(tracks.ids)
@@ -365,8 +364,6 @@ def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
             ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), str(tmp))
         if not ok:
             raise InputError(f"{path}: UsdUtils could not package {source}: {quiet.text.strip()}")
-
-
 
 
 def write_usdz_asset(path: str | os.PathLike, layout: ExportLayout) -> None:
