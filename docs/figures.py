@@ -82,7 +82,7 @@ def tracks_figure(out: Path) -> None:
     samples = HERE.parent / "samples"
     cfg = scenefile.load_scene(samples / "scenes" / "autumn_street.toml")
     tracks = build_tracks(jsonio.read(samples / "patterns" / "maple.json", "leafusd.patterns"), cfg)
-    plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s")
+    plot_tracks(tracks, out, title=f"{cfg.name}: 150 of {len(tracks.ids)} leaves over {cfg.duration:g} s", limit=150)
 
 
 def compositor_figures(png: Path, gif: Path) -> None:
@@ -102,6 +102,39 @@ def compositor_figures(png: Path, gif: Path) -> None:
         render.render(glb, gif, frames=range(120), size=(480, 270))
 
 
+def layer_mode_figure(out: Path, layer_mode: str, *, frame: int = 120) -> None:
+    """One frame of the sample autumn scene in a layer mode, drawn by the reference compositor twice: through the
+    exported camera (left), and from a camera turned 50° to the side (right), where the layers' depths and the
+    cards' world sizes show. The plate is left out, so the second view sees every layer."""
+    import dataclasses
+
+    from leafusd import export, render
+    from leafusd.compositor import Compositor
+    from leafusd.exchange import jsonio, scenefile
+    from leafusd.renderscene import Camera
+
+    samples = HERE.parent / "samples"
+    cfg = scenefile.load_scene(samples / "scenes" / "autumn_street.toml")
+    cfg.layer_mode, cfg.background = layer_mode, None
+    size = (640, 360)
+    with tempfile.TemporaryDirectory() as tmp:
+        export.export(jsonio.read(samples / "patterns" / "maple.json", "leafusd.patterns"), cfg, tmp,
+                      formats=["glb"])
+        scene = render.read_scene(Path(tmp) / "autumn_street.glb")
+    shot = Compositor(scene, size).render(frame)
+    # turned 50° about Y, 3.5 m from the middle of the layers: the cards still face it, the depths open up
+    turn, target = np.radians(50.0), np.array([0.0, cfg.camera_height, -0.5 * (cfg.depths[0] + cfg.depths[-1])])
+    side = np.eye(4)
+    side[:3, :3] = [[np.cos(turn), 0, np.sin(turn)], [0, 1, 0], [-np.sin(turn), 0, np.cos(turn)]]
+    side[:3, 3] = target + 3.5 * side[:3, 2]
+    aside = Compositor(dataclasses.replace(scene, camera=Camera(world=side, fov=60.0, aspect=16 / 9)),
+                       size).render(frame)
+    for img, label in ((shot, f"{layer_mode}: through the exported camera"), (aside, "the same frame, turned 50 deg")):
+        cv2.putText(img, label, (12, size[1] - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    gap = np.full((size[1], 8, 3), 255, np.uint8)
+    cv2.imwrite(str(out), cv2.cvtColor(np.hstack([shot, gap, aside]), cv2.COLOR_RGB2BGR))
+
+
 if __name__ == "__main__":
     (HERE / "images").mkdir(exist_ok=True)
     footage_strip(HERE / "images" / "footage.png")
@@ -109,3 +142,5 @@ if __name__ == "__main__":
     patterns_figure(HERE / "images" / "patterns.png")
     tracks_figure(HERE / "images" / "tracks.png")
     compositor_figures(HERE / "images" / "compositor_autumn_street.png", HERE / "images" / "autumn_street.gif")
+    for mode in ("perspective", "flat"):
+        layer_mode_figure(HERE / "images" / f"layers_{mode}.png", mode)

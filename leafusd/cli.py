@@ -528,7 +528,7 @@ def build_parser() -> Parser:
                     "autumn street in every format, render previews and validate.")
     p.add_argument("-o", "--output", default="demo-out", help="folder for everything (default demo-out)")
     p.add_argument("--clips", type=int, default=70, help="clips of footage to synthesize (default 70)")
-    p.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's, 200)")
+    p.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's)")
     p.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
     p.add_argument("--networks", type=int, default=50, help="SOMs to train (default 50)")
     add_seed(p, 1, "random seed of footage and learning")

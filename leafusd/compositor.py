@@ -7,9 +7,9 @@ composites it. So a bug in a writer shows up in the renders.
 Drawing rules
 -------------
 - Each card's corners go through its world matrix and the camera (a pinhole with the file's vertical field of
-  view and aspect; pixel centres at half-integers). A card with any corner behind the near plane (cards are not
-  clipped), or seen from its back (its faces are single-sided), is skipped, and so is a card whose world matrix
-  has collapsed (a zero scale hides).
+  view and aspect, or an orthographic camera with its height; pixel centres at half-integers). A card with any
+  corner behind the near plane (cards are not clipped), or seen from its back (its faces are single-sided), is
+  skipped, and so is a card whose world matrix has collapsed (a zero scale hides).
 - Quads are warped from the texture with a homography (exact perspective), other faces triangle by triangle with
   an affine warp; the texture is sampled bilinearly at each pixel centre, with no mip levels. (Averaging the alpha
   of minified textures before the cut-out test, as mip levels do, shrinks thin leaves; one sample a pixel agrees
@@ -47,9 +47,10 @@ class Compositor:
             raise InputError(f"size {self.width}x{self.height}: too small to draw (at least 2x2 px)", parameter="size")
         cam = scene.camera
         self.view = np.linalg.inv(cam.world)
-        # the vertical field of view spans the height; pixels are square, so a frame wider than the camera's
-        # aspect shows more at the sides
-        self.focal = (self.height / 2) / np.tan(np.radians(cam.fov) / 2)
+        # the vertical field of view (or an orthographic camera's height) spans the frame's height; pixels are
+        # square, so a frame wider than the camera's aspect shows more at the sides
+        self.orthographic = cam.projection == "orthographic"
+        self.focal = (self.height / 2) / (cam.half_height if self.orthographic else np.tan(np.radians(cam.fov) / 2))
         self.backdrop = np.zeros((self.height, self.width, 3), np.uint8)
         if background is not None:
             self.backdrop = cover(background, self.width, self.height)
@@ -76,11 +77,16 @@ class Compositor:
             self._quad_world = np.stack([scene.cards[k].world for k in quads], axis=1)  # (F, Q, 4, 4)
             self._quad_visible = np.stack([scene.cards[k].visible for k in quads], axis=1)  # (F, Q)
 
+    def project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points (..., 4) float64, homogeneous -> pixel coordinates (..., 2) (pixel centres at
+        half-integers, y down) and depths (...,) in front of the camera, metres."""
+        return self._project(pts_world)
+
     def _project(self, pts_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World points (..., 4) -> pixel coordinates (..., 2) and depths (...,) in front of the camera."""
         v = pts_world @ self.view.T
         depth = -v[..., 2]
-        safe = np.where(depth > 1e-12, depth, 1e-12)
+        # a pinhole divides by depth; an orthographic camera does not
+        safe = np.ones_like(depth) if self.orthographic else np.where(depth > 1e-12, depth, 1e-12)
         x = self.width / 2 + self.focal * v[..., 0] / safe - 0.5
         y = self.height / 2 - self.focal * v[..., 1] / safe - 0.5
         return np.stack([x, y], axis=-1), depth

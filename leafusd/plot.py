@@ -9,6 +9,7 @@ import numpy as np
 from .errors import InputError
 from .exchange import jsonio
 from .features import PATTERN_FEATURES, recentre_theta
+from .scene import Tracks
 
 LABELS = {"theta": "θ (deg)", "l1": "L1 (px)", "l2": "L2 (px)", "dx": "dx (px/frame)", "dy": "dy (px/frame)"}
 
@@ -62,26 +63,51 @@ def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None =
     _save(fig, Path(out))
 
 
-def image_plane(tracks, position=None):
-    """Project world positions ((L, F, 3), default the tracks') to the camera's normalised image plane.
+def screen_scale(tracks: Tracks, position: np.ndarray | None = None) -> np.ndarray:
+    """What one metre at each of the world positions ``position`` ((L, F, 3) float64, default the tracks') spans on
+    the camera's normalised image plane (the frame's half-height is 1): (L, F) float64. A perspective camera
+    divides by depth; an orthographic one does not."""
+    cam = tracks.camera
+    p = tracks.position if position is None else position
+    if cam.get("projection") == "orthographic":
+        return np.full(p.shape[:-1], 1.0 / cam["half_height"])
+    return 1.0 / (-p[..., 2] * np.tan(np.radians(cam["fov"]) / 2.0))
 
-    Returns (L, F, 2): x in [-aspect, aspect] and y in [-1, 1] inside the frame, y up.
+
+def image_plane(tracks: Tracks, position: np.ndarray | None = None) -> np.ndarray:
+    """Project world positions ((L, F, 3) float64, default the tracks') to the camera's normalised image plane.
+
+    Returns (L, F, 2) float64: x in [-aspect, aspect] and y in [-1, 1] inside the frame, y up.
     """
     cam = tracks.camera
     p = tracks.position if position is None else position
-    depth = -p[..., 2]
-    t = np.tan(np.radians(cam["fov"]) / 2.0)
-    return np.stack([p[..., 0] / (depth * t), (p[..., 1] - cam["position"][1]) / (depth * t)], axis=-1)
+    s = screen_scale(tracks, p)
+    return np.stack([p[..., 0] * s, (p[..., 1] - cam["position"][1]) * s], axis=-1)
 
 
-def plot_tracks(tracks, out: str | Path, *, title: str = "", limit: int = 300) -> None:
-    """The paths of the leaves in the image plane, coloured by layer (nearest layer darkest)."""
+def card_strokes(tracks: Tracks, *, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each leaf's card as a stroke on the image plane at every ``every``-th frame: its length axis at its real
+    screen length and angle. Returns the strokes' ends (L, F', 2, 2) float64 and where they show (L, F') bool."""
+    frames = np.arange(0, tracks.frames, every)
+    q = tracks.orientation[:, frames]
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    axis = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z)], axis=-1)  # the card's local X, seen on screen
+    half = 0.5 * tracks.card[tracks.species][:, 0, None] * tracks.scale[:, frames, 0]
+    reach = (half * screen_scale(tracks)[:, frames])[..., None] * axis
+    centre = image_plane(tracks)[:, frames]
+    return np.stack([centre - reach, centre + reach], axis=-2), tracks.visible[:, frames]
+
+
+def plot_tracks(tracks: Tracks, out: str | Path, *, title: str = "", limit: int = 300) -> None:
+    """The paths of the leaves in the image plane, coloured by layer (nearest layer darkest), with each leaf's
+    card drawn every second at its real screen size and angle."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     xy = image_plane(tracks)
+    strokes, stroke_shown = card_strokes(tracks, every=max(1, round(tracks.fps)))
     aspect = tracks.camera["aspect"]
     fig, ax = plt.subplots(figsize=(10, 10 / aspect + 0.8), dpi=100)
     colours = plt.cm.plasma(np.linspace(0.0, 0.85, len(tracks.depths)))
@@ -89,8 +115,10 @@ def plot_tracks(tracks, out: str | Path, *, title: str = "", limit: int = 300) -
         live = tracks.visible[i]
         if live.any():
             k = tracks.layer[i]
-            ax.plot(xy[i, live, 0], xy[i, live, 1], color=colours[k], lw=0.5 + 1.0 * tracks.coefficients[k],
-                    alpha=0.8)
+            ax.plot(xy[i, live, 0], xy[i, live, 1], color=colours[k], lw=0.6, alpha=0.6)
+            for (a, b), shown in zip(strokes[i], stroke_shown[i], strict=True):
+                if shown:
+                    ax.plot([a[0], b[0]], [a[1], b[1]], color=colours[k], lw=2.0, solid_capstyle="butt")
     for k, c in enumerate(colours):
         ax.plot([], [], color=c, lw=2, label=f"layer {k}: depth {tracks.depths[k]:.1f} m, c = "
                                             f"{tracks.coefficients[k]:.2f}")

@@ -20,6 +20,7 @@ from .errors import InputError
 DEFAULT_FOV = 40.0
 #: The aspect of that default view, and of a camera whose file gives none.
 DEFAULT_ASPECT = 16 / 9
+PROJECTIONS = ("perspective", "orthographic")
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.
 BLEND_CUTOFF = 0.5
 
@@ -54,13 +55,25 @@ class Card:
 
 @dataclass
 class Camera:
-    """world : (4, 4) float64, camera to world (looking along its -Z, up +Y); fov : vertical, degrees."""
+    """world : (4, 4) float64, camera to world (looking along its -Z, up +Y); fov : vertical, degrees.
+
+    An orthographic camera (``projection = "orthographic"``) frames ``half_height`` metres above and below its axis
+    at every depth, and ``aspect`` times that across; its ``fov`` is not used.
+    """
 
     world: np.ndarray
     fov: float
     aspect: float
     near: float = 0.01
     default: bool = False
+    projection: str = "perspective"
+    half_height: float | None = None
+
+    def __post_init__(self):
+        if self.projection not in PROJECTIONS:
+            raise ValueError(f"projection must be one of {PROJECTIONS}, not {self.projection!r}")
+        if self.projection == "orthographic" and not (self.half_height and self.half_height > 0):
+            raise ValueError("an orthographic camera needs its half_height > 0")
 
 
 @dataclass
@@ -88,12 +101,14 @@ def default_camera(cards: list[Card], aspect: float = DEFAULT_ASPECT) -> Camera:
     return Camera(world=world, fov=DEFAULT_FOV, aspect=aspect, default=True)
 
 
-def camera_at(world: np.ndarray, *, fov: float, aspect: float, near: float) -> Camera:
+def camera_at(world: np.ndarray, *, fov: float, aspect: float, near: float, projection: str = "perspective",
+              half_height: float | None = None) -> Camera:
     """A camera at a (4, 4) column-vector world matrix; its scale is taken out, since a camera's scale does not
     zoom."""
     m = np.array(world, dtype=np.float64)
     m[:3, :3] /= np.linalg.norm(m[:3, :3], axis=0)
-    return Camera(world=m, fov=float(fov), aspect=float(aspect), near=float(near))
+    return Camera(world=m, fov=float(fov), aspect=float(aspect), near=float(near), projection=projection,
+                  half_height=None if half_height is None else float(half_height))
 
 
 def flat_texture(colour: tuple[float, ...] | None = None) -> np.ndarray:

@@ -18,9 +18,19 @@ pace (``frames_per_neuron``): it is first resampled from neurons to capture fram
 
 Layers
 ------
-Each leaf lies on one layer. The card size and the motion of a leaf on layer ``k`` are multiplied by its
-coefficient ``c_k``; by default ``c_k = d_0 / d_k``. A species' ``speed`` multiplies the motion too, and its
-``size`` the card.
+Each leaf lies on one layer ``k`` at depth ``d_k``, with the paper's screen-space coefficient ``c_k`` (by default
+``c_k = d_0 / d_k``): a leaf on layer ``k`` looks ``c_k`` times as large and moves ``c_k`` times as fast on screen
+as one on layer 0. ``layers.mode`` says how the world gives that picture (``LAYER_MODES``):
+
+- ``perspective`` (the default): the world stays physical. A species has one card size at every depth, and the
+  pattern motion and the wind have one world speed at every depth; the perspective camera alone makes a far leaf
+  ``d_0 / d_k`` as large and as fast on screen.
+- ``flat``: the paper's own 2.5-D picture, for orthographic cameras and 2-D engines. Every layer's plane stands at
+  ``d_0``, layer ``k`` ``FLAT_LAYER_GAP`` behind layer ``k - 1`` (so every viewer draws the layers far to near),
+  and its cards, motion and wind are scaled by ``c_k`` in the world. The camera is orthographic, framing what the
+  perspective camera frames at ``d_0``, so depth changes no size.
+
+A species' ``speed`` multiplies the motion in both modes, and its ``size`` the card.
 
 Long falls
 ----------
@@ -40,7 +50,7 @@ is spread over ``FLIP_FRAMES`` output frames so the angle never jumps.
 
 Wind
 ----
-A constant wind plus raised-cosine gusts is added to the motion linearly, scaled by the layer coefficient.
+A constant wind plus raised-cosine gusts is added to the motion linearly (scaled by ``c_k`` in flat mode).
 """
 
 from __future__ import annotations
@@ -58,6 +68,9 @@ from .features import pattern_array, recentre_theta
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
 FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
+#: Flat layers: how far (m) each layer's plane stands behind the one before. Under the orthographic camera depth
+#: changes no size, so the gap only orders the drawing; 1 cm keeps it far above depth-buffer precision at d_0.
+FLAT_LAYER_GAP = 0.01
 
 
 @dataclass
@@ -106,6 +119,7 @@ class SceneConfig:
     landing: str = "rest"
     depths: list[float] = field(default_factory=lambda: LayerSpacing().depths())
     coefficients: list[float] | None = None
+    layer_mode: str = "perspective"
     at_start: float = 0.3
     appear_window: float = 0.8
     wind: tuple[float, float] = (0.0, 0.0)
@@ -158,9 +172,12 @@ class Tracks:
     visible: np.ndarray
     front: np.ndarray
     card: np.ndarray  # (S, 2) float, length and width of each species' card, metres
-    camera: dict
-    depths: np.ndarray
-    coefficients: np.ndarray
+    camera: dict  # position, fov, aspect, projection; an orthographic camera's half_height (m)
+    depths: np.ndarray  # (K,) float, each layer's depth d_k, metres
+    coefficients: np.ndarray  # (K,) float, each layer's screen-space c_k
+    layer_mode: str = "perspective"
+    planes: np.ndarray | None = None  # (K,) float, the depth each layer's leaves stand at (flat: near d_0)
+    world_scale: np.ndarray | None = None  # (L,) float, what a leaf's card and motion are scaled by (flat: c_k)
 
     @property
     def frames(self) -> int:
@@ -177,8 +194,12 @@ class Tracks:
     def background_card(self, aspect_image: float) -> tuple[np.ndarray, float, float]:
         """Where the background plate stands: its centre (3,), width and height (m). It lies behind the deepest
         layer and covers the camera's frame, keeping the plate's aspect (cropped, not stretched)."""
-        depth = float(self.depths[-1]) * 1.25 + 1.0
-        half_h = depth * np.tan(np.radians(self.camera["fov"]) / 2.0)
+        if self.camera.get("projection") == "orthographic":  # any depth behind the last plane frames the same
+            depth = float(self.planes[-1]) + 1.0
+            half_h = float(self.camera["half_height"])
+        else:
+            depth = float(self.depths[-1]) * 1.25 + 1.0
+            half_h = depth * np.tan(np.radians(self.camera["fov"]) / 2.0)
         half_w = half_h * self.camera["aspect"]
         if half_w / half_h > aspect_image:
             w, h = 2 * half_w, 2 * half_w / aspect_image
@@ -444,6 +465,7 @@ class Placement(NamedTuple):
     species: np.ndarray  # (L,) int64, index into SceneConfig.species
     layer: np.ndarray  # (L,) int64
     coefficient: np.ndarray  # (L,) float64, c_k of the leaf's layer
+    world_scale: np.ndarray  # (L,) float64, what its card and motion are scaled by in the world (flat: c_k)
     speed: np.ndarray  # (L,) float64, the species' motion coefficient
     depth: np.ndarray  # (L,) float64, metres in front of the camera
     appear: np.ndarray  # (L,) int64, first visible frame
@@ -479,8 +501,8 @@ def card_sizes(species: list[Species], *, rest_length: float, pixel_size: float)
     return np.stack([card_len, card_len * np.array([s.aspect for s in species])], axis=1)
 
 
-def place_leaves(cfg: SceneConfig, *, depths: np.ndarray, coefficients: np.ndarray, card_length: np.ndarray,
-                 rng: np.random.Generator) -> Placement:
+def place_leaves(cfg: SceneConfig, *, planes: np.ndarray, coefficients: np.ndarray, world_scale: np.ndarray,
+                 frame_depth: float | None, card_length: np.ndarray, rng: np.random.Generator) -> Placement:
     """Draw each leaf's species, layer, depth, first frame and first position.
 
     ``appear.at_start`` of the leaves are inside the frame at frame 0; the others appear just above the frame (a
@@ -488,8 +510,11 @@ def place_leaves(cfg: SceneConfig, *, depths: np.ndarray, coefficients: np.ndarr
 
     Parameters
     ----------
-    depths, coefficients : (K,) float64
-        Depth (m) and coefficient of each layer.
+    planes, coefficients, world_scale : (K,) float64
+        Depth (m) each layer's leaves stand at, its screen coefficient, and its world scale (:func:`layer_planes`).
+    frame_depth : float or None
+        The depth whose frame the leaves are spread over: None for each leaf's own (a perspective camera), or the
+        one plane an orthographic camera frames.
     card_length : (S,) float64
         Card length of each species, metres.
     rng
@@ -498,20 +523,20 @@ def place_leaves(cfg: SceneConfig, *, depths: np.ndarray, coefficients: np.ndarr
     n, frames = cfg.leaves, cfg.frames
     weights = np.array([s.weight for s in cfg.species])
     species = rng.choice(len(cfg.species), size=n, p=weights / weights.sum())
-    layer = rng.integers(0, len(depths), size=n)
-    c = coefficients[layer]
+    layer = rng.integers(0, len(planes), size=n)
+    c, scale = coefficients[layer], world_scale[layer]
     speed = np.array([s.speed for s in cfg.species])[species]
     # jitter within a layer, less than the gap to the next, so the layers' order holds
-    depth = depths[layer] + rng.uniform(-0.1, 0.1, n) * np.diff(np.r_[depths, depths[-1] + 1.0]).min()
-    half_w, half_h = frame_extent(cfg, depth)
+    depth = planes[layer] + rng.uniform(-0.1, 0.1, n) * np.diff(np.r_[planes, planes[-1] + 1.0]).min()
+    half_w, half_h = frame_extent(cfg, depth if frame_depth is None else np.full(n, frame_depth))
     top = cfg.camera_height + half_h
     bottom = np.maximum(cfg.camera_height - half_h, cfg.ground)
     starts_inside = rng.random(n) < cfg.at_start
     appear = np.where(starts_inside, 0, np.floor(rng.uniform(0, cfg.appear_window, n) * frames)).astype(np.int64)
-    margin = card_length[species] * c
+    margin = card_length[species] * scale
     x0 = rng.uniform(-1.1, 1.1, n) * half_w
     y0 = np.where(starts_inside, rng.uniform(bottom, top), top + margin)
-    return Placement(species, layer, c, speed, depth, appear, x0, y0)
+    return Placement(species, layer, c, scale, speed, depth, appear, x0, y0)
 
 
 def draw_chains(ps: PatternSet, appear: np.ndarray, *, frames: int, per_output: float,
@@ -562,8 +587,8 @@ def play_chains(ps: PatternSet, chains: Chains) -> tuple[np.ndarray, np.ndarray]
 
 def to_world(placed: Placement, values: np.ndarray, moved: np.ndarray, wind: np.ndarray, *, pixel_size: float,
              capture_fps: float, slow_motion: float, fps: float) -> Motion:
-    """Pattern motion to world motion: pixels to metres and image y down to world Y up, scaled by the layer's
-    coefficient and the species' speed, plus the wind (scaled by the layer's coefficient) since the leaf appeared.
+    """Pattern motion to world motion: pixels to metres and image y down to world Y up, scaled by the species'
+    speed and the layer's world scale, plus the wind (scaled by the world scale too) since the leaf appeared.
 
     Parameters
     ----------
@@ -578,7 +603,7 @@ def to_world(placed: Placement, values: np.ndarray, moved: np.ndarray, wind: np.
     capture_fps, slow_motion, fps : float
         Capture frame rate, the scene's slow motion and its output frame rate.
     """
-    c, appear = placed.coefficient, placed.appear
+    c, appear = placed.world_scale, placed.appear
     k = (c * placed.speed * pixel_size)[:, None]
     wind_cum = np.concatenate([np.zeros((1, 2)), np.cumsum(wind[:-1], axis=0) / fps])  # ∫ wind dt at frames
     since = wind_cum[None] - wind_cum[appear][:, None]  # (L, F, 2) wind travel since appearing
@@ -653,7 +678,7 @@ def choose_sides(swing: np.ndarray, *, rng: np.random.Generator) -> tuple[np.nda
     return front, flips
 
 
-def orient_sprite(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray, front: np.ndarray,
+def orient_sprite(values: np.ndarray, world_scale: np.ndarray, rest: np.ndarray, front: np.ndarray,
                   flips: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sprite mode: the card turns by theta about the view axis and is resized by ``l1 / rest_l1`` and
     ``l2 / rest_l2``; the sides swap instantly, as chosen.
@@ -662,7 +687,8 @@ def orient_sprite(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray,
     ----------
     values : (L, F, 5) float64
         theta (degrees), l1, l2 (capture pixels), dx, dy.
-    coefficient : (L,) float64
+    world_scale : (L,) float64
+        What each leaf's card is scaled by in the world (:attr:`Placement.world_scale`).
     rest : (2,) float64
         The samples' rest l1 and l2, capture pixels.
     front, flips : (L, F) bool
@@ -677,13 +703,13 @@ def orient_sprite(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray,
     front : (L, F) bool
         The side shown.
     """
-    c = coefficient[:, None]
+    c = world_scale[:, None]
     cz = c * np.ones((1, values.shape[1]))
     scale = np.stack([c * values[..., 1] / rest[0], c * values[..., 2] / rest[1], cz], axis=-1)
     return quat_z(values[..., 0]), scale, front
 
 
-def orient_tilt(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray, front: np.ndarray,
+def orient_tilt(values: np.ndarray, world_scale: np.ndarray, rest: np.ndarray, front: np.ndarray,
                 flips: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tilt mode: the card turns by theta about the view axis and tilts about its principal axis by
     ``arccos(l2 / rest_l2)``, past 90° while its back is shown; each turn-over is spread over ``FLIP_FRAMES``
@@ -691,7 +717,7 @@ def orient_tilt(values: np.ndarray, coefficient: np.ndarray, rest: np.ndarray, f
 
     Parameters and returns as :func:`orient_sprite`; ``front`` is returned as the side that faces the camera.
     """
-    c = coefficient[:, None]
+    c = world_scale[:, None]
     cz = c * np.ones((1, values.shape[1]))
     lean = np.arccos(np.clip(values[..., 2] / rest[1], 0.0, 1.0))
     tilt = spread_turn_overs(np.where(front, lean, np.pi - lean), flips)
@@ -719,6 +745,32 @@ MODES = {"sprite": orient_sprite, "tilt": orient_tilt}
 LANDINGS = ("rest", "remove")
 
 
+def perspective_planes(depths: np.ndarray, coefficients: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Perspective layers: each at its own depth, at world scale 1 (the camera makes ``c_k``)."""
+    return depths.copy(), np.ones_like(depths)
+
+
+def flat_planes(depths: np.ndarray, coefficients: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat layers: all at ``d_0``, each ``FLAT_LAYER_GAP`` behind the one before, scaled by ``c_k`` in the world."""
+    return depths[0] + FLAT_LAYER_GAP * np.arange(len(depths)), coefficients.copy()
+
+
+#: Where the layers stand and what scales their leaves in the world, by ``SceneConfig.layer_mode``: each takes the
+#: layers' depths and coefficients, (K,) float64, and gives each layer's plane depth and world scale, (K,) float64.
+LAYER_MODES = {"perspective": perspective_planes, "flat": flat_planes}
+
+
+def camera_of(cfg: SceneConfig) -> dict:
+    """The exported camera: perspective, or (flat layers) orthographic, framing what the perspective camera frames
+    at the nearest layer's depth."""
+    camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect,
+              "projection": "perspective"}
+    if cfg.layer_mode == "flat":
+        camera |= {"projection": "orthographic",
+                   "half_height": float(cfg.depths[0] * np.tan(np.radians(cfg.fov) / 2.0))}
+    return camera
+
+
 def played_patterns(ps: PatternSet, chains: Chains) -> list[list[str]]:
     """The ids of the patterns each leaf plays in the shot, each once, in the order the leaf first plays it."""
     ends = np.cumsum(ps.atlas.length[chains.pieces], axis=1)
@@ -742,6 +794,8 @@ def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.nd
         raise InputError(f"layers.coefficients: {len(coeff)} values for {len(depths)} layers")
     if cfg.mode not in MODES:
         raise InputError(f"mode: {cfg.mode!r} is not one of {list(MODES)}")
+    if cfg.layer_mode not in LAYER_MODES:
+        raise InputError(f"layers.mode: {cfg.layer_mode!r} is not one of {list(LAYER_MODES)}")
     if cfg.landing not in LANDINGS:
         raise InputError(f"ground.landing: {cfg.landing!r} is not one of {list(LANDINGS)}")
     return pixel_size, depths, coeff
@@ -774,7 +828,10 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     # every draw comes from this one generator, in this order, so a seed gives one scene
     rng = np.random.default_rng([cfg.seed, 4])
     card = card_sizes(cfg.species, rest_length=rest[0], pixel_size=pixel_size)
-    placed = place_leaves(cfg, depths=depths, coefficients=coeff, card_length=card[:, 0], rng=rng)
+    planes, world_scale = LAYER_MODES[cfg.layer_mode](depths, coeff)
+    frame_depth = float(depths[0]) if cfg.layer_mode == "flat" else None  # what the orthographic camera frames
+    placed = place_leaves(cfg, planes=planes, coefficients=coeff, world_scale=world_scale, frame_depth=frame_depth,
+                          card_length=card[:, 0], rng=rng)
     chains = draw_chains(ps, placed.appear, frames=cfg.frames, per_output=per_output, rng=rng)
     values, moved = play_chains(ps, chains)
     wind = wind_field(cfg, np.arange(cfg.frames) / cfg.fps, rng)
@@ -782,16 +839,16 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
                       slow_motion=cfg.slow_motion, fps=cfg.fps)
     motion, land, visible = land_on_ground(motion, ground=cfg.ground, landing=cfg.landing)
     front, flips = choose_sides(motion.swing, rng=rng)
-    orientation, scale, front = orient(motion.values, placed.coefficient, rest, front, flips)
+    orientation, scale, front = orient(motion.values, placed.world_scale, rest, front, flips)
 
     x, y = motion.x, motion.y
     position = np.stack([x, y, np.broadcast_to(-placed.depth[:, None], x.shape)], axis=-1)
     velocity = np.stack([motion.vx, motion.vy, np.zeros_like(motion.vx)], axis=-1)
-    camera = {"position": [0.0, cfg.camera_height, 0.0], "fov": cfg.fov, "aspect": cfg.aspect}
+    camera = camera_of(cfg)
     return Tracks(
         fps=cfg.fps, mode=cfg.mode, ids=[f"leaf_{i:04d}" for i in range(cfg.leaves)], species=placed.species,
         layer=placed.layer, coefficient=placed.coefficient, appear=placed.appear, land=land,
         patterns=played_patterns(ps, chains), position=position, orientation=orientation, scale=scale,
         velocity=velocity, swing=motion.swing, visible=visible, front=front, card=card, camera=camera,
-        depths=depths, coefficients=coeff,
+        depths=depths, coefficients=coeff, layer_mode=cfg.layer_mode, planes=planes, world_scale=placed.world_scale,
     )

@@ -27,13 +27,19 @@ def nlerp(q0, q1, t):
     return q / np.linalg.norm(q)
 
 
-def model_matrix(tracks, i, frame, scale, *, rotation="slerp"):
+def model_matrix(tracks, i, frame, scale, *, rotation="slerp", steps=False):
     """The scene model at a fractional frame, interpolated as USD and glTF do: lerp translate and scale, slerp
-    orient (or ``rotation="nlerp"``). A 4x4 world matrix (column vectors, translation in the last column)."""
+    orient (or ``rotation="nlerp"``). A 4x4 world matrix (column vectors, translation in the last column).
+
+    ``steps``: the leaf shows or hides as a step at the frame where its visibility changes, as the USD stage
+    authors it (a sample STEP before the change holds the old scale); glTF's LINEAR scale keys grow it over the
+    frame before instead."""
     f0 = int(np.floor(frame))
     f1, t = min(f0 + 1, tracks.frames - 1), frame - f0
     pos = (1 - t) * tracks.position[i, f0] + t * tracks.position[i, f1]
     sc = (1 - t) * scale[i, f0] + t * scale[i, f1]
+    if steps and tracks.visible[i, f0] != tracks.visible[i, f1] and t < 1:
+        sc = scale[i, f0]
     w, x, y, z = (slerp if rotation == "slerp" else nlerp)(tracks.orientation[i, f0], tracks.orientation[i, f1], t)
     r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                   [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

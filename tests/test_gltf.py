@@ -25,6 +25,7 @@ INTEROP = ROOT / "tests" / "interop"
 SAMPLES = ROOT / "samples"
 PATTERNS = SAMPLES / "patterns" / "maple.json"
 FRAMES = [0.0, 7.5, 20.0, 33.25, 41.0]
+SCENES = ["autumn_street", "cherry_blossom", "autumn_street_flat"]
 
 
 def node_env() -> Path:
@@ -36,7 +37,8 @@ def node_env() -> Path:
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    """The autumn street (sprite mode, 5 layers, background) and the cherry blossom (tilt mode, wind)."""
+    """The autumn street (sprite mode, 5 layers, background), the cherry blossom (tilt mode, wind), and the autumn
+    street with flat layers (an orthographic camera)."""
     out = tmp_path_factory.mktemp("gltf")
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     made = {}
@@ -44,6 +46,11 @@ def scenes(tmp_path_factory):
         cfg = scenefile.load_scene(SAMPLES / "scenes" / f"{scene}.toml", leaves=leaves, duration=1.5)
         summary = export.export(patterns, cfg, out / scene, formats=["glb", "gltf", "usdc"], instancing="xform")
         made[scene] = (out / scene, summary["tracks"])
+    cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=12, duration=1.5)
+    cfg.layer_mode = "flat"
+    summary = export.export(patterns, cfg, out / "flat", formats=["glb", "gltf", "usdc"], instancing="xform",
+                            name="autumn_street_flat")
+    made["autumn_street_flat"] = (out / "flat", summary["tracks"])
     return made
 
 
@@ -74,7 +81,7 @@ def side_shown(tracks, i: int, frame: float) -> tuple[bool, bool]:
 
 
 # ---------------------------------------------------------------------------------------------- the validator
-@pytest.mark.parametrize("scene", ["autumn_street", "cherry_blossom"])
+@pytest.mark.parametrize("scene", SCENES)
 def test_khronos_validator_finds_no_error_and_no_warning(scenes, scene):
     folder, _ = scenes[scene]
     reports = validate([folder / f"{scene}.glb", folder / f"{scene}.gltf"])
@@ -210,7 +217,7 @@ def check_loader(tracks, nodes: dict, times: list[float]) -> int:
     return checked
 
 
-@pytest.mark.parametrize("scene", ["autumn_street", "cherry_blossom"])
+@pytest.mark.parametrize("scene", SCENES)
 @pytest.mark.parametrize("suffix", ["glb", "gltf"])
 def test_tinygltf_agrees_with_the_model(scenes, tinygltf, scene, suffix):
     folder, tracks = scenes[scene]
@@ -220,7 +227,7 @@ def test_tinygltf_agrees_with_the_model(scenes, tinygltf, scene, suffix):
     assert data["meshes"]["plate" if scene == "autumn_street" else f"{tracks.ids[0]}_front"]
 
 
-@pytest.mark.parametrize("scene", ["autumn_street", "cherry_blossom"])
+@pytest.mark.parametrize("scene", SCENES)
 def test_threejs_agrees_with_the_model(scenes, scene):
     folder, tracks = scenes[scene]
     times = [f / tracks.fps for f in FRAMES]
@@ -232,10 +239,18 @@ def test_threejs_agrees_with_the_model(scenes, scene):
     assert data["animations"][0]["tracks"] >= 3 * len(tracks.ids)
     front = data["materials"][f"{tracks.ids[0]}_front"]
     assert front["alphaTest"] == ALPHA_CUTOFF and front["map"]["png"] and front["type"] == "MeshBasicMaterial"
-    assert data["cameras"][0]["fov"] == pytest.approx(tracks.camera["fov"], abs=1e-4)
+    camera = data["cameras"][0]
+    if tracks.layer_mode == "flat":  # an orthographic camera framing the nearest layer's frame
+        half = tracks.camera["half_height"]
+        assert camera["type"] == "OrthographicCamera"
+        assert (camera["top"], camera["bottom"]) == (pytest.approx(half, rel=1e-6), pytest.approx(-half, rel=1e-6))
+        assert camera["right"] == pytest.approx(half * tracks.camera["aspect"], rel=1e-6)
+    else:
+        assert camera["type"] == "PerspectiveCamera"
+        assert camera["fov"] == pytest.approx(tracks.camera["fov"], abs=1e-4)
 
 
-@pytest.mark.parametrize("scene", ["autumn_street", "cherry_blossom"])
+@pytest.mark.parametrize("scene", SCENES)
 def test_usd_and_gltf_are_one_scene(scenes, tinygltf, scene):
     """Every leaf at every frame: the .usdc read with pxr equals the .glb read with tinygltf."""
     folder, tracks = scenes[scene]

@@ -52,7 +52,7 @@ def test_blender_sees_the_scene_models_leaves(blender, exported, tmp_path, suffi
         obj = data["objects"][leaf]
         for f in FRAMES:
             got = np.array(obj["frames"][f"{f:g}"]["matrix_world"])
-            want = C @ model_matrix(tracks, i, f, scale)
+            want = C @ model_matrix(tracks, i, f, scale, steps=True)
             assert_close(got, want, metres=1e-5, radians=1e-4)
             checked += 1
         # sides: Blender shows the front card and scales the back one to nothing, or the other way round
@@ -120,8 +120,9 @@ def test_this_python_is_not_blenders():
     assert "venv-blender" not in sys.executable  # the main suite runs in the project's venv
 
 
-@pytest.mark.parametrize("mode", ["sprite", "tilt"])
-def test_cycles_silhouette_matches_the_compositor(blender, tmp_path, mode):
+@pytest.mark.parametrize(("mode", "layer_mode"), [("sprite", "perspective"), ("tilt", "perspective"),
+                                                  ("sprite", "flat")])
+def test_cycles_silhouette_matches_the_compositor(blender, tmp_path, mode, layer_mode):
     """Blender's Cycles (CPU) renders one frame of the .glb through its camera; the cut-out silhouette of the cards
     must agree with the compositor's (IoU at least 0.95). The plate is left out so that only cards cover pixels.
     Both modes use the maple leaves: the petals of the cherry scene are 3 px at this size, too small for an IoU
@@ -133,7 +134,7 @@ def test_cycles_silhouette_matches_the_compositor(blender, tmp_path, mode):
 
     patterns = jsonio.read(SAMPLES / "patterns" / "maple.json", "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / f"{scene}.toml", leaves=200, duration=3.0)
-    cfg.background, cfg.mode = None, mode
+    cfg.background, cfg.mode, cfg.layer_mode = None, mode, layer_mode
     export.export(patterns, cfg, tmp_path, formats=["glb"])
     glb = tmp_path / f"{scene}.glb"
     r = subprocess.run([str(blender), str(ROOT / "tests" / "interop" / "blender_silhouette.py"), str(glb),

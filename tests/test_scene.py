@@ -52,17 +52,20 @@ def test_shapes_units_and_metadata(patterns):
     assert np.all(t.position[..., 2] < 0)  # in front of the camera, which looks along -Z
 
 
-def test_deeper_layers_are_slower_and_smaller_in_proportion(patterns):
-    _, t = tracks(patterns, leaves=400, duration=6.0)
+@pytest.mark.parametrize("layer_mode", ["perspective", "flat"])
+def test_deeper_layers_are_as_fast_and_large_in_the_world_or_scaled_by_c_when_flat(patterns, layer_mode):
+    _, t = tracks(patterns, leaves=400, duration=6.0, layer_mode=layer_mode)
     speed = np.linalg.norm(t.velocity[..., :2], axis=2)
     fly = airborne(t)
+    world = t.coefficients if layer_mode == "flat" else np.ones_like(t.coefficients)
     per_speed, per_size = [], []
     for k in range(5):
         m = (t.layer == k)[:, None] & fly
-        per_speed.append(speed[m].mean() / t.coefficients[k])
-        per_size.append(t.scale[..., 2][m].mean() / t.coefficients[k])
+        per_speed.append(speed[m].mean() / world[k])
+        per_size.append(t.scale[..., 2][m].mean() / world[k])
     assert np.all(np.diff(t.coefficients) < 0)  # deeper: smaller coefficient
-    assert np.ptp(per_speed) / np.mean(per_speed) < 0.15  # speed / c_k the same on every layer
+    np.testing.assert_array_equal(t.world_scale, world[t.layer])
+    assert np.ptp(per_speed) / np.mean(per_speed) < 0.15  # speed / world scale the same on every layer
     np.testing.assert_allclose(per_size, 1.0)
 
 
@@ -114,10 +117,10 @@ def test_wind_shifts_the_mean_motion_by_its_amount(patterns):
     _, windy = tracks(patterns, leaves=50, duration=3.0, at_start=1.0, ground=-100.0, wind=(0.7, 0.2))
     dv = windy.velocity - calm.velocity
     fly = airborne(calm) & airborne(windy)
-    np.testing.assert_allclose(dv[..., 0][fly], (0.7 * calm.coefficient[:, None] * np.ones_like(dv[..., 0]))[fly])
-    np.testing.assert_allclose(dv[..., 1][fly], (0.2 * calm.coefficient[:, None] * np.ones_like(dv[..., 1]))[fly])
+    np.testing.assert_allclose(dv[..., 0][fly], (0.7 * calm.world_scale[:, None] * np.ones_like(dv[..., 0]))[fly])
+    np.testing.assert_allclose(dv[..., 1][fly], (0.2 * calm.world_scale[:, None] * np.ones_like(dv[..., 1]))[fly])
     drift = windy.position[:, -1, 0] - calm.position[:, -1, 0]
-    np.testing.assert_allclose(drift, 0.7 * calm.coefficient * (calm.frames - 1) / calm.fps, rtol=1e-9)
+    np.testing.assert_allclose(drift, 0.7 * calm.world_scale * (calm.frames - 1) / calm.fps, rtol=1e-9)
 
 
 @pytest.mark.parametrize("gusts", [1, 3, 8])  # 8 in 10 s: some overlap
@@ -187,14 +190,14 @@ def test_tilt_mode_turns_over_without_jumps(patterns):
     qx = scene.quat_mul(qz, t.orientation)
     np.testing.assert_allclose(qx[..., 2:], 0.0, atol=1e-12)  # only a rotation about the card's long axis
     tilt = np.degrees(2 * np.arctan2(qx[..., 1], qx[..., 0]))
-    lean = np.degrees(np.arccos(np.clip(flat.scale[..., 1] / flat.coefficient[:, None], 0, 1)))
+    lean = np.degrees(np.arccos(np.clip(flat.scale[..., 1] / flat.world_scale[:, None], 0, 1)))
     live = t.visible[:, 1:] & t.visible[:, :-1]
     turn = np.abs(np.diff(tilt, axis=1))[live]
     assert turn.max() <= np.abs(np.diff(lean, axis=1))[live].max() + 180.0 / scene.FLIP_FRAMES + 1e-6
     assert tilt.max() > 90.0  # it turns over: the back faces the camera at times
     normal_z = 1 - 2 * (t.orientation[..., 1] ** 2 + t.orientation[..., 2] ** 2)  # > 0: front faces the camera
     np.testing.assert_array_equal(t.front, normal_z >= 0)
-    np.testing.assert_allclose(t.scale[..., 1], np.broadcast_to(t.coefficient[:, None], t.scale.shape[:2]))
+    np.testing.assert_allclose(t.scale[..., 1], np.broadcast_to(t.world_scale[:, None], t.scale.shape[:2]))
 
 
 def test_same_scene_and_seed_same_tracks_other_seed_other(patterns):
@@ -335,6 +338,7 @@ aspect = 1.5
 height = -0.5
 landing = "remove"
 [layers]
+mode = "flat"
 count = 3
 near = 2.0
 far = 5.0
@@ -493,7 +497,7 @@ def test_tilt_turn_overs_complete_even_at_the_start(patterns):
     _, t = tracks(patterns, leaves=60, duration=3.0, mode="tilt")
     qx = scene.quat_mul(flat.orientation * np.array([1, -1, -1, -1]), t.orientation)
     tilt = 2 * np.arctan2(qx[..., 1], qx[..., 0])
-    lean = np.arccos(np.clip(flat.scale[..., 1] / flat.coefficient[:, None], 0, 1))
+    lean = np.arccos(np.clip(flat.scale[..., 1] / flat.world_scale[:, None], 0, 1))
     target = np.where(flat.front, lean, np.pi - lean)  # the side each frame shows, squarely
     flips = np.zeros(flat.front.shape, dtype=bool)
     flips[:, 1:] = flat.front[:, 1:] != flat.front[:, :-1]

@@ -262,4 +262,9 @@ def _read_render_scene(path: Path) -> RenderScene:
                                          aspect=cam.perspective.aspectRatio or DEFAULT_ASPECT,
                                          near=cam.perspective.znear or 0.01)
                 break
+            if cam.type == "orthographic" and cam.orthographic is not None and cam.orthographic.ymag:
+                o = cam.orthographic
+                scene.camera = camera_at(world[k][0], fov=0.0, aspect=abs(o.xmag / o.ymag), near=o.znear or 0.0,
+                                         projection="orthographic", half_height=abs(o.ymag))
+                break
     return scene.finish(name=str(meta.get("name") or path.stem), fps=fps, frames=frames)

@@ -9,8 +9,10 @@ Asset layout, the same scene as the USD stage
 glTF is Y-up in metres, as the scene is; output frame f is at time f / fps.
 
 - ``World`` (the scene's one root) with children ``Camera`` (a perspective camera at the scene camera, looking
-  along -Z), ``Background`` (translated; child ``plate``, the plate's card, when the scene has one) and ``Leaves``.
-- ``Leaves/leaf_NNNN``: one node per leaf with ``extras.leafusd`` = ``layer``, ``depthCoefficient``,
+  along -Z; orthographic, ``xmag``/``ymag`` the frame's half width and height, with flat layers), ``Background``
+  (translated; child ``plate``, the plate's card, when the scene has one) and ``Leaves``.
+- ``Leaves/leaf_NNNN``: one node per leaf with ``extras.leafusd`` = ``layer``, ``depthCoefficient`` (c_k, the
+  layer's screen-space coefficient),
   ``species``, ``appearFrame``, ``patterns``; children ``leaf_NNNN_front`` and ``leaf_NNNN_back``, single-sided
   card meshes (in sprite mode both face the camera; in tilt mode they are back to back and the card turns over).
 - One animation: translation, rotation and scale of every leaf at every output frame, LINEAR, on one shared time
@@ -187,9 +189,14 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
 
     # nodes: World, Camera, Background (+ plate), Leaves, then each leaf and its two sides
     cam = tracks.camera
-    doc.cameras.append(gl.Camera(type="perspective", name="Camera", perspective=gl.Perspective(
-        yfov=float(np.radians(cam["fov"])), aspectRatio=float(cam["aspect"]), znear=layout.clip[0],
-        zfar=layout.clip[1])))
+    if layout.orthographic:  # xmag and ymag are the half width and half height of the frame
+        half = float(cam["half_height"])
+        doc.cameras.append(gl.Camera(type="orthographic", name="Camera", orthographic=gl.Orthographic(
+            xmag=half * float(cam["aspect"]), ymag=half, znear=layout.clip[0], zfar=layout.clip[1])))
+    else:
+        doc.cameras.append(gl.Camera(type="perspective", name="Camera", perspective=gl.Perspective(
+            yfov=float(np.radians(cam["fov"])), aspectRatio=float(cam["aspect"]), znear=layout.clip[0],
+            zfar=layout.clip[1])))
     nodes = doc.nodes
     nodes.append(gl.Node(name="World", children=[]))
     nodes.append(gl.Node(name="Camera", camera=0, translation=[float(v) for v in cam["position"]]))

@@ -114,6 +114,11 @@ class ExportLayout:
         plate = (f"{prefix}/{self.background[0]}", self.background[1]) if self.background else None
         return dataclasses.replace(self, textures=textures, background=plate)
 
+    @property
+    def orthographic(self) -> bool:
+        """The camera is orthographic (flat layers), framing ``tracks.camera["half_height"]`` metres each way."""
+        return self.tracks.camera.get("projection") == "orthographic"
+
     # ------------------------------------------------------------------------------------------ sides
     @property
     def sides_face_camera(self) -> bool:

@@ -28,7 +28,7 @@ KEYS: dict[tuple[str, ...], str] = {
     ("ground", "height"): "ground", ("ground", "landing"): "landing",
     ("appear", "at_start"): "at_start", ("appear", "window"): "appear_window",
     ("wind", "velocity"): "wind", ("wind", "gusts"): "gusts", ("wind", "gust_velocity"): "gust_velocity",
-    ("wind", "gust_duration"): "gust_duration",
+    ("wind", "gust_duration"): "gust_duration", ("layers", "mode"): "layer_mode",
 }
 #: The Species fields a ``[[species]]`` entry may set besides its name and sprites.
 SPECIES_KEYS = ("size", "speed", "weight")

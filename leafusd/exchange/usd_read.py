@@ -180,8 +180,11 @@ def read_render_scene(path: str | os.PathLike) -> RenderScene:
     for prim in stage.Traverse():
         if prim.IsA(UsdGeom.Camera):
             gf = UsdGeom.Camera(prim).GetCamera(times[0])
+            ortho = gf.projection == Gf.Camera.Orthographic
             scene.camera = camera_at(np.array(gf.transform).T, fov=gf.GetFieldOfView(Gf.Camera.FOVVertical),
-                                     aspect=gf.aspectRatio, near=gf.clippingRange.min)
+                                     aspect=gf.aspectRatio, near=gf.clippingRange.min,
+                                     projection="orthographic" if ortho else "perspective",
+                                     half_height=gf.verticalAperture * Gf.Camera.APERTURE_UNIT / 2 if ortho else None)
             break
     data = stage.GetRootLayer().customLayerData
     return scene.finish(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),

@@ -5,7 +5,8 @@ Stage layout
 ``/World`` (defaultPrim; upAxis Y; metersPerUnit 1; timeCodesPerSecond = framesPerSecond = output fps; time code f
 is output frame f):
 
-- ``/World/Camera``: the scene's camera, at ``(0, height, 0)`` looking along -Z.
+- ``/World/Camera``: the scene's camera, at ``(0, height, 0)`` looking along -Z; with flat layers orthographic,
+  its apertures the frame itself in tenths of a metre (``Gf.Camera.APERTURE_UNIT``).
 - ``/World/Background``: the plate as an unlit-looking textured card behind the deepest layer (also named in the
   layer's customLayerData as ``leafusd:background``).
 - ``/World/Looks/<species>_front``, ``_back``: UsdPreviewSurface materials whose UsdUVTexture's alpha drives
@@ -18,8 +19,8 @@ is output frame f):
   and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over. Blender's USD importer
   ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero while it is hidden, and
   each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples ``STEP`` apart). Per-leaf
-  metadata: ``leafusd:layer``, ``leafusd:depthCoefficient``, ``leafusd:species``, ``leafusd:appearFrame``,
-  ``leafusd:patterns``.
+  metadata: ``leafusd:layer``, ``leafusd:depthCoefficient`` (c_k, the layer's screen-space coefficient),
+  ``leafusd:species``, ``leafusd:appearFrame``, ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
   ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
 """
@@ -106,12 +107,15 @@ def _camera(stage: Usd.Stage, layout: ExportLayout) -> None:
     tracks = layout.tracks
     cam = UsdGeom.Camera.Define(stage, "/World/Camera")
     fov, aspect = tracks.camera["fov"], tracks.camera["aspect"]
-    vertical = 2.0 * FOCAL_MM * np.tan(np.radians(fov) / 2.0)
+    if layout.orthographic:  # the aperture is the frame itself, in tenths of a scene unit (Gf.Camera.APERTURE_UNIT)
+        vertical = 2.0 * tracks.camera["half_height"] / Gf.Camera.APERTURE_UNIT
+    else:
+        vertical = 2.0 * FOCAL_MM * np.tan(np.radians(fov) / 2.0)
     cam.CreateFocalLengthAttr(FOCAL_MM)
     cam.CreateVerticalApertureAttr(float(vertical))
     cam.CreateHorizontalApertureAttr(float(vertical * aspect))
     cam.CreateClippingRangeAttr(Gf.Vec2f(*layout.clip))
-    cam.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+    cam.CreateProjectionAttr(UsdGeom.Tokens.orthographic if layout.orthographic else UsdGeom.Tokens.perspective)
     UsdGeom.Xformable(cam).AddTranslateOp().Set(Gf.Vec3d(*tracks.camera["position"]))
 
 

@@ -35,7 +35,9 @@ def main() -> int:
     scene.render.resolution_x, scene.render.resolution_y = w, h
     scene.render.resolution_percentage = 100
     cam = scene.camera.data
-    cam.sensor_fit = "VERTICAL"  # the glTF yfov spans the height, as in the compositor
+    if cam.type == "PERSP":  # the glTF yfov spans the height, as in the compositor; an orthographic camera's
+        cam.sensor_fit = "VERTICAL"  # ortho_scale is already the importer's 2 * max(xmag, ymag), fitted AUTO
+    print(f"blender_silhouette: camera {cam.type} ortho_scale {cam.ortho_scale:.6f}", file=sys.stderr)
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = args.samples

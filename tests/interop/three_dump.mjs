@@ -72,7 +72,10 @@ gltf.scene.traverse((o) => {
 });
 const cameras = [];
 gltf.scene.traverse((o) => {
-  if (o.isCamera) cameras.push({ name: o.name, fov: o.fov, aspect: o.aspect, near: o.near, far: o.far });
+  if (o.isCamera) {
+    cameras.push({ name: o.name, type: o.type, fov: o.fov, aspect: o.aspect, near: o.near, far: o.far, top: o.top,
+                   bottom: o.bottom, left: o.left, right: o.right });
+  }
 });
 process.stdout.write(JSON.stringify({
   times, nodes, materials, cameras,
