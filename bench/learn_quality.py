@@ -12,6 +12,9 @@ For each source it prints, in normalised feature units (the held-out std per dim
   novelty   the distance from each generated sequence to the nearest training sequence (mean frame-to-frame
             distance at the best alignment), median;
   diversity the same distance between generated sequences, median over pairs.
+Then, for start radii from 0.5 to 40 neurons: the paper's claim about sigma (leafusd.learn.sigma_metrics), and
+each pattern's mean step from neuron to neuron over that of its own training sequences resampled to its length
+(leafusd.learn.step_ratios; a map that fell apart into units in random order steps several times as far).
 
     python bench/learn_quality.py [--clips 70] [--held-out 20] [--networks 50] [--seed 99]
 """
@@ -23,7 +26,7 @@ import time
 
 import numpy as np
 
-from leafusd import learn, synth
+from leafusd import learn, som, synth
 from leafusd.features import recentre_theta
 from leafusd.learn import DIMS
 
@@ -97,8 +100,12 @@ def main() -> None:
           f"{len(held)} held out; units: held-out std per feature")
 
     t = time.perf_counter()
-    patterns = learn.learn(train_doc, networks=args.networks, seed=args.seed)["patterns"]
+    learned = learn.learn(train_doc, networks=args.networks, seed=args.seed)
+    patterns = learned["patterns"]
     print(f"leafusd learn: {len(patterns)} patterns in {time.perf_counter() - t:.1f} s")
+    chain = learn.step_ratios(learned, train_doc)
+    print(f"  step from neuron to neuron over the own samples' (resampled): median {np.median(chain):.2f}, "
+          f"worst {chain.max():.2f}")
     som_seqs = [paced(p) for p in patterns]
     for s in som_seqs:
         s[:, 0] = recentre_theta(s[:, 0])
@@ -121,17 +128,20 @@ def main() -> None:
     report("held-out vs training (reference)", held, held, train, scale)
 
     print("\nthe paper's claim about sigma (16 networks of 40 neurons, same training sequences; see "
-          "leafusd.learn.sigma_metrics)")
+          "leafusd.learn.sigma_metrics), and the step ratio (leafusd.learn.step_ratios)")
     centre, spread_scale = np.concatenate(train).mean(axis=0), np.concatenate(train).std(axis=0)
     by_id = {s["id"]: s for s in train_doc["sequences"]}
-    print(f"  {'sigma':>6} {'spread':>8} {'to_average':>11} {'follow':>8}")
-    for sigma in (1.5, 5.0, 15.0, 40.0):
+    print(f"  {'sigma':>6} {'spread':>8} {'to_average':>11} {'follow':>8} {'step median':>12} {'step worst':>11}")
+    for sigma in (0.5, 1.5, 5.0, 15.0, 40.0):
         out = learn.learn(train_doc, networks=16, neurons=40, steps=4000, sigma=sigma, seed=args.seed)
         pats = [learn.pattern_array(p) for p in out["patterns"]]
         own = [learn.training_matrix({"sequences": [by_id[i] for i in p["sources"]]})[0] for p in out["patterns"]]
         m = learn.sigma_metrics(pats, own, spread_scale, centre)
-        print(f"  {sigma:6.1f} {m['spread']:8.3f} {m['to_average']:11.3f} {m['follow']:8.3f}")
+        r = learn.step_ratios(out, train_doc)
+        print(f"  {sigma:6.1f} {m['spread']:8.3f} {m['to_average']:11.3f} {m['follow']:8.3f} "
+              f"{np.median(r):12.2f} {r.max():11.2f}")
     print("  large sigma: patterns close to the average and to each other; small sigma: they follow the samples")
+    print(f"  (sigma never falls below leafusd.som.SIGMA_FLOOR = {som.SIGMA_FLOOR:.4f} neurons)")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,16 @@ Networks
 Network ``k`` trains on the frames of ``subset`` sequences drawn at random without replacement. Its start
 radius ``sigma`` (in neurons) is fixed, or drawn uniformly from ``A:B`` per network. The schedules are
 :mod:`leafusd.som`'s: ``alpha`` decays exponentially from ``alpha0`` to ``alpha_end``; ``sigma_t`` decays
-exponentially from ``sigma`` to ``sigma * sigma_ratio`` at the last step.
+exponentially from ``sigma`` to ``sigma * sigma_ratio`` at the last step, but never below
+:data:`leafusd.som.SIGMA_FLOOR` (0.8493 neurons, where a neuron one place from the winner still gets half of its
+update), so that the map stays one chain at every ``sigma``: ``sigma_t = max(sigma * sigma_ratio ** (t / (T - 1)),
+SIGMA_FLOOR)``. A start at or below the floor trains at the floor. The document records ``sigma`` and
+``sigma_ratio`` as given; the floor is a constant of the method (of the ``generator`` version), not an option.
+
+Continuity
+----------
+:func:`step_ratios` measures what the floor is for: how far a pattern steps from neuron to neuron against how far
+its own training sequences step, resampled to the pattern's length, in the normalised feature space.
 
 Direction and pace
 ------------------
@@ -232,3 +241,68 @@ def sigma_metrics(patterns: list[np.ndarray], training: list[np.ndarray], scale:
     return {"spread": float(np.mean(pairs)) if pairs else 0.0,
             "to_average": float(np.mean([np.linalg.norm(x, axis=1).mean() for x in p])),
             "follow": float(np.mean(follow))}
+
+
+# ---------------------------------------------------------------------------------------------- continuity
+def mean_step(values: np.ndarray) -> float:
+    """Mean norm of the difference between consecutive rows.
+
+    Parameters
+    ----------
+    values : (n, d) float64, n >= 2, e.g. a pattern's neurons in normalised feature units
+
+    Returns
+    -------
+    float, ``mean_i ||values[i + 1] - values[i]||``
+    """
+    return float(np.linalg.norm(np.diff(values, axis=0), axis=1).mean())
+
+
+def resample(values: np.ndarray, length: int) -> np.ndarray:
+    """A sequence linearly resampled to ``length`` evenly spaced points from its first row to its last.
+
+    Parameters
+    ----------
+    values : (n, d) float64, n >= 2
+    length : int >= 2
+
+    Returns
+    -------
+    (length, d) float64
+    """
+    old = np.linspace(0.0, 1.0, len(values))
+    new = np.linspace(0.0, 1.0, length)
+    return np.stack([np.interp(new, old, values[:, j]) for j in range(values.shape[1])], axis=1)
+
+
+def step_ratios(patterns: dict, features: dict) -> np.ndarray:
+    """How far each pattern steps from neuron to neuron, against its own training sequences.
+
+    In the learner's normalised feature space (``training.mean`` and ``training.std`` of the patterns document;
+    theta re-centred per sequence as in training), a pattern's mean step (:func:`mean_step` over its neurons) is
+    divided by the mean, over its ``sources``, of each source sequence's mean step once resampled to the
+    pattern's length (:func:`resample`). About 1 (or less: the map smooths) is a pattern that moves like its
+    samples; a map that fell apart into units in random order steps several times as far.
+
+    Parameters
+    ----------
+    patterns : dict
+        A leafusd.patterns document.
+    features : dict
+        The leafusd.features document it was learned from (at least the sequences its patterns name).
+
+    Returns
+    -------
+    ndarray, shape (K,), float64
+        One ratio per pattern, in document order.
+    """
+    mean = np.asarray(patterns["training"]["mean"], dtype=np.float64)
+    std = np.asarray(patterns["training"]["std"], dtype=np.float64)
+    by_id = {s["id"]: s for s in features["sequences"]}
+    out = np.empty(len(patterns["patterns"]))
+    for k, p in enumerate(patterns["patterns"]):
+        pattern = (pattern_array(p) - mean) / std
+        own = [(resample(training_matrix({"sequences": [by_id[i]]})[0], len(pattern)) - mean) / std
+               for i in p["sources"]]
+        out[k] = mean_step(pattern) / np.mean([mean_step(s) for s in own])
+    return out

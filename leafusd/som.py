@@ -15,13 +15,29 @@ The algorithm (Kohonen's on-line rule), for network ``k`` and step ``t = 0 .. T-
 * every neuron moves: ``m_i += alpha(t) * h_ci(t) * (x - m_i)`` with the full Gaussian neighbourhood
   ``h_ci(t) = exp(-|c - i|**2 / (2 * sigma_k(t)**2))`` over the distance ``|c - i|`` on the line.
 
-Schedules (:func:`schedule`), both exponential decays that hit their end values exactly at the last step::
+Schedules (:func:`schedule`, :func:`sigma_schedule`), exponential decays that hit their end values exactly at
+the last step, the radius held at a floor::
 
     alpha(t)   = alpha0 * (alpha_end / alpha0) ** (t / (T - 1))
-    sigma_k(t) = sigma0_k * sigma_ratio ** (t / (T - 1))
+    sigma_k(t) = max(sigma0_k * sigma_ratio ** (t / (T - 1)), sigma_floor)
 
 so ``alpha`` runs from ``alpha0`` to ``alpha_end`` and ``sigma_k`` (in neurons) from ``sigma0_k`` to
-``sigma0_k * sigma_ratio``. With ``T = 1`` the single step uses the start values.
+``max(sigma0_k * sigma_ratio, sigma_floor)``; a start at or below the floor trains at the floor throughout. With
+``T = 1`` the single step uses the start values (``sigma`` still floored).
+
+The floor (:data:`SIGMA_FLOOR`) is where the line stops being a chain. The criterion: a neuron one place from the
+winner still gets at least half of the winner's update, ``h(1) = exp(-1 / (2 sigma**2)) >= 1/2``, so
+``sigma_floor = 1 / sqrt(2 ln 2) = 0.8493`` neurons. Why half: write ``e = x - m_c`` for the winner's error and
+``g = m_j - m_c`` for the gap to a neighbour ``j = c +- 1``, which gets the share ``rho = h(1)``. One update
+makes the gap ``g' = (1 - alpha rho) g - alpha (1 - rho) e``: the neighbour's pull shrinks the gap by
+``alpha rho``, and the part of the winner's step that the neighbour does not share tears it by at most ``alpha (1 -
+rho) |e|``. So ``|g| <= (1 - rho) / rho * max |e|``, once true, stays true through the winner's updates, and with
+``rho >= 1/2`` the factor is at most 1: consecutive neurons stay no farther apart than a neuron is from the
+samples it stands for. (A local argument, not a proof of ordering: updates won two or more places away pull with
+``h(2) = rho**4`` and less.) Below the floor the factor grows fast (6.4 at ``sigma = 0.5``, ``rho = e**-2``;
+about 3,000 at ``sigma = 0.25``, ``rho = e**-8``): the neurons become independent k-means units, and the map read
+along the line jumps between them in random order. The floor only acts on starts below ``sigma_floor /
+sigma_ratio`` (3.4 neurons at the default ratio 0.25); ``sigma_floor=0`` gives the unfloored schedule.
 
 The neighbourhood covers the whole line. The compiled kernel only takes values of ``alpha * h`` below
 1e-300 as zero (they underflow to subnormals, which are slow and move no weight larger than ~1e-284).
@@ -47,7 +63,23 @@ try:
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     njit = None
 
-__all__ = ["quantization_error", "schedule", "train_networks", "train_networks_numpy"]
+__all__ = [
+    "NEIGHBOUR_SHARE",
+    "SIGMA_FLOOR",
+    "quantization_error",
+    "schedule",
+    "sigma_schedule",
+    "train_networks",
+    "train_networks_numpy",
+]
+
+#: The least share of the winner's update that a neuron one place from it gets, ``h(1)``: at 1/2 the gap between
+#: neighbours stays within the winner's distance to its samples (see the module docstring).
+NEIGHBOUR_SHARE = 0.5
+
+#: The least neighbourhood radius, in neurons: ``exp(-1 / (2 sigma**2)) = NEIGHBOUR_SHARE`` solved for sigma,
+#: ``1 / sqrt(2 ln 2) = 0.8493``.
+SIGMA_FLOOR = 1.0 / math.sqrt(2.0 * math.log(1.0 / NEIGHBOUR_SHARE))
 
 #: Neighbourhood values below this are flushed to zero in the kernel: multiplying by subnormal floats is
 #: ~100x slower on x86, and a step of 1e-300 * |x - m| changes no weight larger than ~1e-284.
@@ -59,12 +91,14 @@ _warned_no_numba = False
 # --------------------------------------------------------------------------------------------- schedules
 
 
-def schedule(start: float | np.ndarray, end: float | np.ndarray, steps: int) -> np.ndarray:
-    """Exponential decay from ``start`` at step 0 to ``end`` at step ``steps - 1``.
+def schedule(
+    start: float | np.ndarray, end: float | np.ndarray, steps: int, *, floor: float = 0.0
+) -> np.ndarray:
+    """Exponential decay from ``start`` at step 0 to ``end`` at step ``steps - 1``, held at or above ``floor``.
 
-    ``value(t) = start * (end / start) ** (t / (steps - 1))`` for ``t = 0 .. steps - 1`` (only ``start`` when
-    ``steps == 1``). Gives the SOM's ``alpha(t)`` with ``schedule(alpha0, alpha_end, T)`` and ``sigma_k(t)``
-    with ``schedule(sigma0, sigma0 * sigma_ratio, T)``.
+    ``value(t) = max(start * (end / start) ** (t / (steps - 1)), floor)`` for ``t = 0 .. steps - 1`` (only
+    ``max(start, floor)`` when ``steps == 1``). Gives the SOM's ``alpha(t)`` with ``schedule(alpha0, alpha_end,
+    T)``; :func:`sigma_schedule` gives ``sigma_k(t)``.
 
     Parameters
     ----------
@@ -72,20 +106,58 @@ def schedule(start: float | np.ndarray, end: float | np.ndarray, steps: int) -> 
         Positive start and end values; arrays broadcast against each other (e.g. ``(K,)`` per network).
     steps : int
         Number of steps ``T >= 1``.
+    floor : float
+        Least value, ``>= 0``; 0 (the default) leaves the decay as it is.
 
     Returns
     -------
     ndarray of float64
         Shape ``broadcast(start, end).shape + (steps,)``: ``(T,)`` for scalars, ``(K, T)`` for ``(K,)`` starts.
+
+    Raises
+    ------
+    ValueError
+        If ``start`` or ``end`` is not finite and > 0, ``floor`` not finite and >= 0, or ``steps`` not >= 1.
     """
     steps = _check_int("steps", steps, 1)
+    floor = _check_floor("floor", floor)
     start = np.asarray(start, dtype=np.float64)
     end = np.asarray(end, dtype=np.float64)
     for name, v in (("start", start), ("end", end)):
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
     frac = np.arange(steps, dtype=np.float64) / max(steps - 1, 1)
-    return start[..., None] * (end / start)[..., None] ** frac
+    return np.maximum(start[..., None] * (end / start)[..., None] ** frac, floor)
+
+
+def sigma_schedule(
+    sigma0: float | np.ndarray, steps: int, *, sigma_ratio: float = 0.25, sigma_floor: float = SIGMA_FLOOR
+) -> np.ndarray:
+    """The neighbourhood radius at every step: ``max(sigma0 * sigma_ratio ** (t / (T - 1)), sigma_floor)``.
+
+    The schedule that :func:`train_networks` and :func:`train_networks_numpy` train with; the floor keeps a
+    neuron's neighbours pulled along with it at every start radius (see the module docstring).
+
+    Parameters
+    ----------
+    sigma0 : float or ndarray, shape (K,), float64
+        Start radius in neurons, > 0.
+    steps : int
+        Number of steps ``T >= 1``.
+    sigma_ratio : float
+        Radius at the last step over ``sigma0`` before the floor, > 0.
+    sigma_floor : float
+        Least radius in neurons, ``>= 0`` (:data:`SIGMA_FLOOR` by default; 0 for the unfloored decay).
+
+    Returns
+    -------
+    ndarray of float64
+        Shape ``(T,)`` for a scalar ``sigma0``, ``(K, T)`` for ``(K,)``.
+    """
+    sigma_ratio = _check_positive("sigma_ratio", sigma_ratio)
+    sigma_floor = _check_floor("sigma_floor", sigma_floor)
+    sigma0 = np.asarray(sigma0, dtype=np.float64)
+    return schedule(sigma0, sigma0 * sigma_ratio, steps, floor=sigma_floor)
 
 
 # --------------------------------------------------------------------------------------------- validation
@@ -103,6 +175,13 @@ def _check_positive(name: str, value: float) -> float:
     v = float(value)
     if not math.isfinite(v) or v <= 0:
         raise ValueError(f"{name} must be finite and > 0; got {value!r}")
+    return v
+
+
+def _check_floor(name: str, value: float) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be finite and >= 0; got {value!r}")
     return v
 
 
@@ -152,11 +231,11 @@ def _check_sigma0(sigma0: float | np.ndarray, k: int) -> np.ndarray:
     return s
 
 
-def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed):
+def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed, *, sigma_floor=SIGMA_FLOOR):
     """Validate, then draw everything random (init weights first, then sample indices) in numpy.
 
     Returns ``samples`` (n, d), initial ``weights`` (K, N, d), ``rows`` (T, K) int64 global sample rows per
-    step, ``alpha`` (T,), ``sig_u`` (U, T): the sigma schedule of each distinct ``sigma0``, and ``group`` (K,)
+    step, ``alpha`` (T,), ``sig_u`` (U, T): the (floored) sigma schedule of each distinct ``sigma0``, and ``group`` (K,)
     int64: which of those each network follows.
     """
     samples = _check_samples(samples)
@@ -166,6 +245,7 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     alpha0 = _check_positive("alpha0", alpha0)
     alpha_end = _check_positive("alpha_end", alpha_end)
     sigma_ratio = _check_positive("sigma_ratio", sigma_ratio)
+    sigma_floor = _check_floor("sigma_floor", sigma_floor)
     sig0 = _check_sigma0(sigma0, len(sets))
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise ValueError(f"seed must be an integer; got {seed!r}")
@@ -184,7 +264,8 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     alpha = schedule(alpha0, alpha_end, steps)  # (T,)
     # Networks that share a sigma0 share the neighbourhood table at every step: compute it once per step.
     uniq, group = np.unique(sig0, return_inverse=True)
-    sig_u = np.ascontiguousarray(schedule(uniq, uniq * sigma_ratio, steps))  # (U, T)
+    # Both trainers read this one table, so the kernel and the reference share the floored schedule.
+    sig_u = np.ascontiguousarray(sigma_schedule(uniq, steps, sigma_ratio=sigma_ratio, sigma_floor=sigma_floor))
     return samples, weights, rows, alpha, sig_u, group.astype(np.int64)
 
 
@@ -359,6 +440,7 @@ def train_networks(
     alpha_end: float = 0.01,
     sigma0: float | np.ndarray,
     sigma_ratio: float = 0.25,
+    sigma_floor: float = SIGMA_FLOOR,
     seed: int,
 ) -> np.ndarray:
     """Train K 1-D SOMs in lockstep with the compiled (numba) kernel.
@@ -379,7 +461,10 @@ def train_networks(
     sigma0 : float or ndarray, shape (K,), float64
         Start neighbourhood radius in neurons, one value for all networks or one per network, > 0.
     sigma_ratio : float
-        ``sigma`` at the last step over ``sigma0``, > 0.
+        ``sigma`` at the last step over ``sigma0``, before the floor, > 0.
+    sigma_floor : float
+        Least ``sigma`` in neurons, ``>= 0``: :data:`SIGMA_FLOOR` (0.8493, where a neighbour still gets half the
+        winner's update) by default; 0 gives the unfloored schedule. See :func:`sigma_schedule`.
     seed : int
         Seed of ``np.random.default_rng``; the same seed gives bit-identical weights.
 
@@ -398,7 +483,8 @@ def train_networks(
     RuntimeWarning
         Once per process when numba is missing and the numpy implementation is used instead.
     """
-    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed)
+    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed,
+                        sigma_floor=sigma_floor)
     if _train_kernel is None:
         _warn_no_numba()
         return _train_numpy(*prepared)
@@ -415,6 +501,7 @@ def train_networks_numpy(
     alpha_end: float = 0.01,
     sigma0: float | np.ndarray,
     sigma_ratio: float = 0.25,
+    sigma_floor: float = SIGMA_FLOOR,
     seed: int,
 ) -> np.ndarray:
     """Reference implementation of :func:`train_networks` in plain numpy, vectorised across the K networks.
@@ -429,7 +516,7 @@ def train_networks_numpy(
     neurons, steps : int
     alpha0, alpha_end : float
     sigma0 : float or ndarray, shape (K,), float64
-    sigma_ratio : float
+    sigma_ratio, sigma_floor : float
     seed : int
         As for :func:`train_networks`.
 
@@ -438,7 +525,8 @@ def train_networks_numpy(
     ndarray, shape (K, N, d), float64
         The trained weights.
     """
-    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed)
+    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed,
+                        sigma_floor=sigma_floor)
     return _train_numpy(*prepared)
 
 

@@ -1,15 +1,18 @@
 """Pattern generation: the paper's SOM training, orientation, the sigma claim, determinism, bad input."""
 
+import functools
 import json
 
 import cv2
 import numpy as np
 import pytest
 
-from leafusd import learn, synth
+from leafusd import learn, som, synth
 from leafusd.exchange import jsonio
 
-from .conftest import run_cli
+from .conftest import ROOT, run_cli
+
+MAPLE = ROOT / "samples" / "features" / "maple_small.json"
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +56,13 @@ def test_more_patterns_than_samples_and_all_different(samples):
     assert min(dists) > 1e-3
 
 
-def test_same_seed_same_bytes_other_seed_other_patterns(features_file, tmp_path):
+@pytest.mark.parametrize("sigma", ["3:15", "0.5"])  # 0.5: every step at the floor
+def test_same_seed_same_bytes_other_seed_other_patterns(features_file, tmp_path, sigma):
     outs = []
     for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
         out = tmp_path / f"{name}.json"
         r = run_cli("learn", str(features_file), "-o", str(out), "--networks", "6", "--neurons", "30",
-                    "--steps", "2000", "--seed", seed, "--quiet")
+                    "--steps", "2000", "--seed", seed, "--sigma", sigma, "--quiet")
         assert r.returncode == 0, r.stderr
         outs.append(out.read_bytes())
     assert outs[0] == outs[1] and outs[0] != outs[2]
@@ -84,7 +88,9 @@ def test_orientation_runs_forward_in_time():
 
 
 def test_sigma_claim(samples):
-    """Large sigma: patterns near the average and alike. Small sigma: patterns follow their own samples."""
+    """Large sigma: patterns near the average and alike. Small sigma: patterns follow their own samples.
+    The small start decays onto the floor (1.5 x 0.25 < 0.85), so this holds with the floor in force."""
+    assert 1.5 * 0.25 < som.SIGMA_FLOOR
     train, _, _, _ = learn.training_matrix(samples)
     centre, scale = train.mean(axis=0), train.std(axis=0)
     metrics = {}
@@ -98,6 +104,48 @@ def test_sigma_claim(samples):
     assert large["spread"] < 0.7 * small["spread"]
     assert large["to_average"] < 0.7 * small["to_average"]
     assert small["follow"] < 0.7 * large["follow"]
+
+
+@pytest.fixture(scope="module")
+def maple() -> dict:
+    """The shipped features file (samples/features/maple_small.json: 12 synthesized maple falls, seed 2026)."""
+    return jsonio.read(MAPLE, "leafusd.features")
+
+
+CHAIN = dict(networks=24, neurons=60, steps=4000, seed=0)  # the issue's measurement: 24 x 60 neurons x 4,000 steps
+
+
+@pytest.mark.parametrize("sigma", [0.5, 1.0, 3.0, 15.0])
+@pytest.mark.parametrize("data", ["samples", "maple"])
+def test_patterns_step_like_their_samples_at_every_sigma(request, data, sigma):
+    """A pattern is one chain, not k-means units in random order: neuron to neuron, it steps at most 3x as far as
+    its own training sequences do once resampled to its length (normalised feature units)."""
+    features = request.getfixturevalue(data)
+    doc = learn.learn(features, sigma=sigma, **CHAIN)
+    ratios = learn.step_ratios(doc, features)
+    assert ratios.shape == (24,)
+    assert ratios.max() <= 3.0, (sigma, np.round(ratios, 2))
+
+
+def test_without_the_floor_small_sigma_breaks_the_chain(samples, maple, monkeypatch):
+    """The check above can fail: with the unfloored schedule (sigma 0.5 -> 0.125), the maps fall apart."""
+    monkeypatch.setattr(som, "train_networks", functools.partial(som.train_networks, sigma_floor=0.0))
+    for features in (samples, maple):
+        ratios = learn.step_ratios(learn.learn(features, sigma=0.5, **CHAIN), features)
+        assert np.sum(ratios > 3.0) >= 12, np.round(ratios, 2)
+
+
+def test_step_ratio_of_a_sample_against_itself_is_one(maple):
+    seq = maple["sequences"][0]
+    train, _, _, _ = learn.training_matrix({"sequences": [seq]})
+    mean, std = train.mean(axis=0), train.std(axis=0)
+    a = learn.resample(train, 40)
+    pattern = {"id": "p", "sources": [seq["id"]], **{k: a[:, j].tolist() for j, k in enumerate(learn.DIMS)}}
+    doc = {"training": {"mean": mean.tolist(), "std": std.tolist()}, "patterns": [pattern]}
+    assert learn.step_ratios(doc, maple) == pytest.approx([1.0], rel=1e-12)
+    jumbled = {**pattern, **{k: a[np.random.default_rng(0).permutation(40), j].tolist()
+                             for j, k in enumerate(learn.DIMS)}}
+    assert learn.step_ratios({**doc, "patterns": [jumbled]}, maple)[0] > 3.0  # the same values in random order
 
 
 def _pixels_of(img: np.ndarray, rgb: np.ndarray) -> int:

@@ -84,10 +84,19 @@ def test_same_seed_same_weights_and_other_seed_differs(small):
     assert not np.allclose(a, c)
 
 
-@pytest.mark.parametrize("sigma0", [4.0, np.array([0.7, 2.0, 6.0, 2.0])], ids=["shared", "per-network"])
-def test_kernel_matches_numpy_reference(small, sigma0):
+@pytest.mark.parametrize(
+    ("sigma0", "floor"),
+    [
+        (4.0, som.SIGMA_FLOOR),
+        # 0.7 trains at the floor throughout, 2.0 reaches it part-way, 6.0 ends above it
+        (np.array([0.7, 2.0, 6.0, 2.0]), som.SIGMA_FLOOR),
+        (np.array([0.7, 2.0, 6.0, 2.0]), 0.0),
+    ],
+    ids=["shared", "per-network", "per-network-unfloored"],
+)
+def test_kernel_matches_numpy_reference(small, sigma0, floor):
     x, sets = small
-    kw = dict(KW, sigma0=sigma0)
+    kw = dict(KW, sigma0=sigma0, sigma_floor=floor)
     fast = som.train_networks(x, sets, **kw, seed=3)
     ref = som.train_networks_numpy(x, sets, **kw, seed=3)
     assert np.max(np.abs(fast - ref)) < 1e-9
@@ -114,6 +123,72 @@ def test_schedule_is_exponential_between_its_end_points():
     assert s.shape == (2, 5)
     assert np.allclose(s[:, -1], [2.0, 0.5]) and np.allclose(s[:, 0], [8.0, 2.0])
     assert np.array_equal(som.schedule(3.0, 1.0, 1), [3.0])
+
+
+def test_sigma_floor_is_where_a_neighbour_gets_half_the_winner_update():
+    # The criterion: h(1) = exp(-1 / (2 sigma**2)) = 1/2 at the floor, so sigma = 1 / sqrt(2 ln 2).
+    assert som.NEIGHBOUR_SHARE == 0.5
+    assert np.exp(-1.0 / (2.0 * som.SIGMA_FLOOR**2)) == pytest.approx(som.NEIGHBOUR_SHARE, rel=1e-12)
+    assert som.SIGMA_FLOOR == pytest.approx(0.8493218002880191, rel=1e-12)
+    # The bound the criterion rests on: the gap to a neighbour stays within (1 - rho) / rho of the winner's error,
+    # which is 1 at the floor, and grows fast below it.
+    def bound(sigma):
+        rho = np.exp(-1.0 / (2.0 * sigma**2))
+        return (1 - rho) / rho
+
+    assert bound(som.SIGMA_FLOOR) == pytest.approx(1.0)
+    assert bound(1.0) < 1 < 6 < bound(0.5) < bound(0.25)
+    assert bound(0.25) > 2900
+
+
+@pytest.mark.parametrize("train", [som.train_networks, som.train_networks_numpy], ids=["kernel", "numpy"])
+@pytest.mark.parametrize("sigma0", [0.1, 0.5, som.SIGMA_FLOOR])
+def test_a_start_below_the_floor_trains_at_the_floor(train, sigma0):
+    """One step from known weights: the winner moves by alpha0, its neighbours by half of that, at any start."""
+    rng = np.random.default_rng(3)
+    x, sets = rng.normal(size=(50, D)), [np.arange(50)]
+    kw = dict(neurons=9, steps=1, alpha0=0.5, sigma0=sigma0, seed=8)
+    w1 = train(x, sets, **kw)[0]
+    _, w0, rows, *_ = som._prepare(x, sets, 9, 1, 0.5, 0.01, sigma0, 0.25, 8)
+    pull = x[rows[0, 0]] - w0[0]  # (N, d): x - m_i before the step
+    share = ((w1 - w0[0]) / pull).mean(axis=1) / 0.5  # h_ci, the same in every dimension
+    c = int(np.argmax(share))
+    expected = np.exp(-((np.arange(9) - c) ** 2) / (2 * som.SIGMA_FLOOR**2))
+    assert np.allclose(share, expected, rtol=1e-9, atol=1e-12)
+    assert share[c] == pytest.approx(1.0) and share[c + 1 if c < 8 else c - 1] == pytest.approx(0.5)
+
+
+def test_sigma_schedule_is_floored_and_decays_as_before_above_the_floor():
+    steps, floor = 1001, som.SIGMA_FLOOR
+    for sigma0 in (0.1, 0.5, floor, 1.0, 3.0, floor / 0.25, 4.0, 15.0, 40.0):
+        s = som.sigma_schedule(sigma0, steps)
+        plain = som.schedule(sigma0, sigma0 * 0.25, steps)  # the unfloored exponential
+        assert s.shape == (steps,)
+        assert s.min() >= floor  # never below the floor
+        assert s[-1] == pytest.approx(max(sigma0 * 0.25, floor), rel=1e-12)
+        above = plain >= floor
+        assert np.array_equal(s[above], plain[above])  # the decay is untouched where it is above the floor
+        assert np.all(s[~above] == floor)  # and held there once it reaches it
+        assert np.all(np.diff(s) <= 0)
+    assert np.array_equal(som.sigma_schedule(15.0, steps), som.schedule(15.0, 3.75, steps))
+    assert np.array_equal(som.sigma_schedule(0.5, 7), np.full(7, floor))
+    assert np.array_equal(som.sigma_schedule(0.5, 7, sigma_floor=0.0), som.schedule(0.5, 0.125, 7))
+    # per network, as the trainers use it
+    s = som.sigma_schedule(np.array([0.5, 2.0, 8.0]), 11, sigma_ratio=0.5)
+    assert s.shape == (3, 11)
+    assert np.allclose(s[:, -1], [floor, 1.0, 4.0]) and np.allclose(s[:, 0], [floor, 2.0, 8.0])
+    with pytest.raises(ValueError, match="sigma_floor"):
+        som.sigma_schedule(1.0, 5, sigma_floor=-1.0)
+    with pytest.raises(ValueError, match="floor"):
+        som.schedule(1.0, 0.5, 5, floor=float("nan"))
+
+
+def test_the_floor_changes_nothing_when_sigma_ends_above_it(small):
+    x, sets = small
+    kw = dict(KW, seed=5)  # sigma 4 -> 1, above the floor throughout
+    assert np.array_equal(som.train_networks(x, sets, **kw), som.train_networks(x, sets, **kw, sigma_floor=0.0))
+    low = dict(kw, sigma0=1.0)  # 1 -> 0.25: the floor acts
+    assert not np.allclose(som.train_networks(x, sets, **low), som.train_networks(x, sets, **low, sigma_floor=0.0))
 
 
 def test_quantization_error_is_mean_distance_to_best_matching_neuron():
@@ -145,7 +220,9 @@ def test_trained_map_approximates_its_data_and_is_topologically_ordered():
 
 def test_large_sigma_gives_similar_average_patterns_small_sigma_diverse_close_fits():
     """The paper's claim: a wide neighbourhood pulls every map towards the average motion, so patterns from
-    different training subsets look alike; a narrow one follows each subset's own vectors, so they differ."""
+    different training subsets look alike; a narrow one follows each subset's own vectors, so they differ.
+    The small start decays onto the floor, so the claim is checked with the floor in force."""
+    assert 1.5 * 0.25 < som.SIGMA_FLOOR < 30.0 * 0.25
     x, ranges = motion_sequences()
     sets = subsets(ranges, networks=20)
     stats = {}
@@ -174,6 +251,8 @@ def test_large_sigma_gives_similar_average_patterns_small_sigma_diverse_close_fi
         (dict(sigma0=np.array([1.0, -1.0, 1.0, 1.0])), "sigma0"),
         (dict(sigma0=np.array([1.0, 2.0])), "sigma0"),
         (dict(sigma_ratio=0.0), "sigma_ratio"),
+        (dict(sigma_floor=-0.5), "sigma_floor"),
+        (dict(sigma_floor=float("inf")), "sigma_floor"),
         (dict(alpha0=0.0), "alpha0"),
         (dict(alpha_end=-0.1), "alpha_end"),
     ],
