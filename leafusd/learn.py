@@ -16,7 +16,7 @@ exponentially from ``sigma`` to ``sigma * sigma_ratio`` at the last step, but ne
 :data:`leafusd.som.SIGMA_FLOOR` (0.8493 neurons, where a neuron one place from the winner still gets half of its
 update), so that the map stays one chain at every ``sigma``: ``sigma_t = max(sigma * sigma_ratio ** (t / (T - 1)),
 SIGMA_FLOOR)``. A start at or below the floor trains at the floor. The document records ``sigma`` and
-``sigma_ratio`` as given; the floor is a constant of the method (of the ``generator`` version), not an option.
+``sigma_ratio`` as given, and ``sigma_floor``: a constant of the method, not an option.
 
 Continuity
 ----------
@@ -191,7 +191,8 @@ def learn(
         "generator": f"leafusd learn {__version__}",
         "training": {"source": source, "networks": networks, "neurons": neurons,
                      "sigma": list(sigma) if isinstance(sigma, tuple) else sigma, "sigma_ratio": sigma_ratio,
-                     "alpha0": alpha0, "alpha_end": alpha_end, "steps": steps, "subset": subset, "seed": seed,
+                     "sigma_floor": round(float(som.SIGMA_FLOOR), 6), "alpha0": alpha0, "alpha_end": alpha_end,
+                     "steps": steps, "subset": subset, "seed": seed,
                      "mean": [round(float(v), 6) for v in mean], "std": [round(float(v), 6) for v in std]},
         "patterns": patterns,
     }
