@@ -208,6 +208,12 @@ def add_seed(p: argparse.ArgumentParser, default: int | None, helptext: str = "r
                    help=f"{helptext} (default {default})" if default is not None else helptext)
 
 
+def add_allow_outside(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-outside", action="store_true",
+                   help="let the file name files outside its folder (USD sublayers, references, textures; glTF "
+                        "buffers and images); by default they are refused")
+
+
 def add_json(p: argparse.ArgumentParser, helptext: str = "print the summary as JSON") -> None:
     p.add_argument("--json", action="store_true", help=helptext)
 
@@ -226,7 +232,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
                            size=args.size, kind=args.kind, codec=args.codec,
                            jobs=args.jobs, progress=bar, conditions=args.conditions, color=args.color,
                            shadow=args.shadow, flicker=args.flicker, shake=args.shake, exposure=args.exposure,
-                           intruder=args.intruder)
+                           intruder=args.intruder, force=args.force)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
                   "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},
@@ -333,7 +339,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
     with progress_bar("render", not args.quiet) as bar:
         summary = render(args.file, args.output, frames=args.frames, size=args.size, background=args.background,
-                         jobs=args.jobs, reference_out=args.reference_out, progress=bar)
+                         jobs=args.jobs, reference_out=args.reference_out, allow_outside=args.allow_outside,
+                         progress=bar)
     if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON
         print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
               file=sys.stderr if args.json else sys.stdout)
@@ -349,11 +356,13 @@ def cmd_render(args: argparse.Namespace) -> int:
 def cmd_validate(args: argparse.Namespace) -> int:
     from .validate import checks, report_text, validate
 
-    findings = validate(args.folder, reference=args.reference, min_psnr=args.min_psnr)
+    findings = validate(args.folder, reference=args.reference, min_psnr=args.min_psnr,
+                        allow_outside=args.allow_outside)
     failed = any(f.status == "fail" for f in findings)
     if args.json:
         rules = [{"check": c.name, "rule": c.describe()} for c in checks(reference=args.reference,
-                                                                          min_psnr=args.min_psnr)]
+                                                                          min_psnr=args.min_psnr,
+                                                                          allow_outside=args.allow_outside)]
         print(json.dumps({"folder": str(args.folder), "passed": not failed, "rules": rules,
                           "checks": [f.__dict__ for f in findings]}, indent=2))
     elif not args.quiet or failed:
@@ -418,6 +427,7 @@ def build_parser() -> Parser:
     p.add_argument("--codec", default="h264", choices=sorted(CODECS),
                    help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
     add_jobs(p, "clips rendered in parallel processes")
+    p.add_argument("--force", action="store_true", help="replace the footage already in OUT_DIR")
     add_json(p)
     g = p.add_argument_group("real-camera conditions (all off by default; none changes the motion or the truth)")
     g.add_argument("--conditions", default="clean", choices=["clean", "real"],
@@ -513,6 +523,7 @@ def build_parser() -> Parser:
     add_jobs(p, "processes rendering frames in parallel")
     p.add_argument("--reference-out", metavar="REF_DIR",
                    help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
+    add_allow_outside(p)
     add_json(p)
     p.set_defaults(func=cmd_render)
 
@@ -521,6 +532,7 @@ def build_parser() -> Parser:
     p.add_argument("folder", metavar="OUT_DIR", help="a folder that `leafusd export` wrote")
     p.add_argument("--reference", metavar="REF_DIR", help="reference renders from `leafusd render --reference-out`")
     p.add_argument("--min-psnr", type=float, default=40.0, help="least PSNR against the reference, dB (default 40)")
+    add_allow_outside(p)
     add_json(p, "print the report as JSON")
     p.set_defaults(func=cmd_validate)
 
@@ -565,7 +577,7 @@ def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
     # spelled as a keyword argument, name=VALUE
     text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
-    return re.sub(rf"\b{re.escape(parameter)}=\S+", flags[0], text, count=1)
+    return re.sub(rf"\b{re.escape(parameter)}=\w+", flags[0], text, count=1)
 
 
 #: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).

@@ -52,7 +52,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
 
     t = time.perf_counter()
     with bars("synth") as bar:
-        truth = synth.synthesize(out / "footage", clips=clips, seed=seed, jobs=jobs, progress=bar)
+        truth = synth.synthesize(out / "footage", clips=clips, seed=seed, jobs=jobs, progress=bar, force=True)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     stage("synth", f"{clips} clips, {frames} frames", t, path=out / "footage")
 

@@ -22,13 +22,14 @@ from .renderscene import RenderScene
 DEFAULT_HEIGHT = 720
 
 
-def read_scene(path: str | os.PathLike) -> RenderScene:
-    """Any file of a registered format that reads (see :mod:`leafusd.exchange`) as a RenderScene."""
+def read_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> RenderScene:
+    """Any file of a registered format that reads (see :mod:`leafusd.exchange`) as a RenderScene; it opens nothing
+    outside the file's folder unless ``allow_outside``."""
     p = Path(path)
     fmt = exchange.for_path(p)  # an unknown suffix is refused before the file is looked for
     if not p.is_file():
         raise InputError(f"{p}: no such file")
-    return fmt.read(p)
+    return fmt.read(p, allow_outside=allow_outside)
 
 
 def default_size(scene: RenderScene) -> tuple[int, int]:
@@ -166,7 +167,7 @@ def write_reference(ref_dir: str | os.PathLike, scene: RenderScene, source: Path
 
 def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: range | slice | None = None,
            size: tuple[int, int] | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
-           reference_out: str | os.PathLike | None = None, progress=None) -> dict:
+           reference_out: str | os.PathLike | None = None, allow_outside: bool = False, progress=None) -> dict:
     """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary.
 
     ``frames`` is a range of 0-based frames, or a slice whose open end is the animation's end (default all);
@@ -177,7 +178,7 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: ra
                          "it takes no background=IMAGE", parameter="background")
     check_jobs(jobs)
     kind = output_kind(out) if out is not None else None
-    scene = read_scene(path)
+    scene = read_scene(path, allow_outside=allow_outside)
     chosen = frame_range(frames, scene.frames)
     if size is not None and not (isinstance(size, tuple | list) and len(size) == 2
                                  and all(isinstance(v, int) for v in size)):

@@ -777,9 +777,12 @@ def synthesize(
     out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
     kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
     conditions: str = "clean", color: bool | None = None, shadow: bool | None = None, flicker: float | None = None,
-    shake: float | None = None, exposure: float | None = None, intruder: bool | None = None,
+    shake: float | None = None, exposure: float | None = None, intruder: bool | None = None, force: bool = False,
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
+
+    A folder that already holds footage (``clip_*`` files, truth.json, capture.json) is refused unless ``force``,
+    which removes that footage first, so no stale clip is left beside a new truth.json.
 
     Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
 
@@ -809,10 +812,18 @@ def synthesize(
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     out = Path(out_dir)
+    old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
+                                                              ("truth.json", "capture.json"))) if out.is_dir() else []
+    if old and not force:
+        shown = ", ".join(p.name for p in old[:4]) + (f" and {len(old) - 4} more" if len(old) > 4 else "")
+        raise InputError(f"{out}: already holds footage ({shown}); pass force=True to overwrite it",
+                         parameter="force")
     try:
         out.mkdir(parents=True, exist_ok=True)
+        for p in old:
+            p.unlink()
     except OSError as e:
-        raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
+        raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
     results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))

@@ -7,6 +7,8 @@ Each check is a small :class:`Check` with a ``name``, a ``describe()`` and a ``r
   ``usd-validation`` (usd-core's UsdValidation, and the package rules for a .usdz) and ``gltf-validator`` (the
   Khronos glTF-Validator, where Node.js and the ``gltf-validator`` package are found; otherwise the check says
   it was skipped and why);
+- :class:`SelfContained`: nothing an asset names (a glTF buffer or image, a USD sublayer, reference, payload or
+  texture) lies outside the folder, so the folder can be moved;
 - :class:`FormatsAgree`: the compositor renders every asset at every frame (small, ``CHECK_SIZE``), and each
   must match the .usdc's renders frame by frame (PSNR at least ``AGREE_PSNR``);
 - :class:`MatchesReference`: with ``--reference``, the renders must match reference renders approved earlier
@@ -116,6 +118,21 @@ class FormatValidation(Check):
         return findings
 
 
+class SelfContained(AssetCheck):
+    """Nothing an asset names lies outside the export folder (the README promises the folder can be moved)."""
+
+    name = "self-contained"
+
+    def describe(self) -> str:
+        return "every file an asset names (buffers, images, layers, references, textures) lies inside its folder"
+
+    def check_asset(self, asset: Path) -> list[Finding]:
+        found = exchange.for_path(asset).references_outside(asset)
+        detail = (f"names {len(found)} files outside {asset.parent}" if found else
+                  "names no file outside its folder")
+        return [Finding(self.name, asset.name, "fail" if found else "pass", detail, found)]
+
+
 def format_validations() -> list[FormatValidation]:
     """One check per validator that the registered formats name, in registration order."""
     groups: dict[str, list[exchange.Format]] = {}
@@ -129,7 +146,8 @@ class _Renders:
     """Each asset read once and its renders made once, shared by the checks that compare them. A failure to read
     or draw is kept as its message, for the check to report."""
 
-    def __init__(self):
+    def __init__(self, *, allow_outside: bool = False):
+        self.allow_outside = allow_outside
         self._scenes: dict[Path, object] = {}
         self._done: dict[tuple, np.ndarray | str] = {}
 
@@ -138,7 +156,7 @@ class _Renders:
             from . import render
 
             try:
-                self._scenes[asset] = render.read_scene(asset)
+                self._scenes[asset] = render.read_scene(asset, allow_outside=self.allow_outside)
             except Exception as e:  # noqa: BLE001 - any failure is a finding about this asset, not a crash
                 self._scenes[asset] = f"{asset.name}: {e}" if isinstance(e, InputError) else \
                     f"{asset.name}: cannot be read ({type(e).__name__}: {e})"
@@ -241,17 +259,19 @@ def _db(value: float) -> str:
     return "identical" if value == np.inf else f"{value:.1f} dB"
 
 
-def checks(*, reference: str | os.PathLike | None = None, min_psnr: float = MIN_PSNR) -> list[Check]:
-    """The checks ``validate`` runs, in order."""
-    renders = _Renders()
-    chosen: list[Check] = [*format_validations(), FormatsAgree(renders)]
+def checks(*, reference: str | os.PathLike | None = None, min_psnr: float = MIN_PSNR,
+           allow_outside: bool = False) -> list[Check]:
+    """The checks ``validate`` runs, in order. The renders read nothing outside the folder unless
+    ``allow_outside`` (the self-contained check fails on it either way)."""
+    renders = _Renders(allow_outside=allow_outside)
+    chosen: list[Check] = [*format_validations(), SelfContained(), FormatsAgree(renders)]
     if reference is not None:
         chosen.append(MatchesReference(renders, Path(reference), min_psnr))
     return chosen
 
 
 def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None = None,
-             min_psnr: float = MIN_PSNR) -> list[Finding]:
+             min_psnr: float = MIN_PSNR, allow_outside: bool = False) -> list[Finding]:
     """Every check on every asset of an export folder: the findings, asset by asset."""
     folder = Path(folder)
     if not folder.is_dir():
@@ -259,7 +279,8 @@ def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None =
     assets = assets_in(folder)
     if not assets:
         raise InputError(f"{folder}: holds no {', '.join(exchange.asset_suffixes())} asset")
-    findings = [f for check in checks(reference=reference, min_psnr=min_psnr) for f in check.run(folder)]
+    findings = [f for check in checks(reference=reference, min_psnr=min_psnr, allow_outside=allow_outside)
+                for f in check.run(folder)]
     order = {a.name: n for n, a in enumerate(assets)}
     return sorted(findings, key=lambda f: order.get(f.asset, len(order)))  # stable: by asset, then by check
 

@@ -41,7 +41,7 @@ def write_toy(path: Path, layout: ExportLayout) -> None:
     path.write_text(json.dumps(doc))
 
 
-def read_toy(path: Path) -> RenderScene:
+def read_toy(path: Path, *, allow_outside: bool = False) -> RenderScene:
     try:
         doc = json.loads(path.read_text())
     except json.JSONDecodeError as e:

@@ -18,7 +18,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
 LAYERS = [
     ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources"]),
     ("file io", ["leafusd.exchange.jsonio", "leafusd.exchange.image", "leafusd.exchange.video",
-                 "leafusd.exchange.gif", "leafusd.exchange.usdtext"]),
+                 "leafusd.exchange.gif", "leafusd.exchange.usdtext", "leafusd.exchange.confine"]),
     ("core", ["leafusd.physics", "leafusd.features", "leafusd.sprites", "leafusd.som", "leafusd.evaluate",
               "leafusd.parallel", "leafusd.renderscene"]),
     ("pipeline", ["leafusd.synth", "leafusd.extract", "leafusd.learn", "leafusd.scene"]),

@@ -182,7 +182,7 @@ def test_reference_out_then_validate(samples, tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     report = json.loads(r.stdout)
     assert report["passed"] and {c["check"] for c in report["checks"]} == {
-        "usd-validation", "gltf-validator", "formats-agree", "reference"}
+        "usd-validation", "gltf-validator", "self-contained", "formats-agree", "reference"}
     # a reference that no longer matches (another leaf scene) fails the folder
     bad = tmp_path / "bad"
     shutil.copytree(ref, bad)

@@ -10,11 +10,15 @@ so that listing the formats does not load pxr or pygltflib):
 ``writer(path: Path, layout: ExportLayout) -> None``
     Write the asset at ``path`` (and its side files, named by ``side_files``) from an
     :class:`~leafusd.exchange.layout.ExportLayout`, whole or not at all.
-``reader(path: Path) -> RenderScene``
+``reader(path: Path, *, allow_outside: bool = False) -> RenderScene``
     The file as a :class:`~leafusd.renderscene.RenderScene`, at the file's own frame rate. Bad input raises
-    :class:`~leafusd.errors.InputError` naming the file.
+    :class:`~leafusd.errors.InputError` naming the file. A reader opens no file outside the folder of ``path``
+    (:mod:`leafusd.exchange.confine`) unless ``allow_outside``.
 ``validator(paths: list[Path]) -> list[Report]``
     One :class:`Report` per path, in order: the format's own validator (``check`` names it in the report).
+``outside(path: Path) -> list[str]``
+    Every reference of the file to a file outside its folder (or to no file: an absolute path, a URI scheme),
+    read without following them: what makes an export folder not self-contained.
 """
 
 from __future__ import annotations
@@ -62,6 +66,7 @@ class Format:
     reader: Ref | None = None
     validator: Ref | None = None
     check: str | None = None
+    outside: Ref | None = None
     reference: bool = False
     side_files: tuple[str, ...] = ()
 
@@ -75,11 +80,15 @@ class Format:
             raise InputError(f"{path}: leafusd reads {self.name} files but does not write them")
         _resolve(self.writer)(Path(path), layout)
 
-    def read(self, path: str | Path) -> RenderScene:
-        """Read ``path`` with this format's reader."""
+    def read(self, path: str | Path, *, allow_outside: bool = False) -> RenderScene:
+        """Read ``path`` with this format's reader, confined to its folder unless ``allow_outside``."""
         if self.reader is None:
             raise InputError(f"{path}: leafusd writes {self.name} files but cannot read them back")
-        return _resolve(self.reader)(Path(path))
+        return _resolve(self.reader)(Path(path), allow_outside=allow_outside)
+
+    def references_outside(self, path: str | Path) -> list[str]:
+        """What ``path`` names outside its folder (empty for a format that names no other file)."""
+        return [] if self.outside is None else _resolve(self.outside)(Path(path))
 
     def validate(self, paths: list[Path]) -> list[Report]:
         """This format's validator on ``paths``: one report each."""
@@ -158,19 +167,21 @@ def asset_suffixes() -> tuple[str, ...]:
 
 _USD_READ = "leafusd.exchange.usd_read:read_render_scene"
 _USD_CHECK = "leafusd.exchange.usd_validate:reports"
+_USD_OUTSIDE = "leafusd.exchange.usd_read:outside_references"
+_GLTF_OUTSIDE = "leafusd.exchange.gltf_read:outside_references"
 _GLTF_READ = "leafusd.exchange.gltf_read:read_render_scene"
 _GLTF_CHECK = "leafusd.exchange.gltf_validate:reports"
 
 register(Format("usda", (".usda",), "USD text", writer="leafusd.exchange.usd_write:write_stage", reader=_USD_READ,
-                validator=_USD_CHECK, check="usd-validation"))
+                validator=_USD_CHECK, check="usd-validation", outside=_USD_OUTSIDE))
 register(Format("usdc", (".usdc",), "USD crate (binary)", writer="leafusd.exchange.usd_write:write_stage",
-                reader=_USD_READ, validator=_USD_CHECK, check="usd-validation", reference=True))
+                reader=_USD_READ, validator=_USD_CHECK, check="usd-validation", outside=_USD_OUTSIDE, reference=True))
 register(Format("usdz", (".usdz",), "USD package for ARKit (a .usdc and its textures)",
                 writer="leafusd.exchange.usd_write:write_usdz_asset", reader=_USD_READ, validator=_USD_CHECK,
                 check="usd-validation"))
 register(Format("glb", (".glb",), "glTF binary, textures embedded", writer="leafusd.exchange.gltf_write:write_gltf",
-                reader=_GLTF_READ, validator=_GLTF_CHECK, check="gltf-validator"))
+                reader=_GLTF_READ, validator=_GLTF_CHECK, check="gltf-validator", outside=_GLTF_OUTSIDE))
 register(Format("gltf", (".gltf",), "glTF JSON with <name>.bin and the textures beside it",
                 writer="leafusd.exchange.gltf_write:write_gltf", reader=_GLTF_READ, validator=_GLTF_CHECK,
-                check="gltf-validator", side_files=(".bin",)))
-register(Format("usd", (".usd",), "USD of either encoding (read only)", reader=_USD_READ))
+                check="gltf-validator", outside=_GLTF_OUTSIDE, side_files=(".bin",)))
+register(Format("usd", (".usd",), "USD of either encoding (read only)", reader=_USD_READ, outside=_USD_OUTSIDE))

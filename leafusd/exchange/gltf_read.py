@@ -18,7 +18,10 @@ except ImportError:  # pragma: no cover - pygltflib is a dependency
 from ..errors import InputError
 from ..renderscene import BLEND_CUTOFF, DEFAULT_ASPECT, Card, RenderScene, SceneBuilder, camera_at, flat_texture
 from . import image
+from .confine import outside, read_inside
 
+#: The largest image file a glTF may name (a texture of 8192 x 8192 RGBA, uncompressed, is 256 MiB).
+MAX_IMAGE_BYTES = 256 * 2**20
 #: The frame rate of a file that does not say its own (leafusd writes ``scenes[0].extras.leafusd.fps``).
 DEFAULT_FPS = 30.0
 
@@ -29,8 +32,8 @@ _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 class _Reader:
     """The arrays of a glTF file: accessors as (count, n) float64, images as RGBA uint8."""
 
-    def __init__(self, path: Path):
-        self.path = path
+    def __init__(self, path: Path, *, allow_outside: bool = False):
+        self.path, self.allow_outside = path, allow_outside
         try:
             self.doc = gl.GLTF2.load(str(path))
         except Exception as e:  # pygltflib raises whatever its parser meets
@@ -48,11 +51,9 @@ class _Reader:
                     raise InputError(f"{self.path}: buffer {index} has no data (a GLB without its BIN chunk)")
             elif buf.uri.startswith("data:"):
                 data = self.doc.decode_data_uri(buf.uri)
-            else:
-                try:
-                    data = (self.path.parent / buf.uri).read_bytes()
-                except OSError as e:
-                    raise InputError(f"{self.path.parent / buf.uri}: cannot read the buffer ({e.strerror})") from None
+            else:  # a file beside the asset, never outside its folder, and no larger than it says (+ padding)
+                data = read_inside(self.path.parent, buf.uri, named_by=self.path, what=f"buffer {index}",
+                                   limit=int(buf.byteLength) + 3, allow_outside=self.allow_outside)
             if len(data) < buf.byteLength:
                 raise InputError(f"{self.path}: buffer {index} holds {len(data)} bytes, not {buf.byteLength}")
             self._buffers[index] = bytes(data)
@@ -88,15 +89,26 @@ class _Reader:
         elif im.uri and im.uri.startswith("data:"):
             data, where = self.doc.decode_data_uri(im.uri), f"{self.path} image {index}"
         elif im.uri:
-            file = self.path.parent / im.uri
-            try:
-                data = file.read_bytes()
-            except OSError as e:
-                raise InputError(f"{file}: cannot read the texture ({e.strerror})") from None
-            where = str(file)
+            data = read_inside(self.path.parent, im.uri, named_by=self.path, what=f"image {index}",
+                               limit=MAX_IMAGE_BYTES, allow_outside=self.allow_outside)
+            where = str(self.path.parent / im.uri)
         else:
             raise InputError(f"{self.path}: image {index} has neither data nor a URI")
         return image.decode_rgba(data, where)
+
+
+def outside_references(path: str | os.PathLike) -> list[str]:
+    """Every buffer and image URI of a glTF file that does not name a file inside its folder (``data:`` URIs and a
+    GLB's own chunk name no file), each as ``"<what> <uri> (<why>)"``; nothing it names is opened."""
+    path = Path(path)
+    doc = _Reader(path).doc
+    found = []
+    for what, items in (("buffer", doc.buffers), ("image", doc.images)):
+        for k, item in enumerate(items or []):
+            uri = getattr(item, "uri", None)
+            if uri and not uri.startswith("data:") and (why := outside(path.parent, uri)) is not None:
+                found.append(f"{what} {k} {uri} ({why})")
+    return found
 
 
 def sample(times: np.ndarray, inputs: np.ndarray, outputs: np.ndarray, interpolation: str, *,
@@ -151,10 +163,12 @@ def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     return m
 
 
-def read_render_scene(path: str | os.PathLike) -> RenderScene:
+def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> RenderScene:
     """A glTF file as a :class:`~leafusd.renderscene.RenderScene`: every mesh primitive as a textured card with
     its world matrix at each output frame (the first animation, sampled in numpy), and the first camera, at the
-    file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``.
+    file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``. A buffer or
+    image URI must name a regular file inside the file's folder (:mod:`leafusd.exchange.confine`), unless
+    ``allow_outside``.
 
     Raises
     ------
@@ -163,13 +177,13 @@ def read_render_scene(path: str | os.PathLike) -> RenderScene:
         unknown accessor type or component type, a malformed value); the message names the file.
     """
     try:
-        return _read_render_scene(Path(path))
+        return _read_render_scene(Path(path), allow_outside=allow_outside)
     except (IndexError, KeyError, TypeError, ValueError, AttributeError) as e:
         raise InputError(f"{path}: not a well-formed glTF file ({type(e).__name__}: {e})") from None
 
 
-def _read_render_scene(path: Path) -> RenderScene:
-    r = _Reader(path)
+def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
+    r = _Reader(path, allow_outside=allow_outside)
     doc = r.doc
     scene_index = doc.scene or 0
     if not doc.scenes:

@@ -9,17 +9,62 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from pxr import Ar, Gf, Tf, Usd, UsdGeom, UsdShade
+    from pxr import Ar, Gf, Tf, Usd, UsdGeom, UsdShade, UsdUtils
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("reading USD needs usd-core: pip install usd-core") from None
 
 from ..errors import InputError
 from ..renderscene import BLEND_CUTOFF, Card, RenderScene, SceneBuilder, camera_at, flat_texture
 from . import image
+from .confine import outside
+
+#: Suffixes of the files a stage composes as layers.
+LAYERS = (".usd", ".usda", ".usdc", ".usdz")
 
 
-def open_stage(path: str | os.PathLike) -> Usd.Stage:
-    """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file."""
+def outside_references(path: str | os.PathLike) -> list[str]:
+    """Every sublayer, reference, payload and asset path of a stage (its root layer and the layers inside its folder
+    that it composes) that does not name a file inside the root layer's folder, each as ``"<layer>: <path>
+    (<why>)"``. Layers are read one at a time without composing, and none outside the folder is opened."""
+    root = Path(path).resolve()
+    folder = root.parent
+    found, seen, todo = [], set(), [root]
+    while todo:
+        layer = todo.pop()
+        if layer in seen:
+            continue
+        seen.add(layer)
+        packaged = layer.suffix.lower() == ".usdz"
+        try:
+            subs, refs, payloads = UsdUtils.ExtractExternalReferences(str(layer))
+        except Tf.ErrorException as e:
+            raise InputError(f"{layer}: USD cannot open the file ({' '.join(str(e).split())[-200:]})") from None
+        for ref in [*subs, *refs, *payloads]:
+            if not ref:
+                continue
+            if packaged:  # inside a .usdz, paths are the package's own files
+                why = None if not (os.path.isabs(ref) or ".." in Path(ref).parts or ":" in ref) else \
+                    "it leaves the package"
+            else:
+                why = outside(layer.parent, ref)
+                if why is None and not (layer.parent / ref).resolve().is_relative_to(folder):
+                    why = f"it resolves outside {folder}"
+            if why is not None:
+                found.append(f"{layer}: {ref} ({why})")
+            elif not packaged and ref in [*subs, *payloads] + [r for r in refs if Path(r).suffix.lower() in LAYERS]:
+                todo.append((layer.parent / ref).resolve())
+    return found
+
+
+def open_stage(path: str | os.PathLike, *, allow_outside: bool = True) -> Usd.Stage:
+    """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file.
+
+    Without ``allow_outside``, a stage that names any file outside its folder (:func:`outside_references`) is
+    refused before USD composes it."""
+    if not allow_outside and (bad := outside_references(path)):
+        shown = "; ".join(bad[:5]) + (f"; and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise InputError(f"{path}: names files outside its folder, which a reader does not open unless allowed "
+                         f"(allow_outside=True): {shown}", parameter="allow_outside")
     try:
         stage = Usd.Stage.Open(str(path))
     except Tf.ErrorException as e:
@@ -103,12 +148,13 @@ def _read_texture(resolved: str) -> np.ndarray:
     return image.decode_rgba(asset.GetBuffer(), resolved)
 
 
-def read_render_scene(path: str | os.PathLike) -> RenderScene:
+def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> RenderScene:
     """A stage as a :class:`~leafusd.renderscene.RenderScene`: every mesh (and every PointInstancer instance of a
     prototype mesh) as a textured card, with its world matrix and visibility at each time code from the start to
-    the end, through pxr's xform cache; the first camera."""
+    the end, through pxr's xform cache; the first camera. A stage that names files outside its folder is refused
+    unless ``allow_outside``."""
     path = Path(path)
-    stage = open_stage(path)
+    stage = open_stage(path, allow_outside=allow_outside)
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     if not stage.HasAuthoredTimeCodeRange():
         start, end = 0.0, 0.0

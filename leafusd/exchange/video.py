@@ -49,7 +49,8 @@ def list_inputs(inputs: list[str | os.PathLike]) -> list[Path]:
     """Expand the INPUT arguments of ``extract``: video files, folders of videos, folders of frames.
 
     A folder that holds image files is one clip (its numbered frames); a folder that holds videos gives each
-    video. Raises :class:`InputError` for a path that does not exist.
+    video. Hidden files and folders (a killed writer's ``.name.XXXX.mp4``) are skipped. Raises
+    :class:`InputError` for a path that does not exist.
     """
     out: list[Path] = []
     for item in inputs:
@@ -59,7 +60,7 @@ def list_inputs(inputs: list[str | os.PathLike]) -> list[Path]:
         if p.is_file():
             out.append(p)
             continue
-        entries = sorted(p.iterdir())
+        entries = sorted(e for e in p.iterdir() if not e.name.startswith("."))
         images = [e for e in entries if e.suffix.lower() in IMAGE_SUFFIXES]
         videos = [e for e in entries if e.suffix.lower() in VIDEO_SUFFIXES]
         subdirs = [e for e in entries if e.is_dir() and any(
@@ -74,7 +75,7 @@ def list_inputs(inputs: list[str | os.PathLike]) -> list[Path]:
 
 
 def _read_frame_folder(folder: Path) -> Clip:
-    files = [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES]
+    files = [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")]
     numbered = [(n, e) for e in files if (n := _frame_number(e.name)) is not None]
     if len(numbered) != len(files):
         raise InputError(f"{folder}: every frame file needs a number in its name (e.g. frame_0001.png)")
