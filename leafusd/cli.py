@@ -37,6 +37,7 @@ EXAMPLES = {
               "  leafusd render out/autumn_street.usdc --reference-out ref/ --size 320x180",
     "validate": "leafusd validate out/ --reference ref/ --min-psnr 40",
     "demo": "leafusd demo -o demo-out\n  leafusd demo -o small --clips 6 --leaves 40 --duration 3 --json",
+    "preview": "leafusd preview out/\n  leafusd preview out/autumn_street.glb --port 0 --no-open",
 }
 
 
@@ -307,7 +308,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     patterns = load_input(source, seed=cfg.seed)
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, formats=formats, name=args.name, instancing=args.instancing,
-                         force=args.force, package=args.package, progress=bar)
+                         force=args.force, package=args.package, viewer=args.viewer, progress=bar)
     report(args, {k: v for k, v in summary.items() if k != "tracks"},
            f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
               f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
@@ -359,6 +360,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
     elif not args.quiet or failed:
         print(report_text(findings))
     return 1 if failed else 0
+
+
+def cmd_preview(args: argparse.Namespace) -> int:
+    from .preview import serve
+
+    def announce(address: str) -> None:
+        # always shown (also with --quiet): the URL is what the command is for
+        print(f"leafusd preview: serving {args.path} at {address} (Ctrl-C to stop)", flush=True)
+
+    serve(args.path, host=args.host, port=args.port, open_browser=not args.no_open, announce=announce)
+    say(args, "leafusd preview: stopped")
+    return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -500,6 +513,8 @@ def build_parser() -> Parser:
     add_seed(p, None, "override the scene's seed")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.add_argument("--package", choices=sorted(PACKAGES), help="also write a Unity package (com.leafusd.<name>/)")
+    p.add_argument("--viewer", action="store_true",
+                   help="also write viewer.html and viewer/ (three.js), which play the .glb from any static server")
     add_json(p)
     p.set_defaults(func=cmd_export)
 
@@ -535,6 +550,14 @@ def build_parser() -> Parser:
     add_jobs(p, "processes for synthesis, extraction, rendering", default=2)
     add_json(p)
     p.set_defaults(func=cmd_demo)
+
+    p = add("preview", "Play an export in the browser: serve a three.js page on localhost that draws the .glb through "
+                       "its camera, with play, scrub, layer and side controls.")
+    p.add_argument("path", metavar="PATH", help="an export folder (its .glb, else its .gltf), a .glb or a .gltf")
+    p.add_argument("--port", type=int, default=8000, help="port to listen on; 0 picks a free one (default 8000)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--no-open", action="store_true", help="do not open the system browser; only print the URL")
+    p.set_defaults(func=cmd_preview)
 
     p = add("plot", "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks.")
     p.add_argument("file", metavar="FILE", help="features or patterns JSON, or a scene TOML (its leaves' paths)")

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 from . import exchange
+from . import viewer as _viewer
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
@@ -82,11 +83,13 @@ def write_textures(cfg: SceneConfig, names: AssetNames, out: Path) -> float | No
 
 def export(
     patterns: dict, cfg: SceneConfig, out_dir: str | Path, *, formats: list[str], name: str | None = None,
-    instancing: str = "auto", force: bool = False, package: str | None = None, progress=None,
+    instancing: str = "auto", force: bool = False, package: str | None = None, viewer: bool = False, progress=None,
 ) -> dict:
     """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary.
 
     ``formats`` are registry names (:func:`leafusd.exchange.writable`); they are written in the registry's order.
+    ``viewer`` also writes ``viewer.html`` and its assets (``viewer/``, :mod:`leafusd.viewer`), playing the .glb
+    (or the .gltf), so that any static server shows the export; a Unity package leaves them out.
     """
     from .exchange.layout import resolve_instancing
 
@@ -106,6 +109,13 @@ def export(
         if "glb" not in [f.name for f in steps]:
             raise InputError("a Unity package needs the .glb: add glb to formats=LIST", parameter="formats")
         outputs.append(out / upm.package_name(names.name))
+    model = None
+    if viewer:
+        model = next((file for f in steps for file in f.files(names.name)
+                      if Path(file).suffix in _viewer.MODEL_SUFFIXES), None)
+        if model is None:
+            raise InputError("the viewer plays a .glb or a .gltf: add glb to formats=LIST", parameter="formats")
+        outputs += [out / file for file in _viewer.files()]
     _writable(out, outputs + [out / t for t in names.texture_files()], force)
     tracks: Tracks = build_tracks(patterns, cfg)
     layout = ExportLayout.of(tracks, names, folder=out, plate_aspect=write_textures(cfg, names, out),
@@ -117,6 +127,9 @@ def export(
         written.append(str(target))
         if progress:
             progress(n, len(steps))
+    if model is not None:
+        page = _viewer.write(out, model)[0]
+        written += [str(page), str(out / _viewer.ASSET_DIR)]  # the page, and the folder of its assets
     if package == "upm":
         assets = [Path(f) for f in written if Path(f).suffix in (".glb", ".usdz")]
         written.append(str(upm.write_package(out, names.name, assets, leaves=len(tracks.ids),

@@ -26,8 +26,8 @@ LAYERS = [
                  "leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate",
                  "leafusd.exchange.gltf_write", "leafusd.exchange.gltf_read", "leafusd.exchange.gltf_validate",
                  "leafusd.exchange.upm"]),
-    ("drawing and writing", ["leafusd.compositor", "leafusd.export", "leafusd.plot"]),
-    ("commands", ["leafusd.render", "leafusd.validate", "leafusd.demo"]),
+    ("drawing and writing", ["leafusd.compositor", "leafusd.export", "leafusd.plot", "leafusd.viewer"]),
+    ("commands", ["leafusd.render", "leafusd.validate", "leafusd.demo", "leafusd.preview"]),
     ("cli", ["leafusd.cli"]),
 ]
 LAYER = {module: n for n, (_, modules) in enumerate(LAYERS) for module in modules}

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Install the engine-side consumers that the glTF tests run, on a fresh Debian machine:
 #   - tinygltf (apt: libtinygltf-dev, with g++ and pkg-config to build tests/interop/tinygltf_sample.cpp)
-#   - Node.js with the Khronos glTF-Validator and three.js (npm ci from the committed package-lock.json)
+#   - Node.js with the Khronos glTF-Validator, three.js and playwright-core (npm ci from the committed
+#     package-lock.json)
+#   - Debian's chromium (apt), the headless browser that tests/test_preview.py drives through playwright-core
 # Usage: setup_engines.sh [node]   (node: only Node.js and the npm packages, what `leafusd validate` uses)
 # It does nothing that is already done. apt-get needs root (or sudo); CI runs as root.
 set -euo pipefail
@@ -17,6 +19,7 @@ if [ "${1:-all}" != "node" ]; then
     [ -f /usr/include/tiny_gltf.h ] || missing+=(libtinygltf-dev)
     command -v g++ >/dev/null || missing+=(g++)
     command -v pkg-config >/dev/null || missing+=(pkg-config)
+    [ -x /usr/bin/chromium ] || missing+=(chromium)
 fi
 command -v node >/dev/null || missing+=(nodejs)
 command -v npm >/dev/null || missing+=(npm)
