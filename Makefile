@@ -14,7 +14,8 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# The engine-side consumers of the glTF tests: tinygltf (apt) and the Khronos validator and three.js (npm).
+# The engine-side consumers of the glTF tests: tinygltf and chromium (apt), and the Khronos validator, three.js and
+# playwright-core (npm).
 engines:
 	bash tests/interop/setup_engines.sh
 
