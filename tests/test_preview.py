@@ -83,6 +83,16 @@ def full(tmp_path_factory):
     return out / "autumn_street.glb", summary
 
 
+@pytest.fixture(scope="module")
+def flat(tmp_path_factory):
+    """The sample scene with flat layers: an orthographic camera (xmag, ymag)."""
+    out = tmp_path_factory.mktemp("preview") / "flat"
+    cfg = scenefile.load_scene(SCENE, leaves=40, duration=2.0)
+    cfg.layer_mode = "flat"
+    export.export(jsonio.read(PATTERNS, "leafusd.patterns"), cfg, out, formats=["glb"])
+    return out / "autumn_street.glb"
+
+
 class Served:
     """A server running in a thread until close()."""
 
@@ -119,7 +129,7 @@ def leaf_layers(path: Path) -> dict[str, int]:
 
 
 @pytest.fixture(scope="module")
-def run(small, full, tmp_path_factory):
+def run(small, full, flat, tmp_path_factory):
     """Every browser step of the module, in one Chromium: the screenshots' paths and the driver's JSON."""
     node_modules()
     folder, summary = small
@@ -127,8 +137,9 @@ def run(small, full, tmp_path_factory):
     layers = sorted(set(leaf_layers(folder / "autumn_street.glb").values()))
     shots = tmp_path_factory.mktemp("shots")
     servers = [Served(preview.make_server(preview.target(folder), port=0)),
-               Served(preview.make_server(preview.target(full[0]), port=0)), static_server(folder)]
-    page, page_full, page_static = (s.url for s in servers)
+               Served(preview.make_server(preview.target(full[0]), port=0)), static_server(folder),
+               Served(preview.make_server(preview.target(flat), port=0))]
+    page, page_full, page_static, page_flat = (s.url for s in servers)
     mid, last = frames // 2, frames - 1
     tint_frames = sorted({int(round(f)) for f in np.linspace(0, last, TINT_FRAMES)})
     size = f"size={SIZE[0]}x{SIZE[1]}"
@@ -170,6 +181,9 @@ def run(small, full, tmp_path_factory):
     steps += [  # export --viewer's own page, from a plain static server
         {"op": "goto", "url": f"{page_static}viewer.html?frame={mid}&paused=1&{size}&{BARE}", "name": "static"},
         {"op": "shot", "path": str(shots / "static.png")},
+        # flat layers: the file's orthographic camera
+        {"op": "goto", "url": f"{page_flat}?frame=30&paused=1&{size}&{BARE}", "name": "flat"},
+        {"op": "shot", "path": str(shots / "flat.png")},
     ]
     (shots / "steps.json").write_text(json.dumps(steps))
     try:
@@ -267,6 +281,17 @@ def test_a_paused_frame_matches_the_compositor(run, which):
     assert want.sum() > 1000  # there are leaves to compare
     assert score >= 0.95
     assert colour <= 20
+
+
+def test_flat_layers_are_drawn_through_the_orthographic_camera(run, flat):
+    state = run["results"]["flat"]["state"]
+    assert state["facts"]["camera"] == "orthographic" and state["frame"] == 30
+    scene = render.read_scene(flat)
+    assert scene.camera.projection == "orthographic"
+    want = Compositor(leaves_only(scene), SIZE).render(30, coverage=True)
+    score = fscore(silhouette(shot(run, "flat")), want)
+    print(f"\nflat layers, frame 30: silhouette F = {score:.4f} ({want.sum()} px)")
+    assert want.sum() > 500 and score >= 0.95
 
 
 def test_the_scrubber_and_the_url_reach_the_same_frame(run):
