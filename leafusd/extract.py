@@ -1033,7 +1033,7 @@ def extract(
         on their frame rate.
     """
     check_choice("background", background, BACKGROUNDS)
-    check_jobs(jobs)
+    jobs = check_jobs(jobs)
     if samples < 3:
         raise InputError(f"samples must be at least 3; got {samples}", parameter="samples")
     if min_area < 1:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import multiprocessing
 import operator
+import os
 import signal
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -20,7 +21,8 @@ R = TypeVar("R")
 
 
 def check_jobs(jobs: int) -> int:
-    """Return ``jobs`` (a count of processes) as an int, or raise InputError if it is not a whole number >= 1.
+    """Return ``jobs`` (a count of processes) as an int, capped at the CPUs this process may use (more processes
+    only compete for them; ``--jobs 1000`` once forked 1,003), or raise InputError if it is not a whole number >= 1.
 
     Callers with side effects (a folder made, files written) call it first, so a bad count fails before them.
     """
@@ -30,7 +32,15 @@ def check_jobs(jobs: int) -> int:
         raise InputError(f"jobs must be a whole number of processes, got {jobs!r}", parameter="jobs") from None
     if n < 1:
         raise InputError(f"jobs must be at least 1, got {n}", parameter="jobs")
-    return n
+    return min(n, cpus())
+
+
+def cpus() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def ordered_map(func: Callable[[T], R], items: Iterable[T], *, jobs: int = 1,

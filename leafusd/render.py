@@ -88,7 +88,7 @@ def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
     """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
     straight into shared memory."""
-    check_jobs(jobs)
+    jobs = check_jobs(jobs)
     comp = Compositor(scene, size, background=background)
     numbers = list(frames)
     shape = (len(numbers), size[1], size[0], 3)
@@ -106,7 +106,7 @@ def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> list[str]:
     """Frames of ``scene`` as ``folder/frame_NNNNN.png`` (0-based frame numbers); ``jobs`` processes render and
     encode them."""
-    check_jobs(jobs)
+    jobs = check_jobs(jobs)
     folder.mkdir(parents=True, exist_ok=True)
     numbers = list(frames)
     _run_blocks(Compositor(scene, size, background=background), folder, numbers, jobs, progress)

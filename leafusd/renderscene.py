@@ -21,6 +21,13 @@ DEFAULT_FOV = 40.0
 #: The aspect of that default view, and of a camera whose file gives none.
 DEFAULT_ASPECT = 16 / 9
 PROJECTIONS = ("perspective", "orthographic")
+#: The longest animation a reader takes: a scene's own longest (an hour at 1000 fps). A file that claims more
+#: (an endTimeCode of 1e9) is refused before anything is sampled.
+MAX_FRAMES = 3600 * 1000
+#: What the cards' matrices of one file may take in memory; a file over it is refused with the figure.
+MEMORY_BUDGET = 2 * 2**30
+#: Bytes a card holds per frame: its world matrix (16 float64) and its visibility.
+CARD_BYTES_PER_FRAME = 16 * 8 + 1
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.
 BLEND_CUTOFF = 0.5
 
@@ -129,6 +136,19 @@ class SceneBuilder:
         self.cards: list[Card] = []
         self.camera: Camera | None = None
         self._textures: dict[object, np.ndarray] = {}
+
+    def check_frames(self, frames: int) -> int:
+        """``frames``, refused when the file claims an animation longer than ``MAX_FRAMES``."""
+        if not 1 <= frames <= MAX_FRAMES:
+            raise InputError(f"{self.path}: the {self.kind} claims {frames} frames; leafusd reads 1 to {MAX_FRAMES}")
+        return frames
+
+    def check_memory(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME) -> None:
+        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass ``MEMORY_BUDGET``."""
+        need = frames * cards * per_card
+        if need > MEMORY_BUDGET:
+            raise InputError(f"{self.path}: {cards} cards over {frames} frames would take about {need / 2**30:.1f} GB, "
+                             f"more than the {MEMORY_BUDGET / 2**30:g} GB leafusd allows")
 
     def texture(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
         """The texture known by ``key`` (a resolved path, an image index), loaded on first use."""

@@ -68,6 +68,10 @@ from .features import pattern_array, recentre_theta
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
 FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
+#: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
+#: the most it may hold: a scene over the budget is refused before any work, with the figure.
+BYTES_PER_LEAF_FRAME = 300
+MEMORY_BUDGET = 2 * 2**30
 #: Flat layers: how far (m) each layer's plane stands behind the one before. Under the orthographic camera depth
 #: changes no size, so the gap only orders the drawing; 1 cm keeps it far above depth-buffer precision at d_0.
 FLAT_LAYER_GAP = 0.01
@@ -782,6 +786,11 @@ def played_patterns(ps: PatternSet, chains: Chains) -> list[list[str]]:
 
 def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
     """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
+    need = cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME
+    if need > MEMORY_BUDGET:
+        raise InputError(f"leaves: {cfg.leaves} leaves over {cfg.frames} frames would take about {need / 2**30:.1f} "
+                         f"GB to build, more than the {MEMORY_BUDGET / 2**30:g} GB leafusd allows; use fewer leaves, "
+                         "a shorter duration or a lower fps", parameter="leaves")
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
         raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "

@@ -700,6 +700,8 @@ def render_clip(
 # ---------------------------------------------------------------------------------------------- the command
 #: The smallest frame side: a clip's margins and a leaf of the smallest size must fit.
 MIN_SIDE = 64
+#: The largest: 4096 px (4K) a side; a clip of such frames already holds about 4 GB while it is drawn.
+MAX_SIDE = 4096
 
 
 def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
@@ -801,11 +803,13 @@ def synthesize(
     if clips < 1:
         raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
     check_jobs(jobs)
-    if not fps > 0:
-        raise InputError(f"fps must be > 0; got {fps}", parameter="fps")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a number > 0; got {fps}", parameter="fps")
     width, height = size
     if width < MIN_SIDE or height < MIN_SIDE:
         raise InputError(f"size must be at least {MIN_SIDE}x{MIN_SIDE} px; got {width}x{height}", parameter="size")
+    if width > MAX_SIDE or height > MAX_SIDE:
+        raise InputError(f"size must be at most {MAX_SIDE}x{MAX_SIDE} px; got {width}x{height}", parameter="size")
     if codec == "h264" and (width % 2 or height % 2):
         raise InputError(f"size {width}x{height}: H.264 (4:2:0) needs an even width and height; use an even size or "
                          "the lossless ffv1 codec", parameter="size")

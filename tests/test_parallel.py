@@ -7,8 +7,22 @@ import time
 import numpy as np
 import pytest
 
+from leafusd import parallel
 from leafusd.errors import InputError
 from leafusd.parallel import check_jobs, ordered_map
+
+
+@pytest.fixture(autouse=True)
+def two_cpus_at_least(monkeypatch):
+    """The pool tests need two workers, even on a machine with one CPU (where jobs would be capped to 1)."""
+    monkeypatch.setattr(parallel, "cpus", lambda: max(2, os.cpu_count() or 1))
+
+
+def test_jobs_are_capped_at_the_cpus(monkeypatch):
+    monkeypatch.setattr(parallel, "cpus", lambda: 3)
+    assert (check_jobs(1), check_jobs(3), check_jobs(1000)) == (1, 3, 3)
+    with pytest.raises(InputError, match="^jobs must be at least 1, got 0"):
+        check_jobs(0)
 
 
 # the workers' functions: module-level, so that the pool can send them

@@ -16,7 +16,16 @@ except ImportError:  # pragma: no cover - pygltflib is a dependency
     raise ImportError("reading glTF needs pygltflib: pip install pygltflib") from None
 
 from ..errors import InputError
-from ..renderscene import BLEND_CUTOFF, DEFAULT_ASPECT, Card, RenderScene, SceneBuilder, camera_at, flat_texture
+from ..renderscene import (
+    BLEND_CUTOFF,
+    DEFAULT_ASPECT,
+    MAX_FRAMES,
+    Card,
+    RenderScene,
+    SceneBuilder,
+    camera_at,
+    flat_texture,
+)
 from . import image
 from .confine import outside, read_inside
 
@@ -191,11 +200,18 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
     scene = doc.scenes[scene_index]
     meta = (scene.extras or {}).get("leafusd", {}) if isinstance(scene.extras, dict) else {}
     fps = float(meta.get("fps") or DEFAULT_FPS)
+    if not (np.isfinite(fps) and 0 < fps <= 1000):
+        raise InputError(f"{path}: scenes[0].extras.leafusd.fps is {fps}; it must be a frame rate from 0 to 1000")
     anim = doc.animations[0] if doc.animations else None
     end = 0.0
     if anim:
         end = max(float(r.accessor(s.input)[:, 0].max()) for s in anim.samplers)
-    frames = int(meta.get("frames") or (round(end * fps) + 1))
+    if not np.isfinite(end):
+        raise InputError(f"{path}: an animation's key times are not finite")
+    claimed = meta.get("frames") or min(round(end * fps) + 1, MAX_FRAMES + 1)
+    budget = SceneBuilder(path, kind="glTF file")
+    frames = budget.check_frames(int(claimed))
+    budget.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
     times = np.arange(frames) / fps
 
     # local matrices: static from the node, animated paths sampled

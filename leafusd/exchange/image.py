@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -25,17 +26,39 @@ def _to_rgba(im: np.ndarray | None, where: str) -> np.ndarray:
     return cv2.cvtColor(im, cv2.COLOR_BGRA2RGBA)
 
 
+#: The largest image side leafusd decodes (px): an 8192 x 8192 RGBA texture is 256 MiB, and no card needs more.
+MAX_SIDE = 8192
+
+
+def _check_size(source, where: str) -> None:
+    """Refuse an image whose header claims a side over MAX_SIDE, before any pixel is decoded."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(source) as im:
+            w, h = im.size
+    except Image.DecompressionBombError as e:  # Pillow's own limit, far over ours: the header said
+        raise InputError(f"{where}: the image is too large ({e}); leafusd reads images up to {MAX_SIDE} px a "
+                         "side") from None
+    except (UnidentifiedImageError, OSError, ValueError):
+        return  # not a format Pillow reads; OpenCV decides below
+    if max(w, h) > MAX_SIDE:
+        raise InputError(f"{where}: the image is {w}x{h} px; leafusd reads images up to {MAX_SIDE} px a side "
+                         "(scale it down: no card needs more)")
+
+
 def read_rgba(path: str | os.PathLike) -> np.ndarray:
     """Read an image as (h, w, 4) uint8 RGBA (opaque alpha when the file has none).
 
     Raises
     ------
     InputError
-        The file is missing or is not an image OpenCV can decode.
+        The file is missing, is not an image OpenCV can decode, or is over ``MAX_SIDE`` px a side.
     """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such image file")
+    _check_size(p, str(p))
     return _to_rgba(cv2.imread(str(p), cv2.IMREAD_UNCHANGED), str(p))
 
 
@@ -43,6 +66,7 @@ def decode_rgba(data: bytes, where: str) -> np.ndarray:
     """Decode image bytes (PNG, JPEG, ...) as (h, w, 4) uint8 RGBA; ``where`` names them in an error."""
     if not data:
         raise InputError(f"{where}: no image data")
+    _check_size(io.BytesIO(data), where)
     return _to_rgba(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), where)
 
 

@@ -158,10 +158,13 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     if not stage.HasAuthoredTimeCodeRange():
         start, end = 0.0, 0.0
-    frames = int(round(end - start)) + 1
+    scene = SceneBuilder(path, kind="stage")
+    if not (np.isfinite(start) and np.isfinite(end)) or end < start:
+        raise InputError(f"{path}: the stage's time codes run from {start} to {end}; the end must not come before "
+                         "the start")
+    frames = scene.check_frames(int(round(end - start)) + 1)
     times = [Usd.TimeCode(start + f) for f in range(frames)]
     caches = [UsdGeom.XformCache(t) for t in times]
-    scene = SceneBuilder(path, kind="stage")
 
     def texture(prim):
         file, threshold, colour = _texture_of(prim)
@@ -185,6 +188,7 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
             continue
         tex, threshold = texture(prim)
         img = UsdGeom.Imageable(prim)
+        scene.check_memory(frames, cards=len(cards) + 1)
         world = np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
         visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
         cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex, cutoff=threshold,
@@ -216,6 +220,7 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
             if hidden.size:
                 ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
                 shown[f] = ~np.isin(ids, hidden)
+        scene.check_memory(frames, cards=len(cards) + count * max(1, max(len(p) for p in protos) if protos else 1))
         for i in range(count):
             for pidx in np.unique(proto_index[:, i]).tolist():
                 visible = (proto_index[:, i] == pidx) & shown[:, i]

@@ -1,0 +1,116 @@
+"""Resources bounded by the output asked for, not by what a file claims (issue 16): each documented limit refuses
+the input up front, with the figure, and exit 2."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+import zlib
+from pathlib import Path
+
+import pytest
+
+from leafusd import render, scene, synth
+from leafusd.errors import InputError
+from leafusd.exchange import image, jsonio, scenefile
+from leafusd.renderscene import MAX_FRAMES
+
+from .conftest import run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "samples" / "scenes" / "autumn_street.toml"
+PATTERNS = ROOT / "samples" / "patterns" / "maple.json"
+
+
+def png_header(path: Path, width: int, height: int) -> Path:
+    """A PNG whose header claims ``width`` x ``height`` (its pixels are never there): a decompression bomb's
+    first bytes."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+                     + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("size", [(20000, 20000), (8193, 16), (16, 100000)])
+def test_an_image_over_the_side_limit_is_refused_before_decoding(tmp_path, size):
+    bomb = png_header(tmp_path / "bomb.png", *size)
+    t = time.monotonic()
+    with pytest.raises(InputError, match=r"bomb\.png: the image is .* up to 8192 px") as e:
+        image.read_rgba(bomb)
+    assert f"{size[0]}x{size[1]} px" in str(e.value) or f"{size[0] * size[1]} pixels" in str(e.value)
+    with pytest.raises(InputError, match="up to 8192 px"):
+        image.decode_rgba(bomb.read_bytes(), "embedded")
+    assert time.monotonic() - t < 2.0  # refused from the header, not after decoding
+
+
+def test_a_scene_whose_sprite_is_a_bomb_is_refused(tmp_path):
+    bomb = png_header(tmp_path / "huge.png", 20000, 20000)
+    (tmp_path / "s.toml").write_text(f'[[species]]\nname = "x"\nsprite = "{bomb}"\n')
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--scene", str(tmp_path / "s.toml"))
+    assert r.returncode == 2 and "huge.png: the image is too large" in r.stderr and "8192 px" in r.stderr
+
+
+@pytest.mark.parametrize("gusts", [101, 1_000_000_000])
+def test_gusts_are_at_most_100(tmp_path, gusts):
+    (tmp_path / "s.toml").write_text(f"[wind]\ngusts = {gusts}\n")
+    with pytest.raises(InputError, match="wind.gusts"):
+        scenefile.load_scene(tmp_path / "s.toml")
+
+
+@pytest.mark.parametrize("size", [(20000, 20000), (4098, 420), (480, 8192)])
+def test_synth_frames_are_at_most_4096_px(tmp_path, size):
+    with pytest.raises(InputError, match=rf"^size must be at most 4096x4096 px; got {size[0]}x{size[1]}"):
+        synth.synthesize(tmp_path / "f", clips=1, size=size)
+    assert not (tmp_path / "f").exists()
+    r = run_cli("synth", "-o", str(tmp_path / "g"), "--size", f"{size[0]}x{size[1]}")
+    assert r.returncode == 2 and not (tmp_path / "g").exists()
+    # the CLI's own parse takes any side up to 16384 px; synth's limit speaks past that
+    assert ("--size must be at most 4096x4096" if max(size) <= 16384 else "argument --size") in r.stderr
+
+
+@pytest.mark.parametrize(("leaves", "duration"), [(100000, 60), (1000000, 1), (20000, 600)])
+def test_a_scene_over_the_memory_budget_is_refused_with_the_figure(tmp_path, leaves, duration):
+    cfg = scenefile.load_scene(SCENE, leaves=leaves, duration=duration)
+    with pytest.raises(InputError, match=r"^leaves: .* would take about [\d.]+ GB to build, more than the 2 GB"):
+        scene.build_tracks(jsonio.read(PATTERNS, "leafusd.patterns"), cfg)
+    t = time.monotonic()
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--scene", str(SCENE), "--leaves", str(leaves),
+                "--duration", str(duration))
+    assert r.returncode == 2 and "--leaves: " in r.stderr and "GB" in r.stderr and time.monotonic() - t < 30
+
+
+def stage(path: Path, start: float, end: float) -> Path:
+    path.write_text(f'#usda 1.0\n(\n    startTimeCode = {start}\n    endTimeCode = {end}\n)\n'
+                    'def Mesh "card" {\n point3f[] points = [(0,0,0), (1,0,0), (1,1,0), (0,1,0)]\n'
+                    ' int[] faceVertexCounts = [4]\n int[] faceVertexIndices = [0, 1, 2, 3]\n}\n')
+    return path
+
+
+@pytest.mark.parametrize(("start", "end", "message"), [
+    (0, 1e9, f"claims 1000000001 frames; leafusd reads 1 to {MAX_FRAMES}"),
+    (0, 3600 * 1000 + 5, "claims 3600006 frames"),
+    (10, 5, "the end must not come before the start"),
+    (-1e12, 0, "claims"),
+])
+def test_a_stage_that_claims_too_many_frames_is_refused(tmp_path, start, end, message):
+    with pytest.raises(InputError, match=message):
+        render.read_scene(stage(tmp_path / "s.usda", start, end))
+
+
+@pytest.mark.parametrize("frames", [1_000_000_000, MAX_FRAMES + 1, -5])
+def test_a_gltf_that_claims_too_many_frames_is_refused(tmp_path, frames):
+    src = tmp_path / "src"
+    r = run_cli("export", str(PATTERNS), "-o", str(src), "--leaves", "2", "--duration", "0.2", "--format", "gltf",
+                "--quiet")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((src / "leaffall.gltf").read_text())
+    doc["scenes"][0]["extras"]["leafusd"]["frames"] = frames
+    (src / "big.gltf").write_text(json.dumps(doc))
+    t = time.monotonic()
+    with pytest.raises(InputError, match=rf"big\.gltf: the glTF file claims {frames} frames"):
+        render.read_scene(src / "big.gltf")
+    assert time.monotonic() - t < 5
