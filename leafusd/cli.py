@@ -326,9 +326,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from .plot import plot_file, plot_scene_file
 
     if str(args.file).endswith(".toml"):
-        plot_scene_file(args.file, args.output, patterns=args.patterns, limit=args.limit or 300)
+        plot_scene_file(args.file, args.output, patterns=args.patterns, limit=300 if args.limit is None else args.limit)
     else:
-        plot_file(args.file, args.output, samples=args.samples, limit=args.limit or 8)
+        plot_file(args.file, args.output, samples=args.samples, limit=8 if args.limit is None else args.limit)
     report(args, {"output": str(args.output)}, f"wrote {args.output}")
     return 0
 

@@ -8,7 +8,6 @@ under ``textures/``, so the folder can be moved as a whole. The names and paths 
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from . import viewer as _viewer
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
+from .features import check_patterns
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
 
@@ -37,11 +37,12 @@ def _load_input(p: Path, *, seed: int) -> dict:
 
     if p.is_file() and p.suffix.lower() == ".json":
         try:
-            fmt = json.loads(p.read_text(encoding="utf-8")).get("format")
-        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-            raise InputError(f"{p}: not a leafusd patterns or features file (not valid JSON)") from None
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise InputError(f"{p}: not a leafusd patterns or features file (not a text file)") from None
+        fmt = jsonio.parse(text, source=p, what="a leafusd patterns or features file").get("format")
         if fmt == "leafusd.patterns":
-            return jsonio.read(p, "leafusd.patterns")
+            return check_patterns(jsonio.read(p, "leafusd.patterns"), p)
         if fmt == "leafusd.features":
             return learn.learn(jsonio.read(p, "leafusd.features"), seed=seed, source=str(p))
         raise InputError(f"{p}: not a leafusd patterns or features file (format {fmt!r})")

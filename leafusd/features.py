@@ -10,8 +10,12 @@ that axis that holds the region, along and across it). ``dx, dy`` are backward d
 
 from __future__ import annotations
 
+import os
+
 import cv2
 import numpy as np
+
+from .errors import InputError
 
 #: The paper's features of a frame: what a pattern is made of, in this order.
 PATTERN_FEATURES = ("theta", "l1", "l2", "dx", "dy")
@@ -408,8 +412,24 @@ def alpha_features(
 
 
 def pattern_array(pattern: dict) -> np.ndarray:
-    """(N, 5) float64 of one pattern (or sequence): its ``PATTERN_FEATURES`` as columns."""
-    return np.stack([np.asarray(pattern[k], dtype=np.float64) for k in PATTERN_FEATURES], axis=1)
+    """(N, 5) float64 of one pattern (or sequence): its ``PATTERN_FEATURES`` as columns. Refused (InputError naming
+    the pattern and the feature) when the columns differ in length."""
+    columns = [np.asarray(pattern[k], dtype=np.float64) for k in PATTERN_FEATURES]
+    if len({len(c) for c in columns}) > 1:
+        lengths = ", ".join(f"{k} {len(c)}" for k, c in zip(PATTERN_FEATURES, columns, strict=True))
+        raise InputError(f"{pattern.get('id', 'a pattern')}: its features differ in length ({lengths})")
+    return np.stack(columns, axis=1)
+
+
+def check_patterns(doc: dict, source: str | os.PathLike) -> dict:
+    """A patterns (or features) document whose every pattern's feature columns have one length; the error names
+    ``source``, the pattern and the lengths."""
+    for pattern in doc.get("patterns", doc.get("sequences", [])):
+        try:
+            pattern_array(pattern)
+        except InputError as e:
+            raise InputError(f"{source}: {e}") from None
+    return doc
 
 
 def unwrap_theta(theta: np.ndarray) -> np.ndarray:

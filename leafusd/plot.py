@@ -8,8 +8,23 @@ import numpy as np
 
 from .errors import InputError
 from .exchange import jsonio
-from .features import PATTERN_FEATURES, recentre_theta
+from .features import PATTERN_FEATURES, check_patterns, recentre_theta
 from .scene import Tracks
+
+#: What a plot can be written as, by the output's suffix.
+OUTPUT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_output(out: str | Path, *, limit: int) -> Path:
+    """The plot's output path, refused unless it ends in one of ``OUTPUT_SUFFIXES``; ``limit`` must be >= 1."""
+    out = Path(out)
+    if out.suffix.lower() not in OUTPUT_SUFFIXES:
+        raise InputError(f"{out}: a plot is written as {', '.join(OUTPUT_SUFFIXES)}; give the output one of those "
+                         "suffixes")
+    if limit < 1:
+        raise InputError(f"limit must be at least 1; got {limit}", parameter="limit")
+    return out
+
 
 LABELS = {"theta": "θ (deg)", "l1": "L1 (px)", "l2": "L2 (px)", "dx": "dx (px/frame)", "dy": "dy (px/frame)"}
 
@@ -25,6 +40,7 @@ def plot_file(path: str | Path, out: str | Path, *, samples: str | Path | None =
 
     ``samples`` (a features file) adds the training samples to the feature-space plot of a patterns file.
     """
+    check_output(out, limit=limit)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -141,11 +157,12 @@ def plot_scene_file(path: str | Path, out: str | Path, *, patterns: str | Path |
     from .exchange import scenefile
     from .scene import build_tracks
 
+    check_output(out, limit=limit)
     cfg = scenefile.load_scene(path)
     source = patterns or cfg.patterns_file
     if source is None:
         raise InputError(f"{path}: names no patterns file; pass patterns=PATH", parameter="patterns")
-    tracks = build_tracks(jsonio.read(source, "leafusd.patterns"), cfg)
+    tracks = build_tracks(check_patterns(jsonio.read(source, "leafusd.patterns"), source), cfg)
     plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s", limit=limit)
 
 
@@ -161,15 +178,13 @@ def _save(fig, out: Path) -> None:
 
 def _read_any(path: Path) -> dict:
     """A features or patterns file, validated against the schema its format names."""
-    import json
-
     try:
-        head = json.loads(path.read_text(encoding="utf-8"))
-        fmt = head.get("format") if isinstance(head, dict) else None
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError, IsADirectoryError):
-        fmt = None
+    except (UnicodeDecodeError, IsADirectoryError):
+        text = None
+    fmt = None if text is None else jsonio.parse(text, source=path, what="a features or patterns file").get("format")
     if fmt not in ("leafusd.features", "leafusd.patterns"):
         raise InputError(f"{path}: not a leafusd features or patterns file (format {fmt!r})")
     return jsonio.read(path, fmt)

@@ -90,14 +90,26 @@ def read(path: str | os.PathLike, fmt: str) -> dict:
     if not text.strip():
         raise InputError(f"{path}: the file is empty")
 
+    doc = parse(text, source=path, what=f"a {fmt} file")
+    validate(doc, fmt, source=str(path))
+    return doc
+
+
+def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file") -> dict:
+    """JSON text as a dict, refused (InputError naming ``source``) when it is not JSON, holds NaN or Infinity,
+    nests deeper than the parser can follow, or is valid JSON that is not an object."""
+
     def no_constants(name: str) -> float:
-        raise InputError(f"{path}: contains {name}, which is not a valid feature value")
+        raise InputError(f"{source}: contains {name}, which is not a valid number here")
 
     try:
         doc = json.loads(text, parse_constant=no_constants)
     except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})") from None
-    validate(doc, fmt, source=str(path))
+        raise InputError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    except RecursionError:
+        raise InputError(f"{source}: its JSON nests arrays or objects too deeply to read") from None
+    if not isinstance(doc, dict):
+        raise InputError(f"{source}: valid JSON, but a {type(doc).__name__}, not an object: not {what}")
     return doc
 
 

@@ -37,8 +37,10 @@ def safe_name(text: str) -> str:
 
 def check_stem(name: str) -> str:
     """An export's name, refused unless it is a plain file name stem."""
-    if not name or name in (".", "..") or any(c in name for c in '/\\:') or name.startswith("."):
-        raise InputError(f"name {name!r}: a file name stem, without folders (no /, \\, : or leading .)",
+    if (not name or name in (".", "..") or any(c in name for c in '/\\:') or name.startswith(".")
+            or not name.isprintable()):
+        raise InputError(f"name {name!r}: a file name stem, without folders (no /, \\, :, leading . or control "
+                         "characters)",
                          parameter="name")
     return name
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from dataclasses import fields
@@ -32,6 +33,18 @@ KEYS: dict[tuple[str, ...], str] = {
 }
 #: The Species fields a ``[[species]]`` entry may set besides its name and sprites.
 SPECIES_KEYS = ("size", "speed", "weight")
+
+
+def _numbers(doc, key: str = ""):
+    """Every number of a scene document with its key (``wind.velocity[0]``)."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _numbers(v, f"{key}.{k}" if key else str(k))
+    elif isinstance(doc, list):
+        for n, v in enumerate(doc):
+            yield from _numbers(v, f"{key}[{n}]")
+    elif isinstance(doc, float | int) and not isinstance(doc, bool):
+        yield key, doc
 
 
 def _where(err: jsonschema.ValidationError) -> str:
@@ -87,6 +100,10 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
             doc["layers"].pop("depths", None)
         else:
             doc[key] = value
+    where = source + " (with the command-line overrides)" if any(v is not None for v in overrides.values()) else source
+    for key, value in _numbers(doc):  # TOML has nan and inf, and JSON Schema's "number" lets them through
+        if not math.isfinite(value):
+            raise InputError(f"{where}: {key}: {value} is not a finite number")
     validate_scene(doc, source + " (with the command-line overrides)" if overrides else source)
 
     given: dict = {}  # SceneConfig fields the file sets; the others keep the dataclass's defaults

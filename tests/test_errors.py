@@ -1,0 +1,90 @@
+"""Every failure a clear error (issue 16): exit 2, the file and the key named, no traceback and no "internal
+error" (exit 3 is for bugs). The issue's examples, and more of each kind."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from .conftest import run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+PATTERNS = ROOT / "samples" / "patterns" / "maple.json"
+
+
+def refused(r, *fragments: str) -> None:
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    for f in fragments:
+        assert f in r.stderr, (f, r.stderr)
+
+
+@pytest.mark.parametrize("text", ["[" * 200_000 + "]" * 200_000, '{"a":' * 100_000 + "1" + "}" * 100_000])
+@pytest.mark.parametrize("command", ["learn", "compare", "export", "plot"])
+def test_deeply_nested_json_is_refused(tmp_path, command, text):
+    deep = tmp_path / "deep.json"
+    deep.write_text(text)
+    args = {"learn": ["learn", str(deep), "-o", str(tmp_path / "p.json")],
+            "compare": ["compare", str(deep), str(deep)],
+            "export": ["export", str(deep), "-o", str(tmp_path / "out")],
+            "plot": ["plot", str(deep), "-o", str(tmp_path / "p.png")]}[command]
+    refused(run_cli(*args), "deep.json", "nests arrays or objects too deeply")
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", '"features"', "3.5"])
+def test_valid_json_that_is_not_an_object_is_called_so(tmp_path, text):
+    f = tmp_path / "f.json"
+    f.write_text(text)
+    refused(run_cli("learn", str(f), "-o", str(tmp_path / "p.json")), "f.json: valid JSON, but a", "not an object")
+
+
+@pytest.mark.parametrize(("toml", "key"), [
+    ("[wind]\nvelocity = [nan, 0.0]\n", "wind.velocity[0]: nan is not a finite number"),
+    ("pixel_size = inf\n", "pixel_size: inf"),
+    ("slow_motion = 1e-300\n", "slow_motion: 1e-300 is less than the minimum of 0.01"),
+    ("[layers]\nnear = 1e-300\n", "layers.near: 1e-300 is less than the minimum"),
+    ("[layers]\nfar = 1e300\n", "layers.far: 1e+300 is greater than the maximum"),
+    ("[camera]\nfov = nan\n", "camera.fov: nan is not a finite number"),
+    ("[wind]\ngust_duration = -inf\n", "wind.gust_duration: -inf"),
+])
+def test_scene_numbers_that_are_not_finite_or_in_range_are_refused(tmp_path, toml, key):
+    (tmp_path / "s.toml").write_text(toml)
+    refused(run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--scene", str(tmp_path / "s.toml")),
+            "s.toml: ", key)
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+@pytest.mark.parametrize(("option", "value"), [("--fps", "nan"), ("--duration", "nan"), ("--duration", "inf"),
+                                               ("--fps", "-inf")])
+def test_export_options_that_are_not_finite_are_refused(tmp_path, option, value):
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), option, value)
+    refused(r, f"{option.lstrip('-')}: ")
+
+
+@pytest.mark.parametrize(("key", "length"), [("l1", 10), ("dy", 80), ("theta", 30)])
+def test_patterns_with_columns_of_unequal_length_are_refused(tmp_path, key, length):
+    doc = json.loads(PATTERNS.read_text())
+    doc["patterns"][3][key] = (doc["patterns"][3][key] * 2)[:length]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    refused(run_cli("export", str(bad), "-o", str(tmp_path / "out")), "bad.json", doc["patterns"][3]["id"],
+            "features differ in length", f"{key} {length}")
+
+
+@pytest.mark.parametrize(("out", "extra", "message"), [
+    ("p.txt", [], "a plot is written as .png, .pdf, .svg"),
+    ("p", [], "a plot is written as .png, .pdf, .svg"),
+    ("p.jpeg", [], "a plot is written as"),
+    ("q.png", ["--limit", "-3"], "--limit must be at least 1; got -3"),
+    ("q.png", ["--limit", "0"], "--limit must be at least 1; got 0"),
+])
+def test_plot_outputs_and_limits_are_checked_first(tmp_path, out, extra, message):
+    refused(run_cli("plot", str(PATTERNS), "-o", str(tmp_path / out), *extra), message)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("name", ["", "a\nb", "tab\there", "bell\x07"])
+def test_export_names_with_control_characters_or_empty_are_refused(tmp_path, name):
+    refused(run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--name", name), "--name")
