@@ -8,7 +8,11 @@ under ``textures/``, so the folder can be moved as a whole. The names and paths 
 
 from __future__ import annotations
 
+import fcntl
 import os
+import shutil
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from . import exchange
@@ -117,23 +121,87 @@ def export(
         if model is None:
             raise InputError("the viewer plays a .glb or a .gltf: add glb to formats=LIST", parameter="formats")
         outputs += [out / file for file in _viewer.files()]
-    _writable(out, outputs + [out / t for t in names.texture_files()], force)
-    tracks: Tracks = build_tracks(patterns, cfg)
-    layout = ExportLayout.of(tracks, names, folder=out, plate_aspect=write_textures(cfg, names, out),
-                             instancing=instancing)
-    written = []
-    for n, fmt in enumerate(steps, 1):
-        target = out / fmt.files(names.name)[0]
-        fmt.write(target, layout)
-        written.append(str(target))
-        if progress:
-            progress(n, len(steps))
-    if model is not None:
-        page = _viewer.write(out, model)[0]
-        written += [str(page), str(out / _viewer.ASSET_DIR)]  # the page, and the folder of its assets
-    if package == "upm":
-        assets = [Path(f) for f in written if Path(f).suffix in (".glb", ".usdz")]
-        written.append(str(upm.write_package(out, names.name, assets, leaves=len(tracks.ids),
-                                              frames=tracks.frames, fps=tracks.fps)))
-    return {"name": names.name, "folder": str(out), "files": written, "leaves": len(tracks.ids),
+    _writable(out, [], force)  # the folder exists and can be written; what it holds is checked under the lock
+    with _locked(out):
+        _writable(out, outputs + [out / t for t in names.texture_files()], force)
+        _clean_leftovers(out, [names.name, *(Path(p).stem for p in _viewer.files())])
+        tracks: Tracks = build_tracks(patterns, cfg)
+        # everything is written into a hidden staging folder inside the target, then renamed into place at once:
+        # a failure or a kill before that leaves the target as it was (the next run removes the staging folder)
+        staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
+        try:
+            layout = ExportLayout.of(tracks, names, folder=staging,
+                                     plate_aspect=write_textures(cfg, names, staging), instancing=instancing)
+            written = []
+            for n, fmt in enumerate(steps, 1):
+                target = staging / fmt.files(names.name)[0]
+                fmt.write(target, layout)
+                written.append(target)
+                if progress:
+                    progress(n, len(steps))
+            if model is not None:
+                page = _viewer.write(staging, model)[0]
+                written += [page, staging / _viewer.ASSET_DIR]  # the page, and the folder of its assets
+            if package == "upm":
+                assets = [f for f in written if f.suffix in (".glb", ".usdz")]
+                written.append(upm.write_package(staging, names.name, assets, leaves=len(tracks.ids),
+                                                 frames=tracks.frames, fps=tracks.fps))
+            _publish(staging, out)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    files = [str(out / f.relative_to(staging)) for f in written]
+    return {"name": names.name, "folder": str(out), "files": files, "leaves": len(tracks.ids),
             "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing, "tracks": tracks}
+
+
+#: The hidden folder an export is built in, inside its target.
+STAGING_PREFIX = ".leafusd-export-"
+
+
+@contextmanager
+def _locked(out: Path):
+    """Hold an exclusive lock on the output folder (flock on the folder itself: no lock file is left), so that a
+    second export into it refuses instead of mixing two sets."""
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"{out}: another leafusd export is writing into this folder; wait for it to finish, "
+                             "or export elsewhere") from None
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def _clean_leftovers(out: Path, stems: list[str]) -> None:
+    """Remove what a killed export left: its staging folders, .usdz scratch folders, and the hidden temporary files
+    of the writers (``.<stem>.XXXX.<suffix>``) of this export's outputs."""
+    for entry in out.iterdir():
+        name = entry.name
+        if not name.startswith("."):
+            continue
+        ours = name.startswith((STAGING_PREFIX, ".usdz-")) or any(name.startswith(f".{s}.") for s in stems)
+        if ours and entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        elif ours:
+            entry.unlink(missing_ok=True)
+
+
+def _publish(staging: Path, out: Path) -> None:
+    """Rename every file built in ``staging`` onto its place in ``out`` (the same file system, so each rename is
+    atomic); a folder that is replaced whole (the Unity package) loses its stale files first. A symlink already in
+    the target is replaced, never followed."""
+    for entry in sorted(staging.iterdir()):
+        target = out / entry.name
+        if entry.is_dir():
+            if target.is_symlink() or target.is_file():
+                target.unlink()
+            elif target.is_dir() and entry.name.startswith("com.leafusd."):
+                shutil.rmtree(target)
+            target.mkdir(exist_ok=True)
+            _publish(entry, target)
+        else:
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            os.replace(entry, target)
