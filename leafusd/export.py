@@ -48,7 +48,8 @@ def _load_input(p: Path, *, seed: int) -> dict:
         if fmt == "leafusd.patterns":
             return check_patterns(jsonio.read(p, "leafusd.patterns"), p)
         if fmt == "leafusd.features":
-            return learn.learn(jsonio.read(p, "leafusd.features"), seed=seed, source=str(p))
+            doc = jsonio.read(p, "leafusd.features")
+            return learn.learn(doc, seed=seed, source=str(p), subset=min(3, max(1, len(doc["sequences"]))))
         raise InputError(f"{p}: not a leafusd patterns or features file (format {fmt!r})")
     from .extract import extract
 
@@ -56,7 +57,8 @@ def _load_input(p: Path, *, seed: int) -> dict:
     if not doc["sequences"]:
         reasons = "; ".join(f"{r['source']}: {r['reason']}" for r in doc["rejected"])
         raise InputError(f"{p}: no usable sequence to learn from ({reasons})")
-    return learn.learn(doc, seed=seed, source=str(p))
+    # few clips learn from what there is (learn's default subset is 3 sequences a network)
+    return learn.learn(doc, seed=seed, source=str(p), subset=min(3, len(doc["sequences"])))
 
 
 def _writable(out: Path, outputs: list[Path], force: bool) -> None:

@@ -61,8 +61,15 @@ def check_features(doc: dict, source: str = "features") -> None:
     """Checks a features document beyond its schema: equal lengths, at least two frames, finite values."""
     if not doc["sequences"]:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
+    ids = [s["id"] for s in doc["sequences"]]
+    if len(set(ids)) != len(ids):
+        twice = sorted({i for i in ids if ids.count(i) > 1})
+        raise InputError(f"{source}: sequence ids must be unique; {', '.join(map(repr, twice[:5]))} appear twice")
     for s in doc["sequences"]:
         n = len(s["frames"])
+        if n and list(s["frames"]) != list(range(s["frames"][0], s["frames"][0] + n)):
+            raise InputError(f"{source}: sequence {s['id']!r}: its frames are not consecutive, so dx and dy between "
+                             "them are not one frame's motion")
         for k in FEATURES:
             if len(s[k]) != n:
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")

@@ -242,6 +242,9 @@ class MatchesReference(AssetCheck):
         if asset.stem != m["name"] and asset.name != m["source"]:
             return []
         size = (m["size"][0], m["size"][1])
+        if len(m["files"]) != len(m["frames"]):
+            return [Finding(self.name, asset.name, "fail", f"{self.ref_dir / 'manifest.json'} lists {len(m['files'])} "
+                            f"files for {len(m['frames'])} frames")]
         got = self.renders.get(asset, m["frames"], size)
         if isinstance(got, str):
             return [Finding(self.name, asset.name, "fail", got)]

@@ -88,3 +88,56 @@ def test_plot_outputs_and_limits_are_checked_first(tmp_path, out, extra, message
 @pytest.mark.parametrize("name", ["", "a\nb", "tab\there", "bell\x07"])
 def test_export_names_with_control_characters_or_empty_are_refused(tmp_path, name):
     refused(run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--name", name), "--name")
+
+
+def features_doc() -> dict:
+    return json.loads((ROOT / "samples" / "features" / "maple_small.json").read_text())
+
+
+@pytest.mark.parametrize("change", ["duplicate", "gap", "backwards"])
+def test_features_with_duplicate_ids_or_broken_frames_are_refused(tmp_path, change):
+    doc = features_doc()
+    s = doc["sequences"]
+    if change == "duplicate":
+        s[1]["id"] = s[0]["id"]
+        message = "sequence ids must be unique"
+    else:
+        s[0]["frames"] = [f + (5 if change == "gap" and k > 3 else 0) for k, f in enumerate(s[0]["frames"])]
+        if change == "backwards":
+            s[0]["frames"] = s[0]["frames"][::-1]
+        message = "its frames are not consecutive"
+    bad = tmp_path / "f.json"
+    bad.write_text(json.dumps(doc))
+    refused(run_cli("learn", str(bad), "-o", str(tmp_path / "p.json")), "f.json", message)
+
+
+def test_compare_with_no_shared_frame_is_an_error(tmp_path):
+    doc = features_doc()
+    other = json.loads(json.dumps(doc))
+    for s in other["sequences"]:
+        s["source"] = "elsewhere.mp4"
+    for name, d in (("a.json", doc), ("b.json", other)):
+        (tmp_path / name).write_text(json.dumps(d))
+    refused(run_cli("compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")), "share no frame")
+
+
+@pytest.mark.parametrize("name", ["x" * 250 + ".json", "y" * 200 + ".json"])
+def test_a_long_legal_output_name_can_be_written(tmp_path, name):
+    r = run_cli("learn", str(ROOT / "samples" / "features" / "maple_small.json"), "-o", str(tmp_path / name),
+                "--networks", "2", "--steps", "200", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / name).is_file() and [p.name for p in tmp_path.iterdir()] == [name]
+
+
+@pytest.mark.parametrize("target", ["folder", "under_a_file"])
+def test_write_errors_name_the_users_path_not_a_temporary_one(tmp_path, target):
+    out = tmp_path / "p.json"
+    if target == "folder":
+        out.mkdir()
+    else:  # its folder is a file (the CI runs as root, which no permission stops)
+        (tmp_path / "file.txt").write_text("")
+        out = tmp_path / "file.txt" / "p.json"
+    r = run_cli("learn", str(ROOT / "samples" / "features" / "maple_small.json"), "-o", str(out),
+                "--networks", "2", "--steps", "200")
+    refused(r, str(out))
+    assert ".p." not in r.stderr  # the temporary name is not what the user sees

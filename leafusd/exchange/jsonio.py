@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -131,18 +132,34 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterat
     removed if it fails, so a crash never leaves a half-written file. ``suffix`` defaults to the path's own
     (writers such as USD and OpenCV choose the format by it)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix if suffix is None else suffix,
-                                dir=path.parent)
+    try:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder; give a file name to write")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # the stem is cut so that a legal long name (up to 255 bytes) still has room for the temporary one's
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem[:100]}.", suffix=path.suffix if suffix is None else suffix,
+                                    dir=path.parent)
+    except OSError as e:
+        raise write_error(path, e) from None
     os.close(fd)
     tmp = Path(name)
     tmp.unlink()  # some writers refuse to open an existing file
     try:
         yield tmp
         finish_temp(tmp, path)
+    except OSError as e:  # the user's path is named, not the temporary one
+        tmp.unlink(missing_ok=True)
+        raise write_error(path, e) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_error(path: Path, error: OSError) -> InputError:
+    """An OSError met while writing ``path``, as an InputError naming ``path`` (not a temporary name)."""
+    if error.errno == errno.ENOSPC:
+        return InputError(f"no space left on the device while writing {path}")
+    return InputError(f"{path}: cannot write it ({error.strerror or error})")
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
