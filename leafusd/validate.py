@@ -28,7 +28,7 @@ import numpy as np
 from . import exchange
 from .compositor import psnr
 from .errors import InputError
-from .exchange import image, jsonio
+from .exchange import confine, image, jsonio
 
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0
@@ -248,6 +248,9 @@ class MatchesReference(AssetCheck):
         got = self.renders.get(asset, m["frames"], size)
         if isinstance(got, str):
             return [Finding(self.name, asset.name, "fail", got)]
+        manifest = self.ref_dir / "manifest.json"
+        if bad := [f"{f} ({why})" for f in m["files"] if (why := confine.outside(self.ref_dir, f)) is not None]:
+            return [Finding(self.name, asset.name, "fail", f"{manifest} names files outside its folder", bad)]
         scores = []
         for img, file in zip(got, m["files"], strict=True):
             want = image.read_rgb(self.ref_dir / file)

@@ -179,3 +179,17 @@ def test_synth_refuses_a_folder_with_footage_unless_forced(tmp_path):
     assert run_cli("synth", "-o", str(out), "--clips", "1", "--size", "160x140", "--force", "--quiet").returncode == 0
     truth = json.loads((out / "truth.json").read_text())
     assert [p.name for p in sorted(out.glob("clip_*"))] == ["clip_000.mp4"] and len(truth["sequences"]) == 1
+
+
+@pytest.mark.parametrize("entry", ["../secret.png", "/etc/passwd", "%2e%2e/secret.png"])
+def test_a_reference_manifest_is_confined_to_its_folder(export_dir, tmp_path, entry):
+    ref = tmp_path / "ref"
+    r = run_cli("render", str(export_dir / "leaffall.usda"), "--reference-out", str(ref), "--size", "64x36")
+    assert r.returncode == 0, r.stderr
+    shutil.copy(export_dir / "textures" / "maple_front.png", tmp_path / "secret.png")
+    manifest = json.loads((ref / "manifest.json").read_text())
+    manifest["files"][0] = entry
+    (ref / "manifest.json").write_text(json.dumps(manifest))
+    found = [f for f in validate.validate(export_dir, reference=ref) if f.check == "reference"]
+    assert found and all(f.status == "fail" for f in found)
+    assert any("names files outside its folder" in f.detail and entry in f.messages[0] for f in found)
