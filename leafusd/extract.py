@@ -1046,7 +1046,8 @@ def extract(
                          f"{shadow_chroma}", parameter="shadow_chroma")
     if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
         raise InputError(f"roi must be x, y, w, h with w and h at least 16 px; got {roi}", parameter="roi")
-    paths = video.list_inputs(inputs)
+    missing: list[Path] = []
+    paths = video.list_inputs(inputs, missing=missing)
     side = _capture_sidecar(paths)
     if exposure is None and side is not None:
         exposure = side.get("exposure")
@@ -1058,7 +1059,8 @@ def extract(
         except OSError as e:
             raise InputError(f"{overlay_dir}: cannot create the overlay folder ({e.strerror})") from None
     doc = {"format": "leafusd.features", "version": 1, "fps": None,
-           "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [], "rejected": []}
+           "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [],
+           "rejected": [{"source": str(p), "reason": "no such file or folder"} for p in missing]}
     rates = set()
     names = clip_names(paths)
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,

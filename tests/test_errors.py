@@ -141,3 +141,13 @@ def test_write_errors_name_the_users_path_not_a_temporary_one(tmp_path, target):
                 "--networks", "2", "--steps", "200")
     refused(r, str(out))
     assert ".p." not in r.stderr  # the temporary name is not what the user sees
+
+
+def test_a_missing_input_does_not_lose_the_batch(footage, tmp_path):
+    clip = sorted(footage.glob("clip_*"))[0]
+    out = tmp_path / "f.json"
+    r = run_cli("extract", str(tmp_path / "typo.mp4"), str(clip), str(tmp_path / "gone"), "-o", str(out))
+    assert r.returncode == 2, r.stderr  # some inputs were rejected, as for unreadable ones
+    assert "typo.mp4: no such file or folder" in r.stderr and "gone: no such file or folder" in r.stderr
+    doc = json.loads(out.read_text())
+    assert len(doc["clips"]) == 1 and [x["reason"] for x in doc["rejected"]] == ["no such file or folder"] * 2

@@ -45,18 +45,22 @@ def _frame_number(name: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def list_inputs(inputs: list[str | os.PathLike]) -> list[Path]:
+def list_inputs(inputs: list[str | os.PathLike], *, missing: list[Path] | None = None) -> list[Path]:
     """Expand the INPUT arguments of ``extract``: video files, folders of videos, folders of frames.
 
     A folder that holds image files is one clip (its numbered frames); a folder that holds videos gives each
-    video. Hidden files and folders (a killed writer's ``.name.XXXX.mp4``) are skipped. Raises
-    :class:`InputError` for a path that does not exist.
+    video. Hidden files and folders (a killed writer's ``.name.XXXX.mp4``) are skipped. A path that does not
+    exist is added to ``missing`` when a list is given (so one mistyped name does not lose a batch), else it raises
+    :class:`InputError`.
     """
     out: list[Path] = []
     for item in inputs:
         p = Path(item)
         if not p.exists():
-            raise InputError(f"{p}: no such file or folder")
+            if missing is None:
+                raise InputError(f"{p}: no such file or folder")
+            missing.append(p)
+            continue
         if p.is_file():
             out.append(p)
             continue
