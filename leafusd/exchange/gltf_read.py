@@ -209,9 +209,9 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
     if not np.isfinite(end):
         raise InputError(f"{path}: an animation's key times are not finite")
     claimed = meta.get("frames") or min(round(end * fps) + 1, MAX_FRAMES + 1)
-    budget = SceneBuilder(path, kind="glTF file")
-    frames = budget.check_frames(int(claimed))
-    budget.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
+    builder = SceneBuilder(path, kind="glTF file")
+    frames = builder.check_frames(int(claimed))
+    builder.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
     times = np.arange(frames) / fps
 
     # local matrices: static from the node, animated paths sampled
@@ -255,7 +255,7 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
         world[k] = parent @ local[k]
         stack.extend((c, world[k]) for c in doc.nodes[k].children or [])
 
-    scene = SceneBuilder(path, kind="glTF file")
+    scene = builder  # the glTF scene's nodes are walked; from here on, the cards are built
     for k, node in enumerate(doc.nodes):
         if node.mesh is None or np.isnan(world[k]).any():
             continue

@@ -26,9 +26,7 @@ def outside_references(path: str | os.PathLike) -> list[str]:
     """Every sublayer, reference, payload and asset path of a stage (its root layer and the layers inside its folder
     that it composes) that does not name a file inside the root layer's folder, each as ``"<layer>: <path>
     (<why>)"``. Layers are read one at a time without composing, and none outside the folder is opened."""
-    root = Path(path).resolve()
-    folder = root.parent
-    found, seen, todo = [], set(), [root]
+    found, seen, todo = [], set(), [Path(path).resolve()]
     while todo:
         layer = todo.pop()
         if layer in seen:
@@ -39,19 +37,18 @@ def outside_references(path: str | os.PathLike) -> list[str]:
             subs, refs, payloads = UsdUtils.ExtractExternalReferences(str(layer))
         except Tf.ErrorException as e:
             raise InputError(f"{layer}: USD cannot open the file ({' '.join(str(e).split())[-200:]})") from None
+        composed = {*subs, *payloads}  # layers, as is a reference to a file with a layer's suffix
         for ref in [*subs, *refs, *payloads]:
             if not ref:
                 continue
             if packaged:  # inside a .usdz, paths are the package's own files
                 why = None if not (os.path.isabs(ref) or ".." in Path(ref).parts or ":" in ref) else \
                     "it leaves the package"
-            else:
+            else:  # only layers inside the folder are visited, so inside this layer's folder is inside the root's
                 why = outside(layer.parent, ref)
-                if why is None and not (layer.parent / ref).resolve().is_relative_to(folder):
-                    why = f"it resolves outside {folder}"
             if why is not None:
                 found.append(f"{layer}: {ref} ({why})")
-            elif not packaged and ref in [*subs, *payloads] + [r for r in refs if Path(r).suffix.lower() in LAYERS]:
+            elif not packaged and (ref in composed or Path(ref).suffix.lower() in LAYERS):
                 todo.append((layer.parent / ref).resolve())
     return found
 
