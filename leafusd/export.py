@@ -21,22 +21,26 @@ from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .features import check_patterns
-from .scene import SceneConfig, Tracks, build_tracks
+from .scene import SceneConfig, Tracks, build_tracks, playable
 from .sprites import bleed, derive_back, lengthwise
 
 PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
 
 
 def load_input(path: str | Path, *, seed: int = 0) -> dict:
-    """A patterns document from a patterns file, a features file (learned with the defaults) or videos."""
+    """A patterns document from a patterns file, a features file (learned with the defaults) or videos, once
+    it is known to make a fall (:func:`leafusd.scene.playable`); errors name ``path``."""
     try:
-        return _load_input(Path(path), seed=seed)
+        doc, learned = _load_input(Path(path), seed=seed)
+        playable(doc, source=f"{path} (the patterns learned from it)" if learned else path)
+        return doc
     except InputError as e:
         e.parameter = None  # a parameter of extract's or learn's, which are not export's own options
         raise
 
 
-def _load_input(p: Path, *, seed: int) -> dict:
+def _load_input(p: Path, *, seed: int) -> tuple[dict, bool]:
+    """The patterns, and whether they were learned here."""
     from . import learn
 
     if p.is_file() and p.suffix.lower() == ".json":
@@ -46,10 +50,10 @@ def _load_input(p: Path, *, seed: int) -> dict:
             raise InputError(f"{p}: not a leafusd patterns or features file (not a text file)") from None
         fmt = jsonio.parse(text, source=p, what="a leafusd patterns or features file").get("format")
         if fmt == "leafusd.patterns":
-            return check_patterns(jsonio.read(p, "leafusd.patterns"), p)
+            return check_patterns(jsonio.read(p, "leafusd.patterns"), p), False
         if fmt == "leafusd.features":
             doc = jsonio.read(p, "leafusd.features")
-            return learn.learn(doc, seed=seed, source=str(p), subset=min(3, max(1, len(doc["sequences"]))))
+            return learn.learn(doc, seed=seed, source=str(p), subset=min(3, max(1, len(doc["sequences"])))), True
         raise InputError(f"{p}: not a leafusd patterns or features file (format {fmt!r})")
     from .extract import extract
 
@@ -58,7 +62,7 @@ def _load_input(p: Path, *, seed: int) -> dict:
         reasons = "; ".join(f"{r['source']}: {r['reason']}" for r in doc["rejected"])
         raise InputError(f"{p}: no usable sequence to learn from ({reasons})")
     # few clips learn from what there is (learn's default subset is 3 sequences a network)
-    return learn.learn(doc, seed=seed, source=str(p), subset=min(3, len(doc["sequences"])))
+    return learn.learn(doc, seed=seed, source=str(p), subset=min(3, len(doc["sequences"]))), True
 
 
 def _writable(out: Path, outputs: list[Path], force: bool) -> None:

@@ -155,14 +155,16 @@ def plot_scene_file(path: str | Path, out: str | Path, *, patterns: str | Path |
     """Build a scene TOML's tracks from ``patterns`` (default: the patterns file the scene names) and draw their
     paths to ``out`` (PNG) with :func:`plot_tracks`."""
     from .exchange import scenefile
-    from .scene import build_tracks
+    from .scene import build_tracks, playable
 
     check_output(out, limit=limit)
     cfg = scenefile.load_scene(path)
     source = patterns or cfg.patterns_file
     if source is None:
         raise InputError(f"{path}: names no patterns file; pass patterns=PATH", parameter="patterns")
-    tracks = build_tracks(check_patterns(jsonio.read(source, "leafusd.patterns"), source), cfg)
+    doc = check_patterns(jsonio.read(source, "leafusd.patterns"), source)
+    playable(doc, source=source)
+    tracks = build_tracks(doc, cfg)
     plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s", limit=limit)
 
 

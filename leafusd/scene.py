@@ -55,6 +55,7 @@ A constant wind plus raised-cosine gusts is added to the motion linearly (scaled
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -276,16 +277,28 @@ def paced(pattern: dict) -> np.ndarray:
     return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
 
 
+def playable(doc: dict, *, source: str | os.PathLike = "patterns") -> list[np.ndarray]:
+    """Every pattern of ``doc`` paced (:func:`paced`), once they are known to make a fall: each spans at least
+    4 capture frames and, on average, they move down the screen. The error names ``source``."""
+    segments = [paced(p) for p in doc["patterns"]]
+    short = [p["id"] for p, s in zip(doc["patterns"], segments, strict=True) if len(s) < 4]
+    if short:
+        raise InputError(f"{source}: every pattern must span at least 4 capture frames at its pace; "
+                         f"{len(short)} do not (first {short[0]!r})")
+    if np.mean([s[:, 4].mean() for s in segments]) <= 0:
+        raise InputError(f"{source}: these patterns do not fall (their mean dy is not positive), so no chain of "
+                         "them can fill a shot or reach the ground")
+    return segments
+
+
 def prepare_patterns(doc: dict) -> PatternSet:
     """Pace every pattern and find, for each, the patterns (and the frames of them) that follow it most smoothly.
 
     The last ``w`` frames of pattern ``p`` are compared with every window of ``w`` frames in the first half of
     pattern ``q`` (normalised units, theta modulo 180); the best window is where ``q`` is entered.
     """
-    segments = [paced(p) for p in doc["patterns"]]
+    segments = playable(doc)
     shortest = min(len(s) for s in segments)
-    if shortest < 4:
-        raise InputError("patterns: every pattern must span at least 4 capture frames at its pace")
     w = max(1, min(BLEND, (shortest - 2) // 3))
     scale = np.concatenate(segments).std(axis=0)
     scale[scale == 0] = 1.0
@@ -826,10 +839,6 @@ def build_tracks(patterns: dict, cfg: SceneConfig) -> Tracks:
     pixel_size, depths, coeff = _checked(patterns, cfg)
     orient = MODES[cfg.mode]
     ps = prepare_patterns(patterns)
-    descent = np.array([s[:, 4].mean() for s in ps.segments])
-    if descent.mean() <= 0:
-        raise InputError("these patterns do not fall (mean dy <= 0), so no chain of them can fill a "
-                         f"{cfg.duration} s shot or reach the ground")
     capture_fps = float(patterns["fps"])
     rest = np.asarray(patterns["rest_size"], dtype=np.float64)
     per_output = capture_fps / (cfg.fps * cfg.slow_motion)  # capture frames per output frame

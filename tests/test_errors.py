@@ -151,3 +151,23 @@ def test_a_missing_input_does_not_lose_the_batch(footage, tmp_path):
     assert "typo.mp4: no such file or folder" in r.stderr and "gone: no such file or folder" in r.stderr
     doc = json.loads(out.read_text())
     assert len(doc["clips"]) == 1 and [x["reason"] for x in doc["rejected"]] == ["no such file or folder"] * 2
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda p: {**p, "dy": [-abs(v) - 0.1 for v in p["dy"]]}, "these patterns do not fall"),
+    (lambda p: {**p, "dy": [0.0 for _ in p["dy"]]}, "these patterns do not fall"),
+    (lambda p: {**p, **{k: p[k][:2] for k in ("theta", "l1", "l2", "dx", "dy")}, "neurons": 2},
+     "every pattern must span at least 4 capture frames"),
+])
+@pytest.mark.parametrize("command", ["export", "plot"])
+def test_patterns_that_cannot_make_a_fall_name_their_file(tmp_path, change, message, command):
+    doc = json.loads(PATTERNS.read_text())
+    doc["patterns"] = [change(p) for p in doc["patterns"]]
+    bad = tmp_path / "odd patterns.json"
+    bad.write_text(json.dumps(doc))
+    scene = tmp_path / "s.toml"
+    scene.write_text(f"patterns = {json.dumps(str(bad))}\n")
+    args = (["export", str(bad), "-o", str(tmp_path / "out")] if command == "export"
+            else ["plot", str(scene), "-o", str(tmp_path / "p.png")])
+    refused(run_cli(*args), f"{bad}: {message}")
+    assert not (tmp_path / "p.png").exists() and not (tmp_path / "out").exists()

@@ -398,7 +398,7 @@ def test_sprite_that_is_not_an_image(tmp_path):
 
 def test_patterns_that_do_not_fall_cannot_fill_a_shot(patterns):
     upward = {**patterns, "patterns": [{**p, "dy": [-abs(v) - 0.1 for v in p["dy"]]} for p in patterns["patterns"]]}
-    with pytest.raises(InputError, match="^these patterns do not fall"):
+    with pytest.raises(InputError, match="^patterns: these patterns do not fall"):
         scene.build_tracks(upward, scenefile.load_scene(None))
 
 
