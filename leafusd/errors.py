@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 
 class LeafusdError(Exception):
     """Base class. ``exit_code`` is what the CLI returns.
@@ -28,6 +30,13 @@ class ValidationFailed(LeafusdError):
     """An artefact was read correctly but failed a check."""
 
     exit_code = 1
+
+
+def check_positive(name: str, value: float | None) -> float | None:
+    """Return ``value`` if it is None or a finite number above zero, else raise naming ``name``."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(f"{name} must be a finite number above 0; got {value}", parameter=name)
+    return value
 
 
 def check_choice(name: str, value: str, choices: dict | list | tuple) -> str:

@@ -54,7 +54,7 @@ import cv2
 import numpy as np
 
 from . import __version__
-from .errors import InputError, check_choice
+from .errors import InputError, check_choice, check_positive
 from .exchange import jsonio, video
 from .features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
 from .parallel import check_jobs, ordered_map
@@ -1033,6 +1033,8 @@ def extract(
         on their frame rate.
     """
     check_choice("background", background, BACKGROUNDS)
+    check_positive("fps", fps)
+    check_positive("pixel_size", pixel_size)
     jobs = check_jobs(jobs)
     if samples < 3:
         raise InputError(f"samples must be at least 3; got {samples}", parameter="samples")

@@ -19,6 +19,7 @@ A check's status is ``pass``, ``fail`` or ``skip``; the command exits 1 when any
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -279,6 +280,8 @@ def checks(*, reference: str | os.PathLike | None = None, min_psnr: float = MIN_
 def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None = None,
              min_psnr: float = MIN_PSNR, allow_outside: bool = False) -> list[Finding]:
     """Every check on every asset of an export folder: the findings, asset by asset."""
+    if not (math.isfinite(min_psnr) and min_psnr >= 0):
+        raise InputError(f"min_psnr must be a finite number of dB, at least 0; got {min_psnr}", parameter="min_psnr")
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")

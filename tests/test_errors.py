@@ -171,3 +171,20 @@ def test_patterns_that_cannot_make_a_fall_name_their_file(tmp_path, change, mess
             else ["plot", str(scene), "-o", str(tmp_path / "p.png")])
     refused(run_cli(*args), f"{bad}: {message}")
     assert not (tmp_path / "p.png").exists() and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("option", "value"), [("--fps", "-5"), ("--fps", "0"), ("--fps", "nan"), ("--fps", "inf"),
+                                               ("--pixel-size", "-1"), ("--pixel-size", "nan")])
+def test_extract_options_are_refused_before_any_work(footage, tmp_path, option, value):
+    clip = sorted(footage.glob("clip_*"))[0]
+    out, overlay = tmp_path / "f.json", tmp_path / "overlay"
+    r = run_cli("extract", str(clip), "-o", str(out), "--overlay", str(overlay), f"{option}={value}")
+    refused(r, f"{option} must be a finite number above 0; got {float(value)}")
+    assert str(out) not in r.stderr  # the output is not blamed for an option
+    assert not out.exists() and not overlay.exists()  # refused before the overlay folder, the first work
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-3"])
+def test_validate_min_psnr_must_be_a_finite_level(tmp_path, value):
+    refused(run_cli("validate", str(tmp_path), f"--min-psnr={value}"),
+            f"--min-psnr must be a finite number of dB, at least 0; got {float(value)}")
