@@ -58,7 +58,8 @@ def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, floa
 
 
 def check_features(doc: dict, source: str = "features") -> None:
-    """Checks a features document beyond its schema: equal lengths, at least two frames, finite values."""
+    """Checks a features document beyond its schema: equal lengths, at least two frames, finite values, sizes
+    above 0."""
     if not doc["sequences"]:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
     ids = [s["id"] for s in doc["sequences"]]
@@ -75,6 +76,10 @@ def check_features(doc: dict, source: str = "features") -> None:
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
             if not np.all(np.isfinite(s[k])):
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
+        for k in ("l1", "l2"):  # a tracked region is at least a pixel long and wide
+            if n and min(s[k]) <= 0:
+                raise InputError(f"{source}: sequence {s['id']!r}: {k} holds {min(s[k]):g} at frame "
+                                 f"{s['frames'][int(np.argmin(s[k]))]}; the object's length and width are above 0")
         if n < 2:
             raise InputError(f"{source}: sequence {s['id']!r} has {n} frame; a sequence needs at least 2")
 
@@ -169,7 +174,14 @@ def learn(
     if subset > count:
         raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
     samples, seq, _, rest = training_matrix(features)
-    mean, std = samples.mean(axis=0), samples.std(axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean, std = samples.mean(axis=0), samples.std(axis=0)
+    for k in np.flatnonzero(~np.isfinite(mean) | ~np.isfinite(std)):  # beyond what float64 can square and sum
+        row = int(np.argmax(np.abs(samples[:, k])))
+        s = features["sequences"][seq[row]]
+        raise InputError(f"{source}: sequence {s['id']!r}: {PATTERN_FEATURES[k]} holds {samples[row, k]:g} at frame "
+                         f"{s['frames'][row - int(np.flatnonzero(seq == seq[row])[0])]}, too large to learn from "
+                         "(the values' spread overflows a float)")
     std[std == 0] = 1.0  # a constant feature stays constant
     norm = (samples - mean) / std
     rng = np.random.default_rng([seed, 1])  # the SOM kernel draws from its own stream, seeded below

@@ -188,3 +188,27 @@ def test_extract_options_are_refused_before_any_work(footage, tmp_path, option, 
 def test_validate_min_psnr_must_be_a_finite_level(tmp_path, value):
     refused(run_cli("validate", str(tmp_path), f"--min-psnr={value}"),
             f"--min-psnr must be a finite number of dB, at least 0; got {float(value)}")
+
+
+FEATURES = ROOT / "samples" / "features" / "maple_small.json"
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("l1", 0.0, "l1 holds 0 at frame"),
+    ("l2", -4.0, "l2 holds -4 at frame"),
+    ("dx", 1e308, "dx holds 1e+308 at frame"),
+    ("dy", -1e250, "dy holds -1e+250 at frame"),
+])
+@pytest.mark.parametrize("command", ["learn", "export"])
+def test_features_that_cannot_be_learned_blame_the_features_not_the_output(tmp_path, key, value, message, command):
+    doc = json.loads(FEATURES.read_text())
+    seq = doc["sequences"][1]
+    seq[key][5] = value
+    bad = tmp_path / "bad features.json"
+    bad.write_text(json.dumps(doc))
+    out = tmp_path / ("p.json" if command == "learn" else "out")
+    r = run_cli(command, str(bad), "-o", str(out), *(["--networks", "3", "--steps", "300"] if command == "learn"
+                                                       else []))
+    refused(r, f"{bad}: sequence {seq['id']!r}: {message} {seq['frames'][5]}")
+    assert str(out) not in r.stderr and not out.exists()
+    assert "RuntimeWarning" not in r.stderr
