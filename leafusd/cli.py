@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import difflib
 import json
+import logging
+import os
 import re
 import sys
 import traceback
@@ -610,12 +612,31 @@ def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
 INTERNAL_ERROR = 3
 
 
+def quiet_libraries(*, debug: bool) -> None:
+    """Keep the libraries' own log lines (USD's warnings, OpenCV's decoder complaints) off the terminal unless
+    ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and leafusd's debug log
+    (``leafusd.*`` loggers, where USD's diagnostics go) too."""
+    log = logging.getLogger("leafusd")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        log.addHandler(handler)
+    log.setLevel(logging.DEBUG if debug else logging.WARNING)
+    log.propagate = False
+    if not debug:
+        os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")  # read when OpenCV is first loaded, after this
+        if "cv2" in sys.modules:  # already loaded (a module's default came from it)
+            cv2 = sys.modules["cv2"]
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
+    quiet_libraries(debug=args.debug)
     try:
         return int(args.func(args))
     except LeafusdError as e:

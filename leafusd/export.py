@@ -8,6 +8,7 @@ under ``textures/``, so the folder can be moved as a whole. The names and paths 
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import shutil
@@ -153,6 +154,15 @@ def export(
                 written.append(upm.write_package(staging, names.name, assets, leaves=len(tracks.ids),
                                                  frames=tracks.frames, fps=tracks.fps))
             _publish(staging, out)
+        except InputError as e:  # the user's file is named, not its place in the staging folder
+            e.args = (str(e).replace(f"{staging}{os.sep}", f"{out}{os.sep}"),)
+            raise
+        except OSError as e:
+            if e.errno in (errno.ENOSPC, errno.EDQUOT):
+                name = Path(e.filename) if e.filename else staging
+                raise jsonio.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
+                                      ) from None
+            raise
         finally:
             shutil.rmtree(staging, ignore_errors=True)
     files = [str(out / f.relative_to(staging)) for f in written]

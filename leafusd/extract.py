@@ -45,6 +45,7 @@ median) are left out, and the clip is split into sequences around them. Nothing 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
@@ -975,7 +976,8 @@ def _extract_path(job: tuple[Path, str, dict, int, Path | None, float | None]
         # channel order does not matter to the features, so the frames stay as the decoder gives them
         clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
     except InputError as e:
-        return str(e).split(": ", 1)[-1], None
+        # the reason is listed under the input's name: what follows it (a frame file's name, then the problem)
+        return str(e).removeprefix(f"{path}: ").removeprefix(f"{path}{os.sep}"), None
     if clip.frames.base is not None:
         _BUFFER[0] = clip.frames.base
     res = extract_clip(clip, name=name, overlay=overlay_dir is not None, **options)

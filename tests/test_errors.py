@@ -212,3 +212,50 @@ def test_features_that_cannot_be_learned_blame_the_features_not_the_output(tmp_p
     refused(r, f"{bad}: sequence {seq['id']!r}: {message} {seq['frames'][5]}")
     assert str(out) not in r.stderr and not out.exists()
     assert "RuntimeWarning" not in r.stderr
+
+
+def missing_layers(folder: Path) -> Path:
+    stage = folder / "m.usda"
+    stage.write_text('#usda 1.0\n(\n    subLayers = [@missing.usda@]\n)\ndef Xform "a" (references = @nope.usda@) {}\n')
+    return stage
+
+
+def test_usd_diagnostics_are_kept_for_debug(tmp_path):
+    stage = missing_layers(tmp_path)
+    r = run_cli("render", str(stage), "-o", str(tmp_path / "frames"), "--frames", "0")
+    refused(r, f"{stage}: USD cannot compose the stage: ", "@nope.usda@", "@missing.usda@")
+    assert "Warning:" not in r.stderr and "stage.cpp" not in r.stderr
+    v = run_cli("validate", str(tmp_path))
+    assert v.returncode == 1 and "Warning:" not in v.stderr and "cpp" not in v.stderr + v.stdout, v.stderr
+    assert "Found unresolvable external dependency 'missing.usda'" in v.stdout
+    debug = run_cli("render", str(stage), "-o", str(tmp_path / "frames"), "--frames", "0", "--debug")
+    assert "leafusd.usd: Could not load sublayer @missing.usda@" in debug.stderr
+
+
+@pytest.mark.parametrize("damage", [lambda b: b[:300], lambda b: b[: len(b) // 2],
+                                    lambda b: b"PXR-USDC" + b"\xff" * 64])
+def test_a_corrupt_crate_is_named_with_usds_reason_only(tmp_path, damage):
+    out = tmp_path / "x"
+    assert run_cli("export", str(PATTERNS), "-o", str(out), "--leaves", "3", "--duration", "0.5",
+                   "--format", "usdc").returncode == 0
+    bad = out / "leaffall.usdc"
+    bad.write_bytes(damage(bad.read_bytes()))
+    r = run_cli("render", str(bad), "-o", str(tmp_path / "frames"))
+    refused(r, f"{bad}: USD cannot open the file (")
+    assert "pxrInternal" not in r.stderr and "Error in" not in r.stderr and ".cpp" not in r.stderr, r.stderr
+
+
+def test_opencv_complaints_are_kept_for_debug(tmp_path):
+    import cv2
+    import numpy as np
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k in range(12):
+        cv2.imwrite(str(frames / f"f_{k:04d}.png"), np.full((64, 64, 3), 200, np.uint8))
+    (frames / "f_0005.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    r = run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25")
+    refused(r, f"{frames}: f_0005.png: not a readable image")
+    assert "grfmt_png" not in r.stderr and "[ERROR" not in r.stderr and "[ WARN" not in r.stderr, r.stderr
+    assert "grfmt_png" in run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25",
+                                  "--debug").stderr

@@ -110,3 +110,38 @@ def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, a
     assert not [p for p in out.rglob(".*")]
     v = run_cli("validate", str(out))
     assert "FAIL" not in v.stdout, v.stdout
+
+
+@pytest.fixture
+def small_device(tmp_path):
+    """A 3 MB file system (tmpfs): writing more than that meets a real ENOSPC."""
+    mount = tmp_path / "device"
+    mount.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mount)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    yield mount
+    subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_a_full_device_is_a_clear_error_and_leaves_the_target_as_it_was(small_device):
+    out = small_device / "out"
+    ok = run_cli("export", str(PATTERNS), "-o", str(out), "--leaves", "10", "--duration", "2")
+    assert ok.returncode == 0, ok.stderr
+    before = digest(out)
+    failed_while = set()
+    # more leaves fill the device at later and later files: the USD text, the crate, the .usdz packer (its scratch
+    # layer and its package), the glTF buffer
+    for leaves in (40, 55, 80, 200):
+        r = run_cli("export", str(PATTERNS), "-o", str(out), "--leaves", str(leaves), "--duration", "4", "--force")
+        assert r.returncode == 2, r.stderr
+        assert "Traceback" not in r.stderr and "internal error" not in r.stderr and len(r.stderr) < 400, r.stderr
+        prefix = f"leafusd export: error: no space left on {small_device} while writing {out}/leaffall."
+        assert r.stderr.startswith(prefix), r.stderr
+        failed_while.add(r.stderr.strip().rsplit(".", 1)[1])
+        assert digest(out) == before and sorted(p.name for p in out.iterdir()) == sorted(EXPECTED_SMALL)
+    assert {"usda", "usdc", "usdz", "bin"} <= failed_while, failed_while
+
+
+EXPECTED_SMALL = ["leaffall.usda", "leaffall.usdc", "leaffall.usdz", "leaffall.glb", "leaffall.gltf", "leaffall.bin",
+                  "textures"]

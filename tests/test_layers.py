@@ -18,6 +18,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
 LAYERS = [
     ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources"]),
     ("file io", ["leafusd.exchange.jsonio", "leafusd.exchange.image", "leafusd.exchange.video",
+                 "leafusd.exchange.usd_diagnostics",
                  "leafusd.exchange.gif", "leafusd.exchange.usdtext", "leafusd.exchange.confine"]),
     ("core", ["leafusd.physics", "leafusd.features", "leafusd.sprites", "leafusd.som", "leafusd.evaluate",
               "leafusd.parallel", "leafusd.renderscene"]),
@@ -32,7 +33,8 @@ LAYERS = [
 ]
 LAYER = {module: n for n, (_, modules) in enumerate(LAYERS) for module in modules}
 #: Third-party packages that only these modules may import: pxr stays in the USD modules.
-ONLY = {"pxr": ("leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate")}
+ONLY = {"pxr": ("leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate",
+                "leafusd.exchange.usd_diagnostics")}
 
 
 def module_name(path: Path) -> str:

@@ -155,10 +155,31 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None) -> Iterat
         raise
 
 
+def mount_point(path: str | os.PathLike) -> Path:
+    """The mount point of the file system that holds ``path`` (or would hold it): its highest ancestor on the same
+    device."""
+    here = Path(os.path.abspath(path))
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    device = here.stat().st_dev
+    while here != here.parent and here.parent.stat().st_dev == device:
+        here = here.parent
+    return here
+
+
+def no_space(path: str | os.PathLike) -> InputError:
+    """The error for a device that filled up while ``path`` was written, naming both."""
+    try:
+        where = str(mount_point(path))
+    except OSError:
+        where = "the device"
+    return InputError(f"no space left on {where} while writing {path}")
+
+
 def write_error(path: Path, error: OSError) -> InputError:
     """An OSError met while writing ``path``, as an InputError naming ``path`` (not a temporary name)."""
-    if error.errno == errno.ENOSPC:
-        return InputError(f"no space left on the device while writing {path}")
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return no_space(path)
     return InputError(f"{path}: cannot write it ({error.strerror or error})")
 
 

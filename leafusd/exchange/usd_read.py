@@ -17,11 +17,13 @@ from ..errors import InputError
 from ..renderscene import BLEND_CUTOFF, Card, RenderScene, SceneBuilder, camera_at, flat_texture
 from . import image
 from .confine import outside
+from .usd_diagnostics import problem, quiet
 
 #: Suffixes of the files a stage composes as layers.
 LAYERS = (".usd", ".usda", ".usdc", ".usdz")
 
 
+@quiet
 def outside_references(path: str | os.PathLike) -> list[str]:
     """Every sublayer, reference, payload and asset path of a stage (its root layer and the layers inside its folder
     that it composes) that does not name a file inside the root layer's folder, each as ``"<layer>: <path>
@@ -29,14 +31,14 @@ def outside_references(path: str | os.PathLike) -> list[str]:
     found, seen, todo = [], set(), [Path(path).resolve()]
     while todo:
         layer = todo.pop()
-        if layer in seen:
+        if layer in seen or (seen and not layer.is_file()):  # a missing layer names nothing; composing says so
             continue
         seen.add(layer)
         packaged = layer.suffix.lower() == ".usdz"
         try:
             subs, refs, payloads = UsdUtils.ExtractExternalReferences(str(layer))
         except Tf.ErrorException as e:
-            raise InputError(f"{layer}: USD cannot open the file ({' '.join(str(e).split())[-200:]})") from None
+            raise InputError(f"{layer}: USD cannot open the file ({problem(e)})") from None
         composed = {*subs, *payloads}  # layers, as is a reference to a file with a layer's suffix
         for ref in [*subs, *refs, *payloads]:
             if not ref:
@@ -53,6 +55,7 @@ def outside_references(path: str | os.PathLike) -> list[str]:
     return found
 
 
+@quiet
 def open_stage(path: str | os.PathLike, *, allow_outside: bool = True) -> Usd.Stage:
     """Open a stage, turning USD's errors (a corrupt crate, bad text) into an InputError that names the file.
 
@@ -65,13 +68,13 @@ def open_stage(path: str | os.PathLike, *, allow_outside: bool = True) -> Usd.St
     try:
         stage = Usd.Stage.Open(str(path))
     except Tf.ErrorException as e:
-        detail = " ".join(str(e).split())
-        raise InputError(f"{path}: USD cannot open the file ({detail[-300:]})") from None
+        raise InputError(f"{path}: USD cannot open the file ({problem(e)})") from None
     if stage is None:
         raise InputError(f"{path}: USD cannot open the file")
     return stage
 
 
+@quiet
 def read_leaf_transforms(path: str | os.PathLike, leaf_ids: list[str], frames: np.ndarray) -> np.ndarray:
     """World matrices (row-vector convention, as USD) of leaves at (fractional) time codes: (L, F, 4, 4)."""
     stage = open_stage(path)
@@ -145,6 +148,7 @@ def _read_texture(resolved: str) -> np.ndarray:
     return image.decode_rgba(asset.GetBuffer(), resolved)
 
 
+@quiet
 def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> RenderScene:
     """A stage as a :class:`~leafusd.renderscene.RenderScene`: every mesh (and every PointInstancer instance of a
     prototype mesh) as a textured card, with its world matrix and visibility at each time code from the start to
@@ -152,6 +156,9 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
     unless ``allow_outside``."""
     path = Path(path)
     stage = open_stage(path, allow_outside=allow_outside)
+    if problems := [str(e) for e in stage.GetCompositionErrors()]:  # USD draws what it could; a render must not
+        more = f"; and {len(problems) - 3} more" if len(problems) > 3 else ""
+        raise InputError(f"{path}: USD cannot compose the stage: {'; '.join(problems[:3])}{more}")
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     if not stage.HasAuthoredTimeCodeRange():
         start, end = 0.0, 0.0

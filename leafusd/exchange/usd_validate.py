@@ -12,9 +12,11 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
 
 from ..errors import InputError
 from . import Report
+from .usd_diagnostics import quiet
 from .usd_read import open_stage
 
 
+@quiet
 def validate(path: str | os.PathLike, *, usdz: bool | None = None) -> list[str]:
     """Run every UsdValidation validator that loads; return the errors (warnings are not errors).
 

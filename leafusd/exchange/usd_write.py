@@ -40,13 +40,14 @@ from ..errors import InputError
 from ..scene import card_geometry
 
 try:
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, Vt
+    from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdUtils, Vt
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
 from . import usdtext
-from .jsonio import atomic_path
+from .jsonio import atomic_path, no_space
 from .layout import ExportLayout
+from .usd_diagnostics import quiet, write_failed
 
 #: A show/hide step is authored as two samples this many frames apart, so it does not fade over a frame.
 STEP = 1e-3
@@ -301,10 +302,17 @@ def _instancer(stage: Usd.Stage, layout: ExportLayout, looks: list[tuple]) -> No
             layer.SetTimeSample(paths[5], time, Vt.Int64Array.FromNumpy(ids[hidden[f]]))
 
 
+@quiet
 def write_stage(path: str | os.PathLike, layout: ExportLayout) -> None:
     """Author an export as a USD stage at ``path`` (.usda or .usdc), atomically, in the layout's instancing form
     (``xform`` or ``pointinstancer``), with texture paths relative to the stage as the layout gives them."""
-    path = Path(path)
+    try:
+        _write_stage(Path(path), layout)
+    except Tf.ErrorException as e:  # a full device, most likely: USD reports it as its own error
+        raise write_failed(path, e) from None
+
+
+def _write_stage(path: Path, layout: ExportLayout) -> None:
     if layout.instancing not in ("xform", "pointinstancer"):
         raise InputError(f"instancing must be one of pointinstancer, xform; got {layout.instancing!r}")
     tracks, name = layout.tracks, layout.name
@@ -360,14 +368,26 @@ class _QuietStderr:
         return False
 
 
+@quiet
 def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
     """Package a stage and its textures as an ARKit-compatible .usdz (root layer .usdc), atomically."""
     path = Path(path)
     with atomic_path(path, suffix=".usdz") as tmp:
-        with _QuietStderr() as quiet:
-            ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), str(tmp))
+        with _QuietStderr() as held:
+            try:
+                ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), str(tmp))
+            except Tf.ErrorException as e:
+                raise write_failed(path, e) from None
         if not ok:
-            raise InputError(f"{path}: UsdUtils could not package {source}: {quiet.text.strip()}")
+            # the packager says only "Corrupt asset <>" when the device fills up: the free space tells
+            if _free_bytes(path.parent) < max(os.path.getsize(source), tmp.stat().st_size if tmp.exists() else 0):
+                raise no_space(path)
+            raise InputError(f"{path}: UsdUtils could not package {source}: {held.text.strip()[-300:]}")
+
+
+def _free_bytes(folder: Path) -> int:
+    stats = os.statvfs(folder)
+    return stats.f_bavail * stats.f_frsize
 
 
 def write_usdz_asset(path: str | os.PathLike, layout: ExportLayout) -> None:
@@ -377,7 +397,10 @@ def write_usdz_asset(path: str | os.PathLike, layout: ExportLayout) -> None:
     scratch = Path(tempfile.mkdtemp(prefix=".usdz-", dir=layout.folder))
     try:
         src = scratch / f"{layout.name}.usdc"
-        write_stage(src, dataclasses.replace(layout.seen_from(".."), instancing="xform"))
+        try:
+            write_stage(src, dataclasses.replace(layout.seen_from(".."), instancing="xform"))
+        except InputError as e:  # the scratch layer is part of writing the .usdz
+            raise InputError(str(e).replace(str(src), str(path))) from None
         write_usdz(src, path)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
