@@ -32,6 +32,19 @@ class ValidationFailed(LeafusdError):
     exit_code = 1
 
 
+#: The most one step of leafusd may allocate (about 2 GB): a real use stays far below it, and a request over it is
+#: refused up front, with the figure and the option that would reduce it, instead of running out of memory later.
+MEMORY_BUDGET = 2 * 2**30
+
+
+def check_memory(need: float, what: str, *, reduce: str, parameter: str | None = None) -> None:
+    """Refuse ``need`` bytes over :data:`MEMORY_BUDGET`: "``what`` would take about X GB, more than the 2 GB
+    leafusd allows; ``reduce``"."""
+    if need > MEMORY_BUDGET:
+        raise InputError(f"{what} would take about {need / 2**30:.1f} GB, more than the {MEMORY_BUDGET / 2**30:g} GB "
+                         f"leafusd allows; {reduce}", parameter=parameter)
+
+
 def check_positive(name: str, value: float | None) -> float | None:
     """Return ``value`` if it is None or a finite number above zero, else raise naming ``name``."""
     if value is not None and not (math.isfinite(value) and value > 0):

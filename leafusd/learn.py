@@ -38,11 +38,18 @@ from __future__ import annotations
 import numpy as np
 
 from . import __version__, som
-from .errors import InputError
+from .errors import InputError, check_memory
 from .features import FEATURES, PATTERN_FEATURES, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 
 DIMS = PATTERN_FEATURES
+
+
+def training_bytes(networks: int, neurons: int, steps: int, set_frames: int) -> int:
+    """What learning holds at its peak, from peak RSS over the imports' (measured: 33 B a network and step, for
+    the tables of sample order and sigma and their temporaries, and 165 B a map value, for the maps, their copies
+    and the patterns document's floats, list slots and text), and each network's training rows."""
+    return 34 * networks * steps + 8 * networks * set_frames + 170 * networks * neurons * len(DIMS)
 
 
 def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, float]:
@@ -173,6 +180,10 @@ def learn(
     count = len(features["sequences"])
     if subset > count:
         raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
+    longest = max(len(s["frames"]) for s in features["sequences"])
+    check_memory(training_bytes(networks, neurons, steps, subset * longest),
+                 f"{networks} networks of {neurons} neurons over {steps} steps", parameter="networks",
+                 reduce="use fewer networks, neurons or steps")
     samples, seq, _, rest = training_matrix(features)
     with np.errstate(over="ignore", invalid="ignore"):
         mean, std = samples.mean(axis=0), samples.std(axis=0)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, check_memory
 
 #: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
 DEFAULT_FOV = 40.0
@@ -24,8 +24,6 @@ PROJECTIONS = ("perspective", "orthographic")
 #: The longest animation a reader takes: a scene's own longest (an hour at 1000 fps). A file that claims more
 #: (an endTimeCode of 1e9) is refused before anything is sampled.
 MAX_FRAMES = 3600 * 1000
-#: What the cards' matrices of one file may take in memory; a file over it is refused with the figure.
-MEMORY_BUDGET = 2 * 2**30
 #: Bytes a card holds per frame: its world matrix (16 float64) and its visibility.
 CARD_BYTES_PER_FRAME = 16 * 8 + 1
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.
@@ -144,11 +142,9 @@ class SceneBuilder:
         return frames
 
     def check_memory(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME) -> None:
-        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass ``MEMORY_BUDGET``."""
-        need = frames * cards * per_card
-        if need > MEMORY_BUDGET:
-            raise InputError(f"{self.path}: {cards} cards over {frames} frames would take about {need / 2**30:.1f} GB, "
-                             f"more than the {MEMORY_BUDGET / 2**30:g} GB leafusd allows")
+        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass the memory budget."""
+        check_memory(frames * cards * per_card, f"{self.path}: {cards} cards over {frames} frames",
+                     reduce="the file asks for more than leafusd reads")
 
     def texture(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
         """The texture known by ``key`` (a resolved path, an image index), loaded on first use."""

@@ -63,7 +63,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from .errors import InputError
+from .errors import InputError, check_memory
 from .features import pattern_array, recentre_theta
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
@@ -72,7 +72,6 @@ FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
 #: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
 #: the most it may hold: a scene over the budget is refused before any work, with the figure.
 BYTES_PER_LEAF_FRAME = 300
-MEMORY_BUDGET = 2 * 2**30
 #: Flat layers: how far (m) each layer's plane stands behind the one before. Under the orthographic camera depth
 #: changes no size, so the gap only orders the drawing; 1 cm keeps it far above depth-buffer precision at d_0.
 FLAT_LAYER_GAP = 0.01
@@ -799,11 +798,9 @@ def played_patterns(ps: PatternSet, chains: Chains) -> list[list[str]]:
 
 def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
     """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
-    need = cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME
-    if need > MEMORY_BUDGET:
-        raise InputError(f"leaves: {cfg.leaves} leaves over {cfg.frames} frames would take about {need / 2**30:.1f} "
-                         f"GB to build, more than the {MEMORY_BUDGET / 2**30:g} GB leafusd allows; use fewer leaves, "
-                         "a shorter duration or a lower fps", parameter="leaves")
+    check_memory(cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME,
+                 f"leaves: {cfg.leaves} leaves over {cfg.frames} frames", parameter="leaves",
+                 reduce="use fewer leaves, a shorter duration or a lower fps")
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
         raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "

@@ -75,7 +75,7 @@ def test_synth_frames_are_at_most_4096_px(tmp_path, size):
 @pytest.mark.parametrize(("leaves", "duration"), [(100000, 60), (1000000, 1), (20000, 600)])
 def test_a_scene_over_the_memory_budget_is_refused_with_the_figure(tmp_path, leaves, duration):
     cfg = scenefile.load_scene(SCENE, leaves=leaves, duration=duration)
-    with pytest.raises(InputError, match=r"^leaves: .* would take about [\d.]+ GB to build, more than the 2 GB"):
+    with pytest.raises(InputError, match=r"^leaves: .* would take about [\d.]+ GB, more than the 2 GB"):
         scene.build_tracks(jsonio.read(PATTERNS, "leafusd.patterns"), cfg)
     t = time.monotonic()
     r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--scene", str(SCENE), "--leaves", str(leaves),
@@ -114,3 +114,17 @@ def test_a_gltf_that_claims_too_many_frames_is_refused(tmp_path, frames):
     with pytest.raises(InputError, match=rf"big\.gltf: the glTF file claims {frames} frames"):
         render.read_scene(src / "big.gltf")
     assert time.monotonic() - t < 5
+
+
+@pytest.mark.parametrize(("options", "figure"), [
+    (["--neurons", "100000000"], "50 networks of 100000000 neurons over 10000 steps would take about"),
+    (["--networks", "100000000"], "100000000 networks of 70 neurons over 10000 steps would take about"),
+    (["--steps", "100000000000"], "50 networks of 70 neurons over 100000000000 steps would take about"),
+    (["--networks", "20000", "--steps", "4000"], "20000 networks of 70 neurons over 4000 steps would take about"),
+])
+def test_learning_that_would_pass_the_memory_budget_is_refused_up_front(tmp_path, options, figure):
+    out = tmp_path / "p.json"
+    r = run_cli("learn", str(ROOT / "samples" / "features" / "maple_small.json"), "-o", str(out), *options)
+    assert r.returncode == 2 and figure in r.stderr and "more than the 2 GB leafusd allows" in r.stderr, r.stderr
+    assert "--networks, neurons or steps" not in r.stderr and "use fewer networks, neurons or steps" in r.stderr
+    assert not out.exists()
