@@ -19,6 +19,7 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 from .errors import InputError
+from .parallel import check_jobs
 from .resources import resource_dir
 
 SCENE = resource_dir("samples") / "scenes" / "autumn_street.toml"
@@ -39,6 +40,9 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
 
     if clips < 1:
         raise InputError(f"clips must be at least 1, got {clips}", parameter="clips")
+    if networks < 1:
+        raise InputError(f"networks must be at least 1, got {networks}", parameter="networks")
+    jobs = check_jobs(jobs)
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)
     out = Path(out_dir)

@@ -259,3 +259,15 @@ def test_opencv_complaints_are_kept_for_debug(tmp_path):
     assert "grfmt_png" not in r.stderr and "[ERROR" not in r.stderr and "[ WARN" not in r.stderr, r.stderr
     assert "grfmt_png" in run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25",
                                   "--debug").stderr
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--networks", "0"], "--networks must be at least 1, got 0"),
+    (["--networks", "-3"], "--networks must be at least 1, got -3"),
+    (["--jobs", "0"], "--jobs must be at least 1, got 0"),
+    (["--clips", "0"], "--clips must be at least 1, got 0"),
+])
+def test_demo_options_are_refused_before_the_synthesis(tmp_path, options, message):
+    out = tmp_path / "demo"
+    refused(run_cli("demo", "-o", str(out), *options), message)
+    assert not out.exists()
