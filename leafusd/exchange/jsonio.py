@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import jsonschema_rs
+import numpy as np
 
 from ..errors import InputError
 from ..resources import resource_dir
@@ -36,18 +38,132 @@ def load_schema(name: str) -> dict:
         return json.load(f)
 
 
-def _first_error(doc: Any, schema: dict) -> jsonschema.ValidationError | None:
-    validator = jsonschema.Draft202012Validator(schema)
-    return jsonschema.exceptions.best_match(validator.iter_errors(doc))
+# ---------------------------------------------------------------------------------------------- validation
+# Python's jsonschema walks every number of a document, some 5 µs each: 100 s for a features file of 2.5 M frames.
+# Two things keep validation a small part of a command:
+# - jsonschema-rs (compiled) gives the verdict, 0.4 s for those 2.5 M frames. A document it accepts is valid.
+# - Only for one it refuses (or cannot take, such as NaN or numpy scalars) does jsonschema run, to name the error
+#   exactly as before. Its ``items`` is replaced by one that checks an array of plain numbers in one numpy pass
+#   and descends only into the elements that may break the schema, so its errors (which, their paths, messages
+#   and order) are exactly those of ``jsonschema.Draft202012Validator``, at about a tenth of its time.
+
+#: Keywords that a "plain numeric" items schema may hold: the checks numpy does, and annotations that check nothing.
+_NUMERIC_CHECKS = frozenset({"type", "minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"})
+_ANNOTATIONS = frozenset({"description", "title", "$comment"})
+#: Integers up to this size are exact in float64, so numpy compares them as Python does.
+_EXACT = 2.0**53
+_plain_items = jsonschema.Draft202012Validator.VALIDATORS["items"]
+_numeric_specs: dict[int, tuple[Any, tuple | None]] = {}
+
+
+def _numeric_spec(items: Any) -> tuple | None:
+    """``(integer, bounds)`` when ``items`` is a plain numeric schema (type number or integer with optional
+    bounds, nothing else), where ``bounds`` is a tuple of (keyword, value); None for any other schema."""
+    cached = _numeric_specs.get(id(items))
+    if cached is not None and cached[0] is items:
+        return cached[1]
+    spec = None
+    if (isinstance(items, dict) and items.get("type") in ("number", "integer")
+            and set(items) <= _NUMERIC_CHECKS | _ANNOTATIONS):
+        bounds = tuple((k, items[k]) for k in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum")
+                       if k in items)
+        # a bound numpy would round (a huge int) or that is not a number leaves the array to jsonschema
+        if all(type(v) in (int, float) and math.isfinite(v) and abs(v) < _EXACT for _, v in bounds):
+            spec = (items["type"] == "integer", bounds)
+    _numeric_specs[id(items)] = (items, spec)  # the schema dict is kept, so its id is not reused
+    return spec
+
+
+def _suspects(values: list, integer: bool, bounds: tuple) -> Any:
+    """Indices of the elements of ``values`` that may break the numeric schema ``(integer, bounds)``: every
+    element not listed surely passes. Bools, strings, None, lists and non-float/int objects (numpy scalars) are
+    listed, as are non-finite values and integers too large for float64, so jsonschema decides them."""
+    kinds = set(map(type, values))
+    try:
+        if kinds <= {float, int}:
+            x = np.array(values, dtype=np.float64)
+            odd = None
+        else:
+            odd = np.array([type(v) not in (float, int) for v in values], dtype=bool)
+            x = np.array([0.0 if o else v for v, o in zip(values, odd, strict=True)], dtype=np.float64)
+    except OverflowError:  # an integer beyond float64
+        return range(len(values))
+    bad = ~np.isfinite(x)
+    if odd is not None:
+        bad |= odd
+    if int in kinds:
+        bad |= np.abs(x) >= _EXACT
+    if integer and float in kinds:
+        with np.errstate(invalid="ignore"):
+            bad |= x != np.floor(x)  # JSON Schema's integer takes 1.0
+    for key, limit in bounds:
+        if key == "minimum":
+            bad |= x < limit
+        elif key == "maximum":
+            bad |= x > limit
+        elif key == "exclusiveMinimum":
+            bad |= x <= limit
+        else:
+            bad |= x >= limit
+    return np.flatnonzero(bad).tolist()
+
+
+def _items(validator, items, instance, schema):
+    """Draft 2020-12 ``items``, with arrays of plain numbers checked by numpy (see above)."""
+    spec = None
+    if type(instance) is list and "prefixItems" not in schema:
+        spec = _numeric_spec(items)
+    if spec is None:
+        yield from _plain_items(validator, items, instance, schema)
+        return
+    for index in _suspects(instance, *spec):
+        yield from validator.descend(instance=instance[index], schema=items, path=index)
+
+
+#: Draft 2020-12 with the numpy ``items``; it gives the same errors as ``jsonschema.Draft202012Validator``.
+FastValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": _items})
+
+
+@cache
+def validator(schema_file: str) -> jsonschema.protocols.Validator:
+    """The jsonschema validator (:data:`FastValidator`) of ``schemas/schema_file``, built once."""
+    return FastValidator(load_schema(schema_file))
+
+
+@cache
+def _compiled(schema_file: str) -> jsonschema_rs.Validator:
+    return jsonschema_rs.validator_for(load_schema(schema_file))
+
+
+def accepts(doc: Any, schema_file: str) -> bool:
+    """Whether jsonschema-rs finds ``doc`` valid against ``schemas/schema_file``. True means valid. False means
+    invalid or not decided: it also refuses NaN and infinity, and objects JSON has no type for (numpy scalars), which
+    jsonschema may accept; :func:`first_error` decides those."""
+    try:
+        return _compiled(schema_file).is_valid(doc)
+    except ValueError:  # "Unsupported type": an object that is none of JSON's
+        return False
+
+
+def first_error(doc: Any, schema_file: str) -> jsonschema.ValidationError | None:
+    """The error that jsonschema's ``best_match`` picks among all of ``doc``'s errors against
+    ``schemas/schema_file``, or None when it has none."""
+    return jsonschema.exceptions.best_match(validator(schema_file).iter_errors(doc))
+
+
+def _check(doc: Any, schema_file: str, source: str) -> None:
+    if accepts(doc, schema_file):
+        return
+    err = first_error(doc, schema_file)
+    if err is not None:
+        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
+        raise InputError(f"{source}: {where}: {err.message}")
 
 
 def check_schema(doc: Any, schema_file: str, *, source: str = "<document>") -> None:
     """Raise :class:`InputError` naming ``source`` and the first problem if ``doc`` breaks ``schemas/schema_file``
     (for files of other tools' formats, which carry no leafusd format and version)."""
-    err = _first_error(doc, load_schema(schema_file))
-    if err is not None:
-        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
-        raise InputError(f"{source}: {where}: {err.message}")
+    _check(doc, schema_file, source)
 
 
 def validate(doc: Any, fmt: str, *, source: str = "<document>") -> None:
@@ -60,13 +176,11 @@ def validate(doc: Any, fmt: str, *, source: str = "<document>") -> None:
         raise InputError(
             f"{source}: {fmt} version {doc.get('version')!r} is not supported (this leafusd reads {version})"
         )
-    err = _first_error(doc, load_schema(schema_file))
-    if err is not None:
-        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
-        raise InputError(f"{source}: {where}: {err.message}")
+    _check(doc, schema_file, source)
 
 
 def _reject_nonfinite(obj: Any, path: str = "") -> None:
+    """Raise ValueError naming the first NaN or infinity of ``obj`` (a writer's bug, not the user's input)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         raise ValueError(f"non-finite number at {path or '(top level)'}")
     if isinstance(obj, dict):
@@ -92,6 +206,7 @@ def read(path: str | os.PathLike, fmt: str) -> dict:
         raise InputError(f"{path}: the file is empty")
 
     doc = parse(text, source=path, what=f"a {fmt} file")
+    del text  # as large as the document's numbers: not kept while they are checked and used
     validate(doc, fmt, source=str(path))
     return doc
 
@@ -170,7 +285,10 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 def write(path: str | os.PathLike, doc: dict, fmt: str) -> None:
     """Validate ``doc`` against its schema, then write it atomically."""
-    _reject_nonfinite(doc)
     validate(doc, fmt, source=str(path))
-    text = json.dumps(doc, indent=1, allow_nan=False)
+    try:
+        text = json.dumps(doc, indent=1, allow_nan=False)
+    except ValueError:  # a NaN or infinity: say where (the walk costs nothing on documents without one)
+        _reject_nonfinite(doc)
+        raise
     atomic_write_bytes(path, (text + "\n").encode("utf-8"))

@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..scene import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 from .image import read_rgba
-from .jsonio import load_schema
+from .jsonio import first_error
 
 PACKAGED_SPRITES = Path(__file__).resolve().parent.parent / "data" / "sprites"
 #: The species of a scene that names none (SceneConfig has none: a species needs its sprite read).
@@ -56,8 +56,7 @@ def _where(err: jsonschema.ValidationError) -> str:
 
 def validate_scene(doc: dict, source: str) -> None:
     """Raise InputError naming the key for the first problem of a scene document."""
-    validator = jsonschema.Draft202012Validator(load_schema("scene.schema.json"))
-    err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
+    err = first_error(doc, "scene.schema.json")
     if err is None:
         return
     if err.validator == "additionalProperties":
