@@ -272,7 +272,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     got = jsonio.read(args.features, "leafusd.features")
     want = jsonio.read(args.truth, "leafusd.features")
-    table = summary(got, want)
+    table = summary(got, want, names=(str(args.features), str(args.truth)))
     if not any(v["n"] for k, v in table.items() if k != "tracked"):
         raise InputError(f"{args.features} and {args.truth} share no frame (matched by clip and frame number); "
                          "nothing to compare")

@@ -35,6 +35,8 @@ capture frame; its inverse is kept as ``frames_per_neuron``, the pace at which a
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 
 from . import __version__, som
@@ -58,14 +60,50 @@ def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, floa
 
 
 def check_features(doc: dict, source: str = "features") -> None:
-    """Checks a features document beyond its schema: equal lengths, at least two frames, finite values."""
-    if not doc["sequences"]:
+    """Checks a features document beyond its schema: unique ids, consecutive frames, equal lengths, at least two
+    frames a sequence, finite values.
+
+    Raises
+    ------
+    InputError
+        Naming ``source``, the sequence and the problem (the first broken sequence, in file order).
+    """
+    _columns(doc, source)
+
+
+def _columns(doc: dict, source: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """:func:`check_features`, and each feature of every sequence end to end, converted once.
+
+    Returns
+    -------
+    columns : dict of feature name -> (n,) float64
+        ``FEATURES`` and ``frames`` over all sequences in file order (n frames in all).
+    lengths : (S,) int64
+        The frames of each sequence.
+    """
+    sequences = doc["sequences"]
+    if not sequences:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
-    ids = [s["id"] for s in doc["sequences"]]
+    ids = [s["id"] for s in sequences]
     if len(set(ids)) != len(ids):
         twice = sorted({i for i in ids if ids.count(i) > 1})
         raise InputError(f"{source}: sequence ids must be unique; {', '.join(map(repr, twice[:5]))} appear twice")
-    for s in doc["sequences"]:
+    lengths = np.array([len(s["frames"]) for s in sequences], dtype=np.int64)
+    keys = ("frames", *FEATURES)
+    same = all(len(s[k]) == n for s, n in zip(sequences, lengths.tolist(), strict=True) for k in FEATURES)
+    columns: dict[str, np.ndarray] = {}
+    if same and lengths.min() >= 2:
+        total = int(lengths.sum())
+        columns = {k: np.fromiter(chain.from_iterable(s[k] for s in sequences), dtype=np.float64, count=total)
+                   for k in keys}
+        start = np.cumsum(lengths) - lengths
+        step = np.diff(columns["frames"])
+        step[start[1:] - 1] = 1  # where one sequence ends and the next begins
+        finite = all(np.isfinite(v).all() for v in columns.values())
+        exact = finite and np.abs(columns["frames"]).max() < 2**53  # frame numbers that float64 holds exactly
+        if exact and np.all(step == 1):
+            return columns, lengths
+    for s in sequences:  # something is wrong: find the first broken sequence, in the order of the checks
         n = len(s["frames"])
         if n and list(s["frames"]) != list(range(s["frames"][0], s["frames"][0] + n)):
             raise InputError(f"{source}: sequence {s['id']!r}: its frames are not consecutive, so dx and dy between "
@@ -77,6 +115,7 @@ def check_features(doc: dict, source: str = "features") -> None:
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
         if n < 2:
             raise InputError(f"{source}: sequence {s['id']!r} has {n} frame; a sequence needs at least 2")
+    raise AssertionError("the whole-file check and the per-sequence check disagree")  # pragma: no cover
 
 
 def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -93,15 +132,33 @@ def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     rest : (2,) float64
         The objects' rest size in px: the 95th percentile of l1 and of l2 over all frames (near face-on).
     """
-    rows, seq, time = [], [], []
-    for i, s in enumerate(doc["sequences"]):
-        theta = recentre_theta(s["theta"])
-        rows.append(np.c_[theta, *(s[k] for k in PATTERN_FEATURES[1:])])
-        seq.append(np.full(len(theta), i))
-        time.append(np.linspace(0.0, 1.0, len(theta)))
-    samples = np.concatenate(rows).astype(np.float64)
+    lengths = np.array([len(s["theta"]) for s in doc["sequences"]], dtype=np.int64)
+    total = int(lengths.sum())
+    columns = {k: np.fromiter(chain.from_iterable(s[k] for s in doc["sequences"]), dtype=np.float64, count=total)
+               for k in PATTERN_FEATURES}
+    return _training_matrix(columns, lengths)
+
+
+def _training_matrix(columns: dict[str, np.ndarray], lengths: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`training_matrix` from the columns of :func:`_columns`."""
+    n = int(lengths.sum())
+    ends = np.cumsum(lengths)
+    starts = ends - lengths
+    theta = columns["theta"].copy()
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):  # each sequence by its own mean
+        theta[a:b] = recentre_theta(theta[a:b])
+    samples = np.empty((n, len(PATTERN_FEATURES)), dtype=np.float64)
+    samples[:, 0] = theta
+    for j, k in enumerate(PATTERN_FEATURES[1:], start=1):
+        samples[:, j] = columns[k]
+    seq = np.repeat(np.arange(len(lengths)), lengths)
+    # np.linspace(0, 1, m) per sequence: i * (1 / (m - 1)), the last exactly 1
+    local = np.arange(n) - np.repeat(starts, lengths)
+    time = local * np.repeat(1.0 / np.maximum(lengths - 1, 1), lengths)
+    time[ends[lengths > 1] - 1] = 1.0
     rest = np.percentile(samples[:, 1:3], 95, axis=0)
-    return samples, np.concatenate(seq), np.concatenate(time), rest
+    return samples, seq, time, rest
 
 
 def bmu_steps(weights: np.ndarray, samples: np.ndarray, seq: np.ndarray) -> np.ndarray:
@@ -113,7 +170,10 @@ def bmu_steps(weights: np.ndarray, samples: np.ndarray, seq: np.ndarray) -> np.n
     samples : (m, d) float64, its training frames in time order within each sequence
     seq : (m,) int, the sequence of each frame
     """
-    bmu = np.argmin(((samples[:, None, :] - weights[None]) ** 2).sum(axis=2), axis=1)
+    return _steps(som.best_matching(weights, samples)[0], seq)
+
+
+def _steps(bmu: np.ndarray, seq: np.ndarray) -> np.ndarray:
     same = seq[1:] == seq[:-1]
     return np.diff(bmu)[same]
 
@@ -131,7 +191,11 @@ def orient(weights: np.ndarray, samples: np.ndarray, seq: np.ndarray) -> tuple[n
     direction : float in [-1, 1], the vote after orientation (1: every step runs forward)
     frames_per_neuron : float, capture frames the samples spend per neuron (1 / the mean step length)
     """
-    steps = bmu_steps(weights, samples, seq)
+    return _orient(weights, bmu_steps(weights, samples, seq))
+
+
+def _orient(weights: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """:func:`orient` from the best-matching neuron's steps."""
     local = steps[np.abs(steps) <= max(1, weights.shape[0] // 4)]
     moving = local[local != 0]
     vote = float(np.mean(np.sign(moving))) if moving.size else 0.0
@@ -154,7 +218,7 @@ def learn(
     InputError
         A bad option (named), or a features document that cannot be learned from.
     """
-    check_features(features, source)
+    columns, lengths = _columns(features, source)
     for name, value, low in (("networks", networks, 1), ("neurons", neurons, 2), ("steps", steps, 1),
                              ("subset", subset, 1)):
         if not isinstance(value, int | np.integer) or value < low:
@@ -168,25 +232,30 @@ def learn(
     count = len(features["sequences"])
     if subset > count:
         raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
-    samples, seq, _, rest = training_matrix(features)
+    samples, seq, _, rest = _training_matrix(columns, lengths)
+    del columns
     mean, std = samples.mean(axis=0), samples.std(axis=0)
     std[std == 0] = 1.0  # a constant feature stays constant
     norm = (samples - mean) / std
+    del samples
     rng = np.random.default_rng([seed, 1])  # the SOM kernel draws from its own stream, seeded below
     chosen = [np.sort(rng.choice(count, size=subset, replace=False)) for _ in range(networks)]
-    sets = [np.flatnonzero(np.isin(seq, c)) for c in chosen]
+    starts = np.cumsum(lengths) - lengths
+    # each network's rows: its sequences' frames, in file order
+    sets = [np.concatenate([np.arange(starts[i], starts[i] + lengths[i]) for i in c]) for c in chosen]
     sigmas = (np.full(networks, sigma) if isinstance(sigma, float)
               else rng.uniform(sigma[0], sigma[1], networks))
     weights = som.train_networks(norm, sets, neurons=neurons, steps=steps, alpha0=alpha0, alpha_end=alpha_end,
                                  sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed)
-    qe = som.quantization_error(weights, norm, sets)
     ids = [s["id"] for s in features["sequences"]]
     patterns = []
     for k in range(networks):
-        w, direction, per_neuron = orient(weights[k], norm[sets[k]], seq[sets[k]])
+        bmu, dist2 = som.best_matching(weights[k], norm, sets[k])  # once, for the error and the direction
+        qe = np.sqrt(dist2).sum() / len(dist2)  # som.quantization_error
+        w, direction, per_neuron = _orient(weights[k], _steps(bmu, seq[sets[k]]))
         values = w * std + mean
         rec = {"id": f"pattern_{k:04d}", "sigma": round(float(sigmas[k]), 6), "neurons": neurons,
-               "sources": [ids[i] for i in chosen[k]], "quantization_error": round(float(qe[k]), 6),
+               "sources": [ids[i] for i in chosen[k]], "quantization_error": round(float(qe), 6),
                "direction": round(direction, 6), "frames_per_neuron": round(per_neuron, 6)}
         for j, name in enumerate(DIMS):
             rec[name] = [round(float(v), 4) for v in values[:, j]]

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 C_T, C_R, A_DRAG, B_DRAG, MU1, MU2 = 1.2, np.pi, 1.4, 1.0, 0.2, 0.2
 
@@ -64,6 +63,8 @@ def simulate(
     """Integrate the model from rest-like initial conditions up to ``t_end`` with a dense solution."""
     if inertia <= 0:
         raise ValueError("inertia must be > 0")
+    from scipy.integrate import solve_ivp  # here: 0.15 s to import, and every command's parser imports us
+
     sol = solve_ivp(
         apw_rhs, (0.0, t_end), [u0, v0, omega0, theta0, 0.0, 0.0], args=(inertia,),
         method="DOP853", rtol=rtol, atol=atol, dense_output=True,

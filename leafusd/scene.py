@@ -60,7 +60,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
 from .features import pattern_array, recentre_theta
@@ -273,6 +272,8 @@ def paced(pattern: dict) -> np.ndarray:
     pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
     grid = np.arange(len(a))
     out = np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
+    from scipy.ndimage import gaussian_filter1d  # here: scipy.ndimage takes 0.2 s to import, and the CLI imports us
+
     return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
 
 

@@ -66,6 +66,7 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
 __all__ = [
     "NEIGHBOUR_SHARE",
     "SIGMA_FLOOR",
+    "best_matching",
     "quantization_error",
     "schedule",
     "sigma_schedule",
@@ -411,8 +412,30 @@ if njit is not None:
                             acc[i] += diff * diff
         return w_t
 
+    @njit(cache=True)
+    def _best_matching_kernel(w_t, samples, rows, bmu, dist2):  # pragma: no cover - compiled
+        """For each row r: the neuron nearest to ``samples[rows[r]]`` (first on ties) and its squared distance.
+        ``w_t`` is (d, N), so the inner loop runs along the line and vectorises; each distance is still summed
+        over the dimensions in order, as numpy's ``np.sum(diff * diff, axis=-1)`` sums it."""
+        d, n = w_t.shape
+        acc = np.empty(n)
+        for r in range(rows.shape[0]):
+            s = rows[r]
+            for i in range(n):
+                acc[i] = 0.0
+            for j in range(d):
+                xj = samples[s, j]
+                row = w_t[j]
+                for i in range(n):
+                    diff = xj - row[i]
+                    acc[i] += diff * diff
+            c = _argmin(acc, n)
+            bmu[r] = c
+            dist2[r] = acc[c]
+
 else:  # pragma: no cover
     _train_kernel = None
+    _best_matching_kernel = None
 
 
 def _warn_no_numba() -> None:
@@ -530,6 +553,49 @@ def train_networks_numpy(
     return _train_numpy(*prepared)
 
 
+def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The best-matching neuron of each sample and its squared distance, for one map.
+
+    The distance is computed directly, ``sum_j (x_j - m_ij)**2`` (not as ``|x|^2 - 2 x.m + |m|^2``, which loses
+    digits), with ties to the lowest index. Compiled, it needs no temporary of shape (m, N, d): a map trained on
+    600,000 frames is matched in about 0.1 s.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (N, d), float64
+        One map's neurons.
+    samples : ndarray, shape (n, d), float64
+        Training vectors.
+    rows : ndarray, shape (m,), int, optional
+        The rows of ``samples`` to match (default: all of them, m = n).
+
+    Returns
+    -------
+    bmu : ndarray, shape (m,), int64
+        Index of each row's best-matching neuron.
+    dist2 : ndarray, shape (m,), float64
+        Its squared Euclidean distance.
+    """
+    samples = _check_samples(samples)
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
+    if weights.ndim != 2 or weights.shape[1] != samples.shape[1] or weights.shape[0] == 0:
+        raise ValueError(f"weights must have shape (N, d={samples.shape[1]}); got {weights.shape}")
+    rows = np.arange(samples.shape[0]) if rows is None else _check_sets([rows], samples.shape[0])[0]
+    bmu = np.empty(rows.shape[0], dtype=np.int64)
+    dist2 = np.empty(rows.shape[0], dtype=np.float64)
+    if _best_matching_kernel is not None:
+        _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
+        return bmu, dist2
+    chunk = max(1, 2**22 // weights.size)  # rows per block: bounds the (rows, N, d) temporary
+    for start in range(0, rows.shape[0], chunk):
+        diff = samples[rows[start : start + chunk], None, :] - weights[None, :, :]
+        d2 = np.sum(diff * diff, axis=2)
+        bmu[start : start + chunk] = np.argmin(d2, axis=1)
+        dist2[start : start + chunk] = np.min(d2, axis=1)
+    return bmu, dist2
+
+
 def quantization_error(weights: np.ndarray, samples: np.ndarray, sets: list[np.ndarray]) -> np.ndarray:
     """Mean distance from each network's training vectors to their best-matching neurons.
 
@@ -552,12 +618,5 @@ def quantization_error(weights: np.ndarray, samples: np.ndarray, sets: list[np.n
     weights = np.asarray(weights, dtype=np.float64)
     if weights.ndim != 3 or weights.shape[0] != len(sets) or weights.shape[2] != samples.shape[1]:
         raise ValueError(f"weights must have shape (K={len(sets)}, N, d={samples.shape[1]}); got {weights.shape}")
-    qe = np.empty(len(sets))
-    chunk = max(1, 2**22 // (weights.shape[1] * weights.shape[2]))  # rows per block: bounds the (rows, N, d) temp
-    for k, s in enumerate(sets):
-        total = 0.0
-        for start in range(0, len(s), chunk):
-            diff = samples[s[start : start + chunk], None, :] - weights[k][None, :, :]  # direct, no |a|^2-2ab+|b|^2
-            total += np.sqrt(np.min(np.sum(diff * diff, axis=2), axis=1)).sum()
-        qe[k] = total / len(s)
-    return qe
+    # one sum a set (older versions summed in blocks of 2**22 / (N d) rows: sets as large differ in the last digits)
+    return np.array([np.sqrt(best_matching(weights[k], samples, s)[1]).sum() / len(s) for k, s in enumerate(sets)])

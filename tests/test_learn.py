@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from leafusd import learn, som, synth
+from leafusd.errors import InputError
 from leafusd.exchange import jsonio
+from leafusd.features import recentre_theta
 
 from .conftest import ROOT, run_cli
 
@@ -214,3 +216,53 @@ def test_bad_input_is_named_and_explained(tmp_path, content, args, message):
     assert r.returncode == 2, r.stdout
     assert message in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def _per_sequence_matrix(doc):
+    """training_matrix by its definition, one sequence at a time."""
+    rows = [np.c_[recentre_theta(s["theta"]), *(s[k] for k in learn.PATTERN_FEATURES[1:])] for s in doc["sequences"]]
+    time = [np.linspace(0.0, 1.0, len(s["theta"])) for s in doc["sequences"]]
+    seq = [np.full(len(s["theta"]), i) for i, s in enumerate(doc["sequences"])]
+    return np.concatenate(rows), np.concatenate(seq), np.concatenate(time)
+
+
+def test_training_matrix_is_every_sequence_in_turn():
+    doc = json.loads(MAPLE.read_text())
+    doc["sequences"][2]["theta"] = [v + 540.0 for v in doc["sequences"][2]["theta"]]  # re-centred on its own
+    samples, seq, time, rest = learn.training_matrix(doc)
+    want = _per_sequence_matrix(doc)
+    for got, exp in zip((samples, seq, time), want, strict=True):
+        np.testing.assert_array_equal(got, exp)
+    np.testing.assert_array_equal(rest, np.percentile(want[0][:, 1:3], 95, axis=0))
+
+
+@pytest.mark.parametrize("where, change, message", [
+    (7, {"l2": "short"}, "sequence 'clip_007': l2 has"),
+    (9, {"cy": "nan"}, "sequence 'clip_009': cy holds NaN or inf"),
+    (5, {"frames": "gap"}, "sequence 'clip_005': its frames are not consecutive"),
+    (4, {"frames": "huge"}, "sequence 'clip_004': its frames are not consecutive"),  # beyond float64's integers
+    (3, {"all": "one frame"}, "sequence 'clip_003' has 1 frame"),
+])
+def test_the_first_broken_sequence_is_named(where, change, message):
+    """The whole-file check finds the problem; the message names the first broken sequence in file order, with
+    another broken one after it."""
+    doc = json.loads(MAPLE.read_text())
+    for i in (where, 11):
+        s = doc["sequences"][i]
+        kind = next(iter(change.values()))
+        key = next(iter(change))
+        if kind == "short":
+            s[key] = s[key][:-1]
+        elif kind == "nan":
+            s[key][4] = float("inf")
+        elif kind == "gap":
+            s[key] = s[key][:10] + [f + 1 for f in s[key][10:]]
+        elif kind == "huge":
+            n = len(s[key])  # ..., 2**53 - 1, then 2**53 + 1: a gap that float64 (2**53 + 1 -> 2**53) would hide
+            s[key] = [2**53 - n + 1 + k for k in range(n - 1)] + [2**53 + 1]
+        else:
+            for k in ("frames", *learn.FEATURES, "elongation"):
+                s[k] = s[k][:1]
+    with pytest.raises(InputError) as e:
+        learn.check_features(doc, "f.json")
+    assert str(e.value).startswith(f"f.json: {message}")

@@ -276,3 +276,29 @@ def test_bad_sets_and_samples_raise_value_error(small):
     bad[5, 2] = np.nan
     with pytest.raises(ValueError, match="samples must be finite"):
         som.train_networks(bad, sets, **KW, seed=1)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_best_matching_is_the_nearest_neuron_by_direct_distance(compiled, monkeypatch):
+    """Each row's nearest neuron and squared distance, as numpy computes them directly (bit for bit: the
+    quantization errors and directions written to patterns files depend on the last digits), ties to the
+    lowest index; a subset of rows by ``rows``."""
+    if not compiled:
+        monkeypatch.setattr(som, "_best_matching_kernel", None)
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(5000, D))
+    w = rng.normal(size=(37, D))
+    w[20] = w[7]  # a tie: neuron 7 wins it
+    x[11] = w[7]
+    rows = rng.choice(5000, 900)
+    bmu, dist2 = som.best_matching(w, x, rows)
+    diff = x[rows][:, None, :] - w[None]
+    d2 = np.sum(diff * diff, axis=2)
+    np.testing.assert_array_equal(bmu, np.argmin(d2, axis=1))
+    np.testing.assert_array_equal(dist2, np.min(d2, axis=1))
+    bmu, dist2 = som.best_matching(w, x)
+    assert bmu.shape == (5000,) and bmu[11] == 7 and dist2[11] == 0.0
+    with pytest.raises(ValueError, match=r"weights must have shape \(N, d=5\)"):
+        som.best_matching(w[:, :3], x)
+    with pytest.raises(ValueError, match="out of range for 5000 samples"):
+        som.best_matching(w, x, np.array([0, 5000]))
