@@ -291,7 +291,8 @@ def _train_numpy(samples, weights, rows, alpha, sig_u, group):
 def _train_compiled(samples, weights, rows, alpha, sig_u, group):
     """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line."""
     w_t = np.ascontiguousarray(weights.transpose(0, 2, 1))
-    _train_kernel(samples, w_t, rows, alpha, sig_u, group)
+    # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
+    _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group)
     return np.ascontiguousarray(w_t.transpose(0, 2, 1))
 
 
@@ -342,21 +343,66 @@ if njit is not None:
             c0 = c3
         return c0
 
+    @njit(cache=True, inline="always")
+    def _flushed(v):  # pragma: no cover - compiled
+        return v if v > _TINY else 0.0  # subnormal products are very slow and change nothing
+
+    @njit(cache=True, inline="always")
+    def _fill_table(tab, n, a, q):  # pragma: no cover - compiled
+        """``tab[n - 1 + o] = tab[n - 1 - o] = a * q**(o**2)`` for o = 0 .. n-1, by the exact recurrence
+        h(o + 4) = h(o) * q**(8o + 16) in four interleaved lanes (o = 4m, 4m + 1, 4m + 2, 4m + 3), whose ratios
+        step by q**32. Four independent chains of multiplies, not one: with per-network radii (learn draws one for
+        each network) the table is built K times a step, and one chain of 2N dependent multiplies cost more
+        than the training's update. Agrees with ``a * exp(-o**2 / (2 sigma**2))`` to ~1e-14 relative."""
+        q2 = q * q
+        q4 = q2 * q2
+        q8 = q4 * q4
+        q16 = _flushed(q8 * q8)
+        q32 = _flushed(q16 * q16)
+        v0 = a
+        v1 = _flushed(a * q)
+        v2 = _flushed(a * q4)
+        v3 = _flushed(a * q8 * q)
+        r0 = q16
+        r1 = _flushed(q16 * q8)
+        r2 = q32
+        r3 = _flushed(q32 * q8)
+        for m in range(0, n, 4):
+            tab[n - 1 + m] = v0
+            tab[n - 1 - m] = v0
+            if m + 1 < n:
+                tab[n + m] = v1
+                tab[n - 2 - m] = v1
+            if m + 2 < n:
+                tab[n + 1 + m] = v2
+                tab[n - 3 - m] = v2
+            if m + 3 < n:
+                tab[n + 2 + m] = v3
+                tab[n - 4 - m] = v3
+            v0 = _flushed(v0 * r0)
+            v1 = _flushed(v1 * r1)
+            v2 = _flushed(v2 * r2)
+            v3 = _flushed(v3 * r3)
+            r0 = _flushed(r0 * q32)
+            r1 = _flushed(r1 * q32)
+            r2 = _flushed(r2 * q32)
+            r3 = _flushed(r3 * q32)
+
     @njit(cache=True)
-    def _train_kernel(samples, w_t, rows, alpha, sig_u, group):  # pragma: no cover - compiled
-        """All K networks in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N), float64.
+    def _train_kernel(samples, w_t, rows, alpha, sig_t, group):  # pragma: no cover - compiled
+        """All K networks in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N), float64;
+        ``sig_t`` (T, U) is the radius of each step and sigma group.
 
         ``table[u, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
         step and sigma group, so network k's neighbourhood around winner c is the contiguous slice starting at
-        N - 1 - c. The table is filled by the exact recurrence h(o + 1) = h(o) * q**(2o + 1), q = exp(-1 / (2
-        sigma**2)) (multiplies instead of N calls to exp; agrees with exp to ~1e-14 relative). The pass that
+        N - 1 - c. The table is filled by multiplies instead of N calls to exp (:func:`_fill_table`). The pass that
         updates network k also accumulates its squared distances to the sample of step t + 1 (the same
         arithmetic as a separate pass, one sweep over the weights instead of two). No fastmath: reassociation
         would break run-to-run and kernel-to-reference agreement, and the loops vectorise without it.
         """
         k_nets, d, n = w_t.shape
         steps = rows.shape[0]
-        n_sig = sig_u.shape[0]
+        n_sig = sig_t.shape[1]
         table = np.zeros((n_sig, 2 * n - 1))
         dist2 = np.zeros((k_nets, n))
         for k in range(k_nets):
@@ -371,20 +417,8 @@ if njit is not None:
         for t in range(steps):
             a = alpha[t]
             for u in range(n_sig):
-                sg = sig_u[u, t]
-                inv = 1.0 / (2.0 * sg * sg)
-                tab = table[u]
-                q = np.exp(-inv)
-                q2 = q * q
-                r = q  # q ** (2 * off + 1): the ratio of neighbouring table entries
-                v = a
-                for off in range(n):
-                    if v < _TINY:  # flush: subnormal products are very slow and change nothing
-                        v = 0.0
-                    tab[n - 1 + off] = v
-                    tab[n - 1 - off] = v
-                    v *= r
-                    r = r * q2 if r > _TINY else 0.0
+                sg = sig_t[t, u]
+                _fill_table(table[u], n, a, np.exp(-1.0 / (2.0 * sg * sg)))
             last = t == steps - 1
             for k in range(k_nets):
                 acc = dist2[k]

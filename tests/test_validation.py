@@ -1,9 +1,9 @@
 """The fast schema validation gives jsonschema's own verdict and errors, on good documents and on broken ones.
 
-``jsonio.FastValidator`` checks arrays of plain numbers with numpy; ``jsonio.accepts`` asks the compiled
-jsonschema-rs. Both are held to the plain ``jsonschema.Draft202012Validator`` on many mutated documents: every
-error (path, message, keyword, schema path, in order) and the error that ``best_match`` picks must be the same,
-and a document the compiled validator accepts must have no error at all.
+``jsonio.validator`` is jsonschema with an ``items`` that checks arrays of plain numbers with numpy;
+``jsonio.accepts`` asks the compiled jsonschema-rs. Both are held to the plain ``jsonschema.Draft202012Validator``
+on many mutated documents: every error (path, message, keyword, schema path, in order) and the error that
+``best_match`` picks must be the same, and a document the compiled validator accepts must have no error at all.
 """
 
 from __future__ import annotations

@@ -11,14 +11,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jsonschema
 import jsonschema_rs
 import numpy as np
 
 from ..errors import InputError
 from ..resources import resource_dir
+
+if TYPE_CHECKING:
+    import jsonschema
 
 SCHEMA_DIR = resource_dir("schemas")
 
@@ -45,14 +47,14 @@ def load_schema(name: str) -> dict:
 # - Only for one it refuses (or cannot take, such as NaN or numpy scalars) does jsonschema run, to name the error
 #   exactly as before. Its ``items`` is replaced by one that checks an array of plain numbers in one numpy pass
 #   and descends only into the elements that may break the schema, so its errors (which, their paths, messages
-#   and order) are exactly those of ``jsonschema.Draft202012Validator``, at about a tenth of its time.
+#   and order) are exactly those of ``jsonschema.Draft202012Validator``, at about a tenth of its time. It is
+#   imported only then (0.04 s of every command's start otherwise).
 
 #: Keywords that a "plain numeric" items schema may hold: the checks numpy does, and annotations that check nothing.
 _NUMERIC_CHECKS = frozenset({"type", "minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"})
 _ANNOTATIONS = frozenset({"description", "title", "$comment"})
 #: Integers up to this size are exact in float64, so numpy compares them as Python does.
 _EXACT = 2.0**53
-_plain_items = jsonschema.Draft202012Validator.VALIDATORS["items"]
 _numeric_specs: dict[int, tuple[Any, tuple | None]] = {}
 
 
@@ -108,26 +110,30 @@ def _suspects(values: list, integer: bool, bounds: tuple) -> Any:
     return np.flatnonzero(bad).tolist()
 
 
-def _items(validator, items, instance, schema):
-    """Draft 2020-12 ``items``, with arrays of plain numbers checked by numpy (see above)."""
-    spec = None
-    if type(instance) is list and "prefixItems" not in schema:
-        spec = _numeric_spec(items)
-    if spec is None:
-        yield from _plain_items(validator, items, instance, schema)
-        return
-    for index in _suspects(instance, *spec):
-        yield from validator.descend(instance=instance[index], schema=items, path=index)
+@cache
+def fast_validator_class() -> type:
+    """Draft 2020-12 with the numpy ``items``; it gives the same errors as ``jsonschema.Draft202012Validator``."""
+    import jsonschema
 
+    plain_items = jsonschema.Draft202012Validator.VALIDATORS["items"]
 
-#: Draft 2020-12 with the numpy ``items``; it gives the same errors as ``jsonschema.Draft202012Validator``.
-FastValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": _items})
+    def items(validator, items, instance, schema):
+        spec = None
+        if type(instance) is list and "prefixItems" not in schema:
+            spec = _numeric_spec(items)
+        if spec is None:
+            yield from plain_items(validator, items, instance, schema)
+            return
+        for index in _suspects(instance, *spec):
+            yield from validator.descend(instance=instance[index], schema=items, path=index)
+
+    return jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": items})
 
 
 @cache
 def validator(schema_file: str) -> jsonschema.protocols.Validator:
-    """The jsonschema validator (:data:`FastValidator`) of ``schemas/schema_file``, built once."""
-    return FastValidator(load_schema(schema_file))
+    """The jsonschema validator (:func:`fast_validator_class`) of ``schemas/schema_file``, built once."""
+    return fast_validator_class()(load_schema(schema_file))
 
 
 @cache
@@ -148,7 +154,9 @@ def accepts(doc: Any, schema_file: str) -> bool:
 def first_error(doc: Any, schema_file: str) -> jsonschema.ValidationError | None:
     """The error that jsonschema's ``best_match`` picks among all of ``doc``'s errors against
     ``schemas/schema_file``, or None when it has none."""
-    return jsonschema.exceptions.best_match(validator(schema_file).iter_errors(doc))
+    from jsonschema.exceptions import best_match
+
+    return best_match(validator(schema_file).iter_errors(doc))
 
 
 def _check(doc: Any, schema_file: str, source: str) -> None:

@@ -1,0 +1,140 @@
+"""`leafusd learn` end to end, as a user runs it, against MiniSom 2.3.6 doing the same training.
+
+The job: the sample features (samples/features/maple_small.json, 12 sequences), 200 networks x 80 neurons x
+10,000 steps, learn's defaults otherwise (sigma drawn from 3:15 for each network, alpha 0.5 -> 0.01, three
+sequences a network, seed 0).
+
+- leafusd: `leafusd learn` in a fresh process (bench/timing.py), timed from start to exit: the interpreter,
+  the imports, numba loading its cached kernels, reading and validating the features, training, writing and
+  validating patterns.json. The median of --repeats, after one run that fills numba's cache.
+- MiniSom: the identical training, one network at a time, as bench/learn_speed.py sets it up: the normalised
+  samples and each network's rows are the ones learn hands its kernel (captured from learn.learn in this
+  process), the initial weights, the sample of each step and the alpha and sigma schedules those that
+  leafusd.som draws from them. Timed on --minisom-networks networks and scaled linearly to all of them (MiniSom
+  trains one network at a time, so its time is linear in the networks).
+
+Also printed: where the command's time goes, the kernel alone in this process, that the command wrote the
+patterns learn.learn gives here, and how far MiniSom's weights are from leafusd's. Single-threaded throughout;
+these 2-core machines are noisy, so the load average is printed too.
+
+    python bench/learn_command.py                         # about a minute
+    python bench/learn_command.py --minisom-networks 200  # MiniSom on every network (about 45 s more)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import timing  # noqa: E402
+from learn_speed import train_minisom  # noqa: E402
+
+from leafusd import learn, som  # noqa: E402
+from leafusd.exchange import jsonio  # noqa: E402
+
+FEATURES = timing.ROOT / "samples" / "features" / "maple_small.json"
+PARTS = ("leafusd.cli:main", "leafusd.cli:build_parser", "leafusd.exchange.jsonio:read", "leafusd.learn:learn",
+         "leafusd.som:train_networks", "leafusd.exchange.jsonio:write")
+
+
+def captured_job(features: dict, **options) -> tuple[dict, tuple, dict]:
+    """learn.learn's patterns document, the (samples, sets, keywords) it hands som.train_networks, and the
+    weights that returns."""
+    seen: dict = {}
+    train = som.train_networks
+
+    def spy(samples, sets, **kw):
+        seen["job"] = (samples, sets, kw)
+        seen["weights"] = train(samples, sets, **kw)
+        return seen["weights"]
+
+    som.train_networks = spy
+    try:
+        doc = learn.learn(features, **options)
+    finally:
+        som.train_networks = train
+    return doc, seen["job"], seen["weights"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--networks", type=int, default=200)
+    ap.add_argument("--neurons", type=int, default=80)
+    ap.add_argument("--steps", type=int, default=10_000)
+    ap.add_argument("--repeats", type=int, default=5, help="runs of the command; the median is quoted")
+    ap.add_argument("--minisom-networks", type=int, default=20, help="networks MiniSom is timed on")
+    args = ap.parse_args(argv)
+    k_nets, m_nets = args.networks, min(args.minisom_networks, args.networks)
+    print(f"job: {FEATURES.relative_to(timing.ROOT)}, {k_nets} networks x {args.neurons} neurons x {args.steps} "
+          "steps, learn's defaults otherwise; single thread")
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (2-core machine)")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "patterns.json"
+        cmd = ["learn", str(FEATURES), "-o", str(out), "--networks", str(k_nets), "--neurons", str(args.neurons),
+               "--steps", str(args.steps), "--quiet"]
+        timing.run(cmd, timed=())  # fills numba's cache if it is empty
+        runs = [timing.run(cmd, timed=PARTS + timing.VALIDATION) for _ in range(args.repeats)]
+        written = json.loads(out.read_text())
+    t_cmd = statistics.median(r.wall for r in runs)
+
+    def part(name: str) -> float:
+        return statistics.median(r.spent.get(name, 0.0) for r in runs)
+
+    startup = statistics.median(r.wall - r.spent["leafusd.cli:main"] for r in runs)
+    valid = statistics.median(sum(r.spent.get(t, 0.0) for t in timing.VALIDATION) for r in runs)
+    print(f"leafusd learn, end to end: {t_cmd:.3f} s (median of {len(runs)}: {timing.seconds(runs)})")
+    print(f"  interpreter start and leafusd.cli import {startup:.3f} s; the parser {part('leafusd.cli:build_parser'):.3f}"
+          f" s (imports of the modules whose options it lists); reading the features {part('leafusd.exchange.jsonio:read'):.3f} s;"
+          f" learn {part('leafusd.learn:learn'):.3f} s, of which som.train_networks {part('leafusd.som:train_networks'):.3f} s"
+          f" (numba loading its cached kernels, then the training); writing patterns.json "
+          f"{part('leafusd.exchange.jsonio:write'):.3f} s")
+    print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
+
+    features = jsonio.read(FEATURES, "leafusd.features")
+    options = dict(networks=k_nets, neurons=args.neurons, steps=args.steps, seed=0, source=str(FEATURES))
+    som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load numba
+    doc, (samples, sets, kw), w_fast = captured_job(features, **options)
+    same = {k: v for k, v in written.items() if k != "training"} == {k: v for k, v in doc.items() if k != "training"}
+    print(f"the command wrote the patterns learn.learn gives in this process: {same}")
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        som.train_networks(samples, sets, **kw)
+        times.append(time.perf_counter() - t0)
+    t_kernel = statistics.median(times)
+    print(f"som.train_networks alone, numba loaded (median of 3): {t_kernel:.3f} s")
+
+    prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
+                            kw["sigma_ratio"], kw["seed"])
+    _, init, rows, alpha, sig_u, group = prepared
+    per_net, w_mini = [], []
+    for k in range(m_nets):
+        t0 = time.perf_counter()
+        w_mini.append(train_minisom(samples, init, rows, alpha, sig_u[group[k]], k))
+        per_net.append(time.perf_counter() - t0)
+    t_mini = statistics.median(per_net) * k_nets
+    print(f"MiniSom 2.3.6, one network at a time: {t_mini:.1f} s for {k_nets} networks (timed on {m_nets}, "
+          f"median {statistics.median(per_net) * 1e3:.0f} ms a network, scaled linearly); largest weight difference "
+          f"from leafusd's {np.max(np.abs(w_fast[:m_nets] - np.array(w_mini))):.1e}")
+    ratio = t_mini / t_cmd
+    print(f"speed: `leafusd learn` end to end is {ratio:.0f}x MiniSom (target >= 50); the kernel alone "
+          f"{t_mini / t_kernel:.0f}x")
+    print(f"targets: {'met' if ratio >= 50 and valid / t_cmd <= 0.10 else 'NOT met'}")
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
