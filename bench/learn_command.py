@@ -27,6 +27,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -46,6 +47,16 @@ from leafusd.exchange import jsonio  # noqa: E402
 FEATURES = timing.ROOT / "samples" / "features" / "maple_small.json"
 PARTS = ("leafusd.cli:main", "leafusd.cli:build_parser", "leafusd.exchange.jsonio:read", "leafusd.learn:learn",
          "leafusd.som:train_networks", "leafusd.exchange.jsonio:write")
+FLOOR = ("import time; t = time.perf_counter(); import numpy as np; from leafusd import som; "
+         "som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)")
+
+
+def start_floor() -> float:
+    """Wall time of a fresh process that only starts the kernel: interpreter, numpy, numba, the cached load."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", FLOOR], check=True, cwd=timing.ROOT,
+                   env=dict(os.environ, PYTHONPATH=str(timing.ROOT)))
+    return time.perf_counter() - t0
 
 
 def captured_job(features: dict, **options) -> tuple[dict, tuple, dict]:
@@ -88,19 +99,14 @@ def main(argv: list[str] | None = None) -> int:
         runs = [timing.run(cmd, timed=PARTS + timing.VALIDATION) for _ in range(args.repeats)]
         written = json.loads(out.read_text())
     t_cmd = statistics.median(r.wall for r in runs)
-
-    def part(name: str) -> float:
-        return statistics.median(r.spent.get(name, 0.0) for r in runs)
-
-    startup = statistics.median(r.wall - r.spent["leafusd.cli:main"] for r in runs)
     valid = statistics.median(sum(r.spent.get(t, 0.0) for t in timing.VALIDATION) for r in runs)
+    floor = statistics.median(start_floor() for _ in range(args.repeats))
     print(f"leafusd learn, end to end: {t_cmd:.3f} s (median of {len(runs)}: {timing.seconds(runs)})")
-    print(f"  interpreter start and leafusd.cli import {startup:.3f} s; the parser {part('leafusd.cli:build_parser'):.3f}"
-          f" s (imports of the modules whose options it lists); reading the features {part('leafusd.exchange.jsonio:read'):.3f} s;"
-          f" learn {part('leafusd.learn:learn'):.3f} s, of which som.train_networks {part('leafusd.som:train_networks'):.3f} s"
-          f" (numba loading its cached kernels, then the training); writing patterns.json "
-          f"{part('leafusd.exchange.jsonio:write'):.3f} s")
+    for name in PARTS[1:]:
+        print(f"  {name.split(':')[1]:>14}: {statistics.median(r.spent.get(name, 0.0) for r in runs):.3f} s")
     print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
+    print(f"  a fresh process that imports numpy and leafusd.som and makes one tiny call (numba loading its cached "
+          f"kernels): {floor:.3f} s")
 
     features = jsonio.read(FEATURES, "leafusd.features")
     options = dict(networks=k_nets, neurons=args.neurons, steps=args.steps, seed=0, source=str(FEATURES))
@@ -130,7 +136,11 @@ def main(argv: list[str] | None = None) -> int:
           f"from leafusd's {np.max(np.abs(w_fast[:m_nets] - np.array(w_mini))):.1e}")
     ratio = t_mini / t_cmd
     print(f"speed: `leafusd learn` end to end is {ratio:.0f}x MiniSom (target >= 50); the kernel alone "
-          f"{t_mini / t_kernel:.0f}x")
+          f"{t_mini / t_kernel:.0f}x; the kernel plus the start of a process that runs it "
+          f"{t_mini / (t_kernel + floor):.0f}x")
+    print(f"  the command's time: {floor:.2f} s start and numba's cached load, {t_kernel:.2f} s training, "
+          f"{max(t_cmd - floor - t_kernel, 0.0):.2f} s the rest (the parser's imports, reading, validation, learn's "
+          "numpy work, writing)")
     print(f"targets: {'met' if ratio >= 50 and valid / t_cmd <= 0.10 else 'NOT met'}")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     return 0
