@@ -37,6 +37,9 @@ bench: $(STAMP)
 	$(PY) bench/extract_speed.py
 	$(PY) bench/learn_quality.py
 	$(PY) bench/learn_speed.py
+	$(PY) bench/learn_command.py
+	$(PY) bench/validation_share.py
+	$(PY) bench/big_features.py
 	$(PY) bench/scene_scale.py
 	$(PY) bench/export_usd.py
 	$(PY) bench/export_gltf.py

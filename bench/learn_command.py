@@ -101,7 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     t_cmd = statistics.median(r.wall for r in runs)
     valid = statistics.median(sum(r.spent.get(t, 0.0) for t in timing.VALIDATION) for r in runs)
     floor = statistics.median(start_floor() for _ in range(args.repeats))
-    print(f"leafusd learn, end to end: {t_cmd:.3f} s (median of {len(runs)}: {timing.seconds(runs)})")
+    cpu_cmd = statistics.median(r.cpu for r in runs)
+    print(f"leafusd learn, end to end: {t_cmd:.3f} s (median of {len(runs)}: {timing.seconds(runs)}); "
+          f"{cpu_cmd:.3f} s of CPU")
     for name in PARTS[1:]:
         print(f"  {name.split(':')[1]:>14}: {statistics.median(r.spent.get(name, 0.0) for r in runs):.3f} s")
     print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
@@ -125,16 +127,20 @@ def main(argv: list[str] | None = None) -> int:
     prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
                             kw["sigma_ratio"], kw["seed"])
     _, init, rows, alpha, sig_u, group = prepared
-    per_net, w_mini = [], []
+    per_net, cpu_net, w_mini = [], [], []
     for k in range(m_nets):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         w_mini.append(train_minisom(samples, init, rows, alpha, sig_u[group[k]], k))
         per_net.append(time.perf_counter() - t0)
+        cpu_net.append(time.process_time() - c0)
     t_mini = statistics.median(per_net) * k_nets
+    cpu_mini = statistics.median(cpu_net) * k_nets
     print(f"MiniSom 2.3.6, one network at a time: {t_mini:.1f} s for {k_nets} networks (timed on {m_nets}, "
           f"median {statistics.median(per_net) * 1e3:.0f} ms a network, scaled linearly); largest weight difference "
           f"from leafusd's {np.max(np.abs(w_fast[:m_nets] - np.array(w_mini))):.1e}")
     ratio = t_mini / t_cmd
+    print(f"MiniSom's CPU time: {cpu_mini:.1f} s for {k_nets} networks; by CPU time `leafusd learn` is "
+          f"{cpu_mini / cpu_cmd:.0f}x MiniSom (a busy machine slows both, but not alike)")
     print(f"speed: `leafusd learn` end to end is {ratio:.0f}x MiniSom (target >= 50); the kernel alone "
           f"{t_mini / t_kernel:.0f}x; the kernel plus the start of a process that runs it "
           f"{t_mini / (t_kernel + floor):.0f}x")

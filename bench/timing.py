@@ -60,6 +60,7 @@ DRIVER = textwrap.dedent(
 @dataclass
 class Run:
     wall: float  # s, process start to exit
+    cpu: float  # s of CPU (user and system) the process used: what being descheduled on a busy machine leaves out
     peak_mb: float  # peak resident memory of the process, MB
     spent: dict[str, float] = field(default_factory=dict)  # s in each timed function
     returncode: int = 0
@@ -86,7 +87,8 @@ def run(args: list[str], *, timed: tuple[str, ...] = VALIDATION, cwd: Path = ROO
         text = Path(spent_file.name).read_text()
     if p.returncode != 0:
         raise RuntimeError(f"leafusd {' '.join(args)} exited {p.returncode}: {stderr}")
-    return Run(wall, usage.ru_maxrss / 1024, json.loads(text) if text else {}, p.returncode, stderr)
+    return Run(wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, json.loads(text) if text else {},
+               p.returncode, stderr)
 
 
 def median_run(args: list[str], repeats: int, **kw) -> tuple[Run, list[Run]]:

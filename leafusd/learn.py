@@ -92,6 +92,8 @@ def _columns(doc: dict, source: str) -> tuple[dict[str, np.ndarray], np.ndarray]
     keys = ("frames", *FEATURES)
     same = all(len(s[k]) == n for s, n in zip(sequences, lengths.tolist(), strict=True) for k in FEATURES)
     columns: dict[str, np.ndarray] = {}
+    # The whole file at once; only if something is wrong, the sequences one by one below, for the message. Each
+    # check of that loop has its whole-file form here: one missing here would let its problem through.
     if same and lengths.min() >= 2:
         total = int(lengths.sum())
         columns = {k: np.fromiter(chain.from_iterable(s[k] for s in sequences), dtype=np.float64, count=total)
