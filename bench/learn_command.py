@@ -114,8 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     options = dict(networks=k_nets, neurons=args.neurons, steps=args.steps, seed=0, source=str(FEATURES))
     som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load numba
     doc, (samples, sets, kw), w_fast = captured_job(features, **options)
-    same = {k: v for k, v in written.items() if k != "training"} == {k: v for k, v in doc.items() if k != "training"}
-    print(f"the command wrote the patterns learn.learn gives in this process: {same}")
+    print(f"the command wrote the document learn.learn gives in this process: {written == doc}")
     times = []
     for _ in range(3):
         t0 = time.perf_counter()

@@ -7,14 +7,16 @@ import os
 import tomllib
 from dataclasses import fields
 from pathlib import Path
-
-import jsonschema
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..scene import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 from .image import read_rgba
 from .jsonio import first_error
+
+if TYPE_CHECKING:
+    import jsonschema
 
 PACKAGED_SPRITES = Path(__file__).resolve().parent.parent / "data" / "sprites"
 #: The species of a scene that names none (SceneConfig has none: a species needs its sprite read).
