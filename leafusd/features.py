@@ -14,6 +14,7 @@ import os
 
 import cv2
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
 
@@ -26,6 +27,12 @@ MEASURED = ("cx", "cy", "theta", "l1", "l2", "elongation")
 
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2
+#: The capture frames a pattern may span at its pace, (neurons - 1) x ``frames_per_neuron``: 10 s at 1000 fps. A
+#: fall crosses a camera's view in seconds (the sample patterns span about 60 frames at 125 fps), and the time and
+#: memory of the join search (``scene.prepare_patterns``) grow with it.
+MAX_PATTERN_FRAMES = 10_000
+#: The fewest capture frames a paced pattern may span (a join cross-fades over its frames; see ``scene``).
+MIN_PATTERN_FRAMES = 4
 
 #: Coverage level whose isoline gives the extents l1, l2 of a soft mask: half coverage. Whatever blurs an edge
 #: (pixel area, optics, motion during the exposure, a codec), a symmetric blur leaves the half-coverage point of
@@ -421,14 +428,50 @@ def pattern_array(pattern: dict) -> np.ndarray:
     return np.stack(columns, axis=1)
 
 
+#: Gaussian smoothing (capture frames) of a paced pattern. Neurons are unevenly spaced along a map, so at a constant
+#: pace some steps are abrupt; one frame of smoothing brings them to the smoothness of the samples.
+PACE_SMOOTHING = 1.0
+
+
+def paced(pattern: dict) -> np.ndarray:
+    """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
+    a = pattern_array(pattern)
+    a[:, 0] = recentre_theta(a[:, 0])
+    per_neuron = float(pattern.get("frames_per_neuron", 1.0))
+    pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
+    grid = np.arange(len(a))
+    out = np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
+    return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
+
+
+def paced_length(neurons: int, frames_per_neuron: float) -> int:
+    """The capture frames a pattern of ``neurons`` spans when played at ``frames_per_neuron`` (what
+    :func:`paced` makes of it), without making it."""
+    return len(np.arange(0.0, neurons - 1 + 1e-9, 1.0 / frames_per_neuron))
+
+
 def check_patterns(doc: dict, source: str | os.PathLike) -> dict:
-    """A patterns (or features) document whose every pattern's feature columns have one length; the error names
-    ``source``, the pattern and the lengths."""
+    """A patterns (or features) document whose every pattern's feature columns have one length, whose every
+    pattern spans ``MIN_PATTERN_FRAMES`` to ``MAX_PATTERN_FRAMES`` capture frames at its pace, and whose patterns
+    fall (mean dy > 0, as ``scene.build_tracks`` needs); the error names ``source``, the pattern and the figures."""
     for pattern in doc.get("patterns", doc.get("sequences", [])):
         try:
-            pattern_array(pattern)
+            n = len(pattern_array(pattern))
         except InputError as e:
             raise InputError(f"{source}: {e}") from None
+        if "patterns" not in doc:
+            continue  # a sequence has no pace
+        name, pace = pattern.get("id", "a pattern"), float(pattern.get("frames_per_neuron", 1.0))
+        if (n - 1) * pace > MAX_PATTERN_FRAMES:  # before any array of that length is made
+            raise InputError(f"{source}: {name}: {n} neurons at frames_per_neuron {pace:g} span {(n - 1) * pace:.6g} "
+                             f"capture frames; leafusd plays patterns of up to {MAX_PATTERN_FRAMES} (10 s at 1000 "
+                             "fps)")
+        if (frames := paced_length(n, pace)) < MIN_PATTERN_FRAMES:
+            raise InputError(f"{source}: {name}: {n} neurons at frames_per_neuron {pace:g} span {frames} capture "
+                             f"frames; every pattern must span at least {MIN_PATTERN_FRAMES}")
+    if doc.get("patterns") and np.mean([paced(p)[:, 4].mean() for p in doc["patterns"]]) <= 0:
+        raise InputError(f"{source}: these patterns do not fall (mean dy <= 0), so no chain of them can fill a shot "
+                         "or reach the ground")
     return doc
 
 

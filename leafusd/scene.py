@@ -60,10 +60,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
-from .features import pattern_array, recentre_theta
+from .features import paced
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
@@ -258,22 +257,6 @@ class PatternSet:
     @property
     def lengths(self) -> np.ndarray:
         return np.array([len(s) for s in self.segments])
-
-
-#: Gaussian smoothing (capture frames) of a paced pattern. Neurons are unevenly spaced along a map, so at a constant
-#: pace some steps are abrupt; one frame of smoothing brings them to the smoothness of the samples.
-PACE_SMOOTHING = 1.0
-
-
-def paced(pattern: dict) -> np.ndarray:
-    """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
-    a = pattern_array(pattern)
-    a[:, 0] = recentre_theta(a[:, 0])
-    per_neuron = float(pattern.get("frames_per_neuron", 1.0))
-    pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
-    grid = np.arange(len(a))
-    out = np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
-    return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
 
 
 def prepare_patterns(doc: dict) -> PatternSet:

@@ -32,6 +32,20 @@ def extracted(footage, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def small_export(tmp_path_factory) -> Path:
+    """A small export of the autumn street sample (3 leaves, 0.3 s) as .glb and .gltf (+ .bin, textures/), made
+    with the package's own exporter: valid files to start from."""
+    from leafusd import export
+    from leafusd.exchange import jsonio, scenefile
+
+    out = tmp_path_factory.mktemp("small_export") / "export"
+    patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
+    cfg = scenefile.load_scene(ROOT / "samples" / "scenes" / "autumn_street.toml", leaves=3, duration=0.3)
+    export.export(patterns, cfg, out, formats=["glb", "gltf"], instancing="xform")
+    return out
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     """Run the installed CLI as a user would (a separate process, so exit codes are real)."""
     return subprocess.run([sys.executable, "-m", "leafusd.cli", *args], capture_output=True, text=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -193,3 +194,43 @@ def test_a_reference_manifest_is_confined_to_its_folder(export_dir, tmp_path, en
     found = [f for f in validate.validate(export_dir, reference=ref) if f.check == "reference"]
     assert found and all(f.status == "fail" for f in found)
     assert any("names files outside its folder" in f.detail and entry in f.messages[0] for f in found)
+
+
+# ---------------------------------------------------------------------------------------------- found by test_fuzz.py
+@pytest.mark.parametrize(("uri", "why"), [
+    ("a" * 300, "the OS refuses the name (File name too long)"),  # Path.exists() raised OSError (the example)
+    ("x/" * 3000, "the OS refuses the name (File name too long)"),
+    ("x\x00y.bin", "the OS refuses the name (embedded null byte)"),
+])
+def test_a_uri_that_no_file_can_have_is_refused(folder, uri, why):
+    for kind in ("buffers", "images"):
+        with pytest.raises(InputError, match=re.escape(f"{uri!r} is refused: {why}")):
+            render.read_scene(with_uri(folder, kind, uri))
+
+
+@pytest.mark.parametrize("kind", ["buffers", "images"])
+def test_a_missing_file_inside_is_blamed_on_the_gltf_that_names_it(folder, kind):
+    """The message named the missing buffer's path and not the glTF (found by the fuzzing)."""
+    bad = with_uri(folder, kind, "missing.bin")
+    what = "buffer 0" if kind == "buffers" else "image 0"
+    with pytest.raises(InputError, match=re.escape(f"{bad}: {what} 'missing.bin': cannot read "
+                                                   f"{folder.resolve() / 'missing.bin'} (No such file")):
+        render.read_scene(bad)
+
+
+@pytest.mark.parametrize(("sprite", "message"), [
+    ("a" * 300, "is not a usable file name (File name too long)"),  # is_file() raised OSError (the example)
+    ("x/" * 3000, "... (6000 characters) is not a usable file name (File name too long)"),
+    ("x\\u0000y.png", "is not a usable file name (embedded null byte)"),
+    ("/dev/zero", "'/dev/zero' is not a regular file (a folder, a device or a FIFO)"),
+    ("pipe.png", "'pipe.png' is not a regular file"),
+    (".", "'.' is not a regular file"),
+])
+def test_a_scene_naming_a_sprite_no_file_can_be_is_refused(tmp_path, sprite, message):
+    from leafusd.exchange import scenefile
+
+    os.mkfifo(tmp_path / "pipe.png")  # opening it would block for ever
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'[[species]]\nname = "x"\nsprite = "{sprite}"\n')
+    with pytest.raises(InputError, match=re.escape(f"{scene}: species[0].sprite: ") + ".*" + re.escape(message)):
+        scenefile.load_scene(scene)

@@ -4,9 +4,13 @@ error" (exit 3 is for bugs). The issue's examples, and more of each kind."""
 from __future__ import annotations
 
 import json
+import re
+import shutil
 from pathlib import Path
 
 import pytest
+
+from leafusd.errors import InputError
 
 from .conftest import run_cli
 
@@ -151,3 +155,123 @@ def test_a_missing_input_does_not_lose_the_batch(footage, tmp_path):
     assert "typo.mp4: no such file or folder" in r.stderr and "gone: no such file or folder" in r.stderr
     doc = json.loads(out.read_text())
     assert len(doc["clips"]) == 1 and [x["reason"] for x in doc["rejected"]] == ["no such file or folder"] * 2
+
+
+# ------------------------------------------------------------------------------- found by tests/test_fuzz.py
+def with_token(doc: dict, place, token: str) -> str:
+    """``doc`` as JSON text with ``token`` (a number no Python value writes) at ``place(doc)``'s spot."""
+    place(doc, "zzTOKENzz")
+    return json.dumps(doc).replace('"zzTOKENzz"', token)
+
+
+@pytest.mark.parametrize(("token", "message"), [
+    # numpy made an array of objects of this l2 column, and np.isfinite raised a TypeError (the fuzzing's example)
+    ("-9223372036854777856", "the integer -9223372036854777856 is outside the 64-bit range leafusd reads"),
+    ("18446744073709551616", "the integer 18446744073709551616 is outside the 64-bit range"),
+    ("1" + "0" * 5000, "the integer 100000000000...000000 (5001 characters) is outside the 64-bit range"),
+    ("1e400", "the number 1e400 is too large for a 64-bit float"),  # json reads it as inf, past the NaN check
+    ("-2.5e308", "the number -2.5e308 is too large for a 64-bit float"),
+])
+def test_a_number_that_no_64_bit_type_holds_is_refused(tmp_path, token, message):
+    from leafusd.exchange import jsonio
+
+    bad = tmp_path / "f.json"
+    bad.write_text(with_token(features_doc(), lambda d, v: d["sequences"][1]["l2"].__setitem__(1, v), token))
+    with pytest.raises(InputError, match=re.escape(f"{bad}: {message}")):
+        jsonio.read(bad, "leafusd.features")
+    if token.startswith("-9"):  # as the fuzzing met it: learn and compare
+        refused(run_cli("learn", str(bad), "-o", str(tmp_path / "p.json")), f"{bad}: {message}")
+        refused(run_cli("compare", str(bad), str(bad)), f"{bad}: {message}")
+
+
+def test_the_64_bit_ends_still_read():
+    from leafusd.exchange import jsonio
+
+    doc = jsonio.parse('{"a": 9223372036854775807, "b": -9223372036854775808, "c": 1.7976931348623157e308, '
+                       '"d": 5e-324, "e": 1e-400}', source="x")
+    assert doc == {"a": 2**63 - 1, "b": -(2**63), "c": 1.7976931348623157e308, "d": 5e-324, "e": 0.0}
+
+
+@pytest.mark.parametrize(("toml", "message"), [
+    ("[wind]\nvelocity = " + "[" * 100_000 + "]" * 100_000 + "\n", "its TOML nests arrays or tables too deeply"),
+    ("name = " + "{a=" * 5000 + "1" + "}" * 5000 + "\n", "its TOML nests arrays or tables too deeply"),
+    ("[[species]]\nname = [" + "[" * 2000 + "]" * 2000 + "]\n", "its TOML nests arrays or tables too deeply"),
+    ("seed = 1" + "0" * 5000 + "\n", "not a valid TOML file (Exceeds the limit (4300 digits) for integer string"),
+])
+def test_a_scene_that_tomllib_cannot_follow_is_refused(tmp_path, toml, message):
+    """tomllib raised RecursionError and ValueError, not TOMLDecodeError, for these (found by the fuzzing)."""
+    from leafusd.exchange import scenefile
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(toml)
+    with pytest.raises(InputError, match=re.escape(f"{scene}: {message}")):
+        scenefile.load_scene(scene)
+    if toml.startswith("[wind]"):  # as the CLI meets it
+        refused(run_cli("export", str(PATTERNS), "-o", str(tmp_path / "out"), "--scene", str(scene)),
+                f"{scene}: {message}")
+
+
+def gltf_doc(small_export) -> dict:
+    return json.loads((small_export / "autumn_street.gltf").read_text())
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    # sample() raised an InputError that named no file (the fuzzing's example: interpolation "[]")
+    (lambda d: d["animations"][0]["samplers"][0].__setitem__("interpolation", "[]"),
+     "animation sampler 0: interpolation must be LINEAR, STEP or CUBICSPLINE, not '[]'"),
+    (lambda d: d["animations"][0]["samplers"][1].__setitem__("interpolation", "SMOOTH"),
+     "animation sampler 1: interpolation must be LINEAR, STEP or CUBICSPLINE, not 'SMOOTH'"),
+    # a .gltf's buffer without a uri was called "a GLB without its BIN chunk"
+    (lambda d: d["buffers"][0].pop("uri"), "buffer 0 has no data (and no uri)"),
+    # an image that does not decode named the image, not the glTF that names it
+    (lambda d: d["images"][0].__setitem__("uri", "autumn_street.bin"),
+     "image 0 (autumn_street.bin): not an image (OpenCV cannot decode it)"),
+])
+def test_gltf_errors_name_the_gltf_file(small_export, tmp_path, edit, message):
+    from leafusd import render
+
+    folder = tmp_path / "export"
+    shutil.copytree(small_export, folder)
+    doc = gltf_doc(small_export)
+    edit(doc)
+    (folder / "bad.gltf").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=re.escape(f"{folder / 'bad.gltf'}") + r":? " + re.escape(message)):
+        render.read_scene(folder / "bad.gltf")
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    # JSON Schema's "integer" takes -0.0; check_features' range() then raised TypeError (the fuzzing's example)
+    (lambda d: d["sequences"][0]["frames"].__setitem__(0, -0.0), "sequences/0/frames/0: -0.0 is not of type 'integer'"),
+    (lambda d: d["sequences"][2]["frame_size"].__setitem__(1, 420.0), "sequences/2/frame_size/1: 420.0 is not of type"),
+])
+def test_an_integer_written_as_a_float_is_refused_in_a_json_file(tmp_path, edit, message):
+    doc = features_doc()
+    edit(doc)
+    bad = tmp_path / "f.json"
+    bad.write_text(json.dumps(doc))
+    refused(run_cli("learn", str(bad), "-o", str(tmp_path / "p.json")), f"{bad}: {message}")
+
+
+@pytest.mark.parametrize(("toml", "message"), [
+    ("[layers]\ncount = 2.0\n", "layers.count: 2.0 is not of type 'integer'"),  # np.linspace raised TypeError
+    ("leaves = 3.0\n", "leaves: 3.0 is not of type 'integer'"),
+    ("[wind]\ngusts = -0.0\n", "wind.gusts: -0.0 is not of type 'integer'"),
+])
+def test_an_integer_written_as_a_float_is_refused_in_a_scene(tmp_path, toml, message):
+    from leafusd.exchange import scenefile
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(toml)
+    with pytest.raises(InputError, match=re.escape(f"{scene}: {message}")):
+        scenefile.load_scene(scene)
+
+
+def test_patterns_that_do_not_fall_are_refused_naming_the_file(tmp_path):
+    """build_tracks said "these patterns do not fall" and named no file (the issue; the fuzzing met it too)."""
+    doc = json.loads(PATTERNS.read_text())
+    for p in doc["patterns"]:
+        p["dy"] = [-abs(v) for v in p["dy"]]
+    bad = tmp_path / "rising.json"
+    bad.write_text(json.dumps(doc))
+    refused(run_cli("export", str(bad), "-o", str(tmp_path / "out")),
+            f"{bad}: these patterns do not fall (mean dy <= 0)")

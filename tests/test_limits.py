@@ -4,6 +4,8 @@ the input up front, with the figure, and exit 2."""
 from __future__ import annotations
 
 import json
+import re
+import shutil
 import struct
 import time
 import zlib
@@ -11,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from leafusd import render, scene, synth
+from leafusd import export, render, scene, synth
 from leafusd.errors import InputError
 from leafusd.exchange import image, jsonio, scenefile
+from leafusd.features import check_patterns
 from leafusd.renderscene import MAX_FRAMES
 
 from .conftest import run_cli
@@ -114,3 +117,91 @@ def test_a_gltf_that_claims_too_many_frames_is_refused(tmp_path, frames):
     with pytest.raises(InputError, match=rf"big\.gltf: the glTF file claims {frames} frames"):
         render.read_scene(src / "big.gltf")
     assert time.monotonic() - t < 5
+
+
+# ---------------------------------------------------------------------------------------------- found by test_fuzz.py
+@pytest.mark.parametrize(("frames", "message"), [
+    ("1e400", "scenes[0].extras.leafusd.frames is inf; it must be a whole number of frames"),  # int(inf) raised
+    ("2.5", "scenes[0].extras.leafusd.frames is 2.5; it must be a whole number of frames"),
+    ('"9"', "scenes[0].extras.leafusd.frames is '9'; it must be a whole number of frames"),
+    ("true", "scenes[0].extras.leafusd.frames is True; it must be a whole number of frames"),
+    # within MAX_FRAMES and the 2 GB budget, but past the keys: ~1.8 GB of repeated matrices for a 13 kB file
+    ("500000", "scenes[0].extras.leafusd.frames claims 500000 frames, but its animation's keys end at frame 8 "
+               "(0.266667 s at 30 fps)"),
+    ("10", "scenes[0].extras.leafusd.frames claims 10 frames, but its animation's keys end at frame 8"),
+])
+def test_a_gltf_claims_no_more_frames_than_its_keys_reach(small_export, tmp_path, frames, message):
+    folder = tmp_path / "export"
+    shutil.copytree(small_export, folder)
+    doc = json.loads((folder / "autumn_street.gltf").read_text())
+    doc["scenes"][0]["extras"]["leafusd"]["frames"] = "zzFRAMESzz"
+    (folder / "big.gltf").write_text(json.dumps(doc).replace('"zzFRAMESzz"', frames))
+    t = time.monotonic()
+    with pytest.raises(InputError, match=re.escape(f"{folder / 'big.gltf'}: {message}")):
+        render.read_scene(folder / "big.gltf")
+    assert time.monotonic() - t < 5
+
+
+def test_a_gltf_may_claim_fewer_frames_than_its_keys_reach(small_export, tmp_path):
+    folder = tmp_path / "export"
+    shutil.copytree(small_export, folder)
+    assert render.read_scene(folder / "autumn_street.gltf").frames == 9
+    doc = json.loads((folder / "autumn_street.gltf").read_text())
+    for claim, frames in ((5, 5), (None, 9), (0, 9), (9, 9)):
+        doc["scenes"][0]["extras"]["leafusd"]["frames"] = claim
+        (folder / "f.gltf").write_text(json.dumps(doc))
+        assert render.read_scene(folder / "f.gltf").frames == frames
+
+
+@pytest.mark.parametrize("count", [2**34, 30_000_000, 21_649])
+def test_an_accessor_of_zeros_claims_no_more_elements_than_the_file_has_bytes(small_export, tmp_path, count):
+    """An accessor without a bufferView is zeros: 2**34 of them was a MemoryError, 30 million 720 MB."""
+    folder = tmp_path / "export"
+    shutil.copytree(small_export, folder)
+    doc = json.loads((folder / "autumn_street.gltf").read_text())
+    doc["accessors"][1].pop("bufferView")
+    doc["accessors"][1]["count"] = count
+    bad = folder / "zeros.gltf"
+    bad.write_text(json.dumps(doc))
+    size = bad.stat().st_size
+    assert count > size
+    with pytest.raises(InputError, match=re.escape(f"{bad}: accessor 1 claims {count} elements of zeros (it has no "
+                                                   f"bufferView), more than the file's {size} bytes")):
+        render.read_scene(bad)
+    doc["accessors"][1]["count"] = 4  # as many as the card's corners: it reads, the card flat at the origin
+    bad.write_text(json.dumps(doc))
+    assert len(render.read_scene(bad).cards) == 7
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    # paced to 4e18 capture frames: np.arange raised ValueError or MemoryError in build_tracks (the fuzzing's example)
+    (lambda d: d["patterns"][3].__setitem__("frames_per_neuron", 5.8570096333485496e16),
+     f"pattern_0003: 70 neurons at frames_per_neuron 5.85701e+16 span {69 * 5.8570096333485496e16:.6g} capture "
+     "frames; leafusd plays patterns of up to 10000 (10 s at 1000 fps)"),
+    (lambda d: d["patterns"][0].__setitem__("frames_per_neuron", 145.0),
+     "pattern_0000: 70 neurons at frames_per_neuron 145 span 10005 capture frames; leafusd plays patterns of up "
+     "to 10000"),
+    (lambda d: d["patterns"][7].__setitem__("frames_per_neuron", 1e-300),
+     "pattern_0007: 70 neurons at frames_per_neuron 1e-300 span 1 capture frames; every pattern must span at "
+     "least 4"),
+    # capture fps 1e9: a 0.5 s shot drew chains of 10^8 joins (MemoryError)
+    (lambda d: d.__setitem__("fps", 1e9), "fps: 1000000000.0 is greater than the maximum of 100000"),
+])
+def test_a_pattern_plays_within_its_limits(tmp_path, edit, message):
+    doc = json.loads(PATTERNS.read_text())
+    edit(doc)
+    bad = tmp_path / "p.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=re.escape(f"{bad}: {message}")):
+        export.load_input(bad)
+    if "pattern_0003" in message:  # as the CLI meets it
+        r = run_cli("export", str(bad), "-o", str(tmp_path / "out"))
+        assert r.returncode == 2 and f"{bad}: pattern_0003: 70 neurons" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_pattern_at_the_span_limit_plays(tmp_path):
+    doc = json.loads(PATTERNS.read_text())
+    doc["patterns"] = doc["patterns"][:4]
+    doc["patterns"][0]["frames_per_neuron"] = 10_000 / 69  # 70 neurons: exactly MAX_PATTERN_FRAMES
+    tracks = scene.build_tracks(check_patterns(doc, "p.json"), scenefile.load_scene(None, leaves=2, duration=0.5))
+    assert tracks.position.shape == (2, 15, 3)

@@ -29,11 +29,14 @@ def outside(folder: str | os.PathLike, reference: str) -> str | None:
     if os.path.isabs(path) or re.match(r"^[A-Za-z]:[\\/]", path) or path.startswith("\\"):
         return "it is an absolute path"
     root = Path(folder).resolve()
-    target = (root / path).resolve()
-    if not target.is_relative_to(root):
-        return f"it resolves outside {root}"
-    if target.exists() and not target.is_file():
-        return "it is not a regular file"
+    try:
+        target = (root / path).resolve()
+        if not target.is_relative_to(root):
+            return f"it resolves outside {root}"
+        if target.exists() and not target.is_file():
+            return "it is not a regular file"
+    except (OSError, ValueError) as e:  # a name no file can have: too long (ENAMETOOLONG), a NUL byte
+        return f"the OS refuses the name ({getattr(e, 'strerror', None) or e})"
     return None
 
 
@@ -66,5 +69,5 @@ def read_inside(folder: str | os.PathLike, reference: str, *, named_by: str | os
             raise InputError(f"{named_by}: {what} {reference!r} holds {size} bytes, more than the {limit} it "
                              "declares")
         return path.read_bytes()
-    except OSError as e:
-        raise InputError(f"{path}: cannot read {what} ({e.strerror})") from None
+    except OSError as e:  # the file at fault is the one that names it
+        raise InputError(f"{named_by}: {what} {reference!r}: cannot read {path} ({e.strerror})") from None

@@ -57,7 +57,8 @@ class _Reader:
             if buf.uri is None:
                 data = self.doc.binary_blob()
                 if data is None:
-                    raise InputError(f"{self.path}: buffer {index} has no data (a GLB without its BIN chunk)")
+                    raise InputError(f"{self.path}: buffer {index} has no data (" + (
+                        "a GLB without its BIN chunk)" if self.path.suffix.lower() == ".glb" else "and no uri)"))
             elif buf.uri.startswith("data:"):
                 data = self.doc.decode_data_uri(buf.uri)
             else:  # a file beside the asset, never outside its folder, and no larger than it says (+ padding)
@@ -77,7 +78,10 @@ class _Reader:
         acc = self.doc.accessors[index]
         n = _WIDTH[acc.type]
         dtype = np.dtype(_COMPONENTS[acc.componentType])
-        if acc.bufferView is None:
+        if acc.bufferView is None:  # zeros, which the file does not hold: no more of them than it has bytes
+            if acc.count > self.path.stat().st_size:
+                raise InputError(f"{self.path}: accessor {index} claims {acc.count} elements of zeros (it has no "
+                                 f"bufferView), more than the file's {self.path.stat().st_size} bytes")
             return np.zeros((acc.count, n))
         v = self.doc.bufferViews[acc.bufferView]
         data = self.buffer(v.buffer)
@@ -100,7 +104,7 @@ class _Reader:
         elif im.uri:
             data = read_inside(self.path.parent, im.uri, named_by=self.path, what=f"image {index}",
                                limit=MAX_IMAGE_BYTES, allow_outside=self.allow_outside)
-            where = str(self.path.parent / im.uri)
+            where = f"{self.path} image {index} ({im.uri})"
         else:
             raise InputError(f"{self.path}: image {index} has neither data nor a URI")
         return image.decode_rgba(data, where)
@@ -175,7 +179,8 @@ def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
 def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> RenderScene:
     """A glTF file as a :class:`~leafusd.renderscene.RenderScene`: every mesh primitive as a textured card with
     its world matrix at each output frame (the first animation, sampled in numpy), and the first camera, at the
-    file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``. A buffer or
+    file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``, over the frames
+    its animation's keys reach (``extras.leafusd.frames`` may say fewer, not more). A buffer or
     image URI must name a regular file inside the file's folder (:mod:`leafusd.exchange.confine`), unless
     ``allow_outside``.
 
@@ -187,7 +192,7 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
     """
     try:
         return _read_render_scene(Path(path), allow_outside=allow_outside)
-    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as e:
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError, ArithmeticError) as e:
         raise InputError(f"{path}: not a well-formed glTF file ({type(e).__name__}: {e})") from None
 
 
@@ -208,9 +213,18 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
         end = max(float(r.accessor(s.input)[:, 0].max()) for s in anim.samplers)
     if not np.isfinite(end):
         raise InputError(f"{path}: an animation's key times are not finite")
-    claimed = meta.get("frames") or min(round(end * fps) + 1, MAX_FRAMES + 1)
+    # the frames the keys reach (one past MAX_FRAMES stands for any more, refused below)
+    span = MAX_FRAMES + 1 if end * fps > MAX_FRAMES else max(1, round(end * fps) + 1)
+    claimed = meta.get("frames") or span
+    if isinstance(claimed, bool) or not isinstance(claimed, int | float) or (isinstance(claimed, float)
+                                                                             and not claimed.is_integer()):
+        raise InputError(f"{path}: scenes[0].extras.leafusd.frames is {claimed!r}; it must be a whole number of "
+                         "frames")
     builder = SceneBuilder(path, kind="glTF file")
     frames = builder.check_frames(int(claimed))
+    if frames > span:  # frames past the last key would repeat it: memory spent on what the file does not hold
+        raise InputError(f"{path}: scenes[0].extras.leafusd.frames claims {frames} frames, but its animation's keys "
+                         f"end at frame {span - 1} ({end:g} s at {fps:g} fps)")
     builder.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
     times = np.arange(frames) / fps
 
@@ -231,6 +245,9 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
             if target.node is None or target.path not in ("translation", "rotation", "scale"):
                 continue  # weights and extensions are not drawn
             smp = anim.samplers[ch.sampler]
+            if smp.interpolation not in (None, "LINEAR", "STEP", "CUBICSPLINE"):
+                raise InputError(f"{path}: animation sampler {ch.sampler}: interpolation must be LINEAR, STEP or "
+                                 f"CUBICSPLINE, not {smp.interpolation!r}")
             values = sample(times, r.accessor(smp.input)[:, 0], r.accessor(smp.output), smp.interpolation,
                             rotation=target.path == "rotation")
             animated.setdefault(target.node, {})[target.path] = values

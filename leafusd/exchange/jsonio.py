@@ -29,6 +29,17 @@ FORMATS = {
 }
 
 
+def _is_integer(checker, value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+#: Draft 2020-12, except that an "integer" is an integer: the standard also takes 1.0 and -0.0, which leafusd would
+#: then use as counts and indices (``range(-0.0, ...)``, ``np.linspace(..., 2.0)`` raise TypeError).
+Validator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine("integer", _is_integer))
+
+
 @cache
 def load_schema(name: str) -> dict:
     path = SCHEMA_DIR / name
@@ -37,7 +48,7 @@ def load_schema(name: str) -> dict:
 
 
 def _first_error(doc: Any, schema: dict) -> jsonschema.ValidationError | None:
-    validator = jsonschema.Draft202012Validator(schema)
+    validator = Validator(schema)
     return jsonschema.exceptions.best_match(validator.iter_errors(doc))
 
 
@@ -97,14 +108,28 @@ def read(path: str | os.PathLike, fmt: str) -> dict:
 
 
 def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file") -> dict:
-    """JSON text as a dict, refused (InputError naming ``source``) when it is not JSON, holds NaN or Infinity,
-    nests deeper than the parser can follow, or is valid JSON that is not an object."""
+    """JSON text as a dict, refused (InputError naming ``source``) when it is not JSON, holds NaN or Infinity or a
+    number that no 64-bit integer or float holds, nests deeper than the parser can follow, or is valid JSON that is
+    not an object."""
 
     def no_constants(name: str) -> float:
         raise InputError(f"{source}: contains {name}, which is not a valid number here")
 
+    def int64(digits: str) -> int:
+        # numpy holds no wider integer (a list with one becomes an array of objects); the length test comes first
+        # because Python refuses to convert over 4300 digits
+        if len(digits) > 20 or not -(2**63) <= int(digits) < 2**63:
+            raise InputError(f"{source}: the integer {_short(digits)} is outside the 64-bit range leafusd reads")
+        return int(digits)
+
+    def finite(digits: str) -> float:
+        value = float(digits)
+        if not math.isfinite(value):  # 1e400 reads as inf
+            raise InputError(f"{source}: the number {_short(digits)} is too large for a 64-bit float")
+        return value
+
     try:
-        doc = json.loads(text, parse_constant=no_constants)
+        doc = json.loads(text, parse_constant=no_constants, parse_int=int64, parse_float=finite)
     except json.JSONDecodeError as e:
         raise InputError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
     except RecursionError:
@@ -112,6 +137,10 @@ def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file")
     if not isinstance(doc, dict):
         raise InputError(f"{source}: valid JSON, but a {type(doc).__name__}, not an object: not {what}")
     return doc
+
+
+def _short(digits: str) -> str:
+    return digits if len(digits) <= 24 else f"{digits[:12]}...{digits[-6:]} ({len(digits)} characters)"
 
 
 def _umask_mode() -> int:

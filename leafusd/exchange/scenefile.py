@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..scene import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 from .image import read_rgba
-from .jsonio import load_schema
+from .jsonio import Validator, load_schema
 
 PACKAGED_SPRITES = Path(__file__).resolve().parent.parent / "data" / "sprites"
 #: The species of a scene that names none (SceneConfig has none: a species needs its sprite read).
@@ -56,7 +56,7 @@ def _where(err: jsonschema.ValidationError) -> str:
 
 def validate_scene(doc: dict, source: str) -> None:
     """Raise InputError naming the key for the first problem of a scene document."""
-    validator = jsonschema.Draft202012Validator(load_schema("scene.schema.json"))
+    validator = Validator(load_schema("scene.schema.json"))  # an integer key takes no 2.0
     err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if err is None:
         return
@@ -90,6 +90,10 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
             raise InputError(f"{p}: no such scene file") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise InputError(f"{p}: not a valid TOML file ({e})") from None
+        except RecursionError:  # tomllib's parser recurses into each nested array and inline table
+            raise InputError(f"{p}: its TOML nests arrays or tables too deeply to read") from None
+        except ValueError as e:  # tomllib's int() of a number over Python's 4300-digit limit
+            raise InputError(f"{p}: not a valid TOML file ({str(e).split(';')[0]})") from None
         base = p.resolve().parent
     validate_scene(doc, source)
     for key, value in overrides.items():
@@ -158,7 +162,17 @@ def _species(base: Path, sp: dict, i: int, source: str) -> Species:
 
 
 def _existing(base: Path, value: str, key: str, source: str) -> Path:
-    p = (base / value).resolve()
-    if not p.is_file():
-        raise InputError(f"{source}: {key}: no such file {value!r} (looked in {base})")
+    """The regular file ``value`` names (relative to ``base``); refused naming ``key`` when there is none, when it
+    is a device, FIFO or folder, or when the OS refuses the name itself (too long, a NUL byte)."""
+    shown = repr(value) if len(value) <= 80 else f"{value[:40]!r}... ({len(value)} characters)"
+    try:
+        p = (base / value).resolve()
+        kind = "file" if p.is_file() else "other" if p.exists() else None
+    except (OSError, ValueError) as e:  # ENAMETOOLONG, a NUL byte: no file can have that name
+        raise InputError(f"{source}: {key}: {shown} is not a usable file name ({getattr(e, 'strerror', None) or e})"
+                         ) from None
+    if kind is None:
+        raise InputError(f"{source}: {key}: no such file {shown} (looked in {base})")
+    if kind == "other":
+        raise InputError(f"{source}: {key}: {shown} is not a regular file (a folder, a device or a FIFO)")
     return p
