@@ -269,9 +269,10 @@ def cmd_extract(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from .evaluate import summary
     from .exchange import jsonio
+    from .features import check_sequences
 
-    got = jsonio.read(args.features, "leafusd.features")
-    want = jsonio.read(args.truth, "leafusd.features")
+    got = check_sequences(jsonio.read(args.features, "leafusd.features"), args.features)
+    want = check_sequences(jsonio.read(args.truth, "leafusd.features"), args.truth)
     table = summary(got, want)
     if not any(v["n"] for k, v in table.items() if k != "tracked"):
         raise InputError(f"{args.features} and {args.truth} share no frame (matched by clip and frame number); "

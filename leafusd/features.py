@@ -11,6 +11,7 @@ that axis that holds the region, along and across it). ``dx, dy`` are backward d
 from __future__ import annotations
 
 import os
+from collections import Counter
 
 import cv2
 import numpy as np
@@ -416,6 +417,28 @@ def alpha_features(
         "l1": l1, "l2": l2, "area": float(m00), "elongation": elongation(mu20, mu11, mu02),
         "edge_sigma": sigma, "box_cx": float(box[0] + origin[0]), "box_cy": float(box[1] + origin[1]),
     }
+
+
+def check_sequences(doc: dict, source: str | os.PathLike) -> dict:
+    """A features document beyond its schema, as every command that reads one needs it: unique sequence ids,
+    consecutive frames, and every per-frame column (``FEATURES``, and ``elongation`` when given) as long as the
+    frames and finite. The error names ``source`` and the sequence."""
+    ids = Counter(s["id"] for s in doc["sequences"])
+    if twice := sorted(i for i, k in ids.items() if k > 1):
+        raise InputError(f"{source}: sequence ids must be unique; {', '.join(map(repr, twice[:5]))} appear twice")
+    for s in doc["sequences"]:
+        n = len(s["frames"])
+        if n and list(s["frames"]) != list(range(s["frames"][0], s["frames"][0] + n)):
+            raise InputError(f"{source}: sequence {s['id']!r}: its frames are not consecutive, so dx and dy between "
+                             "them are not one frame's motion")
+        for k in (*FEATURES, "elongation"):
+            if k not in s:  # the schema requires the others
+                continue
+            if len(s[k]) != n:
+                raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
+            if not np.all(np.isfinite(s[k])):
+                raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
+    return doc
 
 
 def pattern_array(pattern: dict) -> np.ndarray:

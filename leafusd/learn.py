@@ -39,7 +39,7 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
-from .features import FEATURES, PATTERN_FEATURES, recentre_theta
+from .features import PATTERN_FEATURES, check_sequences, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 
 DIMS = PATTERN_FEATURES
@@ -58,24 +58,14 @@ def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, floa
 
 
 def check_features(doc: dict, source: str = "features") -> None:
-    """Checks a features document beyond its schema: equal lengths, at least two frames, finite values."""
+    """Checks a features document beyond its schema: :func:`~leafusd.features.check_sequences` (unique ids,
+    consecutive frames, equal lengths, finite values), and something to learn from: sequences of two frames or
+    more."""
     if not doc["sequences"]:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
-    ids = [s["id"] for s in doc["sequences"]]
-    if len(set(ids)) != len(ids):
-        twice = sorted({i for i in ids if ids.count(i) > 1})
-        raise InputError(f"{source}: sequence ids must be unique; {', '.join(map(repr, twice[:5]))} appear twice")
+    check_sequences(doc, source)
     for s in doc["sequences"]:
-        n = len(s["frames"])
-        if n and list(s["frames"]) != list(range(s["frames"][0], s["frames"][0] + n)):
-            raise InputError(f"{source}: sequence {s['id']!r}: its frames are not consecutive, so dx and dy between "
-                             "them are not one frame's motion")
-        for k in FEATURES:
-            if len(s[k]) != n:
-                raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
-            if not np.all(np.isfinite(s[k])):
-                raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
-        if n < 2:
+        if (n := len(s["frames"])) < 2:
             raise InputError(f"{source}: sequence {s['id']!r} has {n} frame; a sequence needs at least 2")
 
 

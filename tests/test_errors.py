@@ -275,3 +275,16 @@ def test_patterns_that_do_not_fall_are_refused_naming_the_file(tmp_path):
     bad.write_text(json.dumps(doc))
     refused(run_cli("export", str(bad), "-o", str(tmp_path / "out")),
             f"{bad}: these patterns do not fall (mean dy <= 0)")
+
+
+@pytest.mark.parametrize(("key", "cut"), [("cx", 3), ("elongation", 3), ("dy", 1)])
+def test_compare_refuses_columns_of_unequal_length(tmp_path, key, cut):
+    """compare raised IndexError (exit 3) on these; learn let a short elongation through (found by the fuzzing)."""
+    doc = features_doc()
+    doc["sequences"][0][key] = doc["sequences"][0][key][:-cut]
+    bad = tmp_path / "f.json"
+    bad.write_text(json.dumps(doc))
+    message = f"{bad}: sequence 'clip_000': {key} has {68 - cut} values for 68 frames"
+    refused(run_cli("compare", str(bad), str(ROOT / "samples" / "features" / "maple_small.json")), message)
+    refused(run_cli("compare", str(ROOT / "samples" / "features" / "maple_small.json"), str(bad)), message)
+    refused(run_cli("learn", str(bad), "-o", str(tmp_path / "p.json")), message)

@@ -43,7 +43,7 @@ from typing import Any
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
 import leafusd
@@ -51,6 +51,7 @@ from leafusd import evaluate, learn, render, scene
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio, scenefile
 from leafusd.export import load_input
+from leafusd.features import check_sequences
 from leafusd.resources import resource_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,9 +70,7 @@ MEMORY = 500 * 2**20
 FUZZ = settings(derandomize=True, database=None, deadline=DEADLINE, max_examples=60,
                 # no explain phase: it re-runs the failing example under sys.settrace, which makes a read of pygltflib
                 # take minutes and report a hang instead of the failure
-                phases=[Phase.explicit, Phase.generate, Phase.shrink],
-                # data_too_large: a draw of 20,000 array elements is a mutation we want, not a generator's mistake
-                suppress_health_check=[HealthCheck.data_too_large])
+                phases=[Phase.explicit, Phase.generate, Phase.shrink])  # no health check needs suppressing
 
 
 def fuzz(examples: int) -> settings:
@@ -436,17 +435,25 @@ def write(path: Path, data: bytes) -> Path:
 
 # ---------------------------------------------------------------------------------------------- features, patterns
 def read_features(path: Path) -> dict:
-    """As ``leafusd learn`` and ``leafusd compare`` read a features file."""
-    return jsonio.read(path, "leafusd.features")
+    """As ``leafusd compare`` reads a features file (``leafusd learn`` reads it with jsonio.read alone, and its
+    learn() makes the same checks and more)."""
+    return check_sequences(jsonio.read(path, "leafusd.features"), path)
 
 
 def use_features(doc: dict) -> None:
-    """What ``learn`` and ``compare`` do next: a tiny learn, and compare's table."""
-    learn.learn(doc, networks=1, neurons=2, steps=2, subset=1)
-    evaluate.summary(doc, doc)
+    """What ``learn`` and ``compare`` do next, each on its own: a tiny learn, and compare's table."""
+    refused = []
+    for step in (lambda: learn.learn(doc, networks=1, neurons=2, steps=2, subset=1),
+                 lambda: evaluate.summary(doc, doc)):
+        try:
+            step()
+        except InputError as e:  # learn refuses what it cannot learn from; compare must still not crash on it
+            refused.append(e)
+    if refused:
+        raise refused[0]
 
 
-@fuzz(60)
+@fuzz(150)
 @given(data=st.data())
 def test_the_features_reader_loads_or_refuses_a_mutated_file(tree, data):
     seed = json.loads((tree / "features" / "maple_small.json").read_text())
@@ -459,7 +466,7 @@ def test_the_features_reader_loads_or_refuses_a_mutated_file(tree, data):
     read_or_refuse(read_features, path, path.parent, use=use_features)
 
 
-@fuzz(60)
+@fuzz(150)
 @given(data=st.data())
 def test_the_patterns_reader_loads_or_refuses_a_mutated_file(tree, tiny_scene, data):
     seed = json.loads((tree / "patterns" / "maple.json").read_text())
@@ -511,7 +518,7 @@ def scene_files(path: Path) -> list[str]:
     return found
 
 
-@fuzz(80)
+@fuzz(250)
 @given(data=st.data())
 def test_the_scene_reader_loads_or_refuses_a_mutated_file(tree, data):
     name = data.draw(st.sampled_from(["autumn_street", "cherry_blossom"]), "scene")
@@ -578,7 +585,8 @@ def read_gltf(path: Path):
     return render.read_scene(path)
 
 
-@fuzz(100)
+@pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
+@fuzz(250)
 @given(data=st.data())
 def test_the_gltf_reader_loads_or_refuses_a_mutated_gltf(tree, data):
     folder = tree / "export"
@@ -604,7 +612,8 @@ def glb(json_chunk: bytes, bin_chunk: bytes) -> bytes:
     return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
 
 
-@fuzz(60)
+@pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
+@fuzz(150)
 @given(data=st.data())
 def test_the_gltf_reader_loads_or_refuses_a_glb_with_a_mutated_json_chunk(tree, data):
     folder = tree / "export"
@@ -615,7 +624,8 @@ def test_the_gltf_reader_loads_or_refuses_a_glb_with_a_mutated_json_chunk(tree, 
     read_or_refuse(read_gltf, path, folder)
 
 
-@fuzz(80)
+@pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
+@fuzz(200)
 @given(data=st.data())
 def test_the_gltf_reader_loads_or_refuses_a_glb_with_damaged_bytes(tree, data):
     folder = tree / "export"
