@@ -29,7 +29,7 @@ MEASURED = ("cx", "cy", "theta", "l1", "l2", "elongation")
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2
 #: The capture frames a pattern may span at its pace, (neurons - 1) x ``frames_per_neuron``: 10 s at 1000 fps. A
-#: fall crosses a camera's view in seconds (the sample patterns span about 60 frames at 125 fps), and the time and
+#: fall crosses a camera's view in seconds (the sample patterns span 35 to 116 frames at 125 fps), and the time and
 #: memory of the join search (``scene.prepare_patterns``) grow with it.
 MAX_PATTERN_FRAMES = 10_000
 #: The fewest capture frames a paced pattern may span (a join cross-fades over its frames; see ``scene``).

@@ -204,8 +204,10 @@ def test_a_reference_manifest_is_confined_to_its_folder(export_dir, tmp_path, en
 ])
 def test_a_uri_that_no_file_can_have_is_refused(folder, uri, why):
     for kind in ("buffers", "images"):
-        with pytest.raises(InputError, match=re.escape(f"{uri!r} is refused: {why}")):
-            render.read_scene(with_uri(folder, kind, uri))
+        for allow_outside in (False, True):  # allowed outside, a name must still be one
+            with pytest.raises(InputError, match=re.escape(f"{uri!r} is refused: {why}")):
+                render.read_scene(with_uri(folder, kind, uri), allow_outside=allow_outside)
+        assert any(why in m for m in gltf_read.outside_references(folder / "bad.gltf"))  # what validate reports
 
 
 @pytest.mark.parametrize("kind", ["buffers", "images"])

@@ -16,8 +16,8 @@ The bounds, each applied to one read (:func:`guarded`):
   collected) is reused first, so the bound is loose by that much. Unlike ``tracemalloc`` it sees what C code
   allocates (OpenCV, Pillow) and costs nothing, where tracemalloc made each read five times slower; and a
   runaway allocation never takes the shared machine's memory;
-- confinement: an audit hook (``sys.addaudithook``, events ``open``, ``os.listdir``, ``os.scandir``) refuses, and
-  records, every path outside the file's folder other than Python's and leafusd's own files (the schemas). It sees
+- confinement: an audit hook (``sys.addaudithook``, events ``open``, ``os.listdir``, ``os.scandir``) refuses
+  every path outside the file's folder other than Python's and leafusd's own files (the schemas). It sees
   what Python opens: the readers under test open files only through Python (Pillow reads an image's header before
   OpenCV decodes it). A scene names its sprites and background as the user's own paths (the samples reach
   ``../sprites``), so a scene read may also open the regular files the scene itself names, and nothing else.
@@ -57,12 +57,12 @@ from leafusd.resources import resource_dir
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
 
-#: Per example. The reads of the seed files take 5 to 100 ms here (2 shared cores, tracemalloc on): 3 s is far
-#: above an honest read and far below a hang.
+#: Per example. A mutated file's read takes 2 to 40 ms on average here and 0.35 s at most (2 shared cores), so 3 s
+#: is far above an honest read and far below a hang.
 DEADLINE = timedelta(seconds=3)
 #: Wall-clock seconds after which a read is stopped as a hang (a read blocked in open() never meets the deadline).
 HANG = 20.0
-#: The address space a read may add. The seed files are under 1 MB and their reads peak under 40 MB (measured
+#: The address space a read may add. The seed files are under 1 MB and their reads peak under 10 MB (measured
 #: with tracemalloc); a mutated copy is at most a few MB, so 500 MB is far above an honest read of any of them and
 #: far below the 2 GB that leafusd lets a large file's matrices take.
 MEMORY = 500 * 2**20
@@ -91,7 +91,7 @@ class OutsideRead(BaseException):
 
 _ALLOWED = sorted({Path(p).resolve() for p in (sys.prefix, sys.base_prefix, sys.exec_prefix,
                                                Path(leafusd.__file__).parent, resource_dir("schemas"))})
-_watch: dict | None = None  # while a guarded read runs: {"roots": [...], "files": {...}, "seen": [...]}
+_watch: dict | None = None  # while a guarded read runs: {"roots": [folders], "files": {files}} it may open
 
 
 def _inside(real: str, roots) -> bool:
@@ -110,12 +110,10 @@ def _audit(event: str, args: tuple) -> None:
         real = os.path.realpath(name)
     except (ValueError, TypeError, OSError):
         return  # a path Python cannot open either (a NUL byte): the call itself fails
-    w["seen"].append(real)
     if _inside(real, w["roots"]) or real in w["files"]:
         return
     if real in {os.path.realpath(p or ".") for p in sys.path}:
         return  # the import system probing a sys.path entry (a listing, a zip check; importlib.metadata too)
-    w["outside"].append(f"{event} {name} -> {real}")
     raise OutsideRead(f"{event} {name} -> {real}")
 
 
@@ -136,8 +134,7 @@ def guarded(folder: Path, *, files=()):
     """Run a read confined to ``folder`` (and Python's and leafusd's own files, and ``files``), stopped after
     ``HANG`` s, its address space capped at its size now + ``MEMORY``."""
     global _watch
-    w = {"roots": [Path(folder).resolve(), *_ALLOWED], "files": {os.path.realpath(f) for f in files},
-         "seen": [], "outside": []}
+    w = {"roots": [Path(folder).resolve(), *_ALLOWED], "files": {os.path.realpath(f) for f in files}}
     soft, hard = resource.getrlimit(resource.RLIMIT_AS)
     cap = _address_space() + MEMORY
     resource.setrlimit(resource.RLIMIT_AS, (cap if hard == resource.RLIM_INFINITY else min(cap, hard), hard))

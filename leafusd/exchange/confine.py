@@ -35,9 +35,14 @@ def outside(folder: str | os.PathLike, reference: str) -> str | None:
             return f"it resolves outside {root}"
         if target.exists() and not target.is_file():
             return "it is not a regular file"
-    except (OSError, ValueError) as e:  # a name no file can have: too long (ENAMETOOLONG), a NUL byte
-        return f"the OS refuses the name ({getattr(e, 'strerror', None) or e})"
+    except (OSError, ValueError) as e:
+        return _refused_name(e)
     return None
+
+
+def _refused_name(error: OSError | ValueError) -> str:
+    """Why a name no file can have is refused: too long (ENAMETOOLONG), a NUL byte (ValueError)."""
+    return f"the OS refuses the name ({getattr(error, 'strerror', None) or error})"
 
 
 def inside(folder: str | os.PathLike, reference: str, *, named_by: str | os.PathLike, what: str) -> Path:
@@ -58,8 +63,12 @@ def read_inside(folder: str | os.PathLike, reference: str, *, named_by: str | os
     than ``limit`` bytes (read no further than that). ``allow_outside`` lets a relative or absolute path name a
     file anywhere; it must still be a regular file."""
     if allow_outside and not _SCHEME.match(reference):
-        path = (Path(folder) / unquote(reference)).resolve()
-        if path.exists() and not path.is_file():
+        try:
+            path = (Path(folder) / unquote(reference)).resolve()
+            irregular = path.exists() and not path.is_file()
+        except (OSError, ValueError) as e:
+            raise InputError(f"{named_by}: {what} {reference!r} is refused: {_refused_name(e)}") from None
+        if irregular:
             raise InputError(f"{named_by}: {what} {reference!r} is refused: it is not a regular file")
     else:
         path = inside(folder, reference, named_by=named_by, what=what)
