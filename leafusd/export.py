@@ -22,7 +22,7 @@ from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .features import check_patterns
-from .scene import SceneConfig, Tracks, build_tracks, playable
+from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
 
 PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
@@ -30,10 +30,11 @@ PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .u
 
 def load_input(path: str | Path, *, seed: int = 0) -> dict:
     """A patterns document from a patterns file, a features file (learned with the defaults) or videos, once
-    it is known to make a fall (:func:`leafusd.scene.playable`); errors name ``path``."""
+    it is known to make a fall (:func:`leafusd.features.check_patterns`); errors name ``path``."""
     try:
         doc, learned = _load_input(Path(path), seed=seed)
-        playable(doc, source=f"{path} (the patterns learned from it)" if learned else path)
+        if learned:
+            check_patterns(doc, f"{path} (the patterns learned from it)")
         return doc
     except InputError as e:
         e.parameter = None  # a parameter of extract's or learn's, which are not export's own options

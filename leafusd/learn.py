@@ -41,7 +41,7 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError, check_memory
-from .features import FEATURES, PATTERN_FEATURES, recentre_theta
+from .features import FEATURES, PATTERN_FEATURES, check_sequences, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 
 DIMS = PATTERN_FEATURES
@@ -67,8 +67,9 @@ def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, floa
 
 
 def check_features(doc: dict, source: str = "features") -> None:
-    """Checks a features document beyond its schema: unique ids, consecutive frames, equal lengths, at least two
-    frames a sequence, finite values, sizes (l1, l2) above 0.
+    """Checks a features document beyond its schema: :func:`~leafusd.features.check_sequences` (unique ids,
+    consecutive frames, equal lengths, finite values), and something to learn from: sizes (l1, l2) above 0 and
+    sequences of two frames or more.
 
     Raises
     ------
@@ -92,44 +93,37 @@ def _columns(doc: dict, source: str) -> tuple[dict[str, np.ndarray], np.ndarray]
     if not sequences:
         raise InputError(f"{source}: holds no sequences; nothing to learn from")
     ids = [s["id"] for s in sequences]
-    if len(set(ids)) != len(ids):
-        twice = sorted({i for i in ids if ids.count(i) > 1})
-        raise InputError(f"{source}: sequence ids must be unique; {', '.join(map(repr, twice[:5]))} appear twice")
     lengths = np.array([len(s["frames"]) for s in sequences], dtype=np.int64)
     keys = ("frames", *FEATURES)
-    same = all(len(s[k]) == n for s, n in zip(sequences, lengths.tolist(), strict=True) for k in FEATURES)
+    same = all(len(s[k]) == n for s, n in zip(sequences, lengths.tolist(), strict=True) for k in FEATURES) and \
+        all(len(s["elongation"]) == n for s, n in zip(sequences, lengths.tolist(), strict=True) if "elongation" in s)
     columns: dict[str, np.ndarray] = {}
     # The whole file at once; only if something is wrong, the sequences one by one below, for the message. Each
     # check of that loop has its whole-file form here: one missing here would let its problem through.
-    if same and lengths.min() >= 2:
+    if same and lengths.min() >= 2 and len(set(ids)) == len(ids):
         total = int(lengths.sum())
         columns = {k: np.fromiter(chain.from_iterable(s[k] for s in sequences), dtype=np.float64, count=total)
                    for k in keys}
+        elongation = np.fromiter(chain.from_iterable(s.get("elongation", ()) for s in sequences), dtype=np.float64)
         start = np.cumsum(lengths) - lengths
         step = np.diff(columns["frames"])
         step[start[1:] - 1] = 1  # where one sequence ends and the next begins
-        finite = all(np.isfinite(v).all() for v in columns.values())
+        finite = all(np.isfinite(v).all() for v in columns.values()) and np.isfinite(elongation).all()
         exact = finite and np.abs(columns["frames"]).max() < 2**53  # frame numbers that float64 holds exactly
         sized = finite and columns["l1"].min() > 0 and columns["l2"].min() > 0
         if exact and sized and np.all(step == 1):
             return columns, lengths
-    for s in sequences:  # something is wrong: find the first broken sequence, in the order of the checks
+    check_sequences(doc, source)  # something is wrong: the first broken sequence, in the order of the checks
+    for s in sequences:
         n = len(s["frames"])
-        if n and list(s["frames"]) != list(range(s["frames"][0], s["frames"][0] + n)):
-            raise InputError(f"{source}: sequence {s['id']!r}: its frames are not consecutive, so dx and dy between "
-                             "them are not one frame's motion")
-        for k in FEATURES:
-            if len(s[k]) != n:
-                raise InputError(f"{source}: sequence {s['id']!r}: {k} has {len(s[k])} values for {n} frames")
-            if not np.all(np.isfinite(s[k])):
-                raise InputError(f"{source}: sequence {s['id']!r}: {k} holds NaN or inf")
         for k in ("l1", "l2"):  # a tracked region is at least a pixel long and wide
             if n and min(s[k]) <= 0:
                 raise InputError(f"{source}: sequence {s['id']!r}: {k} holds {min(s[k]):g} at frame "
                                  f"{s['frames'][int(np.argmin(s[k]))]}; the object's length and width are above 0")
         if n < 2:
             raise InputError(f"{source}: sequence {s['id']!r} has {n} frame; a sequence needs at least 2")
-    raise AssertionError("the whole-file check and the per-sequence check disagree")  # pragma: no cover
+    # nothing is wrong but frame numbers beyond float64's exact integers, which the loop found consecutive
+    return columns, lengths
 
 
 def training_matrix(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

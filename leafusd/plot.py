@@ -155,7 +155,7 @@ def plot_scene_file(path: str | Path, out: str | Path, *, patterns: str | Path |
     """Build a scene TOML's tracks from ``patterns`` (default: the patterns file the scene names) and draw their
     paths to ``out`` (PNG) with :func:`plot_tracks`."""
     from .exchange import scenefile
-    from .scene import build_tracks, playable
+    from .scene import build_tracks
 
     check_output(out, limit=limit)
     cfg = scenefile.load_scene(path)
@@ -163,7 +163,6 @@ def plot_scene_file(path: str | Path, out: str | Path, *, patterns: str | Path |
     if source is None:
         raise InputError(f"{path}: names no patterns file; pass patterns=PATH", parameter="patterns")
     doc = check_patterns(jsonio.read(source, "leafusd.patterns"), source)
-    playable(doc, source=source)
     tracks = build_tracks(doc, cfg)
     plot_tracks(tracks, out, title=f"{cfg.name}: {len(tracks.ids)} leaves over {cfg.duration:g} s", limit=limit)
 

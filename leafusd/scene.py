@@ -55,7 +55,6 @@ A constant wind plus raised-cosine gusts is added to the motion linearly (scaled
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -63,7 +62,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import InputError, check_memory
-from .features import pattern_array, recentre_theta
+from .features import check_patterns, paced
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
@@ -259,45 +258,14 @@ class PatternSet:
         return np.array([len(s) for s in self.segments])
 
 
-#: Gaussian smoothing (capture frames) of a paced pattern. Neurons are unevenly spaced along a map, so at a constant
-#: pace some steps are abrupt; one frame of smoothing brings them to the smoothness of the samples.
-PACE_SMOOTHING = 1.0
-
-
-def paced(pattern: dict) -> np.ndarray:
-    """A pattern resampled from neurons to capture frames at its ``frames_per_neuron`` pace. (n, 5) float64."""
-    a = pattern_array(pattern)
-    a[:, 0] = recentre_theta(a[:, 0])
-    per_neuron = float(pattern.get("frames_per_neuron", 1.0))
-    pos = np.arange(0.0, len(a) - 1 + 1e-9, 1.0 / per_neuron)
-    grid = np.arange(len(a))
-    out = np.stack([np.interp(pos, grid, a[:, j]) for j in range(5)], axis=1)
-    from scipy.ndimage import gaussian_filter1d  # here: scipy.ndimage takes 0.2 s to import, and the CLI imports us
-
-    return gaussian_filter1d(out, PACE_SMOOTHING, axis=0, mode="nearest") if PACE_SMOOTHING else out
-
-
-def playable(doc: dict, *, source: str | os.PathLike = "patterns") -> list[np.ndarray]:
-    """Every pattern of ``doc`` paced (:func:`paced`), once they are known to make a fall: each spans at least
-    4 capture frames and, on average, they move down the screen. The error names ``source``."""
-    segments = [paced(p) for p in doc["patterns"]]
-    short = [p["id"] for p, s in zip(doc["patterns"], segments, strict=True) if len(s) < 4]
-    if short:
-        raise InputError(f"{source}: every pattern must span at least 4 capture frames at its pace; "
-                         f"{len(short)} do not (first {short[0]!r})")
-    if np.mean([s[:, 4].mean() for s in segments]) <= 0:
-        raise InputError(f"{source}: these patterns do not fall (their mean dy is not positive), so no chain of "
-                         "them can fill a shot or reach the ground")
-    return segments
-
-
 def prepare_patterns(doc: dict) -> PatternSet:
     """Pace every pattern and find, for each, the patterns (and the frames of them) that follow it most smoothly.
 
     The last ``w`` frames of pattern ``p`` are compared with every window of ``w`` frames in the first half of
     pattern ``q`` (normalised units, theta modulo 180); the best window is where ``q`` is entered.
     """
-    segments = playable(doc)
+    check_patterns(doc, "patterns")  # each spans enough frames, and together they fall
+    segments = [paced(p) for p in doc["patterns"]]
     shortest = min(len(s) for s in segments)
     w = max(1, min(BLEND, (shortest - 2) // 3))
     scale = np.concatenate(segments).std(axis=0)

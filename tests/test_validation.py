@@ -2,8 +2,9 @@
 
 ``jsonio.validator`` is jsonschema with an ``items`` that checks arrays of plain numbers with numpy;
 ``jsonio.accepts`` asks the compiled jsonschema-rs. Both are held to the plain ``jsonschema.Draft202012Validator``
-on many mutated documents: every error (path, message, keyword, schema path, in order) and the error that
-``best_match`` picks must be the same, and a document the compiled validator accepts must have no error at all.
+(with leafusd's one change: an integer is no float, not even 2.0) on many mutated documents: every error (path,
+message, keyword, schema path, in order) and the error that ``best_match`` picks must be the same, and a document
+the compiled validator accepts must have no error at all.
 """
 
 from __future__ import annotations
@@ -106,11 +107,15 @@ def described(errors):
 
 
 CASES = [("features.schema.json", small_features), ("patterns.schema.json", small_patterns)]
+#: The plain validator with leafusd's integers, which the standard's 2.0 and -0.0 would make counts and indices of
+STRICT = jsonschema.validators.extend(jsonschema.Draft202012Validator, type_checker=(
+    jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
+        "integer", lambda checker, v: isinstance(v, int) and not isinstance(v, bool))))
 
 
 @pytest.mark.parametrize("schema_file, make", CASES, ids=[c[0] for c in CASES])
 def test_fast_validation_gives_the_plain_validators_verdict_and_errors(schema_file, make):
-    plain = jsonschema.Draft202012Validator(jsonio.load_schema(schema_file))
+    plain = STRICT(jsonio.load_schema(schema_file))
     fast = jsonio.validator(schema_file)
     good = make()
     assert jsonio.accepts(good, schema_file) and jsonio.first_error(good, schema_file) is None
@@ -151,12 +156,20 @@ def test_the_error_named_is_jsonschemas_first_match(tmp_path):
     assert str(e.value) == f"{path}: sequences/1/frames/5: 5.5 is not of type 'integer'"
 
 
-def test_integral_floats_and_huge_integers_are_what_json_schema_says():
-    """JSON Schema's integer takes 2.0; a bool is no number; integers beyond float64 are compared exactly."""
+def test_integral_floats_and_huge_integers_are_what_leafusd_says():
+    """leafusd's integer takes no 2.0 or -0.0 (the standard's does); a bool is no number; integers beyond float64
+    are compared exactly. jsonschema-rs alone would take the floats: accepts() looks for them."""
     doc = small_features()
     frames = doc["sequences"][0]["frames"]
-    frames[3] = 3.0
-    assert jsonio.first_error(doc, "features.schema.json") is None
+    for integral in (3.0, -0.0):
+        frames[3] = integral
+        assert not jsonio.accepts(doc, "features.schema.json")
+        assert jsonio.first_error(doc, "features.schema.json").message == f"{integral!r} is not of type 'integer'"
+    doc["sequences"][0]["frame_size"][1] = 420.0
+    frames[3] = 3
+    assert jsonio.first_error(doc, "features.schema.json").message == "420.0 is not of type 'integer'"
+    doc["sequences"][0]["frame_size"][1] = 420
+    assert jsonio.accepts(doc, "features.schema.json")
     frames[3] = 10**400
     assert jsonio.first_error(doc, "features.schema.json") is None
     frames[3] = -(10**400)

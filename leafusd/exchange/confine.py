@@ -29,12 +29,20 @@ def outside(folder: str | os.PathLike, reference: str) -> str | None:
     if os.path.isabs(path) or re.match(r"^[A-Za-z]:[\\/]", path) or path.startswith("\\"):
         return "it is an absolute path"
     root = Path(folder).resolve()
-    target = (root / path).resolve()
-    if not target.is_relative_to(root):
-        return f"it resolves outside {root}"
-    if target.exists() and not target.is_file():
-        return "it is not a regular file"
+    try:
+        target = (root / path).resolve()
+        if not target.is_relative_to(root):
+            return f"it resolves outside {root}"
+        if target.exists() and not target.is_file():
+            return "it is not a regular file"
+    except (OSError, ValueError) as e:
+        return _refused_name(e)
     return None
+
+
+def _refused_name(error: OSError | ValueError) -> str:
+    """Why a name no file can have is refused: too long (ENAMETOOLONG), a NUL byte (ValueError)."""
+    return f"the OS refuses the name ({getattr(error, 'strerror', None) or error})"
 
 
 def inside(folder: str | os.PathLike, reference: str, *, named_by: str | os.PathLike, what: str) -> Path:
@@ -55,8 +63,12 @@ def read_inside(folder: str | os.PathLike, reference: str, *, named_by: str | os
     than ``limit`` bytes (read no further than that). ``allow_outside`` lets a relative or absolute path name a
     file anywhere; it must still be a regular file."""
     if allow_outside and not _SCHEME.match(reference):
-        path = (Path(folder) / unquote(reference)).resolve()
-        if path.exists() and not path.is_file():
+        try:
+            path = (Path(folder) / unquote(reference)).resolve()
+            irregular = path.exists() and not path.is_file()
+        except (OSError, ValueError) as e:
+            raise InputError(f"{named_by}: {what} {reference!r} is refused: {_refused_name(e)}") from None
+        if irregular:
             raise InputError(f"{named_by}: {what} {reference!r} is refused: it is not a regular file")
     else:
         path = inside(folder, reference, named_by=named_by, what=what)
@@ -66,5 +78,5 @@ def read_inside(folder: str | os.PathLike, reference: str, *, named_by: str | os
             raise InputError(f"{named_by}: {what} {reference!r} holds {size} bytes, more than the {limit} it "
                              "declares")
         return path.read_bytes()
-    except OSError as e:
-        raise InputError(f"{path}: cannot read {what} ({e.strerror})") from None
+    except OSError as e:  # the file at fault is the one that names it
+        raise InputError(f"{named_by}: {what} {reference!r}: cannot read {path} ({e.strerror})") from None

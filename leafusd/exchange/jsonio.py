@@ -95,9 +95,8 @@ def _suspects(values: list, integer: bool, bounds: tuple) -> Any:
         bad |= odd
     if int in kinds:
         bad |= np.abs(x) >= _EXACT
-    if integer and float in kinds:
-        with np.errstate(invalid="ignore"):
-            bad |= x != np.floor(x)  # JSON Schema's integer takes 1.0
+    if integer and float in kinds:  # leafusd's integer is not a float, even 1.0 (see fast_validator_class)
+        bad |= np.array([type(v) is float for v in values], dtype=bool)
     for key, limit in bounds:
         if key == "minimum":
             bad |= x < limit
@@ -112,7 +111,9 @@ def _suspects(values: list, integer: bool, bounds: tuple) -> Any:
 
 @cache
 def fast_validator_class() -> type:
-    """Draft 2020-12 with the numpy ``items``; it gives the same errors as ``jsonschema.Draft202012Validator``."""
+    """Draft 2020-12 with the numpy ``items``; it gives the same errors as ``jsonschema.Draft202012Validator``,
+    except that an "integer" is an integer: the standard also takes 1.0 and -0.0, which leafusd would then use as
+    counts and indices (``range(-0.0, ...)``, ``np.linspace(..., 2.0)`` raise TypeError)."""
     import jsonschema
 
     plain_items = jsonschema.Draft202012Validator.VALIDATORS["items"]
@@ -127,7 +128,11 @@ def fast_validator_class() -> type:
         for index in _suspects(instance, *spec):
             yield from validator.descend(instance=instance[index], schema=items, path=index)
 
-    return jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": items})
+    def is_integer(checker, value) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool)
+
+    types = jsonschema.Draft202012Validator.TYPE_CHECKER.redefine("integer", is_integer)
+    return jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": items}, type_checker=types)
 
 
 @cache
@@ -141,12 +146,55 @@ def _compiled(schema_file: str) -> jsonschema_rs.Validator:
     return jsonschema_rs.validator_for(load_schema(schema_file))
 
 
+@cache
+def _integer_paths(schema_file: str) -> tuple[tuple[str | None, ...], ...]:
+    """Where ``schemas/schema_file`` wants an integer: paths of object keys, None for every item of an array."""
+    schema = load_schema(schema_file)
+    found: list[tuple[str | None, ...]] = []
+
+    def walk(node: Any, path: tuple[str | None, ...], depth: int) -> None:
+        if not isinstance(node, dict) or depth > 32:
+            return
+        if isinstance(node.get("$ref"), str) and node["$ref"].startswith("#/$defs/"):
+            walk(schema["$defs"][node["$ref"].removeprefix("#/$defs/")], path, depth + 1)
+        if node.get("type") == "integer":
+            found.append(path)
+        for key, sub in node.get("properties", {}).items():
+            walk(sub, (*path, key), depth + 1)
+        walk(node.get("items"), (*path, None), depth + 1)
+        for sub in [*node.get("oneOf", []), *node.get("anyOf", []), *node.get("allOf", [])]:
+            walk(sub, path, depth + 1)
+
+    walk(schema, (), 0)
+    return tuple(dict.fromkeys(found))
+
+
+def _float_where_integer(doc: Any, schema_file: str) -> bool:
+    """Whether a float stands where the schema wants an integer (jsonschema-rs, like the standard, takes 2.0)."""
+    def values(node: Any, path: tuple[str | None, ...]) -> Iterator[Any]:
+        if not path:
+            yield node
+        elif path[0] is None:
+            if type(node) is list:
+                if len(path) == 1:  # an array of integers: its types at once
+                    if float in set(map(type, node)):
+                        yield 0.0
+                else:
+                    for item in node:
+                        yield from values(item, path[1:])
+        elif type(node) is dict and path[0] in node:
+            yield from values(node[path[0]], path[1:])
+
+    return any(type(v) is float for path in _integer_paths(schema_file) for v in values(doc, path))
+
+
 def accepts(doc: Any, schema_file: str) -> bool:
-    """Whether jsonschema-rs finds ``doc`` valid against ``schemas/schema_file``. True means valid. False means
-    invalid or not decided: it also refuses NaN and infinity, and objects JSON has no type for (numpy scalars), which
-    jsonschema may accept; :func:`first_error` decides those."""
+    """Whether ``doc`` is valid against ``schemas/schema_file``, by jsonschema-rs, with leafusd's integers (no float
+    where an integer is due). True means valid. False means invalid or not decided: it also refuses NaN and
+    infinity, and objects JSON has no type for (numpy scalars), which jsonschema may accept; :func:`first_error`
+    decides those."""
     try:
-        return _compiled(schema_file).is_valid(doc)
+        return _compiled(schema_file).is_valid(doc) and not _float_where_integer(doc, schema_file)
     except ValueError:  # "Unsupported type": an object that is none of JSON's
         return False
 
@@ -220,14 +268,28 @@ def read(path: str | os.PathLike, fmt: str) -> dict:
 
 
 def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file") -> dict:
-    """JSON text as a dict, refused (InputError naming ``source``) when it is not JSON, holds NaN or Infinity,
-    nests deeper than the parser can follow, or is valid JSON that is not an object."""
+    """JSON text as a dict, refused (InputError naming ``source``) when it is not JSON, holds NaN or Infinity or a
+    number that no 64-bit integer or float holds, nests deeper than the parser can follow, or is valid JSON that is
+    not an object."""
 
     def no_constants(name: str) -> float:
         raise InputError(f"{source}: contains {name}, which is not a valid number here")
 
+    def int64(digits: str) -> int:
+        # numpy holds no wider integer (a list with one becomes an array of objects); the length test comes first
+        # because Python refuses to convert over 4300 digits
+        if len(digits) > 20 or not -(2**63) <= int(digits) < 2**63:
+            raise InputError(f"{source}: the integer {_short(digits)} is outside the 64-bit range leafusd reads")
+        return int(digits)
+
+    def finite(digits: str) -> float:
+        value = float(digits)
+        if not math.isfinite(value):  # 1e400 reads as inf
+            raise InputError(f"{source}: the number {_short(digits)} is too large for a 64-bit float")
+        return value
+
     try:
-        doc = json.loads(text, parse_constant=no_constants)
+        doc = json.loads(text, parse_constant=no_constants, parse_int=int64, parse_float=finite)
     except json.JSONDecodeError as e:
         raise InputError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
     except RecursionError:
@@ -235,6 +297,10 @@ def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file")
     if not isinstance(doc, dict):
         raise InputError(f"{source}: valid JSON, but a {type(doc).__name__}, not an object: not {what}")
     return doc
+
+
+def _short(digits: str) -> str:
+    return digits if len(digits) <= 24 else f"{digits[:12]}...{digits[-6:]} ({len(digits)} characters)"
 
 
 def _umask_mode() -> int:
