@@ -427,12 +427,9 @@ def build_parser() -> Parser:
         p.set_defaults(parser=p)
         return p
 
+    # plain names and numbers only: building the parser loads no OpenCV, numba, USD or NumPy (see choices.py)
     from . import exchange
-    from .exchange.layout import AUTO_POINTINSTANCER, INSTANCING
-    from .exchange.video import CODECS
-    from .export import PACKAGES
-    from .extract import BACKGROUNDS, SHADOW_CHROMA
-    from .synth import KINDS
+    from .choices import AUTO_POINTINSTANCER, BACKGROUNDS, CODECS, INSTANCING, KINDS, PACKAGES, SHADOW_CHROMA
 
     p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
     p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")

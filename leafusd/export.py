@@ -18,14 +18,13 @@ from pathlib import Path
 
 from . import exchange
 from . import viewer as _viewer
+from .choices import PACKAGES
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .features import check_patterns
 from .scene import SceneConfig, Tracks, build_tracks, playable
 from .sprites import bleed, derive_back, lengthwise
-
-PACKAGES = {"upm": "a Unity package (package.json, Runtime/ with the .glb and .usdz)"}
 
 
 def load_input(path: str | Path, *, seed: int = 0) -> dict:

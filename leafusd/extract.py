@@ -55,6 +55,7 @@ import cv2
 import numpy as np
 
 from . import __version__
+from .choices import SHADOW_CHROMA
 from .errors import InputError, check_choice, check_positive
 from .exchange import jsonio, video
 from .features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
@@ -66,10 +67,6 @@ MERGE_RATIO = 1.6
 NOISE_SIGMAS = 5.0
 #: The darkest cast shadow taken for one: it keeps 40% of the light (real ones take 15-60% away).
 SHADOW_DARKEST = 0.4
-#: How far a shadow's ratio to the wall may differ between channels (log units), by default: the light that
-#: still reaches a shadow (the room's) is not quite the colour of the lamp's that it lost. Sky-lit shadows
-#: outdoors are bluer, by up to 0.3-0.5 (``--shadow-chroma``); leaves differ from their wall by 0.6 and more.
-SHADOW_CHROMA = 0.15
 #: Camera shifts below this (px) are a tripod's: a tenth of the centroid's own precision target.
 REGISTRATION_TOLERANCE = 0.1
 #: The region that continues the track lies within this many of the object's sizes (per frame since the last

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 
-import cv2
 import numpy as np
 
 from .errors import InputError
@@ -254,6 +253,8 @@ def restore_edges(
     -------
     (h, w) float32; ``alpha`` itself when there is nothing to undo.
     """
+    import cv2  # here, not at the top: learn uses this module but no OpenCV, and starts faster without it
+
     gauss = float(np.sqrt(max(sigma * sigma - PIXEL_VARIANCE, 0.0)))
     kernel = motion_kernel(blur)
     if gauss < 0.2 and kernel is None:
@@ -348,6 +349,8 @@ MIN_ISLAND = 4
 
 def _without_specks(alpha: np.ndarray) -> np.ndarray:
     """``alpha`` with its islands above half coverage of fewer than ``MIN_ISLAND`` px set to 0."""
+    import cv2  # see restore_edges
+
     n, labels, stats, _ = cv2.connectedComponentsWithStats((alpha >= EXTENT_LEVEL).astype(np.uint8), connectivity=8)
     small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < MIN_ISLAND)
     small = small[small > 0]

@@ -1,6 +1,9 @@
 """The command line: help with examples, exit codes, suggestions, --debug."""
 
 import json
+import os
+import subprocess
+import sys
 
 import jsonschema
 import pytest
@@ -156,3 +159,37 @@ def test_synth_takes_o_like_every_command_and_prints_json(tmp_path):
 def test_every_command_with_a_summary_takes_json_and_quiet(command):
     r = run_cli(command, "--help")
     assert r.returncode == 0 and "--json" in r.stdout and "--quiet" in r.stdout
+
+
+#: What building the parser must not load: each costs a command's start 0.05-0.3 s, whether it uses it or not.
+HEAVY = ("cv2", "numpy", "numba", "scipy", "pxr", "matplotlib", "PIL", "pygltflib", "jsonschema", "jsonschema_rs")
+
+
+def test_building_the_parser_loads_no_heavy_module():
+    code = ("import sys\nimport leafusd.cli\n"
+            "leafusd.cli.build_parser().parse_args(['learn', 'f.json', '-o', 'p.json'])\n"
+            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r})))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+
+
+def test_the_parser_offers_what_the_core_takes():
+    """The parser's choices come from leafusd.choices; the core's tables must hold the same names."""
+    from leafusd import choices, export, extract, synth
+    from leafusd.cli import build_parser
+    from leafusd.exchange import layout, video
+
+    assert set(synth.KINDS) == set(choices.KINDS)
+    assert set(extract.BACKGROUNDS) == set(choices.BACKGROUNDS)
+    assert video.CODECS is choices.CODECS and layout.INSTANCING is choices.INSTANCING
+    assert export.PACKAGES is choices.PACKAGES and extract.SHADOW_CHROMA == choices.SHADOW_CHROMA == 0.15
+    subs = next(a for a in build_parser()._actions if a.dest == "command").choices
+    offered = {(name, a.dest): sorted(a.choices) for name, p in subs.items() for a in p._actions
+               if a.choices and not isinstance(a.choices, dict)}
+    assert offered[("synth", "kind")] == sorted(synth.KINDS)
+    assert offered[("synth", "codec")] == sorted(video.CODECS)
+    assert offered[("extract", "background")] == sorted(extract.BACKGROUNDS)
+    assert offered[("export", "instancing")] == sorted(layout.INSTANCING)
+    assert offered[("export", "package")] == sorted(export.PACKAGES)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..choices import AUTO_POINTINSTANCER, INSTANCING
 from ..errors import InputError, check_choice
 from ..scene import SceneConfig, Tracks, card_geometry
 
@@ -22,10 +23,6 @@ from ..scene import SceneConfig, Tracks, card_geometry
 ALPHA_CUTOFF = 0.5
 #: The exported camera's near and far clip planes, metres.
 CLIP_RANGE = (0.1, 1000.0)
-#: ``auto`` instancing picks USD's PointInstancer above this many leaves.
-AUTO_POINTINSTANCER = 2000
-INSTANCING = {"xform": "one Xform per leaf", "pointinstancer": "one UsdGeom.PointInstancer",
-              "auto": "pointinstancer above AUTO_POINTINSTANCER leaves, else xform"}
 TEXTURE_FOLDER = "textures"
 
 

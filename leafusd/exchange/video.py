@@ -13,16 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..choices import CODECS
 from ..errors import InputError
 from .jsonio import atomic_path
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
-#: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
-#: h264 (CRF 10, tuned to keep grain, 4:2:0: plays everywhere) keeps most of the sensor noise at ~1 MB a clip;
-#: FFV1 is lossless at ~17 MB a clip (in AVI: Matroska stamps a random segment id, so bytes would differ).
-CODECS = {"h264": (None, ".mp4"), "ffv1": ("FFV1", ".avi"), "mjpg": ("MJPG", ".avi")}
 H264_CRF = 10
 
 
