@@ -202,8 +202,11 @@ def add_output(p: argparse.ArgumentParser, helptext: str, *, required: bool = Tr
     p.add_argument("-o", "--output", required=required, help=helptext)
 
 
-def add_jobs(p: argparse.ArgumentParser, helptext: str, *, default: int = 1) -> None:
-    p.add_argument("--jobs", type=int, default=default, help=f"{helptext} (default {default})")
+def add_jobs(p: argparse.ArgumentParser, helptext: str, *, default: int | None = 1) -> None:
+    """``--jobs``; a default of None is every CPU the process may use (the core resolves it)."""
+    p.add_argument("--jobs", type=int, default=default,
+                   help=f"{helptext} (default {default})" if default is not None
+                   else f"{helptext} (default: every CPU this process may use)")
 
 
 def add_seed(p: argparse.ArgumentParser, default: int | None, helptext: str = "random seed") -> None:
@@ -297,7 +300,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
     features = jsonio.read(args.features, "leafusd.features")
     doc = learn(features, networks=args.networks, neurons=args.neurons, sigma=args.sigma,
                 alpha0=args.alpha, steps=args.steps, subset=args.subset, seed=args.seed,
-                source=str(args.features))
+                source=str(args.features), jobs=args.jobs)
     jsonio.write(args.output, doc, "leafusd.patterns")
     report(args, {"output": str(args.output), "patterns": len(doc["patterns"]), "neurons": args.neurons,
                   "sequences": len(features["sequences"])},
@@ -503,6 +506,7 @@ def build_parser() -> Parser:
     p.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
     p.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
     add_seed(p, 0)
+    add_jobs(p, "threads training the networks; the patterns are the same for any count", default=None)
     add_json(p)
     p.set_defaults(func=cmd_learn)
 

@@ -43,6 +43,7 @@ from . import __version__, som
 from .errors import InputError, check_memory
 from .features import FEATURES, PATTERN_FEATURES, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
+from .parallel import check_jobs, cpus
 
 DIMS = PATTERN_FEATURES
 
@@ -223,15 +224,19 @@ def _orient(weights: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, float, 
 def learn(
     features: dict, *, networks: int = 50, neurons: int = 70, sigma: float | tuple[float, float] = (3.0, 15.0),
     alpha0: float = 0.5, alpha_end: float = 0.01, sigma_ratio: float = 0.25, steps: int = 10_000,
-    subset: int = 3, seed: int = 0, source: str = "features",
+    subset: int = 3, seed: int = 0, source: str = "features", jobs: int | None = None,
 ) -> dict:
     """Train ``networks`` 1-D SOMs on random subsets of the sequences; return a leafusd.patterns document.
+
+    ``jobs`` is the threads that train the networks (default: every CPU this process may use; at most that
+    many). The document is byte for byte the same whatever it is.
 
     Raises
     ------
     InputError
         A bad option (named), or a features document that cannot be learned from.
     """
+    threads = cpus() if jobs is None else check_jobs(jobs)
     columns, lengths = _columns(features, source)
     for name, value, low in (("networks", networks, 1), ("neurons", neurons, 2), ("steps", steps, 1),
                              ("subset", subset, 1)):
@@ -270,7 +275,7 @@ def learn(
     sigmas = (np.full(networks, sigma) if isinstance(sigma, float)
               else rng.uniform(sigma[0], sigma[1], networks))
     weights = som.train_networks(norm, sets, neurons=neurons, steps=steps, alpha0=alpha0, alpha_end=alpha_end,
-                                 sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed)
+                                 sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed, threads=threads)
     ids = [s["id"] for s in features["sequences"]]
     patterns = []
     for k in range(networks):

@@ -21,15 +21,16 @@ R = TypeVar("R")
 
 
 def check_jobs(jobs: int) -> int:
-    """Return ``jobs`` (a count of processes) as an int, capped at the CPUs this process may use (more processes
-    only compete for them; ``--jobs 1000`` once forked 1,003), or raise InputError if it is not a whole number >= 1.
+    """Return ``jobs`` (a count of processes, or of learn's threads) as an int, capped at the CPUs this process may
+    use (more only compete for them; ``--jobs 1000`` once forked 1,003), or raise InputError if it is not a whole
+    number >= 1.
 
     Callers with side effects (a folder made, files written) call it first, so a bad count fails before them.
     """
     try:
         n = operator.index(jobs)  # an int or a NumPy integer; 2.0 is refused rather than truncated
     except TypeError:
-        raise InputError(f"jobs must be a whole number of processes, got {jobs!r}", parameter="jobs") from None
+        raise InputError(f"jobs must be a whole number, got {jobs!r}", parameter="jobs") from None
     if n < 1:
         raise InputError(f"jobs must be at least 1, got {n}", parameter="jobs")
     return min(n, cpus())

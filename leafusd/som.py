@@ -3,8 +3,9 @@
 After Aoki, Hasegawa & Nagahashi (2004): a 1-D SOM is a line of ``N`` neurons whose weights live in the
 feature space (``d = 5``: theta, l1, l2, dx, dy, normalised per dimension by the caller). Trained on the frames
 of a few sequences, the map read along the line is a new motion pattern. Many networks, each trained on its
-own random subset of sequences, give many patterns; :func:`train_networks` trains all ``K`` of them in
-lockstep with one compiled (numba) kernel.
+own random subset of sequences, give many patterns; :func:`train_networks` trains all ``K`` of them with one
+compiled (numba) kernel, which cuts them into blocks of consecutive networks, one block a thread, and trains each
+block in lockstep. The networks are independent, so the weights are bit for bit the same on any number of threads.
 
 The algorithm (Kohonen's on-line rule), for network ``k`` and step ``t = 0 .. T-1``:
 
@@ -54,14 +55,16 @@ alike; a small one lets each map follow its own training vectors closely, so pat
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 
 import numpy as np
 
 try:
-    from numba import njit
+    import numba
+    from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised only where numba is missing
-    njit = None
+    numba = njit = prange = None
 
 __all__ = [
     "NEIGHBOUR_SHARE",
@@ -87,6 +90,10 @@ SIGMA_FLOOR = 1.0 / math.sqrt(2.0 * math.log(1.0 / NEIGHBOUR_SHARE))
 _TINY = 1e-300
 
 _warned_no_numba = False
+
+#: What numba's CPU target imports when it is first set up, to learn whether BLAS is there (see _start_numba).
+_BLAS_PROBE = "scipy.linalg.cython_blas"
+_numba_started = False
 
 
 # --------------------------------------------------------------------------------------------- schedules
@@ -288,11 +295,50 @@ def _train_numpy(samples, weights, rows, alpha, sig_u, group):
     return weights
 
 
-def _train_compiled(samples, weights, rows, alpha, sig_u, group):
-    """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line."""
+def _start_numba() -> None:
+    """Set numba's CPU target up before this process's first kernel call, without importing scipy.linalg.
+
+    On first use the target imports ``numba.np.arraymath``, whatever the kernel, and that module imports
+    ``scipy.linalg.cython_blas`` to learn whether BLAS is there, for the inner products of a few numpy functions
+    numba compiles (``np.cov``, ``np.corrcoef``); leafusd's kernels call no BLAS. That import was 0.15-0.25 s of
+    the start of every process that runs a kernel (bench/learn_command.py), a fifth of what ``leafusd learn``
+    may take in all. So while the target is set up that module is hidden: ``None`` in ``sys.modules`` makes its
+    import fail at once, and numba takes those inner products as plain loops in this process. The entry is then
+    removed: scipy.linalg imports as usual later, and numba's ``np.dot`` and ``np.linalg`` still compile
+    against it (they import it when they are compiled). Nothing is hidden once scipy.linalg is loaded.
+    """
+    global _numba_started
+    if _numba_started:
+        return
+    _numba_started = True
+    if "scipy.linalg" in sys.modules or _BLAS_PROBE in sys.modules:
+        return
+    from numba.core.registry import cpu_target
+
+    sys.modules[_BLAS_PROBE] = None
+    try:
+        cpu_target.target_context.refresh()
+    finally:
+        if sys.modules.get(_BLAS_PROBE, False) is None:
+            del sys.modules[_BLAS_PROBE]
+
+
+def _train_compiled(samples, weights, rows, alpha, sig_u, group, threads=None):
+    """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line: the K
+    networks in ``threads`` blocks of consecutive networks, one block a thread."""
+    _start_numba()
     w_t = np.ascontiguousarray(weights.transpose(0, 2, 1))
-    # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
-    _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group)
+    k_nets = w_t.shape[0]
+    # no more threads than numba started (NUMBA_NUM_THREADS) or than there are networks
+    threads = min(numba.get_num_threads() if threads is None else threads, numba.config.NUMBA_NUM_THREADS, k_nets)
+    bounds = np.arange(threads + 1, dtype=np.int64) * k_nets // threads  # block sizes differ by at most one
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
+        _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group, bounds)
+    finally:
+        numba.set_num_threads(before)  # the count is the calling thread's setting: leave it as it was
     return np.ascontiguousarray(w_t.transpose(0, 2, 1))
 
 
@@ -389,25 +435,39 @@ if njit is not None:
             r3 = _flushed(r3 * q32)
 
     @njit(cache=True)
-    def _train_kernel(samples, w_t, rows, alpha, sig_t, group):  # pragma: no cover - compiled
-        """All K networks in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N), float64;
-        ``sig_t`` (T, U) is the radius of each step and sigma group.
+    def _train_block(samples, w_t, rows, alpha, sig_t, group, k0, k1):  # pragma: no cover - compiled
+        """Networks ``k0 .. k1 - 1`` in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N),
+        float64; ``sig_t`` (T, U) is the radius of each step and sigma group.
 
-        ``table[u, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
-        step and sigma group, so network k's neighbourhood around winner c is the contiguous slice starting at
-        N - 1 - c. The table is filled by multiplies instead of N calls to exp (:func:`_fill_table`). The pass that
-        updates network k also accumulates its squared distances to the sample of step t + 1 (the same
-        arithmetic as a separate pass, one sweep over the weights instead of two). No fastmath: reassociation
-        would break run-to-run and kernel-to-reference agreement, and the loops vectorise without it.
+        ``table[g, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
+        step for each sigma group ``u`` the block's networks follow (``g`` is its place among them), so network
+        k's neighbourhood around winner c is the contiguous slice starting at N - 1 - c. The table is filled by
+        multiplies instead of N calls to exp (:func:`_fill_table`). The pass that updates network k also
+        accumulates its squared distances to the sample of step t + 1 (the same arithmetic as a separate pass,
+        one sweep over the weights instead of two). No fastmath: reassociation would break run-to-run and
+        kernel-to-reference agreement, and the loops vectorise without it.
+
+        A network's arithmetic reads nothing of another network's, and a table's values depend only on the step
+        and the radius, so how the networks are cut into blocks changes no bit of the result.
         """
-        k_nets, d, n = w_t.shape
+        _, d, n = w_t.shape
         steps = rows.shape[0]
-        n_sig = sig_t.shape[1]
-        table = np.zeros((n_sig, 2 * n - 1))
-        dist2 = np.zeros((k_nets, n))
-        for k in range(k_nets):
+        # the block's own sigma groups: slot[u] is group u's row of the table, -1 for a group it does not use
+        slot = np.full(sig_t.shape[1], -1, dtype=np.int64)
+        used = 0
+        for k in range(k0, k1):
+            if slot[group[k]] < 0:
+                slot[group[k]] = used
+                used += 1
+        groups = np.empty(used, dtype=np.int64)
+        for u in range(sig_t.shape[1]):
+            if slot[u] >= 0:
+                groups[slot[u]] = u
+        table = np.zeros((used, 2 * n - 1))
+        dist2 = np.zeros((k1 - k0, n))
+        for k in range(k0, k1):
             s = rows[0, k]
-            acc = dist2[k]
+            acc = dist2[k - k0]
             for j in range(d):
                 xj = samples[s, j]
                 row = w_t[k, j]
@@ -416,14 +476,14 @@ if njit is not None:
                     acc[i] += diff * diff
         for t in range(steps):
             a = alpha[t]
-            for u in range(n_sig):
-                sg = sig_t[t, u]
-                _fill_table(table[u], n, a, np.exp(-1.0 / (2.0 * sg * sg)))
+            for g in range(used):
+                sg = sig_t[t, groups[g]]
+                _fill_table(table[g], n, a, np.exp(-1.0 / (2.0 * sg * sg)))
             last = t == steps - 1
-            for k in range(k_nets):
-                acc = dist2[k]
+            for k in range(k0, k1):
+                acc = dist2[k - k0]
                 c = _argmin(acc, n)
-                h = table[group[k], n - 1 - c : 2 * n - 1 - c]
+                h = table[slot[group[k]], n - 1 - c : 2 * n - 1 - c]
                 s = rows[t, k]
                 if last:
                     for j in range(d):
@@ -444,6 +504,13 @@ if njit is not None:
                             row[i] = m
                             diff = xn - m
                             acc[i] += diff * diff
+
+    @njit(cache=True, parallel=True)
+    def _train_kernel(samples, w_t, rows, alpha, sig_t, group, bounds):  # pragma: no cover - compiled
+        """:func:`_train_block` on each block of networks ``bounds[b] .. bounds[b + 1] - 1``, the blocks on
+        numba's threads (as many as :func:`numba.get_num_threads` when called); in place on ``w_t``."""
+        for b in prange(bounds.shape[0] - 1):
+            _train_block(samples, w_t, rows, alpha, sig_t, group, bounds[b], bounds[b + 1])
         return w_t
 
     @njit(cache=True)
@@ -468,6 +535,7 @@ if njit is not None:
             dist2[r] = acc[c]
 
 else:  # pragma: no cover
+    _train_block = None
     _train_kernel = None
     _best_matching_kernel = None
 
@@ -499,8 +567,9 @@ def train_networks(
     sigma_ratio: float = 0.25,
     sigma_floor: float = SIGMA_FLOOR,
     seed: int,
+    threads: int | None = None,
 ) -> np.ndarray:
-    """Train K 1-D SOMs in lockstep with the compiled (numba) kernel.
+    """Train K 1-D SOMs with the compiled (numba) kernel, the networks spread over threads.
 
     Parameters
     ----------
@@ -523,7 +592,11 @@ def train_networks(
         Least ``sigma`` in neurons, ``>= 0``: :data:`SIGMA_FLOOR` (0.8493, where a neighbour still gets half the
         winner's update) by default; 0 gives the unfloored schedule. See :func:`sigma_schedule`.
     seed : int
-        Seed of ``np.random.default_rng``; the same seed gives bit-identical weights.
+        Seed of ``np.random.default_rng``; the same seed gives bit-identical weights, whatever ``threads``.
+    threads : int, optional
+        Threads to train on, >= 1 (default: :func:`numba.get_num_threads`, all CPUs unless set otherwise). Each
+        thread trains a block of consecutive networks; never more than numba's ``NUMBA_NUM_THREADS`` nor the
+        networks. The numpy fallback trains on one.
 
     Returns
     -------
@@ -542,10 +615,12 @@ def train_networks(
     """
     prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed,
                         sigma_floor=sigma_floor)
+    if threads is not None:
+        threads = _check_int("threads", threads, 1)
     if _train_kernel is None:
         _warn_no_numba()
         return _train_numpy(*prepared)
-    return _train_compiled(*prepared)
+    return _train_compiled(*prepared, threads=threads)
 
 
 def train_networks_numpy(
@@ -619,6 +694,7 @@ def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | N
     bmu = np.empty(rows.shape[0], dtype=np.int64)
     dist2 = np.empty(rows.shape[0], dtype=np.float64)
     if _best_matching_kernel is not None:
+        _start_numba()
         _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
         return bmu, dist2
     chunk = max(1, 2**22 // weights.size)  # rows per block: bounds the (rows, N, d) temporary

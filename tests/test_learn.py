@@ -183,6 +183,27 @@ def test_plot_draws_features_and_patterns(features_file, samples, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------- bad input
+def test_the_thread_count_changes_no_byte(features_file, tmp_path):
+    """--jobs 1, 2 and more threads than CPUs (capped) write the same file, over uneven blocks of networks."""
+    outs = []
+    for jobs in ("1", "2", "1000"):
+        out = tmp_path / f"{jobs}.json"
+        r = run_cli("learn", str(features_file), "-o", str(out), "--networks", "7", "--neurons", "25",
+                    "--steps", "1500", "--jobs", jobs, "--quiet")
+        assert r.returncode == 0, r.stderr
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] == outs[2]
+
+
+@pytest.mark.parametrize("jobs, message", [(0, "jobs must be at least 1, got 0"),
+                                           (-3, "jobs must be at least 1, got -3"),
+                                           (2.0, "jobs must be a whole number, got 2.0")])
+def test_learn_refuses_a_bad_thread_count_before_any_work(jobs, message):
+    with pytest.raises(InputError) as e:
+        learn.learn({"sequences": []}, networks=2, steps=10, jobs=jobs)  # no sequences: jobs is checked first
+    assert str(e.value) == message and e.value.parameter == "jobs"
+
+
 def _doc(**seq_changes):
     s = {"id": "a", "source": "a.mp4", "frame_size": [480, 420], "frames": [0, 1, 2], "cx": [1, 2, 3],
          "cy": [1, 3, 5], "theta": [0, 1, 2], "l1": [9, 9, 9], "l2": [4, 4, 4], "dx": [1, 1, 1], "dy": [2, 2, 2]}
@@ -201,6 +222,8 @@ def _doc(**seq_changes):
     (_doc(), ["--sigma", "5:2"], "A <= B"),
     (_doc(), ["--steps", "0"], "--steps must be an integer >= 1"),
     (_doc(), ["--subset", "3"], "--subset 3 is larger than the 1 sequences"),
+    (_doc(), ["--jobs", "0"], "--jobs must be at least 1, got 0"),
+    (_doc(), ["--jobs", "-2"], "--jobs must be at least 1, got -2"),
     ({"format": "leafusd.patterns", "version": 1}, [], "not a leafusd.features file"),
     ({"format": "leafusd.features", "version": 2, "fps": 1, "sequences": []}, [], "version 2 is not supported"),
 ])

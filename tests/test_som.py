@@ -1,12 +1,19 @@
 """The 1-D SOM trainer: determinism, the compiled kernel against the numpy reference, what a trained map is,
 the paper's claim about the neighbourhood radius, and option checks."""
 
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
 from leafusd import som
+
+ROOT = Path(__file__).resolve().parents[1]
 
 D = 5
 
@@ -100,6 +107,86 @@ def test_kernel_matches_numpy_reference(small, sigma0, floor):
     fast = som.train_networks(x, sets, **kw, seed=3)
     ref = som.train_networks_numpy(x, sets, **kw, seed=3)
     assert np.max(np.abs(fast - ref)) < 1e-9
+
+
+@pytest.mark.parametrize(
+    "sigma0",
+    [4.0, np.array([0.7, 2.0, 6.0, 2.0, 0.7, 9.0, 2.0]), np.array([3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 15.0])],
+    ids=["one group", "groups shared across blocks", "a group a network"],
+)
+def test_any_thread_count_gives_the_same_bits(small, sigma0):
+    """The networks are cut into one block a thread; 7 networks over 2 or 3 threads are uneven blocks, and a
+    sigma group whose networks sit in two blocks gets a table in each. None of it may change a bit."""
+    x, sets = small
+    sets = sets + sets[:3]  # 7 networks
+    kw = dict(KW, sigma0=sigma0, steps=700, seed=5)
+    one = som.train_networks(x, sets, **kw, threads=1)
+    for threads in (2, 3, 7, 64):  # 64: more than numba has threads, and than there are networks
+        assert som.train_networks(x, sets, **kw, threads=threads).tobytes() == one.tobytes(), threads
+    assert np.max(np.abs(one - som.train_networks_numpy(x, sets, **kw))) < 1e-9
+
+
+def test_the_kernel_gets_one_block_of_networks_a_thread(small, monkeypatch):
+    x, sets = small
+    sets = sets + sets[:1]  # 5 networks
+    seen = []
+    kernel = som._train_kernel
+
+    def spy(*args):
+        seen.append((args[-1].tolist(), numba.get_num_threads()))
+        return kernel(*args)
+
+    before = numba.get_num_threads()
+    monkeypatch.setattr(som, "_train_kernel", spy)
+    som.train_networks(x, sets, **KW, seed=1, threads=2)
+    som.train_networks(x, sets, **KW, seed=1, threads=1)
+    som.train_networks(x, sets[:1], **KW, seed=1, threads=2)
+    assert seen == [([0, 2, 5], 2), ([0, 5], 1), ([0, 1], 1)]
+    assert numba.get_num_threads() == before  # the caller's setting is left as it was
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True])
+def test_a_bad_thread_count_is_refused(small, threads):
+    x, sets = small
+    with pytest.raises(ValueError, match=r"^threads must be"):
+        som.train_networks(x, sets, **KW, seed=1, threads=threads)
+
+
+CHILD = """
+import sys
+import numpy as np
+from leafusd import som
+rng = np.random.default_rng(0)
+x = rng.normal(size=(200, 5))
+w = som.train_networks(x, [np.arange(50), np.arange(100, 200), np.arange(30, 90)], neurons=9, steps=300,
+                       sigma0=np.array([2.0, 3.0, 2.0]), seed=2)
+som.best_matching(w[0], x)
+sys.stdout.buffer.write(w.tobytes())
+"""
+
+
+def _child(code, **env):
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT), **env))
+    assert r.returncode == 0, r.stderr.decode()
+    return r.stdout
+
+
+def test_numba_thread_count_of_the_process_changes_no_bit():
+    assert _child(CHILD, NUMBA_NUM_THREADS="1") == _child(CHILD, NUMBA_NUM_THREADS="2")
+
+
+def test_training_does_not_import_scipy_linalg_and_numba_blas_still_works():
+    """numba's CPU target is set up with scipy.linalg hidden (som._start_numba); afterwards scipy.linalg imports
+    and numba compiles np.dot against its BLAS as usual."""
+    code = CHILD.replace("sys.stdout.buffer.write(w.tobytes())", """
+print("scipy.linalg" in sys.modules, "scipy.linalg.cython_blas" in sys.modules)
+import numba
+import scipy.linalg
+a = np.arange(12.0).reshape(3, 4)
+print(np.array_equal(numba.njit(lambda p, q: np.dot(p, q))(a, a.T), a @ a.T))
+""")
+    assert _child(code).decode().split() == ["False", "False", "True"]
 
 
 def test_numpy_fallback_warns_once_and_gives_the_same_weights(small, monkeypatch):
