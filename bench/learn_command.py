@@ -6,16 +6,23 @@ sequences a network, seed 0).
 
 - leafusd: `leafusd learn` in a fresh process (bench/timing.py), timed from start to exit: the interpreter,
   the imports, numba loading its cached kernels, reading and validating the features, training, writing and
-  validating patterns.json. The median of --repeats, after one run that fills numba's cache.
+  validating patterns.json. The median of --repeats, after one run that fills numba's cache. Twice: as a user
+  runs it, which trains on every CPU the process may use (learn's --jobs default; a thread a CPU), and with
+  --jobs 1, one thread.
 - MiniSom: the identical training, one network at a time, as bench/learn_speed.py sets it up: the normalised
   samples and each network's rows are the ones learn hands its kernel (captured from learn.learn in this
   process), the initial weights, the sample of each step and the alpha and sigma schedules those that
   leafusd.som draws from them. Timed on --minisom-networks networks and scaled linearly to all of them (MiniSom
   trains one network at a time, so its time is linear in the networks).
 
-Also printed: where the command's time goes, the kernel alone in this process, that the command wrote the
-patterns learn.learn gives here, and how far MiniSom's weights are from leafusd's. Single-threaded throughout;
-these 2-core machines are noisy, so the load average is printed too.
+MiniSom is single-threaded by design: a Python loop over the steps of one network, each step a few numpy
+operations on arrays of 80 x 5 values, too small for numpy to spread over threads. leafusd's kernel spreads the
+networks over threads, each thread a block of networks; the thread counts of both are printed.
+
+Also printed: where the command's time goes, the kernel alone in this process (on every CPU and on one), that
+the command wrote the patterns learn.learn gives here, and how far MiniSom's weights are from leafusd's. These
+2-core machines are shared and noisy, so the load average is printed too: a busy machine leaves the threads
+less to run on.
 
     python bench/learn_command.py                         # about a minute
     python bench/learn_command.py --minisom-networks 200  # MiniSom on every network (about 45 s more)
@@ -33,6 +40,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -43,12 +51,13 @@ from learn_speed import train_minisom  # noqa: E402
 
 from leafusd import learn, som  # noqa: E402
 from leafusd.exchange import jsonio  # noqa: E402
+from leafusd.parallel import cpus  # noqa: E402
 
 FEATURES = timing.ROOT / "samples" / "features" / "maple_small.json"
 PARTS = ("leafusd.cli:main", "leafusd.cli:build_parser", "leafusd.exchange.jsonio:read", "leafusd.learn:learn",
          "leafusd.som:train_networks", "leafusd.exchange.jsonio:write")
-FLOOR = ("import time; t = time.perf_counter(); import numpy as np; from leafusd import som; "
-         "som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)")
+FLOOR = ("import numpy as np; from leafusd import som; "
+         "som.train_networks(np.zeros((20, 5)), [np.arange(20)] * 2, neurons=4, steps=3, sigma0=1.0, seed=0)")
 
 
 def start_floor() -> float:
@@ -87,8 +96,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minisom-networks", type=int, default=20, help="networks MiniSom is timed on")
     args = ap.parse_args(argv)
     k_nets, m_nets = args.networks, min(args.minisom_networks, args.networks)
+    threads = min(cpus(), numba.config.NUMBA_NUM_THREADS, k_nets)  # what learn's --jobs default trains on
     print(f"job: {FEATURES.relative_to(timing.ROOT)}, {k_nets} networks x {args.neurons} neurons x {args.steps} "
-          "steps, learn's defaults otherwise; single thread")
+          "steps, learn's defaults otherwise")
+    print(f"threads: `leafusd learn` {threads} (its --jobs default, every CPU the process may use: {cpus()}), and 1 "
+          "with --jobs 1; MiniSom 1 (single-threaded by design)")
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2-core machine)")
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,16 +108,24 @@ def main(argv: list[str] | None = None) -> int:
         cmd = ["learn", str(FEATURES), "-o", str(out), "--networks", str(k_nets), "--neurons", str(args.neurons),
                "--steps", str(args.steps), "--quiet"]
         timing.run(cmd, timed=())  # fills numba's cache if it is empty
-        runs = [timing.run(cmd, timed=PARTS + timing.VALIDATION) for _ in range(args.repeats)]
+        runs, runs_1 = [], []
+        for _ in range(args.repeats):  # interleaved, so that a change in the machine's load meets both alike
+            runs.append(timing.run(cmd, timed=PARTS + timing.VALIDATION))
+            runs_1.append(timing.run(cmd + ["--jobs", "1"], timed=PARTS + timing.VALIDATION))
         written = json.loads(out.read_text())
     t_cmd = statistics.median(r.wall for r in runs)
+    t_cmd_1 = statistics.median(r.wall for r in runs_1)
     valid = statistics.median(sum(r.spent.get(t, 0.0) for t in timing.VALIDATION) for r in runs)
     floor = statistics.median(start_floor() for _ in range(args.repeats))
     cpu_cmd = statistics.median(r.cpu for r in runs)
-    print(f"leafusd learn, end to end: {t_cmd:.3f} s (median of {len(runs)}: {timing.seconds(runs)}); "
-          f"{cpu_cmd:.3f} s of CPU")
+    print(f"leafusd learn, end to end, {threads} threads: {t_cmd:.3f} s (median of {len(runs)}: "
+          f"{timing.seconds(runs)}); {cpu_cmd:.3f} s of CPU")
+    print(f"leafusd learn --jobs 1, end to end: {t_cmd_1:.3f} s (median of {len(runs_1)}: {timing.seconds(runs_1)}); "
+          f"{statistics.median(r.cpu for r in runs_1):.3f} s of CPU")
+    print(f"  {'':>14}  {threads} threads  --jobs 1")
     for name in PARTS[1:]:
-        print(f"  {name.split(':')[1]:>14}: {statistics.median(r.spent.get(name, 0.0) for r in runs):.3f} s")
+        print(f"  {name.split(':')[1]:>14}: {statistics.median(r.spent.get(name, 0.0) for r in runs):8.3f} s "
+              f"{statistics.median(r.spent.get(name, 0.0) for r in runs_1):8.3f} s")
     print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
     print(f"  a fresh process that imports numpy and leafusd.som and makes one tiny call (numba loading its cached "
           f"kernels): {floor:.3f} s")
@@ -115,13 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load numba
     doc, (samples, sets, kw), w_fast = captured_job(features, **options)
     print(f"the command wrote the document learn.learn gives in this process: {written == doc}")
-    times = []
+    times, times_1 = [], []
     for _ in range(3):
-        t0 = time.perf_counter()
-        som.train_networks(samples, sets, **kw)
-        times.append(time.perf_counter() - t0)
-    t_kernel = statistics.median(times)
-    print(f"som.train_networks alone, numba loaded (median of 3): {t_kernel:.3f} s")
+        for threads_now, into in ((threads, times), (1, times_1)):
+            t0 = time.perf_counter()
+            som.train_networks(samples, sets, **dict(kw, threads=threads_now))
+            into.append(time.perf_counter() - t0)
+    t_kernel, t_kernel_1 = statistics.median(times), statistics.median(times_1)
+    print(f"som.train_networks alone, numba loaded (median of 3): {t_kernel:.3f} s on {threads} threads, "
+          f"{t_kernel_1:.3f} s on 1 ({t_kernel_1 / t_kernel:.2f}x)")
 
     prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
                             kw["sigma_ratio"], kw["seed"])
@@ -140,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     ratio = t_mini / t_cmd
     print(f"MiniSom's CPU time: {cpu_mini:.1f} s for {k_nets} networks; by CPU time `leafusd learn` is "
           f"{cpu_mini / cpu_cmd:.0f}x MiniSom (a busy machine slows both, but not alike)")
-    print(f"speed: `leafusd learn` end to end is {ratio:.0f}x MiniSom (target >= 50); the kernel alone "
-          f"{t_mini / t_kernel:.0f}x; the kernel plus the start of a process that runs it "
+    print(f"speed: `leafusd learn` end to end is {ratio:.0f}x MiniSom on {threads} threads (target >= 50), "
+          f"{t_mini / t_cmd_1:.0f}x with --jobs 1; the kernel alone {t_mini / t_kernel:.0f}x on {threads} threads, "
+          f"{t_mini / t_kernel_1:.0f}x on 1; the kernel plus the start of a process that runs it "
           f"{t_mini / (t_kernel + floor):.0f}x")
     print(f"  the command's time: {floor:.2f} s start and numba's cached load, {t_kernel:.2f} s training, "
           f"{max(t_cmd - floor - t_kernel, 0.0):.2f} s the rest (the parser's imports, reading, validation, learn's "

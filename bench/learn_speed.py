@@ -7,8 +7,9 @@ exponential alpha and sigma schedules, so both should end with the same weights 
 
 Prints: numba compile time (cold cache, in a fresh process) and cached load, leafusd's time (median of runs),
 MiniSom's time for all K networks, the numpy reference's time, the speed ratios, and the median final
-quantization error of both with their relative difference. Single-threaded throughout; these 2-core machines
-are noisy, so the load average is printed too.
+quantization error of both with their relative difference. leafusd is timed on one thread (the ratios) and on
+every CPU (its threads train blocks of networks); MiniSom is single-threaded by design. These 2-core machines are
+noisy, so the load average is printed too.
 
     python bench/learn_speed.py                       # the full benchmark (several minutes)
     python bench/learn_speed.py --minisom-networks 50 # time MiniSom on 50 networks and scale linearly
@@ -27,11 +28,13 @@ import time
 import warnings
 from pathlib import Path
 
+import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from leafusd import som  # noqa: E402
+from leafusd.parallel import cpus  # noqa: E402
 
 D = 5
 ALPHA0, ALPHA_END = 0.5, 0.01
@@ -143,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"K={k_nets} networks x N={n} neurons x T={steps} steps, d={D}; pool of {len(pool)} sequences "
         f"({min(map(len, pool))}-{max(map(len, pool))} frames), 3 per network; "
-        f"alpha {ALPHA0} -> {ALPHA_END}, sigma {SIGMA0} -> x{SIGMA_RATIO} (exponential); single thread"
+        f"alpha {ALPHA0} -> {ALPHA_END}, sigma {SIGMA0} -> x{SIGMA_RATIO} (exponential); one thread, unless said"
     )
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2-core machine)")
 
@@ -153,16 +156,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     som.train_networks(samples[:20], [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load here too
 
-    times = []
+    times, times_all = [], []
+    threads = min(cpus(), numba.config.NUMBA_NUM_THREADS)
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        w_fast = som.train_networks(samples, sets, **kw, seed=SEED)
+        w_fast = som.train_networks(samples, sets, **kw, seed=SEED, threads=1)
         times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        som.train_networks(samples, sets, **kw, seed=SEED, threads=threads)
+        times_all.append(time.perf_counter() - t0)
     t_fast = statistics.median(times)
     print(
-        f"leafusd (numba, lockstep): {t_fast:.3f} s for {k_nets} networks (median of {len(times)}: "
+        f"leafusd (numba, lockstep), one thread: {t_fast:.3f} s for {k_nets} networks (median of {len(times)}: "
         + ", ".join(f"{t:.3f}" for t in times)
-        + ")"
+        + f"); {threads} threads: {statistics.median(times_all):.3f} s"
     )
 
     # The identical training for MiniSom: the schedules from the public schedule(), the initial weights and
