@@ -54,10 +54,27 @@ from leafusd.exchange import jsonio  # noqa: E402
 from leafusd.parallel import cpus  # noqa: E402
 
 FEATURES = timing.ROOT / "samples" / "features" / "maple_small.json"
-PARTS = ("leafusd.cli:main", "leafusd.cli:build_parser", "leafusd.exchange.jsonio:read", "leafusd.learn:learn",
-         "leafusd.som:train_networks", "leafusd.exchange.jsonio:write")
 FLOOR = ("import numpy as np; from leafusd import som; "
          "som.train_networks(np.zeros((20, 5)), [np.arange(20)] * 2, neurons=4, steps=3, sigma0=1.0, seed=0)")
+
+
+def _spent(*names):
+    return lambda r: sum(r.spent.get(n, 0.0) for n in names)
+
+
+#: The command's wall time in parts that add up to it. The first is what the timed functions leave out: the
+#: interpreter's start, the imports (leafusd.cli's and those cmd_learn makes) and building the parser.
+READ, LEARN, WRITE = "leafusd.exchange.jsonio:read", "leafusd.learn:learn", "leafusd.exchange.jsonio:write"
+START, KERNEL = "leafusd.som:_start_numba", "leafusd.som:_train_kernel"
+BREAKDOWN = (
+    ("interpreter, imports, parsing", lambda r: r.wall - _spent(READ, LEARN, WRITE)(r)),
+    ("reading the features", _spent(READ)),
+    ("numba's CPU target set up", _spent(START)),
+    ("kernel: cached load and training", _spent(KERNEL)),
+    ("learn's numpy work", lambda r: _spent(LEARN)(r) - _spent(START, KERNEL)(r)),
+    ("writing patterns.json", _spent(WRITE)),
+)
+PARTS = (READ, LEARN, START, KERNEL, WRITE)
 
 
 def start_floor() -> float:
@@ -122,10 +139,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{timing.seconds(runs)}); {cpu_cmd:.3f} s of CPU")
     print(f"leafusd learn --jobs 1, end to end: {t_cmd_1:.3f} s (median of {len(runs_1)}: {timing.seconds(runs_1)}); "
           f"{statistics.median(r.cpu for r in runs_1):.3f} s of CPU")
-    print(f"  {'':>14}  {threads} threads  --jobs 1")
-    for name in PARTS[1:]:
-        print(f"  {name.split(':')[1]:>14}: {statistics.median(r.spent.get(name, 0.0) for r in runs):8.3f} s "
-              f"{statistics.median(r.spent.get(name, 0.0) for r in runs_1):8.3f} s")
+    print(f"  where the time goes (medians, s)  {threads} threads  --jobs 1")
+    for label, part in BREAKDOWN:
+        print(f"  {label:>32}: {statistics.median(map(part, runs)):8.3f}  {statistics.median(map(part, runs_1)):8.3f}")
     print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
     print(f"  a fresh process that imports numpy and leafusd.som and makes one tiny call (numba loading its cached "
           f"kernels): {floor:.3f} s")
@@ -166,9 +182,6 @@ def main(argv: list[str] | None = None) -> int:
           f"{t_mini / t_cmd_1:.0f}x with --jobs 1; the kernel alone {t_mini / t_kernel:.0f}x on {threads} threads, "
           f"{t_mini / t_kernel_1:.0f}x on 1; the kernel plus the start of a process that runs it "
           f"{t_mini / (t_kernel + floor):.0f}x")
-    print(f"  the command's time: {floor:.2f} s start and numba's cached load, {t_kernel:.2f} s training, "
-          f"{max(t_cmd - floor - t_kernel, 0.0):.2f} s the rest (the parser's imports, reading, validation, learn's "
-          "numpy work, writing)")
     print(f"targets: {'met' if ratio >= 50 and valid / t_cmd <= 0.10 else 'NOT met'}")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     return 0
