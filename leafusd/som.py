@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import warnings
 
 import numpy as np
@@ -94,6 +95,8 @@ _warned_no_numba = False
 #: What numba's CPU target imports when it is first set up, to learn whether BLAS is there (see _start_numba).
 _BLAS_PROBE = "scipy.linalg.cython_blas"
 _numba_started = False
+#: One training at a time in a process: numba's fork-safe thread pool (see _start_numba) takes one caller at once.
+_kernel_lock = threading.Lock()
 
 
 # --------------------------------------------------------------------------------------------- schedules
@@ -306,11 +309,19 @@ def _start_numba() -> None:
     import fail at once, and numba takes those inner products as plain loops in this process. The entry is then
     removed: scipy.linalg imports as usual later, and numba's ``np.dot`` and ``np.linalg`` still compile
     against it (they import it when they are compiled). Nothing is hidden once scipy.linalg is loaded.
+
+    It also picks numba's fork-safe threading layer, unless one was chosen (``NUMBA_THREADING_LAYER``): synth,
+    extract and render fork their workers, and a process forked after GNU OpenMP's threads ran (numba's default
+    here) is killed when it trains ("fork() called from a process already using GNU OpenMP"). The fork-safe
+    layer is TBB where it is installed, else numba's own workqueue, which trains as fast here (0.38-0.39 s against
+    OpenMP's 0.37-0.38 s on 2 threads) but takes one caller at a time: :data:`_kernel_lock`.
     """
     global _numba_started
     if _numba_started:
         return
     _numba_started = True
+    if numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "forksafe"
     if "scipy.linalg" in sys.modules or _BLAS_PROBE in sys.modules:
         return
     from numba.core.registry import cpu_target
@@ -333,12 +344,13 @@ def _train_compiled(samples, weights, rows, alpha, sig_u, group, threads=None):
     threads = min(numba.get_num_threads() if threads is None else threads, numba.config.NUMBA_NUM_THREADS, k_nets)
     bounds = np.arange(threads + 1, dtype=np.int64) * k_nets // threads  # block sizes differ by at most one
     before = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
-        _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group, bounds)
-    finally:
-        numba.set_num_threads(before)  # the count is the calling thread's setting: leave it as it was
+    with _kernel_lock:
+        numba.set_num_threads(threads)
+        try:
+            # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
+            _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group, bounds)
+        finally:
+            numba.set_num_threads(before)  # the count is the calling thread's setting: leave it as it was
     return np.ascontiguousarray(w_t.transpose(0, 2, 1))
 
 

@@ -189,6 +189,38 @@ print(np.array_equal(numba.njit(lambda p, q: np.dot(p, q))(a, a.T), a @ a.T))
     assert _child(code).decode().split() == ["False", "False", "True"]
 
 
+def test_a_process_forked_after_training_trains_too():
+    """synth, extract and render fork their workers (leafusd.parallel, "fork"), maybe after this process trained:
+    a worker that trains must not be killed or hang (GNU OpenMP's threads do not survive a fork)."""
+    code = CHILD.replace("sys.stdout.buffer.write(w.tobytes())", """
+from leafusd.parallel import ordered_map
+def again(_):
+    return som.train_networks(x, [np.arange(50), np.arange(100, 200), np.arange(30, 90)], neurons=9, steps=300,
+                              sigma0=np.array([2.0, 3.0, 2.0]), seed=2, threads=2).tobytes()
+print(all(b == w.tobytes() for b in ordered_map(again, range(2), jobs=2)))
+""")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="2"))
+    assert r.returncode == 0 and r.stdout.split() == ["True"], r.stderr
+
+
+def test_two_python_threads_may_train_at_once():
+    """The fork-safe thread pool takes one caller at a time (numba aborts the process on a second): trainings
+    from two Python threads wait for each other. In a child process, since a failure is an abort."""
+    code = CHILD.replace("sys.stdout.buffer.write(w.tobytes())", """
+from concurrent.futures import ThreadPoolExecutor
+def again(_):
+    return som.train_networks(x, [np.arange(50), np.arange(100, 200), np.arange(30, 90)], neurons=9, steps=3000,
+                              sigma0=np.array([2.0, 3.0, 2.0]), seed=2, threads=2).tobytes()
+with ThreadPoolExecutor(2) as pool:
+    got = list(pool.map(again, range(4)))
+print(len(set(got)) == 1)
+""")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="2"))
+    assert r.returncode == 0 and r.stdout.split() == ["True"], r.stderr
+
+
 def test_numpy_fallback_warns_once_and_gives_the_same_weights(small, monkeypatch):
     x, sets = small
     monkeypatch.setattr(som, "_train_kernel", None)
