@@ -13,7 +13,8 @@ sequences a network, seed 0).
   samples and each network's rows are the ones learn hands its kernel (captured from learn.learn in this
   process), the initial weights, the sample of each step and the alpha and sigma schedules those that
   leafusd.som draws from them. Timed on --minisom-networks networks and scaled linearly to all of them (MiniSom
-  trains one network at a time, so its time is linear in the networks).
+  trains one network at a time, so its time is linear in the networks), a few networks between each pair of the
+  command's runs, so that both meet the machine's load alike.
 
 MiniSom is single-threaded by design: a Python loop over the steps of one network, each step a few numpy
 operations on arrays of 80 x 5 values, too small for numpy to spread over threads. leafusd's kernel spreads the
@@ -120,15 +121,33 @@ def main(argv: list[str] | None = None) -> int:
           "with --jobs 1; MiniSom 1 (single-threaded by design)")
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2-core machine)")
 
+    features = jsonio.read(FEATURES, "leafusd.features")
+    options = dict(networks=k_nets, neurons=args.neurons, steps=args.steps, seed=0, source=str(FEATURES))
+    som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load numba
+    doc, (samples, sets, kw), w_fast = captured_job(features, **options)
+    prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
+                            kw["sigma_ratio"], kw["seed"])
+    _, init, rows, alpha, sig_u, group = prepared
+
+    # The command's runs and MiniSom's networks take turns, so that a change in the machine's load (other work on
+    # it comes and goes) meets all of them alike: each round runs the command, the command with --jobs 1, and
+    # MiniSom on the next few networks.
+    per_net, cpu_net, w_mini = [], [], []
+    chunks = np.array_split(np.arange(m_nets), args.repeats)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "patterns.json"
         cmd = ["learn", str(FEATURES), "-o", str(out), "--networks", str(k_nets), "--neurons", str(args.neurons),
                "--steps", str(args.steps), "--quiet"]
         timing.run(cmd, timed=())  # fills numba's cache if it is empty
         runs, runs_1 = [], []
-        for _ in range(args.repeats):  # interleaved, so that a change in the machine's load meets both alike
+        for chunk in chunks:
             runs.append(timing.run(cmd, timed=PARTS + timing.VALIDATION))
             runs_1.append(timing.run(cmd + ["--jobs", "1"], timed=PARTS + timing.VALIDATION))
+            for k in chunk:
+                t0, c0 = time.perf_counter(), time.process_time()
+                w_mini.append(train_minisom(samples, init, rows, alpha, sig_u[group[k]], k))
+                per_net.append(time.perf_counter() - t0)
+                cpu_net.append(time.process_time() - c0)
         written = json.loads(out.read_text())
     t_cmd = statistics.median(r.wall for r in runs)
     t_cmd_1 = statistics.median(r.wall for r in runs_1)
@@ -145,12 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  schema validation {valid * 1e3:.1f} ms in all, {100 * valid / t_cmd:.1f}% of the command (target <= 10%)")
     print(f"  a fresh process that imports numpy and leafusd.som and makes one tiny call (numba loading its cached "
           f"kernels): {floor:.3f} s")
-
-    features = jsonio.read(FEATURES, "leafusd.features")
-    options = dict(networks=k_nets, neurons=args.neurons, steps=args.steps, seed=0, source=str(FEATURES))
-    som.train_networks(np.zeros((20, 5)), [np.arange(20)], neurons=4, steps=3, sigma0=1.0, seed=0)  # load numba
-    doc, (samples, sets, kw), w_fast = captured_job(features, **options)
     print(f"the command wrote the document learn.learn gives in this process: {written == doc}")
+
     times, times_1 = [], []
     for _ in range(3):
         for threads_now, into in ((threads, times), (1, times_1)):
@@ -161,20 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"som.train_networks alone, numba loaded (median of 3): {t_kernel:.3f} s on {threads} threads, "
           f"{t_kernel_1:.3f} s on 1 ({t_kernel_1 / t_kernel:.2f}x)")
 
-    prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
-                            kw["sigma_ratio"], kw["seed"])
-    _, init, rows, alpha, sig_u, group = prepared
-    per_net, cpu_net, w_mini = [], [], []
-    for k in range(m_nets):
-        t0, c0 = time.perf_counter(), time.process_time()
-        w_mini.append(train_minisom(samples, init, rows, alpha, sig_u[group[k]], k))
-        per_net.append(time.perf_counter() - t0)
-        cpu_net.append(time.process_time() - c0)
     t_mini = statistics.median(per_net) * k_nets
     cpu_mini = statistics.median(cpu_net) * k_nets
-    print(f"MiniSom 2.3.6, one network at a time: {t_mini:.1f} s for {k_nets} networks (timed on {m_nets}, "
-          f"median {statistics.median(per_net) * 1e3:.0f} ms a network, scaled linearly); largest weight difference "
-          f"from leafusd's {np.max(np.abs(w_fast[:m_nets] - np.array(w_mini))):.1e}")
+    print(f"MiniSom 2.3.6, one network at a time: {t_mini:.1f} s for {k_nets} networks (timed on {m_nets}, between "
+          f"the command's runs, median {statistics.median(per_net) * 1e3:.0f} ms a network, scaled linearly); "
+          f"largest weight difference from leafusd's {np.max(np.abs(w_fast[:m_nets] - np.array(w_mini))):.1e}")
     ratio = t_mini / t_cmd
     print(f"MiniSom's CPU time: {cpu_mini:.1f} s for {k_nets} networks; by CPU time `leafusd learn` is "
           f"{cpu_mini / cpu_cmd:.0f}x MiniSom (a busy machine slows both, but not alike)")
