@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import json
+import logging
 import re
 import sys
 import traceback
@@ -603,11 +604,23 @@ def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
     # spelled as a keyword argument, name=VALUE
     text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
-    return re.sub(rf"\b{re.escape(parameter)}=\w+", flags[0], text, count=1)
+    return re.sub(rf"\b{re.escape(parameter)}=\w+(?::\w+)?", flags[0], text, count=1)  # frames=A:B too
 
 
 #: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
 INTERNAL_ERROR = 3
+
+
+def show_debug_log() -> None:
+    """--debug: what leafusd's modules log at DEBUG (the encoder's own messages, ``leafusd.ffmpeg``) goes to
+    stderr; without it nothing below a warning is shown."""
+    log = logging.getLogger("leafusd")
+    if not any(getattr(h, "leafusd_debug", False) for h in log.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        handler.leafusd_debug = True
+        log.addHandler(handler)
+    log.setLevel(logging.DEBUG)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -616,6 +629,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if args.debug:
+        show_debug_log()
     try:
         return int(args.func(args))
     except LeafusdError as e:

@@ -27,13 +27,20 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from .renderscene import Camera, Card, RenderScene, default_camera
+from .renderscene import CARD_BYTES_PER_FRAME, Camera, Card, RenderScene, default_camera
 
 __all__ = ["Camera", "Card", "Compositor", "RenderScene", "cover", "default_camera", "psnr"]
 
 
 #: Where an opaque card's outline is drawn: at half coverage of its edge texels by the warp's empty border.
 OPAQUE_EDGE = 0.5
+#: The warp cache (a card that has not moved since the frame before reuses its warp) holds at most this many bytes
+#: a frame pixel: two warps that fill the frame (RGB and mask, 4 B a pixel each). The sample street, whose plate
+#: card fills the frame, needs 4.8; past the budget a card is warped again each frame, which draws the same.
+CACHE_BYTES_PER_PIXEL = 8
+#: What drawing a frame holds at its peak besides the cache, bytes a frame pixel: the frame (3) and the warp of a
+#: card that fills it (RGBA 4, its RGB 3 and mask 1). With the cache, :func:`drawing_memory` of a process.
+FRAME_BYTES_PER_PIXEL = 3 + 8
 
 
 class Compositor:
@@ -54,13 +61,17 @@ class Compositor:
         self.backdrop = np.zeros((self.height, self.width, 3), np.uint8)
         if background is not None:
             self.backdrop = cover(background, self.width, self.height)
-        # per card: texture as RGBA with the alpha that the rule tests (opaque cards: all 255), uv in pixels
+        # per card: texture as RGBA with the alpha that the rule tests (opaque cards: all 255), uv in pixels; the
+        # opaque copy of a texture is made once, however many cards share it
         self._textures = []
+        opaque: dict[int, np.ndarray] = {}
         for c in scene.cards:
             tex = np.ascontiguousarray(c.texture)
             if c.cutoff is None:
-                tex = tex.copy()
-                tex[..., 3] = 255
+                if id(c.texture) not in opaque:
+                    opaque[id(c.texture)] = tex.copy()
+                    opaque[id(c.texture)][..., 3] = 255
+                tex = opaque[id(c.texture)]
             h, w = tex.shape[:2]
             # alpha >= cutoff, in 8-bit steps; an opaque card's outline is where the warp's empty border is
             # blended in halfway
@@ -69,6 +80,7 @@ class Compositor:
             self._textures.append((tex, (c.uv * [w, h] - 0.5).astype(np.float32),
                                    max(1, int(np.ceil(cutoff * 255 - 1e-9)))))
         self._cache: dict[int, tuple[bytes, tuple]] = {}
+        self._cache_bytes, self._cache_limit = 0, CACHE_BYTES_PER_PIXEL * self.width * self.height
         quads = [k for k, c in enumerate(scene.cards) if c.quad]
         self._quads = np.array(quads, dtype=np.intp)
         self._others = [k for k, c in enumerate(scene.cards) if not c.quad]
@@ -139,7 +151,12 @@ class Compositor:
             patch = cv2.warpPerspective(tex, h, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
             rgb, mask = cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), (patch[..., 3] >= threshold).view(np.uint8)
-            self._cache[k] = (key, (rgb, mask))
+            if cached is not None:
+                del self._cache[k]
+                self._cache_bytes -= cached[1][0].nbytes + cached[1][1].nbytes
+            if self._cache_bytes + rgb.nbytes + mask.nbytes <= self._cache_limit:
+                self._cache[k] = (key, (rgb, mask))
+                self._cache_bytes += rgb.nbytes + mask.nbytes
         _put(out[y0:y1, x0:x1], rgb, mask)
 
     def _draw_triangles(self, out: np.ndarray, k: int, scr: np.ndarray) -> None:
@@ -163,6 +180,20 @@ class Compositor:
                                shift=4)
             mask = ((patch[..., 3] >= threshold) & (inside > 0)).view(np.uint8)
             _put(out[y0:y1, x0:x1], cv2.cvtColor(patch, cv2.COLOR_RGBA2RGB), mask)
+
+
+def drawing_memory(size: tuple[int, int]) -> int:
+    """Bytes one process drawing frames of ``size`` (width, height) holds at its peak, besides the scene: the frame,
+    a full-frame warp and the warp cache."""
+    return (FRAME_BYTES_PER_PIXEL + CACHE_BYTES_PER_PIXEL) * int(size[0]) * int(size[1])
+
+
+def scene_memory(scene: RenderScene) -> int:
+    """Bytes a :class:`Compositor` of ``scene`` adds to it: the quads' world matrices and visibility, stacked by
+    frame (:data:`~leafusd.renderscene.CARD_BYTES_PER_FRAME` a card and frame), and the opaque cards' textures."""
+    quads = sum(1 for c in scene.cards if c.quad)
+    textures = {id(c.texture): c.texture.nbytes for c in scene.cards if c.cutoff is None}
+    return scene.frames * quads * CARD_BYTES_PER_FRAME + sum(textures.values())
 
 
 def _put(region: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> None:

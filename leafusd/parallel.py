@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import operator
 import os
@@ -14,6 +15,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import TypeVar
 
+from .children import die_with_parent
 from .errors import InputError
 
 T = TypeVar("T")
@@ -45,7 +47,7 @@ def cpus() -> int:
 
 def ordered_map(func: Callable[[T], R], items: Iterable[T], *, jobs: int = 1,
                 progress: Callable[[int, int], None] | None = None, weights: Sequence[int] | None = None,
-                context: str = "fork") -> Iterator[R]:
+                context: str = "fork", ahead: int | None = None) -> Iterator[R]:
     """``func`` of each item, yielded in the order of ``items``, computed on up to ``jobs`` processes.
 
     With ``jobs`` 1 (or a single item) everything runs in this process, with no pool: tracebacks are the plain
@@ -53,7 +55,8 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], *, jobs: int = 1,
     the results come back in input order, one at a time, as soon as they and all before them are done; a
     result is dropped from here once it is yielded. On Ctrl-C the workers stop what they run; on any
     exception here, on KeyboardInterrupt, or when the caller stops iterating, the items no worker has taken
-    yet are cancelled and the pool shuts down once the taken ones end, so no process outlives the call.
+    yet are cancelled and the pool shuts down once the taken ones end, so no process outlives the call. A
+    worker is killed by the kernel when this process dies (``kill -9`` included: :mod:`leafusd.children`).
 
     Parameters
     ----------
@@ -74,6 +77,11 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], *, jobs: int = 1,
     context : str
         The multiprocessing start method. "fork" (the default) lets workers inherit module state, such as a
         shared memory map set up before the call.
+    ahead : int, optional
+        At most this many items are handed to the pool and not yet yielded: item ``k + ahead`` is handed over only
+        once the caller has taken result ``k`` and asks for the next. This bounds what waits in memory when the
+        caller is slower than the pool, and lets items write into ``ahead`` reusable slots (item ``k`` into slot
+        ``k % ahead``). Default: every item at once.
 
     Returns
     -------
@@ -85,17 +93,19 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], *, jobs: int = 1,
     InputError
         ``jobs`` is not a whole number >= 1.
     ValueError
-        ``weights`` does not give one non-negative count an item.
+        ``weights`` does not give one non-negative count an item, or ``ahead`` is below 1.
     """
     jobs = check_jobs(jobs)
     work = list(items)
     counts = [1] * len(work) if weights is None else [operator.index(w) for w in weights]
     if len(counts) != len(work) or any(w < 0 for w in counts):
         raise ValueError(f"weights must be one count >= 0 for each of the {len(work)} items")
+    if ahead is not None and operator.index(ahead) < 1:
+        raise ValueError(f"ahead must be at least 1 item, got {ahead}")
     workers = min(jobs, len(work))
     if workers <= 1:
         return _in_process(func, work, counts, progress)
-    return _in_pool(func, work, counts, progress, workers, context)
+    return _in_pool(func, work, counts, progress, workers, context, len(work) if ahead is None else int(ahead))
 
 
 def _in_process(func: Callable[[T], R], work: list[T], counts: list[int],
@@ -123,7 +133,8 @@ def _on_sigint(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 
 
-def _worker_start() -> None:
+def _worker_start(parent: int) -> None:
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, _on_sigint)
 
 
@@ -139,12 +150,19 @@ def _call(func: Callable[[T], R], item: T) -> R:
 
 
 def _in_pool(func: Callable[[T], R], work: list[T], counts: list[int],
-             progress: Callable[[int, int], None] | None, workers: int, context: str) -> Iterator[R]:
+             progress: Callable[[int, int], None] | None, workers: int, context: str, ahead: int) -> Iterator[R]:
     total, done = sum(counts), 0
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(context),
-                               initializer=_worker_start)
+                               initializer=_worker_start, initargs=(os.getpid(),))
     try:
-        pending = deque(zip([pool.submit(_call, func, item) for item in work], counts, strict=True))
+        queue = iter(zip(work, counts, strict=True))
+        pending: deque = deque()
+
+        def hand_over(n: int) -> None:
+            for item, w in itertools.islice(queue, n):
+                pending.append((pool.submit(_call, func, item), w))
+
+        hand_over(ahead)
         while pending:
             future, w = pending.popleft()
             result = future.result()
@@ -153,6 +171,7 @@ def _in_pool(func: Callable[[T], R], work: list[T], counts: list[int],
             if progress:
                 progress(done, total)
             yield result
+            hand_over(1)  # the caller is done with the result before this one: its slot is free
     finally:
         # also on an exception, on KeyboardInterrupt, and when the caller stops early (GeneratorExit): what has
         # not started is cancelled, and the running items are waited for, so no worker is left behind

@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import mmap
 import os
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from . import exchange
-from .compositor import Compositor
+from . import exchange, memory
+from .compositor import Compositor, drawing_memory, scene_memory
 from .errors import InputError
 from .exchange import image, jsonio
+from .exchange.jsonio import remove_stale
+from .memory import Need, fits, largest
 from .parallel import check_jobs, ordered_map
 from .renderscene import RenderScene
 
@@ -55,62 +58,134 @@ def frame_range(frames: range | slice | None, count: int) -> range:
     return frames
 
 
-_WORKER: tuple | None = None  # (compositor, output array or PNG folder, frame numbers), inherited by forked workers
+_WORKER: tuple | None = None  # (compositor, ring of slots or PNG folder, frame numbers), inherited by forked workers
 
 
-def _render_block(block: tuple[int, int]) -> None:
+def _render_block(block: tuple[int, int, int]) -> None:
     comp, out, numbers = _WORKER
-    for n in range(*block):
+    k, a, b = block
+    for n in range(a, b):
         img = comp.render(numbers[n])
         if isinstance(out, Path):
             image.write_png(out / f"frame_{numbers[n]:05d}.png", img)
         else:
-            out[n] = img
+            out[k % len(out), n - a] = img
 
 
-def _run_blocks(comp: Compositor, out, numbers: list[int], jobs: int, progress) -> None:
-    """Render ``numbers`` into ``out`` (an array, or a folder of PNGs) in blocks, on ``jobs`` forked processes."""
+#: Frames a block of the work holds at most: a pool item costs about a millisecond, against some 10 ms to draw a
+#: 1280x720 frame, so blocks need not be long.
+BLOCK_FRAMES = 16
+#: The most bytes of frames a block holds when they are handed over through the ring: 16 MiB (two 1920x1080 frames)
+#: keeps the ring at a few frames a worker at every size.
+BLOCK_BYTES = 16 * 2**20
+
+
+def _plan(count: int, size: tuple[int, int], jobs: int, *, ring: bool) -> tuple[int, int, int]:
+    """(frames a block, workers, slots of the ring) for drawing ``count`` frames of ``size`` on ``jobs``
+    processes: two blocks a worker at least, a block at most ``BLOCK_FRAMES`` (and ``BLOCK_BYTES`` when it goes
+    through the ring), and two slots a worker, so that one can wait while the other is drawn."""
+    step = max(1, min(BLOCK_FRAMES, -(-count // (2 * jobs))))
+    if ring:
+        step = max(1, min(step, BLOCK_BYTES // (3 * size[0] * size[1])))
+    workers = min(jobs, -(-count // step)) if jobs > 1 else 1
+    return step, workers, 2 * workers if workers > 1 else 0
+
+
+def iter_frames(scene: RenderScene, frames: range | list[int], size: tuple[int, int], *,
+                background: np.ndarray | None = None, jobs: int = 1, progress=None) -> Iterator[np.ndarray]:
+    """The frames of ``scene``, in order, each (h, w, 3) uint8 RGB and the caller's to keep, as they are drawn.
+
+    ``jobs`` > 1 draws blocks of frames in forked processes into a ring of shared slots, at most two blocks a
+    worker ahead of the caller: what is held is a few frames a worker, whatever the frame count
+    (:func:`render_memory`). ``progress(done, total)`` counts frames.
+    """
+    jobs = check_jobs(jobs)
+    comp = Compositor(scene, size, background=background)
+    numbers = list(frames)
+    step, workers, slots = _plan(len(numbers), size, jobs, ring=True)
+    if workers <= 1:
+        for n, f in enumerate(numbers):
+            img = comp.render(f)
+            if progress:
+                progress(n + 1, len(numbers))
+            yield img
+        return
+    ring = _shared((slots, step, size[1], size[0], 3))
+    for block in _in_slots(comp, numbers, ring, workers, progress):
+        for img in block:
+            yield img.copy()  # the slot is drawn into again once the caller asks for the block after it
+
+
+def _shared(shape: tuple[int, ...]) -> np.ndarray:
+    """A uint8 array of ``shape`` in anonymous shared memory, which forked workers write into."""
+    size = int(np.prod(shape))
+    return np.frombuffer(mmap.mmap(-1, max(size, 1)), np.uint8)[:size].reshape(shape)
+
+
+def _in_slots(comp: Compositor, numbers: list[int], ring: np.ndarray, workers: int, progress) -> Iterator[np.ndarray]:
+    """Blocks of frames, in order, drawn by ``workers`` forked processes into ``ring`` (slots, frames a block, h, w,
+    3): each block as a view of its slot, valid until the caller asks for the block ``len(ring)`` after it. A ring
+    of a slot a block holds every frame."""
     global _WORKER
-    step = max(1, min(16, -(-len(numbers) // (2 * jobs))))
-    blocks = [(a, min(a + step, len(numbers))) for a in range(0, len(numbers), step)]
-    _WORKER = (comp, out, numbers)
+    slots, step = ring.shape[:2]
+    blocks = [(k, a, min(a + step, len(numbers))) for k, a in enumerate(range(0, len(numbers), step))]
+    _WORKER = (comp, ring, numbers)
+    # fork: the workers inherit _WORKER, and with it the shared slots; block k goes into slot k % slots, which
+    # ordered_map hands over only once the block before it in that slot has been taken
+    done = ordered_map(_render_block, blocks, jobs=workers, progress=progress,
+                       weights=[b - a for _, a, b in blocks], context="fork", ahead=slots)
     try:
-        # fork: the workers inherit _WORKER, and with it the shared map the frames are written into; progress
-        # counts frames
-        for _ in ordered_map(_render_block, blocks, jobs=jobs, progress=progress, weights=[b - a for a, b in blocks],
-                             context="fork"):
-            pass
+        for (k, a, b), _ in zip(blocks, done, strict=True):
+            yield ring[k % slots, : b - a]
     finally:
+        done.close()  # a caller that stops early (an encoder that failed) stops the pool now, not when collected
         _WORKER = None
 
 
 def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int, int], *,
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> np.ndarray:
-    """Frames of ``scene``: (n, h, w, 3) uint8 RGB. ``jobs`` > 1 renders blocks of frames in forked processes,
-    straight into shared memory."""
+    """Frames of ``scene``, all in memory: (n, h, w, 3) uint8 RGB (see :func:`iter_frames`, which holds only a few).
+    ``jobs`` > 1 renders blocks of frames in forked processes, straight into shared memory. Refused (InputError)
+    before anything is drawn when the frames would pass the memory limit."""
     jobs = check_jobs(jobs)
-    comp = Compositor(scene, size, background=background)
     numbers = list(frames)
-    shape = (len(numbers), size[1], size[0], 3)
-    if jobs <= 1 or len(numbers) < 2:
-        out = np.empty(shape, np.uint8)
-        _run_blocks(comp, out, numbers, 1, progress)
+    check_memory(scene, len(numbers), size, kind="array", jobs=jobs, background=background,
+                 what=f"{len(numbers)} frames of {size[0]}x{size[1]} in memory")
+    comp = Compositor(scene, size, background=background)
+    step, workers, _ = _plan(len(numbers), size, jobs, ring=False)
+    if workers <= 1:
+        out = np.empty((len(numbers), size[1], size[0], 3), np.uint8)
+        for n, f in enumerate(numbers):
+            out[n] = comp.render(f)
+            if progress:
+                progress(n + 1, len(numbers))
         return out
-    shared = mmap.mmap(-1, max(int(np.prod(shape)), 1))  # anonymous and shared: the workers write into it
-    out = np.frombuffer(shared, np.uint8).reshape(shape)
-    _run_blocks(comp, out, numbers, jobs, progress)
-    return out
+    ring = _shared((-(-len(numbers) // step), step, size[1], size[0], 3))
+    for _ in _in_slots(comp, numbers, ring, workers, progress):
+        pass
+    return ring.reshape(-1, size[1], size[0], 3)[: len(numbers)]
 
 
 def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int, int], folder: Path, *,
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> list[str]:
     """Frames of ``scene`` as ``folder/frame_NNNNN.png`` (0-based frame numbers); ``jobs`` processes render and
-    encode them."""
+    encode them. What a killed render of the same frames left in ``folder`` is removed first."""
+    global _WORKER
     jobs = check_jobs(jobs)
     folder.mkdir(parents=True, exist_ok=True)
     numbers = list(frames)
-    _run_blocks(Compositor(scene, size, background=background), folder, numbers, jobs, progress)
-    return [str(folder / f"frame_{f:05d}.png") for f in numbers]
+    files = [folder / f"frame_{f:05d}.png" for f in numbers]
+    remove_stale(files)
+    step, workers, _ = _plan(len(numbers), size, jobs, ring=False)
+    blocks = [(k, a, min(a + step, len(numbers))) for k, a in enumerate(range(0, len(numbers), step))]
+    _WORKER = (Compositor(scene, size, background=background), folder, numbers)
+    try:
+        for _ in ordered_map(_render_block, blocks, jobs=workers, progress=progress,
+                             weights=[b - a for _, a, b in blocks], context="fork"):
+            pass
+    finally:
+        _WORKER = None
+    return [str(f) for f in files]
 
 
 def output_kind(out: str | os.PathLike) -> str:
@@ -123,15 +198,28 @@ def output_kind(out: str | os.PathLike) -> str:
     return suffix
 
 
-def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list[str]:
-    """Rendered frames as an .mp4 (H.264) or a .gif preview (see :func:`leafusd.exchange.gif.write_gif`)."""
+def check_output(out: str | os.PathLike, size: tuple[int, int], fps: float) -> str:
+    """The kind of ``out`` (:func:`output_kind`), refused before any frame is drawn when it cannot take frames of
+    ``size`` at ``fps``."""
+    kind = output_kind(out)
+    if kind == ".mp4":
+        from .exchange import video
+
+        if size[0] % 2 or size[1] % 2:
+            raise InputError(f"{out}: H.264 needs an even width and height, not {size[0]}x{size[1]}; use an even "
+                             "size=WxH", parameter="size")
+        video.check_fps(fps, out)
+    return kind
+
+
+def write_frames(out: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float) -> list[str]:
+    """Rendered frames (an array, or an iterable of frames as :func:`iter_frames` gives them, each encoded as it
+    comes) as an .mp4 (H.264) or a .gif preview (see :func:`leafusd.exchange.gif.write_gif`)."""
     out = Path(out)
     suffix = output_kind(out)
     if suffix == ".mp4":
         from .exchange import video
 
-        if frames.shape[1] % 2 or frames.shape[2] % 2:
-            raise InputError(f"{out}: H.264 needs an even width and height, not {frames.shape[2]}x{frames.shape[1]}")
         video.write_video(out, frames, fps, codec="h264", crf=18)
         return [str(out)]
     if suffix == ".gif":
@@ -140,6 +228,66 @@ def write_frames(out: str | os.PathLike, frames: np.ndarray, fps: float) -> list
         gif.write_gif(out, frames, fps)
         return [str(out)]
     raise InputError(f"{out}: write_frames writes an .mp4 or a .gif; frames for a folder go to render_folder")
+
+
+# ---------------------------------------------------------------------------------------------- memory
+def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind: str, jobs: int = 1,
+                  background: np.ndarray | None = None) -> list[Need]:
+    """What rendering ``count`` frames of ``scene`` at ``size`` (width, height) to an output of ``kind``
+    ("folder", ".mp4", ".gif", or "array" for :func:`render_frames`) on ``jobs`` processes holds at its peak,
+    besides the scene the reader built."""
+    from .exchange import gif, video
+
+    pixels = int(size[0]) * int(size[1])
+    step, workers, slots = _plan(count, size, check_jobs(jobs), ring=kind != "folder")
+    needs = [Need("the cards' matrices stacked for drawing", scene_memory(scene)),
+             Need("the backdrop", 3 * pixels, "size"),
+             Need(f"drawing on {workers} process{'es' if workers > 1 else ''}", workers * drawing_memory(size),
+                  "jobs" if workers > 1 else "size")]
+    if background is not None:
+        needs.append(Need("the background image", background.nbytes))
+    if kind == "folder":
+        needs.append(Need("encoding the PNG files", workers * 2 * 3 * pixels, "jobs" if workers > 1 else "size"))
+    elif slots:
+        needs.append(Need(f"the frames handed over by {workers} workers", slots * step * 3 * pixels, "jobs"))
+    if kind == ".mp4":
+        needs.append(Need("the H.264 encoder", video.encoder_memory(size, "h264"), "size"))
+    elif kind == ".gif":
+        needs.append(Need(f"the GIF's {gif.kept_frames(count)} scaled-down frames", gif.preview_memory(size, count),
+                          "frames"))
+    elif kind == "array":
+        needs.append(Need(f"the {count} frames", count * 3 * pixels, "frames"))
+    return needs
+
+
+def check_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind: str, jobs: int = 1,
+                 background: np.ndarray | None = None, what: str) -> int:
+    """Bytes :func:`render_memory` adds up to, or an InputError naming the figure and the option that brings it
+    under the limit: fewer ``jobs`` when that is enough, else fewer ``frames`` when they are most of it, else a
+    smaller ``size`` (with the largest of each that fits)."""
+    def needs(c: int = count, wh: tuple[int, int] = size, j: int = jobs) -> list[Need]:
+        return render_memory(scene, c, wh, kind=kind, jobs=j, background=background)
+
+    def remedy(got: list[Need]) -> tuple[str, str]:
+        if check_jobs(jobs) > 1 and (j := largest(lambda j: fits(needs(j=j)), 1, check_jobs(jobs) - 1)):
+            return f"use fewer jobs=N (at most {j})", "jobs"
+        by = {g: sum(n.bytes for n in got if n.grows_with == g) for g in ("frames", "size", "jobs")}
+        if by["frames"] >= by["size"] and (c := largest(lambda c: fits(needs(c=c)), 1, count - 1)):
+            return f"render fewer frames=A:B (at most {c} at {size[0]}x{size[1]})", "frames"
+        aspect = size[0] / size[1]
+        h = largest(lambda h: fits(needs(wh=_even(h, aspect))), 2, size[1] - 1)
+        if h:
+            w, h = _even(h, aspect)
+            return f"use a smaller size=WxH (at most about {w}x{h} at this aspect)", "size"
+        return (f"no smaller size, frames or jobs bring it under: the file's {len(scene.cards)} cards over "
+                f"{scene.frames} frames take most of it"), None
+
+    return memory.check(needs(), what=what, remedy=remedy)
+
+
+def _even(height: int, aspect: float) -> tuple[int, int]:
+    h = max(2, height // 2 * 2)
+    return max(2, round(h * aspect / 2) * 2), h
 
 
 def reference_frames(frames: range, count: int = 4) -> list[int]:
@@ -151,13 +299,13 @@ def reference_frames(frames: range, count: int = 4) -> list[int]:
 
 def write_reference(ref_dir: str | os.PathLike, scene: RenderScene, source: Path, frames: list[int],
                     size: tuple[int, int], *, background: np.ndarray | None = None) -> dict:
-    """Reference renders of ``frames`` and their manifest (``leafusd.reference``) in ``ref_dir``."""
+    """Reference renders of ``frames`` and their manifest (``leafusd.reference``) in ``ref_dir``; each frame is
+    written as it is drawn."""
     ref = Path(ref_dir)
-    images = render_frames(scene, frames, size, background=background)
-    files = []
-    for img, f in zip(images, frames, strict=True):
-        image.write_png(ref / f"frame_{f:05d}.png", img)
-        files.append(f"frame_{f:05d}.png")
+    files = [f"frame_{f:05d}.png" for f in frames]
+    remove_stale([ref / f for f in files] + [ref / "manifest.json"])
+    for img, name in zip(iter_frames(scene, frames, size, background=background), files, strict=True):
+        image.write_png(ref / name, img)
     manifest = {"format": "leafusd.reference", "version": 1, "name": scene.name, "source": source.name,
                 "frames": [int(f) for f in frames], "size": [int(size[0]), int(size[1])], "files": files,
                 "generator": "leafusd render"}
@@ -184,15 +332,24 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: ra
                                  and all(isinstance(v, int) for v in size)):
         raise TypeError(f"size must be (width, height) in px, two ints; got {size!r}")
     wh = default_size(scene) if size is None else (int(size[0]), int(size[1]))
+    if out is not None:
+        check_output(out, wh, scene.fps)
     plate = image.read_rgb(background) if background else None
+    # before anything is drawn: what the output and the reference set will hold
+    if kind is not None:
+        check_memory(scene, len(chosen), wh, kind=kind, jobs=jobs, background=plate,
+                     what=f"{out}: {len(chosen)} frames at {wh[0]}x{wh[1]}")
+    if reference_out is not None:
+        check_memory(scene, len(reference_frames(chosen)), wh, kind="folder", background=plate,
+                     what=f"{reference_out}: reference frames at {wh[0]}x{wh[1]}")
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
                "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
     if kind == "folder":
         summary["outputs"] = render_folder(scene, chosen, wh, Path(out), background=plate, jobs=jobs,
                                            progress=progress)
-    elif kind is not None:
-        images = render_frames(scene, chosen, wh, background=plate, jobs=jobs, progress=progress)
-        summary["outputs"] = write_frames(out, images, scene.fps)
+    elif kind is not None:  # each frame goes to the encoder as it is drawn
+        summary["outputs"] = write_frames(out, iter_frames(scene, chosen, wh, background=plate, jobs=jobs,
+                                                           progress=progress), scene.fps)
     if reference_out is not None:
         manifest = write_reference(reference_out, scene, Path(path), reference_frames(chosen), wh, background=plate)
         summary["reference"] = {"folder": str(reference_out), "frames": manifest["frames"]}

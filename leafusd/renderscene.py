@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .memory import MEMORY_LIMIT
 
 #: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
 DEFAULT_FOV = 40.0
@@ -24,8 +25,9 @@ PROJECTIONS = ("perspective", "orthographic")
 #: The longest animation a reader takes: a scene's own longest (an hour at 1000 fps). A file that claims more
 #: (an endTimeCode of 1e9) is refused before anything is sampled.
 MAX_FRAMES = 3600 * 1000
-#: What the cards' matrices of one file may take in memory; a file over it is refused with the figure.
-MEMORY_BUDGET = 2 * 2**30
+#: What the cards' matrices of one file may take in memory (leafusd's one limit); a file over it is refused with
+#: the figure.
+MEMORY_BUDGET = MEMORY_LIMIT
 #: Bytes a card holds per frame: its world matrix (16 float64) and its visibility.
 CARD_BYTES_PER_FRAME = 16 * 8 + 1
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.

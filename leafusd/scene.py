@@ -64,6 +64,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from .errors import InputError
 from .features import pattern_array, recentre_theta
+from .memory import MEMORY_LIMIT
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
@@ -71,7 +72,7 @@ FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
 #: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
 #: the most it may hold: a scene over the budget is refused before any work, with the figure.
 BYTES_PER_LEAF_FRAME = 300
-MEMORY_BUDGET = 2 * 2**30
+MEMORY_BUDGET = MEMORY_LIMIT  # leafusd's one limit (leafusd.memory)
 #: Flat layers: how far (m) each layer's plane stands behind the one before. Under the orthographic camera depth
 #: changes no size, so the gap only orders the drawing; 1 cm keeps it far above depth-buffer precision at d_0.
 FLAT_LAYER_GAP = 0.01

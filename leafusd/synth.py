@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import colorsys
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
@@ -31,10 +31,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import __version__, physics
+from . import __version__, memory, physics
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
 from .features import MEASURED, polygon_features, polygon_moments, sequence_record
+from .memory import Need, fits, largest
 from .parallel import check_jobs, ordered_map
 
 SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
@@ -49,6 +50,11 @@ MARGIN_PX = 6  # the object stays this far from the frame border
 #: The centroid travels at least this many object sizes over a clip, so that no pixel is covered in most
 #: frames (a per-clip median background needs that, and so does any camera set-up of the paper's kind).
 MIN_TRAVEL = 2.2
+#: Frames a clip has at 125 fps (0.4-0.7 s of fall, as the paper recorded); a slower camera sees fewer.
+CLIP_FRAMES = (50, 90)
+#: The slowest camera: the shortest clip gets round(50 fps / 125) frames, and its truth needs two (dx and dy are
+#: differences between frames), which takes 3.75 fps.
+MIN_FPS = 125.0 * 1.5 / CLIP_FRAMES[0]
 T_SETTLE = (60.0, 100.0)  # dimensionless start times: past the release transient, in periodic flutter
 
 
@@ -269,6 +275,8 @@ def design_clip(
     size, speed, yaw, elevation, outline orientation) before another fall is drawn.
     """
     spec = KINDS[kind]
+    failed = {"outside": 0, "travel": 0, "other": 0}
+    reach = 0.0  # the most any draw travelled, in the travel a clip needs
     focal_scale = cam.width / 480.0
     t_end = T_SETTLE[1] + 60.0
     tt = np.linspace(T_SETTLE[0], t_end, 2000)
@@ -283,7 +291,7 @@ def design_clip(
             continue
         for _view in range(views_per_fall):
             # 0.4-0.7 s of fall, as at the paper's 125 fps: a slower camera sees it in fewer frames
-            n = int(round(int(rng.integers(50, 91)) * min(1.0, fps / 125.0)))
+            n = int(round(int(rng.integers(CLIP_FRAMES[0], CLIP_FRAMES[1] + 1)) * min(1.0, fps / 125.0)))
             size_m = float(rng.uniform(*spec.size_m))
             px_per_unit = cam.focal * size_m / 2.0 / spec.distance_m
             # the time scale makes the clip fall at the kind's speed
@@ -296,6 +304,7 @@ def design_clip(
                 size_m=size_m, distance_m=spec.distance_m, shape=model.name, offset_m=(0.0, 0.0),
             )
             if p.t_start + rate * n / fps > t_end:
+                failed["other"] += 1
                 continue
             cam_p = Camera(cam.focal, cam.width, cam.height, np.radians(p.elevation_deg))
             times = (np.arange(n)[:, None] / fps + _exposure_offsets(fps)[None]).ravel()
@@ -318,6 +327,15 @@ def design_clip(
             travel = np.sum(np.linalg.norm(np.diff(centres, axis=0), axis=1))
             if inside and facing.min() >= MIN_FACING and travel >= MIN_TRAVEL * size:
                 return p, fall
+            reach = max(reach, travel / (MIN_TRAVEL * size))
+            failed["outside" if not inside else "travel" if travel < MIN_TRAVEL * size else "other"] += 1
+    if failed["travel"] > failed["outside"] and fps > 125.0:
+        # above 125 fps a clip keeps its frames and lasts less: the distance it travels falls as 1/fps
+        raise InputError(
+            f"fps: cannot draw a {kind} clip at {fps:g} fps: its {CLIP_FRAMES[0]}-{CLIP_FRAMES[1]} frames last at "
+            f"most {CLIP_FRAMES[1] / fps:.2g} s, in which the {kind} travelled at best {reach:.0%} of the "
+            f"{MIN_TRAVEL:g} times its size a clip needs; use a lower fps=N (about {max(125.0, fps * reach):.0f} "
+            "or less)", parameter="fps")
     raise InputError(
         f"cannot fit a {kind} clip in a {cam.width}x{cam.height} frame; use a larger size=WxH", parameter="size")
 
@@ -586,13 +604,29 @@ def render_clip(
     """Frames of one clip, the exact outline at each frame's mid-exposure, and the conditions drawn for it.
 
     ``cond_rng(key)`` gives a condition's own generator; the clip's ``rng`` draws the same numbers whatever the
-    conditions. The outlines are in the coordinates of the unshaken camera.
+    conditions. The outlines are in the coordinates of the unshaken camera. (:func:`draw_clip` gives the frames
+    one at a time instead, as ``synthesize`` encodes them.)
 
     Returns
     -------
     frames : (n, h, w, 3) uint8, RGB
     outlines : (n, k, 2) float64, image px
     drawn : dict, the per-clip parameters of the enabled conditions (capture.json's ``conditions``)
+    """
+    drawing, outlines, drawn = draw_clip(p, fall, model, kind, cam, fps, rng, cond, cond_rng)
+    frames = np.empty((p.frames, cam.height, cam.width, 3), np.uint8)
+    for f, frame in enumerate(drawing):
+        frames[f] = frame
+    return frames, outlines, drawn
+
+
+def draw_clip(
+    p: ClipParams, fall: physics.Fall, model: ObjectModel, kind: str, cam: Camera, fps: float,
+    rng: np.random.Generator, cond: Conditions = Conditions(),
+    cond_rng: Callable[[int], np.random.Generator] | None = None,
+) -> tuple[Iterator[np.ndarray], np.ndarray, dict]:
+    """What :func:`render_clip` gives, with the frames as an iterator that draws each when it is asked for: each
+    (h, w, 3) uint8 RGB. ``drawn`` is complete once the iterator is: the intruder's frames are known only then.
     """
     if cond_rng is None:
         cond_rng = lambda key: condition_rng(0, 0, key)  # noqa: E731
@@ -631,7 +665,16 @@ def render_clip(
     if shifts is not None:
         plate_light = np.dstack([plate, light]).astype(np.float32)
     shade = 0.82 + 0.18 * facing.reshape(n, samples).mean(axis=1)
-    frames = np.empty((n, height, width, 3), np.uint8)
+    frames = _frames(n, width, height, polys, hs_mid, model, cond, drawn, plate, light,
+                     plate_light if shifts is not None else None, shifts, margin, shade, gains, hand, rng)
+    return frames, outlines, drawn
+
+
+def _frames(n: int, width: int, height: int, polys: np.ndarray, hs_mid: np.ndarray, model: ObjectModel,
+            cond: Conditions, drawn: dict, plate: np.ndarray, light: np.ndarray, plate_light: np.ndarray | None,
+            shifts: np.ndarray | None, margin: int, shade: np.ndarray, gains: np.ndarray | None, hand: dict | None,
+            rng: np.random.Generator) -> Iterator[np.ndarray]:
+    """The frames of :func:`draw_clip`, drawn one at a time, in order (the noise comes from ``rng`` in that order)."""
     hand_frames = []
     for f in range(n):
         poly_f, shift = polys[f], np.zeros(2)
@@ -686,15 +729,16 @@ def render_clip(
         if cond.color:
             sigma = np.sqrt(0.8 + 0.012 * img)  # read noise plus shot noise, in DN
             img += rng.standard_normal(img.shape, dtype=np.float32) * sigma
-            frames[f] = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+            frame = np.clip(img + 0.5, 0, 255).astype(np.uint8)
         else:  # a monochrome sensor: one plane of luminance, one plane of noise
             y = img[..., 0] * np.float32(REC601[0]) + img[..., 1] * np.float32(REC601[1]) \
                 + img[..., 2] * np.float32(REC601[2])
             y += rng.standard_normal(y.shape, dtype=np.float32) * np.sqrt(0.8 + 0.012 * y)
-            frames[f] = np.clip(y + 0.5, 0, 255).astype(np.uint8)[..., None]
-    if hand is not None:
-        drawn["intruder"] = {k: v for k, v in hand.items() if k != "tips"} | {"frames": hand_frames}
-    return frames, outlines, drawn
+            frame = np.repeat(np.clip(y + 0.5, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+        del img
+        if f == n - 1 and hand is not None:  # before the last frame is handed over: the caller may stop there
+            drawn["intruder"] = {k: v for k, v in hand.items() if k != "tips"} | {"frames": hand_frames}
+        yield frame
 
 
 # ---------------------------------------------------------------------------------------------- the command
@@ -702,6 +746,40 @@ def render_clip(
 MIN_SIDE = 64
 #: The largest: 4096 px (4K) a side; a clip of such frames already holds about 4 GB while it is drawn.
 MAX_SIDE = 4096
+
+
+#: What drawing a clip holds at its peak, bytes a frame pixel (the plate, the light, the frame being drawn in
+#: float32, the noise), besides its encoder: peak RSS measured at 480x420 to 2048x1792, 96 with no condition and
+#: 144 with every one (`bench/memory_estimates.py` measures it again).
+DRAW_BYTES_PER_PIXEL = 160
+
+
+def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> list[Need]:
+    """What ``jobs`` processes drawing and encoding clips of ``size`` (width, height) with ``codec`` hold at their
+    peak: each draws one clip, a frame at a time, into its own encoder."""
+    pixels = int(size[0]) * int(size[1])
+    grows = "jobs" if jobs > 1 else "size"
+    return [Need(f"drawing on {jobs} process{'es' if jobs > 1 else ''}", jobs * DRAW_BYTES_PER_PIXEL * pixels, grows),
+            Need(f"{jobs} {codec} encoder{'s' if jobs > 1 else ''}", jobs * video.encoder_memory(size, codec), grows)]
+
+
+def check_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> int:
+    """Bytes :func:`synth_memory` adds up to, or an InputError with the figure and the option that brings it under
+    the limit: fewer ``jobs`` when that is enough, else a smaller ``size`` (with the largest of each that fits)."""
+    width, height = size
+
+    def remedy(needs: list[Need]) -> tuple[str, str | None]:
+        if jobs > 1 and (j := largest(lambda j: fits(synth_memory(size, codec=codec, jobs=j)), 1, jobs - 1)):
+            return f"use fewer jobs=N (at most {j})", "jobs"
+        h = largest(lambda h: fits(synth_memory((round(h * width / height / 2) * 2, h // 2 * 2), codec=codec)),
+                    MIN_SIDE, height - 1)
+        if h:
+            return (f"use a smaller size=WxH (at most about {round(h * width / height / 2) * 2}x{h // 2 * 2} at this "
+                    "aspect)"), "size"
+        return "use a smaller size=WxH", "size"
+
+    return memory.check(synth_memory(size, codec=codec, jobs=jobs), what=f"{jobs} clips at a time at {width}x{height}",
+                        remedy=remedy)
 
 
 def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
@@ -733,23 +811,37 @@ def clip_frames(
 
 
 def _clip(i: int, seed: int, kind: str, cam: Camera, fps: float, cond: Conditions, suffix: str) -> tuple:
+    drawing, outlines, params, seq = _drawing(i, seed, kind, cam, fps, cond, suffix)
+    frames = np.empty((len(outlines), cam.height, cam.width, 3), np.uint8)
+    for f, frame in enumerate(drawing):
+        frames[f] = frame
+    return frames, outlines, params(), seq
+
+
+def _drawing(i: int, seed: int, kind: str, cam: Camera, fps: float, cond: Conditions, suffix: str) -> tuple:
+    """Clip ``i`` designed, its frames still to draw: (frames iterator, outlines, params(), truth sequence), where
+    ``params()`` gives the capture.json entry once the frames have all been drawn."""
     rng = np.random.default_rng([seed, i])
     name = f"clip_{i:03d}"
     model = object_model(kind, rng)
     p, fall = design_clip(name, kind, model, cam, fps, rng)
-    frames, outlines, drawn = render_clip(p, fall, model, kind, cam, fps, rng, cond,
-                                          lambda key: condition_rng(seed, i, key))
-    params = {**asdict(p), "offset_m": list(p.offset_m), "conditions": drawn}
+    frames, outlines, drawn = draw_clip(p, fall, model, kind, cam, fps, rng, cond,
+                                        lambda key: condition_rng(seed, i, key))
+
+    def params() -> dict:
+        return {**asdict(p), "offset_m": list(p.offset_m), "conditions": drawn}
+
     return frames, outlines, params, truth_sequence(name, name + suffix, outlines, (cam.width, cam.height))
 
 
 def _make_clip(job: tuple) -> tuple[dict, dict]:
-    """Design, render and write clip ``i``; returns its truth sequence and its parameters."""
+    """Design and render clip ``i``, each frame encoded as it is drawn; returns its truth sequence and its
+    parameters."""
     out, i, seed, kind, cam, fps, codec, cond = job
     suffix = video.CODECS[codec][1]
-    frames, _, params, seq = _clip(i, seed, kind, cam, fps, cond, suffix)
+    frames, _, params, seq = _drawing(i, seed, kind, cam, fps, cond, suffix)
     video.write_video(out / seq["source"], frames, fps, codec=codec)
-    return seq, params
+    return seq, params()
 
 
 def truth_features(
@@ -802,9 +894,10 @@ def synthesize(
                            intruder=intruder)
     if clips < 1:
         raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
-    check_jobs(jobs)
-    if not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be a number > 0; got {fps}", parameter="fps")
+    jobs = check_jobs(jobs)
+    if not (np.isfinite(fps) and fps >= MIN_FPS):
+        raise InputError(f"fps must be a number of at least {MIN_FPS:g} (the shortest clip then gets the two frames "
+                         f"its truth needs); got {fps}", parameter="fps")
     width, height = size
     if width < MIN_SIDE or height < MIN_SIDE:
         raise InputError(f"size must be at least {MIN_SIDE}x{MIN_SIDE} px; got {width}x{height}", parameter="size")
@@ -815,6 +908,7 @@ def synthesize(
                          "the lossless ffv1 codec", parameter="size")
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    check_memory(size, codec=codec, jobs=min(jobs, clips))
     out = Path(out_dir)
     old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
                                                               ("truth.json", "capture.json"))) if out.is_dir() else []
@@ -829,6 +923,10 @@ def synthesize(
     except OSError as e:
         raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
+    suffix = video.CODECS[codec][1]
+    # what a killed run left (its writers' temporary files, which nobody holds now)
+    jsonio.remove_stale([out / f"clip_{i:03d}{suffix}" for i in range(clips)], suffix=suffix)
+    jsonio.remove_stale([out / "truth.json", out / "capture.json"])
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
     results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
     sequences = [r[0] for r in results]

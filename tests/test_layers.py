@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
 
 #: Lowest first. A module may import its own layer and the layers below it.
 LAYERS = [
-    ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources"]),
+    ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources", "leafusd.memory", "leafusd.children"]),
     ("file io", ["leafusd.exchange.jsonio", "leafusd.exchange.image", "leafusd.exchange.video",
                  "leafusd.exchange.gif", "leafusd.exchange.usdtext", "leafusd.exchange.confine"]),
     ("core", ["leafusd.physics", "leafusd.features", "leafusd.sprites", "leafusd.som", "leafusd.evaluate",

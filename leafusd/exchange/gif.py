@@ -2,35 +2,89 @@
 
 from __future__ import annotations
 
+import itertools
 import os
+from collections.abc import Iterable, Iterator
 
 import cv2
 import numpy as np
 from PIL import Image
 
-from .jsonio import atomic_path
+from ..errors import InputError
+from .jsonio import atomic_path, remove_stale
 
 #: A preview: frames are scaled down to this width and every other one is kept.
 GIF_WIDTH = 480
+#: The longest a GIF shows one picture: its delay is 16 bits of centiseconds.
+MAX_DELAY_MS = 65535 * 10
+#: What Pillow holds of each frame it has been given until it writes the file (it writes them all at the end):
+#: one byte a pixel of the scaled-down, indexed frame. The scaled frame being made is dropped once it is indexed.
+GIF_BYTES_PER_KEPT_PIXEL = 1
 
 
-def write_gif(path: str | os.PathLike, frames: np.ndarray, fps: float) -> None:
-    """Frames (n, h, w, 3) uint8 RGB as a looping GIF preview at ``path``, atomically: every other frame, at most
-    ``GIF_WIDTH`` wide."""
-    step = 2 if len(frames) > 1 else 1
-    scale = min(1.0, GIF_WIDTH / frames.shape[2])
-    size = (round(frames.shape[2] * scale), round(frames.shape[1] * scale))
-    small = [Image.fromarray(cv2.resize(f, size, interpolation=cv2.INTER_AREA)) for f in frames[::step]]
-    # one palette for the whole preview and no dithering, and each frame after the first holds only the pixels
-    # that changed (the rest is the transparent index, drawn over the frame before): the backdrop costs once
-    palette = small[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    indexed = [np.asarray(im.quantize(palette=palette, dither=Image.Dither.NONE)) for im in small]
-    pictures = []
-    for k, idx in enumerate(indexed):
-        data = idx if k == 0 else np.where(idx != indexed[k - 1], idx, 255).astype(np.uint8)
+def preview_size(size: tuple[int, int]) -> tuple[int, int]:
+    """The (width, height) of a preview of frames of ``size`` (width, height): at most ``GIF_WIDTH`` wide."""
+    scale = min(1.0, GIF_WIDTH / size[0])
+    return round(size[0] * scale), round(size[1] * scale)
+
+
+def kept_frames(count: int) -> int:
+    """How many of ``count`` frames a preview keeps: every other one (the only one, of one)."""
+    return count if count <= 1 else -(-count // 2)
+
+
+def preview_memory(size: tuple[int, int], count: int) -> int:
+    """Bytes a preview of ``count`` frames of ``size`` holds at its peak: Pillow's copy of every kept frame."""
+    w, h = preview_size(size)
+    return kept_frames(count) * w * h * GIF_BYTES_PER_KEPT_PIXEL
+
+
+def write_gif(path: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float) -> None:
+    """Frames (an array (n, h, w, 3), or any iterable of (h, w, 3), uint8 RGB) as a looping GIF preview at
+    ``path``, atomically: every other frame, at most ``GIF_WIDTH`` wide. Each frame is scaled down and indexed as it
+    comes, so the full-size frames are never held together (:func:`preview_memory` is what is)."""
+    frames = iter(frames)
+    first = next(frames, None)
+    if first is None:
+        raise ValueError(f"{path}: no frames to write")
+    second = next(frames, None)
+    step = 2 if second is not None else 1
+    delay = round(1000.0 * step / fps)
+    if not 0 <= delay <= MAX_DELAY_MS:
+        raise InputError(f"{path}: a GIF shows a picture for at most {MAX_DELAY_MS / 1000:g} s; at {fps:g} fps "
+                         f"each of its frames would stay {delay / 1000:g} s")
+    size = preview_size((first.shape[1], first.shape[0]))
+    everything = itertools.chain([first], [] if second is None else [second], frames)
+    del first, second
+    kept = (Image.fromarray(cv2.resize(f, size, interpolation=cv2.INTER_AREA))
+            for f in itertools.islice(everything, 0, None, step))
+    pictures = _pictures(kept, MAX_DELAY_MS // delay if delay else None)
+    head = next(pictures)
+    remove_stale([path])
+    with atomic_path(path, hold=True) as tmp:
+        # Pillow takes the rest of the frames from the generator as it goes
+        head.save(tmp, format="GIF", save_all=True, append_images=pictures, loop=0, disposal=1,
+                  transparency=255, duration=delay, optimize=False)
+
+
+def _pictures(small: Iterator[Image.Image], longest: int | None) -> Iterator[Image.Image]:
+    # one palette for the whole preview (the first frame's) and no dithering, and each frame after the first holds
+    # only the pixels that changed (the rest is the transparent index, drawn over the frame before): the backdrop
+    # costs once
+    first = next(small)
+    palette = first.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    colours = palette.getpalette()[: 3 * 255] + [0, 0, 0]
+    before, still = None, 0
+    for im in itertools.chain([first], small):
+        idx = np.asarray(im.quantize(palette=palette, dither=Image.Dither.NONE))
+        changed = None if before is None else idx != before
+        data = idx if changed is None else np.where(changed, idx, 255).astype(np.uint8)
+        # Pillow shows a run of unchanged frames as one picture whose delay is their sum; past 16 bits of delay
+        # the run is broken by the whole frame, which draws the same picture
+        still = still + 1 if changed is not None and not changed.any() else 1
+        if longest is not None and still > longest:
+            data, still = idx, 1
+        before = idx
         pic = Image.fromarray(data, mode="P")
-        pic.putpalette(palette.getpalette()[: 3 * 255] + [0, 0, 0])
-        pictures.append(pic)
-    with atomic_path(path) as tmp:
-        pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:], loop=0, disposal=1,
-                         transparency=255, duration=round(1000.0 * step / fps), optimize=False)
+        pic.putpalette(colours)
+        yield pic

@@ -5,19 +5,30 @@ Reading tries OpenCV first and falls back to imageio (its ffmpeg plugin) for wha
 
 from __future__ import annotations
 
+import logging
+import math
 import os
 import re
+import signal
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .. import children
 from ..errors import InputError
-from .jsonio import atomic_path
+from .jsonio import atomic_path, remove_stale
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
+#: Where ffmpeg's own messages go (at DEBUG, which ``--debug`` shows), instead of the terminal.
+FFMPEG_LOG = logging.getLogger("leafusd.ffmpeg")
 
 #: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
 #: h264 (CRF 10, tuned to keep grain, 4:2:0: plays everywhere) keeps most of the sensor noise at ~1 MB a clip;
@@ -101,7 +112,16 @@ def _read_frame_folder(folder: Path) -> Clip:
     return Clip(folder.name, arr, None, len(frames))
 
 
+def quiet_opencv_ffmpeg() -> None:
+    """Keep the messages of OpenCV's own FFmpeg ("moov atom not found") off the terminal, where they would come
+    before leafusd's message about the same file; with the ``leafusd.ffmpeg`` logger at DEBUG (``--debug``) its
+    warnings and errors are shown. FFmpeg takes the level from this variable when OpenCV first opens a video (-8
+    is quiet, 24 warnings); a value the user set is kept."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "24" if FFMPEG_LOG.isEnabledFor(logging.DEBUG) else "-8")
+
+
 def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads: int) -> Clip | None:
+    quiet_opencv_ffmpeg()
     params = [cv2.CAP_PROP_N_THREADS, threads] if threads > 0 else []
     cap = cv2.VideoCapture(str(path), cv2.CAP_ANY, params)
     if not cap.isOpened():
@@ -187,45 +207,215 @@ def read_clip(
     return clip
 
 
-def write_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264",
-                crf: int | None = None, preset: str = "medium") -> None:
-    """Encode ``frames`` ((t, h, w, 3) uint8 RGB) to ``path`` atomically (temporary file, then rename).
+#: The slowest frame rate a video is written at: ffmpeg takes the rate as a fraction whose denominator is at most
+#: 10**6, so a slower one would come out as 0 fps.
+MIN_FPS = 1e-6
 
-    ``crf`` (H.264 only) trades size for quality; the default keeps camera-like sensor grain for the extractor.
-    ``preset`` (H.264 only) is x264's speed preset.
+
+def check_fps(fps: float, where: str | os.PathLike) -> float:
+    """``fps`` as a float, refused (naming ``where``) unless it is a frame rate a video can carry: finite and at
+    least ``MIN_FPS``."""
+    fps = float(fps)
+    if not (math.isfinite(fps) and fps >= MIN_FPS):
+        raise InputError(f"{where}: a video needs a frame rate of at least {MIN_FPS:g} fps, not {fps:g}")
+    return fps
+
+
+#: What ffmpeg holds while libx264 encodes (preset medium, one thread: the 40-frame look-ahead, the B- and
+#: reference frames, the raw frames queued at its input): this many bytes a pixel over ``H264_BASE_BYTES``. Peak
+#: RSS measured on frames of noise (the most it holds; smooth frames take a fifth less) from 640x360 to 3840x2160:
+#: 93 MB, 255 MB, 497 MB, 1813 MB, each under this estimate; `bench/memory_estimates.py` measures it again.
+H264_BYTES_PER_PIXEL = 220
+H264_BASE_BYTES = 56 * 2**20
+#: OpenCV's FFV1 and MJPG writers, in this process: a frame in BGR and the encoder's own planes and slices.
+OPENCV_BYTES_PER_PIXEL = 12
+
+
+def encoder_memory(size: tuple[int, int], codec: str) -> int:
+    """Bytes that encoding frames of ``size`` (width, height) with ``codec`` holds, whatever the frame count."""
+    if codec not in CODECS:
+        raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}", parameter="codec")
+    pixels = int(size[0]) * int(size[1])
+    if CODECS[codec][0] is None:
+        return H264_BASE_BYTES + H264_BYTES_PER_PIXEL * pixels
+    return OPENCV_BYTES_PER_PIXEL * pixels
+
+
+class VideoWriter:
+    """Frames, one at a time as they are drawn, to a video file: each ``write(frame)`` takes (h, w, 3) uint8 RGB
+    of the writer's ``size`` (width, height) and passes it on to the encoder; nothing is kept.
+
+    Use it as a context manager. The file appears at ``path`` only when the block ends without an error: it is
+    written to a hidden temporary file beside it (locked while it is written, see
+    :func:`~leafusd.exchange.jsonio.atomic_path`), which is renamed into place. On an error, on Ctrl-C, or when
+    leafusd is killed, the encoder is stopped and no finished or growing file is left (a killed run's temporary
+    file is removed by the next run that writes ``path``, :func:`~leafusd.exchange.jsonio.remove_stale`).
+
+    H.264 is encoded by ffmpeg (imageio-ffmpeg's binary) in a child process that dies with this one; its own
+    messages are logged to the ``leafusd.ffmpeg`` logger at DEBUG (``--debug`` shows them), and when it fails the
+    error names ``path`` and gives the last line of what it said. FFV1 and MJPG go through OpenCV, in this process.
+
+    ``crf`` (H.264 only) trades size for quality; the default (``H264_CRF``, with x264's grain tuning) keeps
+    camera-like sensor grain for the extractor. ``preset`` (H.264 only) is x264's speed preset.
+    """
+
+    def __init__(self, path: str | os.PathLike, size: tuple[int, int], fps: float, *, codec: str = "h264",
+                 crf: int | None = None, preset: str = "medium"):
+        if codec not in CODECS:
+            raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}", parameter="codec")
+        self.path, self.codec = Path(path), codec
+        self.size = (int(size[0]), int(size[1]))
+        self.fps = check_fps(fps, self.path)
+        if codec == "h264" and (self.size[0] % 2 or self.size[1] % 2):
+            raise InputError(f"{self.path}: H.264 needs an even width and height, not {self.size[0]}x{self.size[1]}")
+        self.crf, self.preset = crf, preset
+        self.frames = 0
+        self._scope = None
+        self._encoder: _FFmpeg | _OpenCV | None = None
+
+    def __enter__(self) -> VideoWriter:
+        suffix = CODECS[self.codec][1]
+        remove_stale([self.path], suffix=suffix)  # what a killed run left: nobody holds it
+        self._scope = atomic_path(self.path, suffix=suffix, hold=True)
+        tmp = self._scope.__enter__()
+        try:
+            if CODECS[self.codec][0] is None:
+                self._encoder = _FFmpeg(tmp, self.path, self.size, self.fps, _h264_options(self.crf, self.preset))
+            else:
+                self._encoder = _OpenCV(tmp, self.path, self.size, self.fps, self.codec)
+        except BaseException:
+            self._scope.__exit__(*sys.exc_info())
+            raise
+        return self
+
+    def write(self, frame: np.ndarray) -> None:
+        """Encode one frame: (h, w, 3) uint8 RGB of the writer's size."""
+        if self._encoder is None:
+            raise RuntimeError("VideoWriter.write outside its with-block")
+        if frame.shape != (self.size[1], self.size[0], 3) or frame.dtype != np.uint8:
+            raise ValueError(f"a frame of {self.size[0]}x{self.size[1]} RGB uint8 was expected, not {frame.shape} "
+                             f"{frame.dtype}")
+        self._encoder.write(np.ascontiguousarray(frame))
+        self.frames += 1
+
+    def __exit__(self, kind, error, trace) -> bool:
+        encoder, self._encoder = self._encoder, None
+        try:
+            if error is None:
+                encoder.finish()  # may raise: then the temporary file goes, as for any other error
+            else:
+                encoder.stop()
+        except BaseException:
+            self._scope.__exit__(*sys.exc_info())
+            raise
+        return bool(self._scope.__exit__(kind, error, trace))
+
+
+def _h264_options(crf: int | None, preset: str) -> list[str]:
+    grain = ["-tune", "grain"] if crf is None else []
+    return ["-crf", str(H264_CRF if crf is None else crf)] + grain + ["-preset", preset, "-threads", "1"]
+
+
+class _FFmpeg:
+    """libx264 through ffmpeg: raw RGB frames on its stdin; what it prints goes to an unnamed file, read back when
+    it ends."""
+
+    def __init__(self, tmp: Path, target: Path, size: tuple[int, int], fps: float, options: list[str]):
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            raise InputError("h264 needs imageio-ffmpeg: pip install imageio-ffmpeg") from None
+        self.target = target
+        # the command imageio-ffmpeg's write_frames built (the same bytes come out), with ffmpeg's messages kept
+        # for the log and for the error instead of printed; -v warning when the log shows them
+        level = "warning" if FFMPEG_LOG.isEnabledFor(logging.DEBUG) else "error"
+        self.command = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
+                        "-s", f"{size[0]}x{size[1]}", "-pix_fmt", "rgb24", "-r", str(Fraction(fps).limit_denominator()),
+                        "-i", "-", "-an", "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", level, *options, str(tmp)]
+        self.log = tempfile.TemporaryFile()
+        self.said: list[str] = []
+        try:
+            self.process = subprocess.Popen(self.command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                            stderr=self.log, preexec_fn=children.preexec())
+        except OSError as e:
+            self.log.close()
+            raise InputError(f"{target}: cannot start ffmpeg ({e.strerror or e})") from None
+
+    def write(self, frame: np.ndarray) -> None:
+        try:
+            self.process.stdin.write(memoryview(frame).cast("B"))
+        except OSError:  # a broken pipe: ffmpeg has stopped, and what it said is the error
+            raise self.failure(self._end() or 1) from None
+
+    def finish(self) -> None:
+        code = self._end()
+        if code != 0:
+            raise self.failure(code)
+
+    def stop(self) -> None:
+        self.process.kill()
+        self._end()
+
+    def _end(self) -> int:
+        """Close ffmpeg's input, wait for it and log what it said (once); its exit code."""
+        try:
+            self.process.stdin.close()
+        except OSError:
+            pass
+        code = self.process.wait()
+        if not self.log.closed:
+            self.log.seek(0)
+            self.said = [line.strip() for line in self.log.read().decode("utf-8", "replace").splitlines()
+                         if line.strip()]
+            self.log.close()
+            for line in self.said:
+                FFMPEG_LOG.debug("%s: %s", self.target, line)
+        return code
+
+    def failure(self, code: int) -> InputError:
+        last = self.said[-1] if self.said else ""
+        if "No space left on device" in last:
+            return InputError(f"no space left on the device while writing {self.target}")
+        how = f"was stopped by {signal.Signals(-code).name}" if code < 0 else f"failed (exit {code})"
+        return InputError(f"{self.target}: the encoder (ffmpeg) {how} while writing it" + (f": {last}" if last else ""))
+
+
+class _OpenCV:
+    def __init__(self, tmp: Path, target: Path, size: tuple[int, int], fps: float, codec: str):
+        quiet_opencv_ffmpeg()
+        self.writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*CODECS[codec][0]), float(fps), size)
+        if not self.writer.isOpened():
+            raise InputError(f"{target}: OpenCV cannot write {codec} video here")
+        if codec == "mjpg":
+            self.writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
+
+    def write(self, frame: np.ndarray) -> None:
+        self.writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+
+    def finish(self) -> None:
+        self.writer.release()
+
+    stop = finish
+
+
+def write_video(path: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float, *,
+                codec: str = "h264", crf: int | None = None, preset: str = "medium") -> int:
+    """Encode ``frames`` (an array (t, h, w, 3) or any iterable of (h, w, 3), uint8 RGB) to ``path``, atomically,
+    taking each frame as it comes (see :class:`VideoWriter`, which also says what ``crf`` and ``preset`` do).
+    Returns the frames written.
+
+    The encoder starts once the first frame is there, so a process pool that draws the frames is already running
+    and does not inherit it.
     """
     if codec not in CODECS:
-        raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}")
-    fourcc, suffix = CODECS[codec]
-    t, h, w, _ = frames.shape
-    with atomic_path(path, suffix=suffix) as tmp:
-        if fourcc is None:
-            _write_h264(str(tmp), frames, fps, crf=crf, preset=preset)
-            return
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
-        if not writer.isOpened():
-            raise InputError(f"{path}: OpenCV cannot write {codec} video here")
-        if codec == "mjpg":
-            writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
-        for fr in frames:
-            writer.write(cv2.cvtColor(fr, cv2.COLOR_RGB2BGR))
-        writer.release()
-
-
-def _write_h264(path: str, frames: np.ndarray, fps: float, *, crf: int | None = None,
-                preset: str = "medium") -> None:
-    try:
-        import imageio_ffmpeg
-    except ImportError:
-        raise InputError("h264 needs imageio-ffmpeg: pip install imageio-ffmpeg") from None
-    t, h, w, _ = frames.shape
-    writer = imageio_ffmpeg.write_frames(
-        path, (w, h), fps=float(fps), codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1,
-        output_params=["-crf", str(H264_CRF if crf is None else crf)] + (["-tune", "grain"] if crf is None else [])
-        + ["-preset", preset, "-threads", "1"],
-        ffmpeg_log_level="error",
-    )
-    writer.send(None)
-    for fr in frames:
-        writer.send(np.ascontiguousarray(fr))
-    writer.close()
+        raise InputError(f"codec must be one of {', '.join(CODECS)}; got {codec!r}", parameter="codec")
+    frames = iter(frames)
+    first = next(frames, None)
+    if first is None:
+        raise InputError(f"{path}: no frames to write")
+    with VideoWriter(path, (first.shape[1], first.shape[0]), fps, codec=codec, crf=crf, preset=preset) as out:
+        out.write(first)
+        del first
+        for frame in frames:
+            out.write(frame)
+    return out.frames
