@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import colorsys
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from functools import cache
@@ -923,9 +924,10 @@ def synthesize(
     except OSError as e:
         raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
-    suffix = video.CODECS[codec][1]
-    # what a killed run left (its writers' temporary files, which nobody holds now)
-    jsonio.remove_stale([out / f"clip_{i:03d}{suffix}" for i in range(clips)], suffix=suffix)
+    # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
+    stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
+    for suffix in {s for _, s in video.CODECS.values()}:
+        jsonio.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
     jsonio.remove_stale([out / "truth.json", out / "capture.json"])
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
     results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))

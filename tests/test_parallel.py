@@ -122,3 +122,57 @@ def test_fewer_than_one_job_is_refused_at_the_call(jobs):
 def test_weights_must_match_the_items():
     with pytest.raises(ValueError, match="one count >= 0 for each of the 3 items"):
         ordered_map(noise, range(3), weights=[1, 2])
+
+
+def mark_start(job: tuple[int, str]) -> int:
+    i, folder = job
+    open(os.path.join(folder, f"{i}.started"), "w").close()
+    return i
+
+
+@pytest.mark.parametrize("ahead", [1, 3])
+def test_ahead_bounds_the_items_handed_over_before_the_caller_takes_them(tmp_path, ahead):
+    """Item k + ahead starts only once the caller has taken result k (a slow caller, a fast pool): what waits in
+    memory is bounded, and an item may reuse the slot of the one ``ahead`` before it."""
+    items = [(i, str(tmp_path)) for i in range(12)]
+    for k in ordered_map(mark_start, items, jobs=2, ahead=ahead):
+        time.sleep(0.05)  # the pool has all the time it needs to run ahead, if it may
+        started = {int(p.stem) for p in tmp_path.glob("*.started")}
+        assert max(started) <= k + ahead, (k, sorted(started))
+    assert len(list(tmp_path.glob("*.started"))) == 12
+
+
+def test_ahead_must_be_at_least_one():
+    with pytest.raises(ValueError, match="ahead must be at least 1 item, got 0"):
+        ordered_map(noise, range(3), jobs=2, ahead=0)
+
+
+def test_the_workers_die_with_the_process_that_started_them(tmp_path):
+    """A kill -9 of the parent runs no clean-up; the kernel kills its workers (PR_SET_PDEATHSIG)."""
+    import signal
+    import subprocess
+    import sys
+
+    script = ("import os, sys, time\n"
+              "from leafusd.parallel import ordered_map\n"
+              "def slow(i):\n"
+              "    os.write(1, f'{os.getpid()}\\n'.encode())  # one write: the two workers' lines do not mix\n"
+              "    time.sleep(60)\n"
+              "for _ in ordered_map(slow, range(4), jobs=2): pass\n")
+    run = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                           cwd=os.path.dirname(os.path.dirname(__file__)))
+    workers = [int(run.stdout.readline()) for _ in range(2)]
+    run.send_signal(signal.SIGKILL)
+    run.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [w for w in workers if _alive(w)]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")

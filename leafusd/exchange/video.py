@@ -114,10 +114,11 @@ def _read_frame_folder(folder: Path) -> Clip:
 
 def quiet_opencv_ffmpeg() -> None:
     """Keep the messages of OpenCV's own FFmpeg ("moov atom not found") off the terminal, where they would come
-    before leafusd's message about the same file; with the ``leafusd.ffmpeg`` logger at DEBUG (``--debug``) its
-    warnings and errors are shown. FFmpeg takes the level from this variable when OpenCV first opens a video (-8
-    is quiet, 24 warnings); a value the user set is kept."""
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "24" if FFMPEG_LOG.isEnabledFor(logging.DEBUG) else "-8")
+    before leafusd's message about the same file: FFmpeg takes its level from this variable when OpenCV first opens
+    a video (-8 is quiet). With the ``leafusd.ffmpeg`` logger at DEBUG (``--debug``) OpenCV keeps its default, which
+    prints FFmpeg's errors on stderr (a level set here would print them on stdout); a value the user set is kept."""
+    if not FFMPEG_LOG.isEnabledFor(logging.DEBUG):
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 
 def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads: int) -> Clip | None:
@@ -335,8 +336,10 @@ class _FFmpeg:
         self.log = tempfile.TemporaryFile()
         self.said: list[str] = []
         try:
+            # restore_signals=False: ffmpeg keeps Python's SIGXFSZ ignored, so a file-size limit is an error it
+            # reports ("File too large"), not a silent death
             self.process = subprocess.Popen(self.command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                            stderr=self.log, preexec_fn=children.preexec())
+                                            stderr=self.log, preexec_fn=children.preexec(), restore_signals=False)
         except OSError as e:
             self.log.close()
             raise InputError(f"{target}: cannot start ffmpeg ({e.strerror or e})") from None
@@ -373,10 +376,11 @@ class _FFmpeg:
         return code
 
     def failure(self, code: int) -> InputError:
-        last = self.said[-1] if self.said else ""
+        # the last thing ffmpeg said, without the "[out#0/mp4 @ 0x55e5...]" of the part that said it
+        last = re.sub(r"^(\[[^\]]* @ 0x[0-9a-f]+\]\s*)+", "", self.said[-1]) if self.said else ""
         if "No space left on device" in last:
             return InputError(f"no space left on the device while writing {self.target}")
-        how = f"was stopped by {signal.Signals(-code).name}" if code < 0 else f"failed (exit {code})"
+        how = f"was killed ({signal.Signals(-code).name})" if code < 0 else "failed"
         return InputError(f"{self.target}: the encoder (ffmpeg) {how} while writing it" + (f": {last}" if last else ""))
 
 
