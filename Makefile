@@ -41,6 +41,7 @@ bench: $(STAMP)
 	$(PY) bench/export_usd.py
 	$(PY) bench/export_gltf.py
 	$(PY) bench/render_speed.py
+	$(PY) bench/memory_estimates.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache tests/interop/node_modules

@@ -35,9 +35,10 @@ __all__ = ["Camera", "Card", "Compositor", "RenderScene", "cover", "default_came
 #: Where an opaque card's outline is drawn: at half coverage of its edge texels by the warp's empty border.
 OPAQUE_EDGE = 0.5
 #: The warp cache (a card that has not moved since the frame before reuses its warp) holds at most this many bytes
-#: a frame pixel: two warps that fill the frame (RGB and mask, 4 B a pixel each). The sample street, whose plate
-#: card fills the frame, needs 4.8; past the budget a card is warped again each frame, which draws the same.
-CACHE_BYTES_PER_PIXEL = 8
+#: a frame pixel: one warp that fills the frame (RGB and mask). What it saves is the plate card, which fills the
+#: frame and does not move (without a cache the street draws 3x slower); past the budget a card is warped again
+#: each frame, which draws the same. The street at 1280x720 runs as fast with 4 as with 8 (its 4.6 in all).
+CACHE_BYTES_PER_PIXEL = 4
 #: What drawing a frame holds at its peak besides the cache, bytes a frame pixel: the frame (3) and the warp of a
 #: card that fills it (RGBA 4, its RGB 3 and mask 1). With the cache, :func:`drawing_memory` of a process.
 FRAME_BYTES_PER_PIXEL = 3 + 8

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from .errors import InputError
 
 #: The most memory one job may take, bytes: what it allocates itself, its worker processes and the encoders it
-#: starts, not the interpreter and its libraries. The issue that set it asks for "about 2 GB": far above every
-#: real use (the demo's 960x540 render takes about 0.2 GB, a 3840x2160 MP4 1.9 GB, most of it x264's look-ahead),
-#: and low enough that a mistyped option is refused with its figure on a 4 GB machine instead of swapping it to
-#: a halt. Scenes (`scene.MEMORY_BUDGET`) and the files the readers take (`renderscene.MEMORY_BUDGET`) use it too.
+#: starts, not the interpreter and its libraries. The issue that set it asks for "about 2 GB": above the real uses
+#: (the demo's 960x540 render takes about 0.2 GB, a 1920x1080 MP4 0.6 GB, a 3840x2160 one on one process just
+#: under 2 GB, most of it x264's look-ahead), and low enough that a mistyped option is refused with its figure on a
+#: 4 GB machine instead of swapping it to a halt. Scenes (`scene.MEMORY_BUDGET`) and the files the readers take
+#: (`renderscene.MEMORY_BUDGET`) use it too.
 MEMORY_LIMIT = 2 * 2**30
 
 

@@ -75,9 +75,9 @@ def _render_block(block: tuple[int, int, int]) -> None:
 #: Frames a block of the work holds at most: a pool item costs about a millisecond, against some 10 ms to draw a
 #: 1280x720 frame, so blocks need not be long.
 BLOCK_FRAMES = 16
-#: The most bytes of frames a block holds when they are handed over through the ring: 16 MiB (two 1920x1080 frames)
-#: keeps the ring at a few frames a worker at every size.
-BLOCK_BYTES = 16 * 2**20
+#: The most bytes of frames a block holds when they are handed over through the ring: 8 MiB (five 960x540 frames,
+#: one 1920x1080 frame) keeps the ring at a few frames a worker at every size.
+BLOCK_BYTES = 8 * 2**20
 
 
 def _plan(count: int, size: tuple[int, int], jobs: int, *, ring: bool) -> tuple[int, int, int]:

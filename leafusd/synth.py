@@ -750,9 +750,11 @@ MAX_SIDE = 4096
 
 
 #: What drawing a clip holds at its peak, bytes a frame pixel (the plate, the light, the frame being drawn in
-#: float32, the noise), besides its encoder: peak RSS measured at 480x420 to 2048x1792, 96 with no condition and
-#: 144 with every one (`bench/memory_estimates.py` measures it again).
+#: float32, the noise) over ``DRAW_BASE_BYTES`` (the clip's design, its polygons), besides its encoder: peak RSS
+#: measured at 480x420 to 2048x1792, 96 a pixel with no condition and 134-144 with every one, and 9 MiB over that
+#: at 480x420 (`bench/memory_estimates.py` measures it again).
 DRAW_BYTES_PER_PIXEL = 160
+DRAW_BASE_BYTES = 16 * 2**20
 
 
 def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> list[Need]:
@@ -760,27 +762,31 @@ def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -
     peak: each draws one clip, a frame at a time, into its own encoder."""
     pixels = int(size[0]) * int(size[1])
     grows = "jobs" if jobs > 1 else "size"
-    return [Need(f"drawing on {jobs} process{'es' if jobs > 1 else ''}", jobs * DRAW_BYTES_PER_PIXEL * pixels, grows),
+    return [Need(f"drawing on {jobs} process{'es' if jobs > 1 else ''}",
+                 jobs * (DRAW_BASE_BYTES + DRAW_BYTES_PER_PIXEL * pixels), grows),
             Need(f"{jobs} {codec} encoder{'s' if jobs > 1 else ''}", jobs * video.encoder_memory(size, codec), grows)]
 
 
-def check_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> int:
-    """Bytes :func:`synth_memory` adds up to, or an InputError with the figure and the option that brings it under
-    the limit: fewer ``jobs`` when that is enough, else a smaller ``size`` (with the largest of each that fits)."""
+def check_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1, where: str | Path = "synth") -> int:
+    """Bytes :func:`synth_memory` adds up to, or an InputError naming ``where`` with the figure and the option that
+    brings it under the limit: fewer ``jobs`` when that is enough, else a smaller ``size`` (with the largest of each
+    that fits)."""
     width, height = size
+
+    def at(h: int) -> tuple[int, int]:  # an even size of this aspect, h px high at most
+        h = h // 2 * 2
+        return max(2, round(h * width / height / 2) * 2), h
 
     def remedy(needs: list[Need]) -> tuple[str, str | None]:
         if jobs > 1 and (j := largest(lambda j: fits(synth_memory(size, codec=codec, jobs=j)), 1, jobs - 1)):
             return f"use fewer jobs=N (at most {j})", "jobs"
-        h = largest(lambda h: fits(synth_memory((round(h * width / height / 2) * 2, h // 2 * 2), codec=codec)),
-                    MIN_SIDE, height - 1)
+        h = largest(lambda h: fits(synth_memory(at(h), codec=codec)), MIN_SIDE, height - 1)
         if h:
-            return (f"use a smaller size=WxH (at most about {round(h * width / height / 2) * 2}x{h // 2 * 2} at this "
-                    "aspect)"), "size"
+            return "use a smaller size=WxH (at most about {}x{} at this aspect)".format(*at(h)), "size"
         return "use a smaller size=WxH", "size"
 
-    return memory.check(synth_memory(size, codec=codec, jobs=jobs), what=f"{jobs} clips at a time at {width}x{height}",
-                        remedy=remedy)
+    return memory.check(synth_memory(size, codec=codec, jobs=jobs), remedy=remedy,
+                        what=f"{where}: clips of {width}x{height}, {jobs} at a time,")
 
 
 def truth_sequence(name: str, file: str, outlines: np.ndarray, size: tuple[int, int]) -> dict:
@@ -909,7 +915,7 @@ def synthesize(
                          "the lossless ffv1 codec", parameter="size")
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
-    check_memory(size, codec=codec, jobs=min(jobs, clips))
+    check_memory(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
     out = Path(out_dir)
     old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
                                                               ("truth.json", "capture.json"))) if out.is_dir() else []

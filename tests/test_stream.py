@@ -286,6 +286,7 @@ def test_a_gif_of_a_long_still_run_is_written(hour, tmp_path):
 
 @pytest.mark.parametrize(("kind", "size", "jobs", "option"), [
     (".mp4", (3840, 2160), 8, "jobs"), (".mp4", (1920, 1080), 40, "jobs"), ("folder", (7680, 4320), 8, "jobs"),
+    (".mp4", (3840, 2160), 1, None), (".mp4", (960, 540), 2, None),
     ("folder", (16384, 9216), 8, "size"), (".mp4", (7680, 4320), 1, "size"),
     ("array", (1280, 720), 1, "frames"), (".gif", (640, 360), 1, None),
 ])
@@ -322,7 +323,7 @@ def test_render_frames_refuses_an_array_over_the_limit(long_street):
                                          r"frames 2\.6 GB\), .*render fewer frames=A:B \(at most 7\d\d at 1280x720\)$"):
         render.render_frames(scene, range(1000), (1280, 720))
     # when a single frame is too much, fewer frames cannot help
-    with pytest.raises(InputError, match=r"^90 frames of 16384x9216 in memory would take about 41\.\d GB .*; use a "
+    with pytest.raises(InputError, match=r"^90 frames of 16384x9216 in memory would take about 40\.5 GB .*; use a "
                                          r"smaller size=WxH \(at most about \d+x\d+ at this aspect\)$"):
         render.render_frames(scene, range(90), (16384, 9216))
 
@@ -341,8 +342,9 @@ def test_a_synth_over_the_limit_is_refused_before_it_starts(tmp_path, extra, opt
 @pytest.mark.parametrize(("size", "jobs"), [((2048, 2048), 8), ((1920, 1080), 16)])
 def test_a_synth_of_many_jobs_is_told_how_many_fit(tmp_path, monkeypatch, size, jobs):
     monkeypatch.setattr(parallel, "cpus", lambda: 64)
-    with pytest.raises(InputError, match=r"^\d+ clips at a time at .* would take about [\d.]+ GB .*use fewer jobs=N "
-                                         r"\(at most (\d+)\)") as e:
+    message = (rf"^{re.escape(str(tmp_path / 'f'))}: clips of {size[0]}x{size[1]}, {jobs} at a time, would take about "
+               r"[\d.]+ GB .*use fewer jobs=N \(at most (\d+)\)$")
+    with pytest.raises(InputError, match=message) as e:
         synth.synthesize(tmp_path / "f", clips=40, size=size, jobs=jobs)
     j = int(re.search(r"at most (\d+)", str(e.value)).group(1))
     assert e.value.parameter == "jobs" and not (tmp_path / "f").exists()
@@ -390,7 +392,7 @@ def test_the_estimates_hold_for_a_real_run(street, tmp_path):
                     "reset(); base = rss('VmRSS')\n"
                     "for _ in synth._drawing(0, 3, 'leaf', cam, 125.0, c, '.mp4')[0]: pass\n"
                     "print(rss('VmHWM') - base)", tmp_path)
-    want = synth.DRAW_BYTES_PER_PIXEL * 960 * 840
+    want = synth.DRAW_BASE_BYTES + synth.DRAW_BYTES_PER_PIXEL * 960 * 840
     assert 0.5 * want < clip <= want, (clip, want)
 
 

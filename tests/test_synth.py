@@ -1,6 +1,7 @@
 """The footage synthesizer: the published model, camera-like frames, exact truth, determinism."""
 
 import json
+import time
 
 import cv2
 import numpy as np
@@ -364,3 +365,22 @@ def test_cli_takes_the_condition_flags(tmp_path):
     assert r.returncode == 2 and "--shake must be from 0 to 3 px" in r.stderr
     r = run_cli("synth", str(tmp_path / "g"), "--exposure", "2")
     assert r.returncode == 2 and "--exposure must be in (0, 1]" in r.stderr
+
+
+@pytest.mark.parametrize("fps", ["inf", "nan", "3", "1", "0", "-5"])
+def test_a_frame_rate_no_clip_can_have_is_refused_up_front(tmp_path, fps):
+    """Issue 16: `--fps inf` ran for 24 s; below 3.75 fps the shortest clip has under the two frames its truth needs
+    (`--fps 1` was an internal error)."""
+    t = time.monotonic()
+    r = run_cli("synth", "-o", str(tmp_path / "f"), "--clips", "2", "--fps", fps)
+    assert r.returncode == 2 and "error: --fps must be a number of at least 3.75" in r.stderr, r.stderr
+    assert time.monotonic() - t < 10 and not (tmp_path / "f").exists()
+
+
+def test_a_frame_rate_too_high_for_a_fall_says_so():
+    """Above 125 fps a clip keeps its frames and lasts less: at 1e300 fps nothing moves, and the message is about
+    the frame rate, not the frame size."""
+    with pytest.raises(InputError, match=r"^fps: cannot draw a leaf clip at 1e\+300 fps: its 50-90 frames last at most "
+                                         r".* use a lower fps=N \(about 125 or less\)$") as e:
+        synth.truth_features(clips=1, fps=1e300)
+    assert e.value.parameter == "fps"

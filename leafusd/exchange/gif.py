@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from collections.abc import Iterable, Iterator
 
@@ -17,9 +18,10 @@ from .jsonio import atomic_path, remove_stale
 GIF_WIDTH = 480
 #: The longest a GIF shows one picture: its delay is 16 bits of centiseconds.
 MAX_DELAY_MS = 65535 * 10
-#: What Pillow holds of each frame it has been given until it writes the file (it writes them all at the end):
-#: one byte a pixel of the scaled-down, indexed frame. The scaled frame being made is dropped once it is indexed.
-GIF_BYTES_PER_KEPT_PIXEL = 1
+#: What Pillow holds of each frame it has been given until it writes the file (it writes them all at the end),
+#: bytes a pixel of the scaled-down frame: its indexed copy (1) and its objects; 1.11 measured over 360 to 1440
+#: kept frames (`bench/memory_estimates.py`). The scaled frame being made is dropped once it is indexed.
+GIF_BYTES_PER_KEPT_PIXEL = 1.25
 
 
 def preview_size(size: tuple[int, int]) -> tuple[int, int]:
@@ -36,7 +38,7 @@ def kept_frames(count: int) -> int:
 def preview_memory(size: tuple[int, int], count: int) -> int:
     """Bytes a preview of ``count`` frames of ``size`` holds at its peak: Pillow's copy of every kept frame."""
     w, h = preview_size(size)
-    return kept_frames(count) * w * h * GIF_BYTES_PER_KEPT_PIXEL
+    return math.ceil(kept_frames(count) * w * h * GIF_BYTES_PER_KEPT_PIXEL) + 3 * w * h  # and the frame being scaled
 
 
 def write_gif(path: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float) -> None:

@@ -224,9 +224,10 @@ def check_fps(fps: float, where: str | os.PathLike) -> float:
 
 #: What ffmpeg holds while libx264 encodes (preset medium, one thread: the 40-frame look-ahead, the B- and
 #: reference frames, the raw frames queued at its input): this many bytes a pixel over ``H264_BASE_BYTES``. Peak
-#: RSS measured on frames of noise (the most it holds; smooth frames take a fifth less) from 640x360 to 3840x2160:
-#: 93 MB, 255 MB, 497 MB, 1813 MB, each under this estimate; `bench/memory_estimates.py` measures it again.
-H264_BYTES_PER_PIXEL = 220
+#: RSS measured on frames of noise (the most it holds; smooth frames take a fifth less) at 640x360, 1280x720,
+#: 1920x1080 and 3840x2160: at most 93, 246, 479 and 1857 MiB, each under this estimate (107, 260, 515, 1891);
+#: `bench/memory_estimates.py` measures it again.
+H264_BYTES_PER_PIXEL = 232
 H264_BASE_BYTES = 56 * 2**20
 #: OpenCV's FFV1 and MJPG writers, in this process: a frame in BGR and the encoder's own planes and slices.
 OPENCV_BYTES_PER_PIXEL = 12

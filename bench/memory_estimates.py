@@ -1,0 +1,120 @@
+"""The memory estimates that refuse a job up front (leafusd.memory), against what a run takes, measured in the same run.
+
+Each case runs in a fresh process and measures its peak RSS: ffmpeg's (libx264, preset medium, one thread, on
+frames of noise: the most it holds) through the children's rusage, and leafusd's own as the growth of its peak
+over the RSS it had before the work (/proc/self/clear_refs resets the peak). It prints the estimate, the measured
+peak and their ratio, which must stay at most 1 (the estimate bounds the run) and should not fall far below it.
+
+    python bench/memory_estimates.py            # about a minute, most of it x264 at 3840x2160
+    python bench/memory_estimates.py --quick    # without 3840x2160
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+PEAK = """
+import re, resource, sys
+import numpy as np
+sys.path.insert(0, {root!r})
+def rss(key):
+    return int(re.search(key + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
+def reset():
+    open("/proc/self/clear_refs", "w").write("5")
+"""
+
+ENCODER = """
+from leafusd.exchange import video
+frame = np.random.default_rng(0).integers(0, 255, ({h}, {w}, 3), np.uint8)
+with video.VideoWriter("x.mp4", ({w}, {h}), 30, crf=18) as out:
+    for i in range(60):
+        out.write(np.roll(frame, 3 * i, axis=1))
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)
+"""
+
+DRAWING = """
+from leafusd import render
+scene = render.read_scene({scene!r})
+reset(); base = rss("VmRSS")
+for _ in render.iter_frames(scene, range(0, 90, 3), ({w}, {h})): pass
+print(rss("VmHWM") - base)
+"""
+
+PREVIEW = """
+from leafusd import render
+from leafusd.exchange import gif
+scene = render.read_scene({scene!r})
+frames = list(render.iter_frames(scene, range(90), ({w}, {h})))
+noise = np.random.default_rng(1).integers(0, 255, frames[0].shape, np.uint8)
+reset(); base = rss("VmRSS")
+# every frame differs (noise in a corner), so Pillow keeps every one it is given
+gif.write_gif("x.gif", (np.where(np.arange({w})[None, :, None] < 40 + k % 7, noise, f) for _ in range({repeat})
+                        for k, f in enumerate(frames)), 30)
+print(rss("VmHWM") - base)
+"""
+
+CLIP = """
+from leafusd import synth
+cam = synth.Camera(synth.FOCAL_PX_480 * {w} / 480, {w}, {h}, 0.0)
+c = synth.make_conditions({conditions!r}, intruder={conditions!r} == "real")
+reset(); base = rss("VmRSS")
+for _ in synth._drawing(0, 3, "leaf", cam, 125.0, c, ".mp4")[0]: pass
+print(rss("VmHWM") - base)
+"""
+
+
+def run(code: str, cwd: Path) -> int:
+    r = subprocess.run([sys.executable, "-c", PEAK.format(root=str(ROOT)) + code], capture_output=True, text=True,
+                       cwd=cwd)
+    if r.returncode:
+        raise SystemExit(r.stderr)
+    return int(r.stdout.split()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="leave out 3840x2160")
+    args = ap.parse_args()
+    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "tests" / "reference"))
+    import regenerate
+
+    from leafusd import compositor, memory, render, synth
+    from leafusd.exchange import gif, video
+
+    tmp = Path(tempfile.mkdtemp())
+    regenerate.export_sample("autumn_street", tmp)
+    scene_path = tmp / "autumn_street.glb"
+    scene = render.read_scene(scene_path)
+    rows = []
+    sizes = [(640, 360), (1280, 720), (1920, 1080)] + ([] if args.quick else [(3840, 2160)])
+    for w, h in sizes:
+        rows.append((f"x264 {w}x{h}", video.encoder_memory((w, h), "h264"), run(ENCODER.format(w=w, h=h), tmp)))
+    for w, h in [(960, 540), (1920, 1080)]:
+        want = compositor.scene_memory(scene) + 3 * w * h + compositor.drawing_memory((w, h))
+        rows.append((f"drawing the street at {w}x{h}", want, run(DRAWING.format(scene=str(scene_path), w=w, h=h),
+                                                                  tmp)))
+    for (w, h), repeat in [((640, 360), 8), ((1280, 720), 32)]:
+        count = 90 * repeat
+        rows.append((f"a GIF of {count} frames of {w}x{h}", gif.preview_memory((w, h), count),
+                     run(PREVIEW.format(scene=str(scene_path), w=w, h=h, repeat=repeat), tmp)))
+    for conditions in ("clean", "real"):
+        for w, h in [(480, 420), (960, 840)]:
+            rows.append((f"drawing a {conditions} clip at {w}x{h}",
+                         synth.DRAW_BASE_BYTES + synth.DRAW_BYTES_PER_PIXEL * w * h,
+                         run(CLIP.format(w=w, h=h, conditions=conditions), tmp)))
+    print(f"memory estimates against peak RSS (limit {memory.gb(memory.MEMORY_LIMIT)})")
+    print(f"  {'case':38} {'estimate':>10} {'measured':>10} {'ratio':>6}")
+    for name, want, got in rows:
+        print(f"  {name:38} {want / 2**20:8.0f} MB {got / 2**20:8.0f} MB {got / want:6.2f}"
+              + ("" if got <= want else "  OVER THE ESTIMATE"))
+
+
+if __name__ == "__main__":
+    main()
