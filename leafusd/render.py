@@ -239,7 +239,8 @@ def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind
     from .exchange import gif, video
 
     pixels = int(size[0]) * int(size[1])
-    step, workers, slots = _plan(count, size, check_jobs(jobs), ring=kind != "folder")
+    streamed = kind in (".mp4", ".gif")  # through the ring; an array is drawn into in place, a folder by its workers
+    step, workers, slots = _plan(count, size, check_jobs(jobs), ring=streamed)
     needs = [Need("the cards' matrices stacked for drawing", scene_memory(scene)),
              Need("the backdrop", 3 * pixels, "size"),
              Need(f"drawing on {workers} process{'es' if workers > 1 else ''}", workers * drawing_memory(size),
@@ -248,7 +249,7 @@ def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind
         needs.append(Need("the background image", background.nbytes))
     if kind == "folder":
         needs.append(Need("encoding the PNG files", workers * 2 * 3 * pixels, "jobs" if workers > 1 else "size"))
-    elif slots:
+    elif streamed and slots:
         needs.append(Need(f"the frames handed over by {workers} workers", slots * step * 3 * pixels, "jobs"))
     if kind == ".mp4":
         needs.append(Need("the H.264 encoder", video.encoder_memory(size, "h264"), "size"))
@@ -268,7 +269,7 @@ def check_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind:
     def needs(c: int = count, wh: tuple[int, int] = size, j: int = jobs) -> list[Need]:
         return render_memory(scene, c, wh, kind=kind, jobs=j, background=background)
 
-    def remedy(got: list[Need]) -> tuple[str, str]:
+    def remedy(got: list[Need]) -> tuple[str, str | None]:
         if check_jobs(jobs) > 1 and (j := largest(lambda j: fits(needs(j=j)), 1, check_jobs(jobs) - 1)):
             return f"use fewer jobs=N (at most {j})", "jobs"
         by = {g: sum(n.bytes for n in got if n.grows_with == g) for g in ("frames", "size", "jobs")}

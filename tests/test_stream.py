@@ -145,9 +145,11 @@ def alive(pid: int, start: str) -> bool:
     return entry is not None and entry[2] == start and entry[1] not in ("Z", "X")
 
 
-def kill_while_encoding(command: list[str], after: float | None, *, encoders: int = 1) -> dict[int, tuple[str, str]]:
-    """Start ``command``, wait until ``encoders`` ffmpeg processes of it run (None: do not wait) and ``after`` more
-    seconds, and kill -9 it. Returns every process it had started, its workers and encoders."""
+def kill_while_encoding(command: list[str], after: float | None, *, encoders: int = 1,
+                        writing: Path | None = None) -> dict[int, tuple[str, str]]:
+    """Start ``command``, wait until ``encoders`` ffmpeg processes of it have run (None: do not wait) and ``after``
+    more seconds, then until a hidden file is in ``writing`` while an ffmpeg of it runs, if given, and kill -9 it.
+    Returns every process it had started, its workers and encoders."""
     run = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     seen: dict[int, tuple[str, str]] = {}
     deadline = time.monotonic() + 60
@@ -159,6 +161,10 @@ def kill_while_encoding(command: list[str], after: float | None, *, encoders: in
     while time.monotonic() < end:
         seen |= descendants(run.pid)
         time.sleep(0.02)
+    while writing is not None and not (list(writing.glob(".*")) and any(
+            n.startswith("ffmpeg") for _, n in descendants(run.pid).values())):
+        assert run.poll() is None and time.monotonic() < deadline + 60, run.stderr.read()
+        time.sleep(0.01)
     assert run.poll() is None, "the run ended before it could be killed"
     seen |= descendants(run.pid)
     run.send_signal(signal.SIGKILL)
@@ -204,7 +210,7 @@ def test_a_killed_render_takes_its_encoder_along_and_a_rerun_cleans_up(long_stre
 def test_a_killed_synth_takes_its_workers_and_encoders_along_and_a_rerun_cleans_up(tmp_path, after, monkeypatch):
     out = tmp_path / "footage"
     seen = kill_while_encoding(cli("synth", "-o", str(out), "--clips", "40", "--jobs", "2", "--quiet"), after,
-                               encoders=2)
+                               encoders=2, writing=out)  # between two clips a worker designs the next, unwritten
     assert sum(name.startswith("ffmpeg") for _, name in seen.values()) >= 2
     assert_all_ended(seen)
     before = hidden_sizes(out)
@@ -418,12 +424,20 @@ def test_ffmpegs_own_lines_are_kept_for_debug_and_its_failure_names_the_file(str
     assert list(tmp_path.iterdir()) == []
 
 
+def command_line(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def test_an_encoder_killed_from_outside_is_named_and_leaves_nothing(long_street, tmp_path):
     out = tmp_path / "x.mp4"
     run = subprocess.Popen(cli("render", str(long_street), "-o", str(out), *LONG), stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not (encoders := [p for p, (_, n) in descendants(run.pid).items() if n.startswith("ffmpeg")]):
+    while not (encoders := [p for p, (_, n) in descendants(run.pid).items() if n.startswith("ffmpeg")
+                            and b"rawvideo" in command_line(p)]):  # the encoder, not imageio-ffmpeg's -version probe
         assert run.poll() is None and time.monotonic() < deadline, run.stderr.read()
         time.sleep(0.02)
     os.kill(encoders[0], signal.SIGKILL)  # as the OOM killer would

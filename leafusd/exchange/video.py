@@ -328,10 +328,14 @@ class _FFmpeg:
         except ImportError:
             raise InputError("h264 needs imageio-ffmpeg: pip install imageio-ffmpeg") from None
         self.target = target
+        try:
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except RuntimeError as e:  # neither its own binary nor one on the PATH runs
+            raise InputError(f"{target}: no ffmpeg to encode H.264 with ({e})") from None
         # the command imageio-ffmpeg's write_frames built (the same bytes come out), with ffmpeg's messages kept
         # for the log and for the error instead of printed; -v warning when the log shows them
         level = "warning" if FFMPEG_LOG.isEnabledFor(logging.DEBUG) else "error"
-        self.command = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
+        self.command = [exe, "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
                         "-s", f"{size[0]}x{size[1]}", "-pix_fmt", "rgb24", "-r", str(Fraction(fps).limit_denominator()),
                         "-i", "-", "-an", "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", level, *options, str(tmp)]
         self.log = tempfile.TemporaryFile()
