@@ -607,17 +607,21 @@ def as_option(error: LeafusdError, parser: argparse.ArgumentParser) -> str:
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
     # spelled as a keyword argument, name=VALUE
     text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
-    return re.sub(rf"\b{re.escape(parameter)}=\w+", flags[0], text, count=1)
+    return re.sub(rf"\b{re.escape(parameter)}=\w+(?::\w+)?", flags[0], text, count=1)  # frames=A:B too
 
 
 #: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
 INTERNAL_ERROR = 3
 
 
+#: What keeps OpenCV quiet (its own log, and the FFmpeg it decodes with), read when it is first loaded.
+QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "SILENT", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
+
+
 def quiet_libraries(*, debug: bool) -> None:
-    """Keep the libraries' own log lines (USD's warnings, OpenCV's decoder complaints) off the terminal unless
+    """Keep the libraries' own log lines (USD's warnings, OpenCV's and ffmpeg's complaints) off the terminal unless
     ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and leafusd's debug log
-    (``leafusd.*`` loggers, where USD's diagnostics go) too."""
+    (the ``leafusd.*`` loggers, where USD's diagnostics and the encoder's messages go) too."""
     log = logging.getLogger("leafusd")
     if not log.handlers:
         handler = logging.StreamHandler(sys.stderr)
@@ -625,11 +629,14 @@ def quiet_libraries(*, debug: bool) -> None:
         log.addHandler(handler)
     log.setLevel(logging.DEBUG if debug else logging.WARNING)
     log.propagate = False
-    if not debug:
-        os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")  # read when OpenCV is first loaded, after this
-        if "cv2" in sys.modules:  # already loaded (a module's default came from it)
-            cv2 = sys.modules["cv2"]
-            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    for name, quiet in QUIET_OPENCV.items():
+        if not debug:
+            os.environ.setdefault(name, quiet)
+        elif os.environ.get(name) == quiet:  # a quiet level inherited from a run without --debug
+            del os.environ[name]
+    if "cv2" in sys.modules:  # already loaded
+        cv2 = sys.modules["cv2"]
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_INFO if debug else cv2.utils.logging.LOG_LEVEL_SILENT)
 
 
 def main(argv: list[str] | None = None) -> int:

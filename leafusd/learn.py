@@ -40,9 +40,10 @@ from itertools import chain
 import numpy as np
 
 from . import __version__, som
-from .errors import InputError, check_memory
+from .errors import InputError
 from .features import FEATURES, PATTERN_FEATURES, check_sequences, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
+from .memory import check_memory
 from .parallel import check_jobs, cpus
 
 DIMS = PATTERN_FEATURES

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, check_memory
+from .errors import InputError
+from .memory import check_memory
 
 #: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
 DEFAULT_FOV = 40.0

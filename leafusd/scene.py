@@ -61,8 +61,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InputError, check_memory
+from .errors import InputError
 from .features import check_patterns, paced
+from .memory import check_memory
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
