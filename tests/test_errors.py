@@ -406,3 +406,24 @@ def test_compare_refuses_columns_of_unequal_length(tmp_path, key, cut):
     refused(run_cli("compare", str(bad), str(ROOT / "samples" / "features" / "maple_small.json")), message)
     refused(run_cli("compare", str(ROOT / "samples" / "features" / "maple_small.json"), str(bad)), message)
     refused(run_cli("learn", str(bad), "-o", str(tmp_path / "p.json")), message)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_a_gltf_accessor_that_holds_no_finite_number_is_refused(tmp_path, value):
+    import struct
+
+    out = tmp_path / "x"
+    assert run_cli("export", str(PATTERNS), "-o", str(out), "--leaves", "3", "--duration", "0.5",
+                   "--format", "gltf").returncode == 0
+    gltf = out / "leaffall.gltf"
+    doc = json.loads(gltf.read_text())
+    index, acc = next((i, a) for i, a in enumerate(doc["accessors"]) if a["componentType"] == 5126)
+    view = doc["bufferViews"][acc["bufferView"]]
+    bin_path = out / doc["buffers"][view["buffer"]]["uri"]
+    data = bytearray(bin_path.read_bytes())
+    at = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    data[at:at + 4] = struct.pack("<f", value)
+    bin_path.write_bytes(bytes(data))
+    r = run_cli("render", str(gltf), "-o", str(tmp_path / "frames"))
+    refused(r, f"{gltf}: accessor {index} holds values that are not finite numbers")
+    assert "RuntimeWarning" not in r.stderr

@@ -368,6 +368,7 @@ def measured(code: str, cwd: Path) -> int:
 PEAK = """
 import re, resource
 import numpy as np
+import cv2, scipy.integrate, scipy.ndimage, scipy.optimize, scipy.spatial  # libraries, loaded on first use
 def rss(key):
     return int(re.search(key + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
 def reset():

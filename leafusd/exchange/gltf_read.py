@@ -90,7 +90,10 @@ class _Reader:
         if start + stride * (acc.count - 1) + n * dtype.itemsize > len(data):
             raise InputError(f"{self.path}: accessor {index} reaches past the end of its buffer")
         rows = np.ndarray((acc.count, n), dtype, buffer=data, offset=start, strides=(stride, dtype.itemsize))
-        out = rows.astype(np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):  # damaged bytes: refused just below, not warned of
+            out = rows.astype(np.float64)
+        if not np.isfinite(out).all():  # glTF's floats are finite (the validator's ACCESSOR_INVALID_FLOAT)
+            raise InputError(f"{self.path}: accessor {index} holds values that are not finite numbers")
         if acc.normalized and dtype.kind in "iu":
             out = np.maximum(out / np.iinfo(dtype).max, -1.0)
         return out
