@@ -370,7 +370,9 @@ import re, resource
 import numpy as np
 import cv2, scipy.integrate, scipy.ndimage, scipy.optimize, scipy.spatial  # libraries, loaded on first use
 def rss(key):
-    return int(re.search(key + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
+    return rss_of("self", key)
+def rss_of(pid, key):
+    return int(re.search(key + r":\\s+(\\d+)", open(f"/proc/{pid}/status").read()).group(1)) * 1024
 def reset():
     open("/proc/self/clear_refs", "w").write("5")  # the peak starts again from here
 """
@@ -379,12 +381,26 @@ def reset():
 def test_the_estimates_hold_for_a_real_run(street, tmp_path):
     """The constants behind the estimates are upper bounds of what a run takes, and not far above it: x264 on
     frames of noise (its most), drawing the sample street, drawing a clip with every condition."""
-    encoder = measured("from leafusd.exchange import video\n"
+    # ffmpeg's own memory, watched while it runs: what it allocates (RssAnon), not its 170 MB binary's pages that
+    # are mapped (RssFile: page cache, which a freshly unpacked binary fills in larger pieces) nor, as its rusage
+    # would, the pages it shared with this process between fork and exec
+    encoder = measured("import threading, time\nfrom leafusd.exchange import video\n"
                        "frame = np.random.default_rng(0).integers(0, 255, (360, 640, 3), np.uint8)\n"
+                       "peak = [0]\n"
+                       "def watch(pid):\n"
+                       "    while True:\n"
+                       "        try:\n"
+                       "            peak[0] = max(peak[0], rss_of(pid, 'RssAnon'))\n"
+                       "        except (OSError, AttributeError):\n"
+                       "            return\n"
+                       "        time.sleep(0.002)\n"
                        "with video.VideoWriter('x.mp4', (640, 360), 30, crf=18) as out:\n"
+                       "    watcher = threading.Thread(target=watch, args=(out._encoder.process.pid,), daemon=True)\n"
+                       "    watcher.start()\n"
                        "    for i in range(60):\n"
                        "        out.write(np.roll(frame, 3 * i, axis=1))\n"
-                       "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)", tmp_path)
+                       "watcher.join()\n"
+                       "print(peak[0])", tmp_path)
     want = video.encoder_memory((640, 360), "h264")
     assert 0.6 * want < encoder <= want, (encoder, want)
     drawing = measured("from leafusd import render\n"
