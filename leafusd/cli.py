@@ -566,7 +566,7 @@ def build_parser() -> Parser:
     p.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
     p.add_argument("--networks", type=int, default=50, help="SOMs to train (default 50)")
     add_seed(p, 1, "random seed of footage and learning")
-    add_jobs(p, "processes for synthesis, extraction, rendering", default=2)
+    add_jobs(p, "processes for synthesis, extraction and rendering, and threads for learning", default=2)
     add_json(p)
     p.set_defaults(func=cmd_demo)
 

@@ -73,7 +73,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
         if bar:
             bar(0, 1)
         patterns = learn.learn(features, networks=networks, seed=seed, subset=min(3, len(features["sequences"])),
-                               source=str(out / "features.json"))
+                               source=str(out / "features.json"), jobs=jobs)
         if bar:
             bar(1, 1)
     jsonio.write(out / "patterns.json", patterns, "leafusd.patterns")
