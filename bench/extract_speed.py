@@ -15,25 +15,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+import timing  # bench/timing.py, beside this script
 
 from leafusd import extract, synth
 from leafusd.exchange import video
-
-
-def timed(fn, repeat: int) -> float:
-    runs = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        runs.append(time.perf_counter() - t)
-    return statistics.median(runs)
 
 
 def decode_only(paths: list[Path]) -> int:
@@ -74,12 +64,12 @@ def bench(folder: Path, repeat: int) -> float:
     paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
     frames = sum(len(video.read_clip(p).frames) for p in paths)  # also warms the file cache
     one_core, two_cores = {0}, {0, 1}
-    decode = on_cores(one_core, lambda: timed(lambda: decode_only(paths), repeat))
-    decode2 = on_cores(two_cores, lambda: timed(lambda: decode_only(paths), repeat))
-    reader = on_cores(one_core, lambda: timed(lambda: [video.read_clip(p) for p in paths], repeat))
-    one = on_cores(one_core, lambda: timed(lambda: extract.extract(paths, jobs=1), repeat))
-    two = on_cores(two_cores, lambda: timed(lambda: extract.extract(paths, jobs=2), repeat))
-    slow = on_cores(one_core, lambda: timed(lambda: naive(paths[:3]), 1)) * len(paths) / 3
+    decode = on_cores(one_core, lambda: timing.median_seconds(lambda: decode_only(paths), repeat))
+    decode2 = on_cores(two_cores, lambda: timing.median_seconds(lambda: decode_only(paths), repeat))
+    reader = on_cores(one_core, lambda: timing.median_seconds(lambda: [video.read_clip(p) for p in paths], repeat))
+    one = on_cores(one_core, lambda: timing.median_seconds(lambda: extract.extract(paths, jobs=1), repeat))
+    two = on_cores(two_cores, lambda: timing.median_seconds(lambda: extract.extract(paths, jobs=2), repeat))
+    slow = on_cores(one_core, lambda: timing.median_seconds(lambda: naive(paths[:3]), 1)) * len(paths) / 3
     fps = {k: frames / v for k, v in {"decode": decode, "one": one, "two": two, "naive": slow}.items()}
     print(f"\n{folder.name}: {len(paths)} clips, {frames} frames of 480x420")
     print(f"  decode only, one core       {fps['decode']:8.1f} fps")
@@ -97,7 +87,7 @@ def bench(folder: Path, repeat: int) -> float:
 def bench_shaken(folder: Path, repeat: int, tripod_seconds: float) -> None:
     paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
     frames = sum(len(video.read_clip(p).frames) for p in paths)
-    one = on_cores({0}, lambda: timed(lambda: extract.extract(paths, jobs=1), repeat))
+    one = on_cores({0}, lambda: timing.median_seconds(lambda: extract.extract(paths, jobs=1), repeat))
     print(f"\n{folder.name}: the same clips, shaken by 1.5 px, registered frame by frame")
     print(f"  extract, one core           {frames / one:8.1f} fps  {one / tripod_seconds:.2f}x the tripod clips' time "
           "(target at most 2x)")

@@ -103,3 +103,13 @@ def seconds(runs: list[Run]) -> str:
 
 def median(values) -> float:
     return statistics.median(values)
+
+
+def median_seconds(fn, repeats: int = 5) -> float:
+    """Median wall seconds of ``repeats`` calls of ``fn``, in this process."""
+    runs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t)
+    return statistics.median(runs)

@@ -26,10 +26,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import jsonschema
@@ -65,16 +63,6 @@ def commands(tmp: Path) -> list[tuple[str, list[str]]]:
     ]
 
 
-def best_of(f, repeats: int = 5) -> float:
-    """Median seconds of ``repeats`` calls of ``f``."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -98,8 +86,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             schema = jsonio.load_schema(jsonio.FORMATS[fmt][0])
             plain = jsonschema.Draft202012Validator(schema)
-            ours = best_of(lambda doc=doc, fmt=fmt: jsonio.validate(doc, fmt))
-            theirs = best_of(lambda doc=doc, plain=plain: jsonschema.exceptions.best_match(plain.iter_errors(doc)))
+            ours = timing.median_seconds(lambda doc=doc, fmt=fmt: jsonio.validate(doc, fmt))
+            theirs = timing.median_seconds(
+                lambda doc=doc, plain=plain: jsonschema.exceptions.best_match(plain.iter_errors(doc)))
             print(f"  {path.name:16} {path.stat().st_size / 1e3:8.0f} kB   leafusd {ours * 1e3:7.2f} ms   "
                   f"jsonschema {theirs * 1e3:8.1f} ms   {theirs / ours:5.0f}x")
     print(f"largest share {100 * worst:.2f}% (target at most 10%): {'met' if worst <= 0.10 else 'NOT met'}")
