@@ -127,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     doc, (samples, sets, kw), w_fast = captured_job(features, **options)
     prepared = som._prepare(samples, sets, kw["neurons"], kw["steps"], kw["alpha0"], kw["alpha_end"], kw["sigma0"],
                             kw["sigma_ratio"], kw["seed"])
-    _, init, rows, alpha, sig_u, group = prepared
+    _, init, rows, alpha, radii, group = prepared
+    sig_u = radii.table()
 
     # The command's runs and MiniSom's networks take turns, so that a change in the machine's load (other work on
     # it comes and goes) meets all of them alike: each round runs the command, the command with --jobs 1, and

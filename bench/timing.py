@@ -1,10 +1,10 @@
 """Running a leafusd command as a user does, in a fresh process, and seeing where its time went.
 
 :func:`run` starts ``python -c DRIVER`` with the checkout first on the path. The driver wraps the functions it is
-told to time (``"module:function"``; every call adds its wall time to that name), then runs ``leafusd.cli.main``
-with the command's arguments. The parent takes the process's wall time from start to exit and its peak resident
-memory (``os.wait4``'s rusage of that child alone). Wrapping costs a few microseconds a call; the functions timed
-here are called a few times a command.
+told to time (``"module:function"``; every call adds its wall time to that name), then runs ``leafusd.cli.run``,
+what the ``leafusd`` command runs, with the command's arguments. The parent takes the process's wall time from
+start to exit and its peak resident memory (``os.wait4``'s rusage of that child alone). Wrapping costs a few
+microseconds a call; the functions timed here are called a few times a command.
 """
 
 from __future__ import annotations
@@ -48,11 +48,10 @@ DRIVER = textwrap.dedent(
         wrap(target)
     from leafusd import cli
     try:
-        code = cli.main(sys.argv[2:])
+        cli.run(sys.argv[2:])  # what the leafusd command runs; it exits
     finally:
         with open(os.environ["LEAFUSD_BENCH_SPENT"], "w") as f:
             json.dump(spent, f)
-    sys.exit(code)
     """
 )
 

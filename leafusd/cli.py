@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import gc
 import json
 import logging
 import os
@@ -21,6 +22,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NoReturn
 
 from . import __version__
 from .errors import InputError, LeafusdError
@@ -671,5 +673,18 @@ def main(argv: list[str] | None = None) -> int:
         return INTERNAL_ERROR
 
 
+def run(argv: list[str] | None = None) -> NoReturn:
+    """The ``leafusd`` command: :func:`main`, then the exit without the interpreter's last collections.
+
+    At exit CPython frees what the modules hold a reference cycle at a time; after a SOM kernel ran, numba's
+    object graph made that 0.25-0.35 s of a 2 s ``leafusd learn`` (bench/learn_command.py). Frozen
+    (:func:`gc.freeze`), those objects are left to the OS, which takes a process's memory back at once. Files and
+    temporaries are closed and removed before: by the commands themselves and by :mod:`atexit`, which still runs.
+    """
+    code = main(argv)
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

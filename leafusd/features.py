@@ -16,6 +16,7 @@ from collections import Counter
 import numpy as np
 
 from .errors import InputError
+from .exchange.jsonio import rounded
 
 #: The paper's features of a frame: what a pattern is made of, in this order.
 PATTERN_FEATURES = ("theta", "l1", "l2", "dx", "dy")
@@ -559,7 +560,7 @@ def sequence_record(
     rec = {"id": seq_id, "source": source, "frame_size": [int(frame_size[0]), int(frame_size[1])],
            "frames": [int(f) for f in frames]}
     for k in FEATURES:
-        rec[k] = [round(float(x), 4) for x in cols[k]]
+        rec[k] = rounded(cols[k], 4)
     if "elongation" in per_frame:
-        rec["elongation"] = [round(float(min(x, 1e6)), 4) for x in per_frame["elongation"]]
+        rec["elongation"] = rounded(np.minimum(np.asarray(per_frame["elongation"], dtype=np.float64), 1e6), 4)
     return rec

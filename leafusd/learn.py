@@ -41,6 +41,7 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
+from .exchange.jsonio import rounded
 from .features import FEATURES, PATTERN_FEATURES, check_sequences, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 from .memory import check_memory
@@ -272,17 +273,23 @@ def learn(
     weights = som.train_networks(norm, sets, neurons=neurons, steps=steps, alpha0=alpha0, alpha_end=alpha_end,
                                  sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed, threads=threads)
     ids = [s["id"] for s in features["sequences"]]
-    patterns = []
+    oriented = np.empty_like(weights)
+    measures = []
     for k in range(networks):
         bmu, dist2 = som.best_matching(weights[k], norm, sets[k])  # once, for the error and the direction
         qe = np.sqrt(dist2).sum() / len(dist2)  # som.quantization_error
-        w, direction, per_neuron = _orient(weights[k], _steps(bmu, seq[sets[k]]))
-        values = w * std + mean
+        oriented[k], direction, per_neuron = _orient(weights[k], _steps(bmu, seq[sets[k]]))
+        measures.append((qe, direction, per_neuron))
+    # every pattern's columns, (K, d, N) in document order, rounded in one call
+    values = rounded((oriented * std + mean).transpose(0, 2, 1), 4)
+    patterns = []
+    for k, (qe, direction, per_neuron) in enumerate(measures):
         rec = {"id": f"pattern_{k:04d}", "sigma": round(float(sigmas[k]), 6), "neurons": neurons,
                "sources": [ids[i] for i in chosen[k]], "quantization_error": round(float(qe), 6),
                "direction": round(direction, 6), "frames_per_neuron": round(per_neuron, 6)}
         for j, name in enumerate(DIMS):
-            rec[name] = [round(float(v), 4) for v in values[:, j]]
+            start = (k * len(DIMS) + j) * neurons
+            rec[name] = values[start : start + neurons]
         patterns.append(rec)
     first = features["sequences"][0]
     doc = {
@@ -293,7 +300,7 @@ def learn(
                      "sigma": list(sigma) if isinstance(sigma, tuple) else sigma, "sigma_ratio": sigma_ratio,
                      "sigma_floor": round(float(som.SIGMA_FLOOR), 6), "alpha0": alpha0, "alpha_end": alpha_end,
                      "steps": steps, "subset": subset, "seed": seed,
-                     "mean": [round(float(v), 6) for v in mean], "std": [round(float(v), 6) for v in std]},
+                     "mean": rounded(mean, 6), "std": rounded(std, 6)},
         "patterns": patterns,
     }
     if "pixel_size" in features:

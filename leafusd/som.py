@@ -54,16 +54,39 @@ alike; a small one lets each map follow its own training vectors closely, so pat
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import sys
 import threading
 import warnings
+from collections.abc import Iterator
+from typing import NamedTuple
 
 import numpy as np
 
+
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off while numba builds itself, as it was after.
+
+    numba's import, its CPU target's set-up and the first load of each cached kernel make some 10^5 objects that
+    last as long as the process, and next to no garbage; each collection that runs meanwhile walks all of them.
+    Paused, the start of a process that trains took 0.15-0.2 s less of about 0.7 s (bench/learn_command.py).
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 try:
-    import numba
-    from numba import njit, prange
+    with _collector_paused():
+        import numba
+        from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     numba = njit = prange = None
 
@@ -137,8 +160,34 @@ def schedule(
     for name, v in (("start", start), ("end", end)):
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
+    decay, which = _decay(start, end, steps)
+    return np.maximum(np.broadcast_to(start, which.shape)[..., None] * decay[which], floor)
+
+
+def _decay(start: np.ndarray, end: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(end / start) ** (t / (T - 1))`` as one row per distinct ratio: ``decay`` (R, T) and ``which`` (the
+    broadcast shape of ``start`` and ``end``, int64), the row of each. Networks drawn with their own ``sigma0``
+    share ``sigma_ratio``, so R is 1 or 2 where the table of every network would be (K, T): 16 MB for 200
+    networks of 10,000 steps, and 0.1 s of faulting in fresh memory on a shared machine."""
     frac = np.arange(steps, dtype=np.float64) / max(steps - 1, 1)
-    return np.maximum(start[..., None] * (end / start)[..., None] ** frac, floor)
+    ratio = end / start
+    uniq, which = np.unique(ratio, return_inverse=True)
+    return uniq[:, None] ** frac, which.reshape(ratio.shape).astype(np.int64)
+
+
+class Radii(NamedTuple):
+    """The neighbourhood radius of each sigma group at every step, as :func:`sigma_schedule` gives it, in
+    factors: ``sigma_u(t) = max(start[u] * decay[decay_of[u], t], floor)``. The kernel multiplies them out as it
+    trains, with the same two operations, so no (U, T) table is made."""
+
+    start: np.ndarray  #: (U,) float64, each group's sigma0
+    decay: np.ndarray  #: (R, T) float64, ``sigma_ratio ** (t / (T - 1))``, one row per distinct ratio
+    decay_of: np.ndarray  #: (U,) int64, each group's row of ``decay``
+    floor: float
+
+    def table(self) -> np.ndarray:
+        """(U, T) float64, ``sigma_schedule(start, T, ...)`` bit for bit."""
+        return np.maximum(self.start[:, None] * self.decay[self.decay_of], self.floor)
 
 
 def sigma_schedule(
@@ -165,10 +214,20 @@ def sigma_schedule(
     ndarray of float64
         Shape ``(T,)`` for a scalar ``sigma0``, ``(K, T)`` for ``(K,)``.
     """
+    return _radii(sigma0, steps, sigma_ratio=sigma_ratio, sigma_floor=sigma_floor).table().reshape(
+        np.shape(sigma0) + (steps,))
+
+
+def _radii(sigma0: float | np.ndarray, steps: int, *, sigma_ratio: float, sigma_floor: float) -> Radii:
+    """:func:`sigma_schedule` in factors, for each of ``sigma0`` (flattened)."""
     sigma_ratio = _check_positive("sigma_ratio", sigma_ratio)
     sigma_floor = _check_floor("sigma_floor", sigma_floor)
-    sigma0 = np.asarray(sigma0, dtype=np.float64)
-    return schedule(sigma0, sigma0 * sigma_ratio, steps, floor=sigma_floor)
+    steps = _check_int("steps", steps, 1)
+    start = np.atleast_1d(np.asarray(sigma0, dtype=np.float64)).ravel()
+    if not np.all(np.isfinite(start)) or np.any(start <= 0):
+        raise ValueError(f"schedule start must be finite and > 0; got {start!r}")
+    decay, which = _decay(start, start * sigma_ratio, steps)
+    return Radii(start, decay, which, sigma_floor)
 
 
 # --------------------------------------------------------------------------------------------- validation
@@ -246,8 +305,8 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     """Validate, then draw everything random (init weights first, then sample indices) in numpy.
 
     Returns ``samples`` (n, d), initial ``weights`` (K, N, d), ``rows`` (T, K) int64 global sample rows per
-    step, ``alpha`` (T,), ``sig_u`` (U, T): the (floored) sigma schedule of each distinct ``sigma0``, and ``group`` (K,)
-    int64: which of those each network follows.
+    step, ``alpha`` (T,), ``radii`` (:class:`Radii`): the (floored) sigma schedule of each distinct ``sigma0``,
+    and ``group`` (K,) int64: which of those each network follows.
     """
     samples = _check_samples(samples)
     sets = _check_sets(sets, samples.shape[0])
@@ -275,19 +334,19 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     alpha = schedule(alpha0, alpha_end, steps)  # (T,)
     # Networks that share a sigma0 share the neighbourhood table at every step: compute it once per step.
     uniq, group = np.unique(sig0, return_inverse=True)
-    # Both trainers read this one table, so the kernel and the reference share the floored schedule.
-    sig_u = np.ascontiguousarray(sigma_schedule(uniq, steps, sigma_ratio=sigma_ratio, sigma_floor=sigma_floor))
-    return samples, weights, rows, alpha, sig_u, group.astype(np.int64)
+    # Both trainers read these factors, so the kernel and the reference share the floored schedule.
+    radii = _radii(uniq, steps, sigma_ratio=sigma_ratio, sigma_floor=sigma_floor)
+    return samples, weights, rows, alpha, radii, group.astype(np.int64)
 
 
 # --------------------------------------------------------------------------------------------- kernels
 
 
-def _train_numpy(samples, weights, rows, alpha, sig_u, group):
+def _train_numpy(samples, weights, rows, alpha, radii, group):
     """Reference trainer, vectorised over the K networks at each step; updates ``weights`` in place."""
     n = weights.shape[1]
     line = np.arange(n, dtype=np.float64)
-    inv = 1.0 / (2.0 * sig_u[group] ** 2)  # (K, T), the same expression as the kernel's
+    inv = 1.0 / (2.0 * radii.table()[group] ** 2)  # (K, T), the same expression as the kernel's
     for t in range(rows.shape[0]):
         x = samples[rows[t]]  # (K, d)
         diff = x[:, None, :] - weights  # (K, N, d)
@@ -328,13 +387,20 @@ def _start_numba() -> None:
 
     sys.modules[_BLAS_PROBE] = None
     try:
-        cpu_target.target_context.refresh()
+        with _collector_paused():
+            cpu_target.target_context.refresh()
     finally:
         if sys.modules.get(_BLAS_PROBE, False) is None:
             del sys.modules[_BLAS_PROBE]
 
 
-def _train_compiled(samples, weights, rows, alpha, sig_u, group, threads=None):
+def _first_call(kernel) -> contextlib.AbstractContextManager:
+    """:func:`_collector_paused` for a kernel's first call in this process, which loads it from numba's cache
+    (or compiles it); nothing for the calls after, or for what is not a numba dispatcher."""
+    return contextlib.nullcontext() if getattr(kernel, "overloads", True) else _collector_paused()
+
+
+def _train_compiled(samples, weights, rows, alpha, radii, group, threads=None):
     """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line: the K
     networks in ``threads`` blocks of consecutive networks, one block a thread."""
     _start_numba()
@@ -344,11 +410,11 @@ def _train_compiled(samples, weights, rows, alpha, sig_u, group, threads=None):
     threads = min(numba.get_num_threads() if threads is None else threads, numba.config.NUMBA_NUM_THREADS, k_nets)
     bounds = np.arange(threads + 1, dtype=np.int64) * k_nets // threads  # block sizes differ by at most one
     before = numba.get_num_threads()
-    with _kernel_lock:
+    with _kernel_lock, _first_call(_train_kernel):
         numba.set_num_threads(threads)
         try:
-            # sigma step-major, (T, U): each step reads one contiguous row of the radii instead of U scattered values
-            _train_kernel(samples, w_t, rows, alpha, np.ascontiguousarray(sig_u.T), group, bounds)
+            _train_kernel(samples, w_t, rows, alpha, radii.start, radii.decay, radii.decay_of, radii.floor, group,
+                          bounds)
         finally:
             numba.set_num_threads(before)  # the count is the calling thread's setting: leave it as it was
     return np.ascontiguousarray(w_t.transpose(0, 2, 1))
@@ -447,9 +513,11 @@ if njit is not None:
             r3 = _flushed(r3 * q32)
 
     @njit(cache=True)
-    def _train_block(samples, w_t, rows, alpha, sig_t, group, k0, k1):  # pragma: no cover - compiled
+    def _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, k0, k1
+                     ):  # pragma: no cover - compiled
         """Networks ``k0 .. k1 - 1`` in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N),
-        float64; ``sig_t`` (T, U) is the radius of each step and sigma group.
+        float64; sigma group ``u``'s radius at step t is ``max(sig0[u] * decay[decay_of[u], t], floor)``
+        (:class:`Radii`).
 
         ``table[g, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
         step for each sigma group ``u`` the block's networks follow (``g`` is its place among them), so network
@@ -465,14 +533,14 @@ if njit is not None:
         _, d, n = w_t.shape
         steps = rows.shape[0]
         # the block's own sigma groups: slot[u] is group u's row of the table, -1 for a group it does not use
-        slot = np.full(sig_t.shape[1], -1, dtype=np.int64)
+        slot = np.full(sig0.shape[0], -1, dtype=np.int64)
         used = 0
         for k in range(k0, k1):
             if slot[group[k]] < 0:
                 slot[group[k]] = used
                 used += 1
         groups = np.empty(used, dtype=np.int64)
-        for u in range(sig_t.shape[1]):
+        for u in range(sig0.shape[0]):
             if slot[u] >= 0:
                 groups[slot[u]] = u
         table = np.zeros((used, 2 * n - 1))
@@ -489,7 +557,8 @@ if njit is not None:
         for t in range(steps):
             a = alpha[t]
             for g in range(used):
-                sg = sig_t[t, groups[g]]
+                u = groups[g]
+                sg = max(sig0[u] * decay[decay_of[u], t], floor)
                 _fill_table(table[g], n, a, np.exp(-1.0 / (2.0 * sg * sg)))
             last = t == steps - 1
             for k in range(k0, k1):
@@ -518,11 +587,12 @@ if njit is not None:
                             acc[i] += diff * diff
 
     @njit(cache=True, parallel=True)
-    def _train_kernel(samples, w_t, rows, alpha, sig_t, group, bounds):  # pragma: no cover - compiled
+    def _train_kernel(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, bounds
+                      ):  # pragma: no cover - compiled
         """:func:`_train_block` on each block of networks ``bounds[b] .. bounds[b + 1] - 1``, the blocks on
         numba's threads (as many as :func:`numba.get_num_threads` when called); in place on ``w_t``."""
         for b in prange(bounds.shape[0] - 1):
-            _train_block(samples, w_t, rows, alpha, sig_t, group, bounds[b], bounds[b + 1])
+            _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, bounds[b], bounds[b + 1])
         return w_t
 
     @njit(cache=True)
@@ -707,7 +777,8 @@ def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | N
     dist2 = np.empty(rows.shape[0], dtype=np.float64)
     if _best_matching_kernel is not None:
         _start_numba()
-        _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
+        with _first_call(_best_matching_kernel):
+            _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
         return bmu, dist2
     chunk = max(1, 2**22 // weights.size)  # rows per block: bounds the (rows, N, d) temporary
     for start in range(0, rows.shape[0], chunk):

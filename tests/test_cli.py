@@ -8,6 +8,7 @@ import sys
 import jsonschema
 import pytest
 
+from leafusd import cli
 from leafusd.exchange import jsonio
 
 from .conftest import ROOT, run_cli
@@ -193,3 +194,16 @@ def test_the_parser_offers_what_the_core_takes():
     assert offered[("extract", "background")] == sorted(extract.BACKGROUNDS)
     assert offered[("export", "instancing")] == sorted(layout.INSTANCING)
     assert offered[("export", "package")] == sorted(export.PACKAGES)
+
+
+def test_the_command_exits_with_mains_code_and_leaves_the_objects_to_the_os(tmp_path, capsys):
+    import gc
+
+    try:
+        with pytest.raises(SystemExit) as exit_:
+            cli.run(["learn", str(tmp_path / "missing.json"), "-o", str(tmp_path / "p.json")])
+        assert exit_.value.code == 2
+        assert gc.get_freeze_count() > 0  # frozen: the exit does not free them a cycle at a time
+        assert "missing.json: no such file" in capsys.readouterr().err
+    finally:
+        gc.unfreeze()

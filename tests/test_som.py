@@ -421,3 +421,37 @@ def test_best_matching_is_the_nearest_neuron_by_direct_distance(compiled, monkey
         som.best_matching(w[:, :3], x)
     with pytest.raises(ValueError, match="out of range for 5000 samples"):
         som.best_matching(w, x, np.array([0, 5000]))
+
+
+def test_the_radii_in_factors_are_the_per_network_schedule_bit_for_bit():
+    # learn draws a sigma0 per network; the kernel multiplies the factors out as it trains
+    rng = np.random.default_rng(3)
+    for steps, ratio, floor in ((10_000, 0.25, som.SIGMA_FLOOR), (7, 0.1, 0.0), (1, 0.5, som.SIGMA_FLOOR),
+                                (2_049, 1.7, 0.3)):
+        sigma0 = np.unique(rng.uniform(0.2, 30.0, 150))
+        radii = som._radii(sigma0, steps, sigma_ratio=ratio, sigma_floor=floor)
+        assert radii.decay.shape[0] <= 3 and radii.decay.shape[1] == steps  # one row per distinct ratio
+        frac = np.arange(steps, dtype=np.float64) / max(steps - 1, 1)
+        direct = np.maximum(sigma0[:, None] * ((sigma0 * ratio) / sigma0)[:, None] ** frac, floor)
+        assert np.array_equal(radii.table().view(np.int64), direct.view(np.int64))
+        assert np.array_equal(som.sigma_schedule(sigma0, steps, sigma_ratio=ratio, sigma_floor=floor), direct)
+    with pytest.raises(ValueError, match="schedule start must be finite and > 0"):
+        som.sigma_schedule(np.array([1.0, -2.0]), 5)
+    assert som.sigma_schedule(np.full((2, 3), 4.0), 5).shape == (2, 3, 5)
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_the_collector_is_paused_while_numba_loads_and_left_as_it_was(enabled):
+    import gc
+
+    before = gc.isenabled()
+    (gc.enable if enabled else gc.disable)()
+    try:
+        with som._collector_paused():
+            assert not gc.isenabled()
+        assert gc.isenabled() is enabled
+        with pytest.raises(KeyError), som._collector_paused():
+            raise KeyError("x")
+        assert gc.isenabled() is enabled
+    finally:
+        (gc.enable if before else gc.disable)()

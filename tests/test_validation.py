@@ -184,3 +184,18 @@ def test_a_writer_names_a_nan_with_its_path(tmp_path):
     with pytest.raises(ValueError, match="non-finite number at /patterns/1/dy/4"):
         jsonio.write(tmp_path / "p.json", doc, "leafusd.patterns")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rounded_is_pythons_round_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for ndigits in (3, 4, 6):
+        ties = (rng.integers(-10**7, 10**7, 20_000) + 0.5) / 10**ndigits  # halves, and their neighbours
+        x = np.concatenate([rng.normal(0, 1, 20_000) * 10.0 ** rng.integers(-8, 14, 20_000), ties,
+                            np.nextafter(ties, np.inf), np.nextafter(ties, -np.inf),
+                            [0.0, -0.0, 5e-324, 1e300, -1e300, np.inf, -np.inf, 2.675, 0.03125, -0.00005]])
+        got = np.array(jsonio.rounded(x, ndigits))
+        want = np.array([round(float(v), ndigits) for v in x])
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert np.isnan(jsonio.rounded([np.nan], 4)[0])
+    # any shape, flattened; -1.99995 is -1.99994999... in binary
+    assert jsonio.rounded(np.array([[1.23456, 2.0], [3.00015, -1.99995]]), 4) == [1.2346, 2.0, 3.0002, -1.9999]
