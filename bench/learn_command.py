@@ -66,11 +66,11 @@ def _spent(*names):
 #: The command's wall time in parts that add up to it. The first is what the timed functions leave out: the
 #: interpreter's start, the imports (leafusd.cli's and those cmd_learn makes) and building the parser.
 READ, LEARN, WRITE = "leafusd.exchange.jsonio:read", "leafusd.learn:learn", "leafusd.exchange.jsonio:write"
-START, KERNEL = "leafusd.som:_start_numba", "leafusd.som:_train_kernel"
+START, KERNEL = "leafusd.jit:start", "leafusd.som:_train_kernel"
 BREAKDOWN = (
     ("interpreter, imports, parsing", lambda r: r.wall - _spent(READ, LEARN, WRITE)(r)),
     ("reading the features", _spent(READ)),
-    ("numba's CPU target set up", _spent(START)),
+    ("numba started (jit.start)", _spent(START)),
     ("kernel: cached load and training", _spent(KERNEL)),
     ("learn's numpy work", lambda r: _spent(LEARN)(r) - _spent(START, KERNEL)(r)),
     ("writing patterns.json", _spent(WRITE)),

@@ -54,41 +54,14 @@ alike; a small one lets each map follow its own training vectors closely, so pat
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import math
-import sys
-import threading
 import warnings
-from collections.abc import Iterator
 from typing import NamedTuple
 
 import numpy as np
 
-
-@contextlib.contextmanager
-def _collector_paused() -> Iterator[None]:
-    """Python's cyclic garbage collector off while numba builds itself, as it was after.
-
-    numba's import, its CPU target's set-up and the first load of each cached kernel make some 10^5 objects that
-    last as long as the process, and next to no garbage; each collection that runs meanwhile walks all of them.
-    Paused, the start of a process that trains took 0.15-0.2 s less of about 0.7 s (bench/learn_command.py).
-    """
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
-
-
-try:
-    with _collector_paused():
-        import numba
-        from numba import njit, prange
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    numba = njit = prange = None
+from . import jit
+from .jit import njit, numba, prange
 
 __all__ = [
     "NEIGHBOUR_SHARE",
@@ -115,11 +88,6 @@ _TINY = 1e-300
 
 _warned_no_numba = False
 
-#: What numba's CPU target imports when it is first set up, to learn whether BLAS is there (see _start_numba).
-_BLAS_PROBE = "scipy.linalg.cython_blas"
-_numba_started = False
-#: One training at a time in a process: numba's fork-safe thread pool (see _start_numba) takes one caller at once.
-_kernel_lock = threading.Lock()
 
 
 # --------------------------------------------------------------------------------------------- schedules
@@ -357,60 +325,17 @@ def _train_numpy(samples, weights, rows, alpha, radii, group):
     return weights
 
 
-def _start_numba() -> None:
-    """Set numba's CPU target up before this process's first kernel call, without importing scipy.linalg.
-
-    On first use the target imports ``numba.np.arraymath``, whatever the kernel, and that module imports
-    ``scipy.linalg.cython_blas`` to learn whether BLAS is there, for the inner products of a few numpy functions
-    numba compiles (``np.cov``, ``np.corrcoef``); leafusd's kernels call no BLAS. That import was 0.15-0.25 s of
-    the start of every process that runs a kernel (bench/learn_command.py), a fifth of what ``leafusd learn``
-    may take in all. So while the target is set up that module is hidden: ``None`` in ``sys.modules`` makes its
-    import fail at once, and numba takes those inner products as plain loops in this process. The entry is then
-    removed: scipy.linalg imports as usual later, and numba's ``np.dot`` and ``np.linalg`` still compile
-    against it (they import it when they are compiled). Nothing is hidden once scipy.linalg is loaded.
-
-    It also picks numba's fork-safe threading layer, unless one was chosen (``NUMBA_THREADING_LAYER``): synth,
-    extract and render fork their workers, and a process forked after GNU OpenMP's threads ran (numba's default
-    here) is killed when it trains ("fork() called from a process already using GNU OpenMP"). The fork-safe
-    layer is TBB where it is installed, else numba's own workqueue, which trains as fast here (0.38-0.39 s against
-    OpenMP's 0.37-0.38 s on 2 threads) but takes one caller at a time: :data:`_kernel_lock`.
-    """
-    global _numba_started
-    if _numba_started:
-        return
-    _numba_started = True
-    if numba.config.THREADING_LAYER == "default":
-        numba.config.THREADING_LAYER = "forksafe"
-    if "scipy.linalg" in sys.modules or _BLAS_PROBE in sys.modules:
-        return
-    from numba.core.registry import cpu_target
-
-    sys.modules[_BLAS_PROBE] = None
-    try:
-        with _collector_paused():
-            cpu_target.target_context.refresh()
-    finally:
-        if sys.modules.get(_BLAS_PROBE, False) is None:
-            del sys.modules[_BLAS_PROBE]
-
-
-def _first_call(kernel) -> contextlib.AbstractContextManager:
-    """:func:`_collector_paused` for a kernel's first call in this process, which loads it from numba's cache
-    (or compiles it); nothing for the calls after, or for what is not a numba dispatcher."""
-    return contextlib.nullcontext() if getattr(kernel, "overloads", True) else _collector_paused()
-
-
 def _train_compiled(samples, weights, rows, alpha, radii, group, threads=None):
     """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line: the K
     networks in ``threads`` blocks of consecutive networks, one block a thread."""
-    _start_numba()
+    jit.start()
     w_t = np.ascontiguousarray(weights.transpose(0, 2, 1))
     k_nets = w_t.shape[0]
     # no more threads than numba started (NUMBA_NUM_THREADS) or than there are networks
     threads = min(numba.get_num_threads() if threads is None else threads, numba.config.NUMBA_NUM_THREADS, k_nets)
     bounds = np.arange(threads + 1, dtype=np.int64) * k_nets // threads  # block sizes differ by at most one
     before = numba.get_num_threads()
-    with _kernel_lock, _first_call(_train_kernel):
+    with jit.kernel_lock, jit.first_call(_train_kernel):
         numba.set_num_threads(threads)
         try:
             _train_kernel(samples, w_t, rows, alpha, radii.start, radii.decay, radii.decay_of, radii.floor, group,
@@ -776,8 +701,8 @@ def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | N
     bmu = np.empty(rows.shape[0], dtype=np.int64)
     dist2 = np.empty(rows.shape[0], dtype=np.float64)
     if _best_matching_kernel is not None:
-        _start_numba()
-        with _first_call(_best_matching_kernel):
+        jit.start()
+        with jit.first_call(_best_matching_kernel):
             _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
         return bmu, dist2
     chunk = max(1, 2**22 // weights.size)  # rows per block: bounds the (rows, N, d) temporary

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
 #: Lowest first. A module may import its own layer and the layers below it.
 LAYERS = [
     ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources", "leafusd.choices", "leafusd.memory",
-                    "leafusd.children"]),
+                    "leafusd.children", "leafusd.jit"]),
     ("file io", ["leafusd.exchange.jsonio", "leafusd.exchange.image", "leafusd.exchange.video",
                  "leafusd.exchange.usd_diagnostics",
                  "leafusd.exchange.gif", "leafusd.exchange.usdtext", "leafusd.exchange.confine"]),

@@ -176,17 +176,32 @@ def test_numba_thread_count_of_the_process_changes_no_bit():
     assert _child(CHILD, NUMBA_NUM_THREADS="1") == _child(CHILD, NUMBA_NUM_THREADS="2")
 
 
-def test_training_does_not_import_scipy_linalg_and_numba_blas_still_works():
-    """numba's CPU target is set up with scipy.linalg hidden (som._start_numba); afterwards scipy.linalg imports
-    and numba compiles np.dot against its BLAS as usual."""
+def test_a_process_runs_cached_kernels_without_numbas_compiler_and_still_compiles():
+    """jit.start: a process that loads the kernels from numba's cache sets up no compiler (numba.np.arraymath,
+    scipy.linalg stay unimported) and trains bit for bit as this process does; afterwards numba still compiles a
+    new function in full (np.dot against scipy's BLAS) and the kernels still run."""
     code = CHILD.replace("sys.stdout.buffer.write(w.tobytes())", """
-print("scipy.linalg" in sys.modules, "scipy.linalg.cython_blas" in sys.modules)
+print("numba.np.arraymath" in sys.modules, "scipy.linalg" in sys.modules,
+      sum(som._train_kernel.stats.cache_hits.values()), sum(som._best_matching_kernel.stats.cache_hits.values()))
 import numba
-import scipy.linalg
 a = np.arange(12.0).reshape(3, 4)
-print(np.array_equal(numba.njit(lambda p, q: np.dot(p, q))(a, a.T), a @ a.T))
+print(np.array_equal(numba.njit(lambda p, q: np.dot(p, q))(a, a.T), a @ a.T), "scipy.linalg" in sys.modules)
+again = som.train_networks(x, [np.arange(50), np.arange(100, 200), np.arange(30, 90)], neurons=9, steps=300,
+                           sigma0=np.array([2.0, 3.0, 2.0]), seed=2)
+print(again.tobytes().hex())
 """)
-    assert _child(code).decode().split() == ["False", "False", "True"]
+    here = _child(CHILD)  # fills numba's cache if it is empty
+    out = _child(code).decode().split("\n")
+    assert out[0].split() == ["False", "False", "1", "1"]  # both loaded from the cache, no compiler set up
+    assert out[1].split() == ["True", "True"]
+    assert bytes.fromhex(out[2]) == here
+
+
+def test_a_process_with_an_empty_cache_compiles_the_kernels_in_full(tmp_path):
+    """The first run after an install: jit.start's cache loads find nothing, and numba's compiler, set up in full
+    then, compiles kernels that train bit for bit as the cached ones."""
+    assert _child(CHILD, NUMBA_CACHE_DIR=str(tmp_path)) == _child(CHILD)
+    assert list(tmp_path.rglob("*.nbi"))  # it compiled, and cached what it compiled
 
 
 def test_a_process_forked_after_training_trains_too():
@@ -438,20 +453,3 @@ def test_the_radii_in_factors_are_the_per_network_schedule_bit_for_bit():
     with pytest.raises(ValueError, match="schedule start must be finite and > 0"):
         som.sigma_schedule(np.array([1.0, -2.0]), 5)
     assert som.sigma_schedule(np.full((2, 3), 4.0), 5).shape == (2, 3, 5)
-
-
-@pytest.mark.parametrize("enabled", [True, False])
-def test_the_collector_is_paused_while_numba_loads_and_left_as_it_was(enabled):
-    import gc
-
-    before = gc.isenabled()
-    (gc.enable if enabled else gc.disable)()
-    try:
-        with som._collector_paused():
-            assert not gc.isenabled()
-        assert gc.isenabled() is enabled
-        with pytest.raises(KeyError), som._collector_paused():
-            raise KeyError("x")
-        assert gc.isenabled() is enabled
-    finally:
-        (gc.enable if before else gc.disable)()

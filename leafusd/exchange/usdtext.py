@@ -16,10 +16,11 @@ import math
 
 import numpy as np
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency
-    raise ImportError("the USD export needs numba: pip install numba") from None
+from .. import jit
+from ..jit import njit
+
+if njit is None:  # pragma: no cover - numba is a dependency
+    raise ImportError("the USD export needs numba: pip install numba")
 
 _POW10 = np.array([float(f"1e{k}") for k in range(-300, 301)])  # 10**k at _POW10[k + 300], each correctly rounded
 TINY = 1e-280
@@ -136,7 +137,9 @@ def frame_samples(values: np.ndarray) -> list[str]:
     leaves, frames, n = v.shape
     out = np.empty(leaves * frames * (len(str(frames)) + 5 + (digits + 8) * n), dtype=np.uint8)
     ends = np.zeros(leaves, dtype=np.int64)
-    _frame_samples_kernel(v, out, ends, digits)
+    jit.start()
+    with jit.first_call(_frame_samples_kernel):
+        _frame_samples_kernel(v, out, ends, digits)
     text = out[: ends[-1] if leaves else 0].tobytes().decode("ascii")
     starts = [0, *ends[:-1].tolist()]
     return [text[a:b] for a, b in zip(starts, ends.tolist(), strict=True)]
