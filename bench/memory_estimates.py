@@ -102,7 +102,7 @@ def main() -> None:
                                                                   tmp)))
     for (w, h), repeat in [((640, 360), 8), ((1280, 720), 32)]:
         count = 90 * repeat
-        rows.append((f"a GIF of {count} frames of {w}x{h}", gif.preview_memory((w, h), count),
+        rows.append((f"a GIF of {count} frames of {w}x{h}", gif.preview_memory((w, h), count, 30),
                      run(PREVIEW.format(scene=str(scene_path), w=w, h=h, repeat=repeat), tmp)))
     for conditions in ("clean", "real"):
         for w, h in [(480, 420), (960, 840)]:

@@ -254,8 +254,8 @@ def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind
     if kind == ".mp4":
         needs.append(Need("the H.264 encoder", video.encoder_memory(size, "h264"), "size"))
     elif kind == ".gif":
-        needs.append(Need(f"the GIF's {gif.kept_frames(count)} scaled-down frames", gif.preview_memory(size, count),
-                          "frames"))
+        needs.append(Need(f"the GIF's {gif.kept_frames(count, scene.fps)} scaled-down frames",
+                          gif.preview_memory(size, count, scene.fps), "frames"))
     elif kind == "array":
         needs.append(Need(f"the {count} frames", count * 3 * pixels, "frames"))
     return needs

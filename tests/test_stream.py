@@ -286,8 +286,8 @@ def test_a_gif_of_a_long_still_run_is_written(hour, tmp_path):
             g.seek(k)
             delays.append(g.info["duration"])
     assert max(delays) <= gif.MAX_DELAY_MS and len(delays) > 2
-    # each picture's delay is whole centiseconds (a GIF's): the sum is each frame's 67 ms, less under 10 a picture
-    assert 0 <= 20000 * round(2000 / 30) - sum(delays) < 10 * len(delays)
+    # the pictures' delays are whole centiseconds (a GIF's) and add up to the 40,000 frames at 30 fps
+    assert sum(delays) == round(40000 / 30 * 1000, -1)
 
 
 @pytest.mark.parametrize(("kind", "size", "jobs", "option"), [
@@ -473,3 +473,25 @@ def test_opencvs_ffmpeg_is_quiet_about_a_broken_clip_unless_debug(footage, tmp_p
     assert "moov atom" not in r.stderr and "@ 0x" not in r.stderr, r.stderr
     r = run_cli("--debug", "extract", str(tmp_path / "cut.mp4"), "-o", str(tmp_path / "f.json"))
     assert "moov atom not found" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("fps, step", [(30, 2), (24, 2), (29.97, 2), (100, 2), (125, 3), (240, 5)])
+def test_a_gif_plays_at_the_frames_rate(tmp_path, fps, step):
+    """A GIF's delays are whole centiseconds: each picture's is where its frames end, rounded, less where the
+    picture before ended, so the clip lasts what its frames do (one delay for all of them made a 30 fps clip play
+    11% fast); above 100 fps fewer frames are kept, as browsers show delays under 2 cs at 10."""
+    from PIL import Image
+
+    count = 61
+    ramp = np.repeat(np.linspace(0, 255, 64).astype(np.uint8)[None, :, None], 40, axis=0).repeat(3, axis=2)
+    frames = (np.roll(ramp, k, axis=1) for k in range(count))  # each frame differs, in the first one's colours
+    gif.write_gif(tmp_path / "a.gif", frames, fps)
+    with Image.open(tmp_path / "a.gif") as g:
+        delays = []
+        for k in range(g.n_frames):
+            g.seek(k)
+            delays.append(g.info["duration"])
+    kept = -(-count // step)
+    assert len(delays) == kept == gif.kept_frames(count, fps)
+    assert sum(delays) == 10 * round(100 * step * kept / fps)  # the kept frames' time, to a centisecond
+    assert min(delays) >= 10 * gif.MIN_DELAY_CS and max(delays) - min(delays) <= 10

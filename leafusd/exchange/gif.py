@@ -14,10 +14,12 @@ from PIL import Image
 from ..errors import InputError
 from .jsonio import atomic_path, remove_stale
 
-#: A preview: frames are scaled down to this width and every other one is kept.
+#: A preview: frames are scaled down to this width and every other one is kept (see :func:`frame_step`).
 GIF_WIDTH = 480
 #: The longest a GIF shows one picture: its delay is 16 bits of centiseconds.
 MAX_DELAY_MS = 65535 * 10
+#: The least delay a preview gives a picture, in centiseconds: browsers show shorter ones (0 and 1) at 10.
+MIN_DELAY_CS = 2
 #: What Pillow holds of each frame it has been given until it writes the file (it writes them all at the end),
 #: bytes a pixel of the scaled-down frame: its indexed copy (1) and its objects; 1.11 measured over 360 to 1440
 #: kept frames (`bench/memory_estimates.py`). The scaled frame being made is dropped once it is indexed.
@@ -30,46 +32,74 @@ def preview_size(size: tuple[int, int]) -> tuple[int, int]:
     return round(size[0] * scale), round(size[1] * scale)
 
 
-def kept_frames(count: int) -> int:
-    """How many of ``count`` frames a preview keeps: every other one (the only one, of one)."""
-    return count if count <= 1 else -(-count // 2)
+def frame_step(count: int, fps: float) -> int:
+    """A preview of ``count`` frames at ``fps`` keeps one frame in this many: every other one (the only one, of
+    one), or one in more at over 100 fps, so that each picture stays the :data:`MIN_DELAY_CS` browsers honour."""
+    if count <= 1:
+        return 1
+    return max(2, math.ceil(MIN_DELAY_CS * fps / 100.0 - 1e-9))
 
 
-def preview_memory(size: tuple[int, int], count: int) -> int:
+def kept_frames(count: int, fps: float) -> int:
+    """How many of ``count`` frames at ``fps`` a preview keeps (see :func:`frame_step`)."""
+    return -(-count // frame_step(count, fps))
+
+
+def preview_memory(size: tuple[int, int], count: int, fps: float) -> int:
     """Bytes a preview of ``count`` frames of ``size`` holds at its peak: Pillow's copy of every kept frame."""
     w, h = preview_size(size)
-    return math.ceil(kept_frames(count) * w * h * GIF_BYTES_PER_KEPT_PIXEL) + 3 * w * h  # and the frame being scaled
+    kept = kept_frames(count, fps)
+    return math.ceil(kept * w * h * GIF_BYTES_PER_KEPT_PIXEL) + 3 * w * h  # and the frame being scaled
 
 
 def write_gif(path: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float) -> None:
     """Frames (an array (n, h, w, 3), or any iterable of (h, w, 3), uint8 RGB) as a looping GIF preview at
-    ``path``, atomically: every other frame, at most ``GIF_WIDTH`` wide. Each frame is scaled down and indexed as it
-    comes, so the full-size frames are never held together (:func:`preview_memory` is what is)."""
+    ``path``, atomically: every other frame (:func:`frame_step`), at most ``GIF_WIDTH`` wide, played at ``fps``
+    (:class:`_Clock`). Each frame is scaled down and indexed as it comes, so the full-size frames are never held
+    together (:func:`preview_memory` is what is)."""
     frames = iter(frames)
     first = next(frames, None)
     if first is None:
         raise ValueError(f"{path}: no frames to write")
     second = next(frames, None)
-    step = 2 if second is not None else 1
-    delay = round(1000.0 * step / fps)
-    if not 0 <= delay <= MAX_DELAY_MS:
+    step = frame_step(1 if second is None else 2, fps)
+    longest = math.ceil(100.0 * step / fps)  # cs: the longest delay _Clock gives
+    if longest * 10 > MAX_DELAY_MS:
         raise InputError(f"{path}: a GIF shows a picture for at most {MAX_DELAY_MS / 1000:g} s; at {fps:g} fps "
-                         f"each of its frames would stay {delay / 1000:g} s")
+                         f"each of its frames would stay {step / fps:g} s")
     size = preview_size((first.shape[1], first.shape[0]))
     everything = itertools.chain([first], [] if second is None else [second], frames)
     del first, second
     kept = (Image.fromarray(cv2.resize(f, size, interpolation=cv2.INTER_AREA))
             for f in itertools.islice(everything, 0, None, step))
-    pictures = _pictures(kept, MAX_DELAY_MS // delay if delay else None)
+    pictures = _pictures(kept, _Clock(step, fps), MAX_DELAY_MS // (10 * longest))
     head = next(pictures)
     remove_stale([path])
     with atomic_path(path, hold=True) as tmp:
-        # Pillow takes the rest of the frames from the generator as it goes
+        # Pillow takes the rest of the frames from the generator as it goes, each with its own info["duration"]
         head.save(tmp, format="GIF", save_all=True, append_images=pictures, loop=0, disposal=1,
-                  transparency=255, duration=delay, optimize=False)
+                  transparency=255, optimize=False)
 
 
-def _pictures(small: Iterator[Image.Image], longest: int | None) -> Iterator[Image.Image]:
+class _Clock:
+    """Each kept picture's delay, in milliseconds of whole centiseconds (a GIF's unit), one picture at a time.
+
+    Picture ``i`` stands for the time from frame ``i * step`` to frame ``(i + 1) * step``, each end rounded to a
+    centisecond, so the delays add up to the clip's length: at 30 fps every other frame is 7, 6, 7, 7, 6, 7, ... cs,
+    where one delay of 6 would play the clip 11% fast, and one of 7 5% slow.
+    """
+
+    def __init__(self, step: int, fps: float):
+        self.step, self.fps, self.shown, self.end = step, fps, 0, 0
+
+    def next_ms(self) -> int:
+        self.shown += 1
+        end = round(100.0 * self.step * self.shown / self.fps)
+        delay, self.end = end - self.end, end
+        return 10 * delay
+
+
+def _pictures(small: Iterator[Image.Image], clock: _Clock, longest: int) -> Iterator[Image.Image]:
     # one palette for the whole preview (the first frame's) and no dithering, and each frame after the first holds
     # only the pixels that changed (the rest is the transparent index, drawn over the frame before): the backdrop
     # costs once
@@ -84,9 +114,10 @@ def _pictures(small: Iterator[Image.Image], longest: int | None) -> Iterator[Ima
         # Pillow shows a run of unchanged frames as one picture whose delay is their sum; past 16 bits of delay
         # the run is broken by the whole frame, which draws the same picture
         still = still + 1 if changed is not None and not changed.any() else 1
-        if longest is not None and still > longest:
+        if still > longest:
             data, still = idx, 1
         before = idx
         pic = Image.fromarray(data, mode="P")
         pic.putpalette(colours)
+        pic.info["duration"] = clock.next_ms()
         yield pic
