@@ -67,6 +67,8 @@ from .memory import check_memory
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
+#: Bytes of candidate windows the join search compares at once (a few such temporaries are alive together).
+JOIN_SEARCH_BYTES = 32 * 2**20
 FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
 #: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
 #: the most it may hold: a scene over the budget is refused before any work, with the figure.
@@ -278,12 +280,16 @@ def prepare_patterns(doc: dict) -> PatternSet:
     for q, seg in enumerate(segments):
         last = len(seg) - 2 * w - 1  # leave at least one core frame after the cross-fade
         windows = np.lib.stride_tricks.sliding_window_view(seg[: last + w] / scale, (w, 5))[:, 0]  # (O, w, 5)
-        shift = 180.0 / scale[0] * np.round((tails[:, None, -1, 0] - windows[None, :, 0, 0]) * scale[0] / 180.0)
-        cand = windows[None].repeat(n_p, axis=0)
-        cand[..., 0] += shift[..., None]
-        d = np.linalg.norm(tails[:, None] - cand, axis=3).mean(axis=2)  # (P, O)
-        entry[:, q] = np.argmin(d, axis=1)
-        dist[:, q] = d[np.arange(n_p), entry[:, q]]
+        # the tails in blocks, so the (block, O, w, 5) candidates stay near JOIN_SEARCH_BYTES whatever P and O
+        block = max(1, JOIN_SEARCH_BYTES // (windows.size * 8))
+        for p0 in range(0, n_p, block):
+            t = tails[p0 : p0 + block]
+            shift = 180.0 / scale[0] * np.round((t[:, None, -1, 0] - windows[None, :, 0, 0]) * scale[0] / 180.0)
+            cand = windows[None].repeat(len(t), axis=0)
+            cand[..., 0] += shift[..., None]
+            d = np.linalg.norm(t[:, None] - cand, axis=3).mean(axis=2)  # (block, O)
+            entry[p0 : p0 + block, q] = np.argmin(d, axis=1)
+            dist[p0 : p0 + block, q] = d[np.arange(len(t)), entry[p0 : p0 + block, q]]
     k = min(CANDIDATES, n_p)
     candidates = np.argsort(dist, axis=1, kind="stable")[:, :k]
     ps = PatternSet([p["id"] for p in doc["patterns"]], segments, candidates,

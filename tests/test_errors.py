@@ -427,3 +427,20 @@ def test_a_gltf_accessor_that_holds_no_finite_number_is_refused(tmp_path, value)
     r = run_cli("render", str(gltf), "-o", str(tmp_path / "frames"))
     refused(r, f"{gltf}: accessor {index} holds values that are not finite numbers")
     assert "RuntimeWarning" not in r.stderr
+
+
+def test_pygltflibs_asides_on_a_damaged_glb_are_kept_for_debug(tmp_path):
+    """pygltflib warns on what it skips (an unknown chunk, an odd version); leafusd's message says what is
+    wrong, and --debug shows pygltflib's lines too, under leafusd.gltf."""
+    import struct
+
+    text = json.dumps({"asset": {"version": "2.0"}, "scenes": [{"nodes": []}], "scene": 0}).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<I4s", len(text), b"JSON") + text + struct.pack("<I4s", 4, b"ODD!") + b"abcd"
+    (tmp_path / "odd.glb").write_bytes(b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body)
+    r = run_cli("render", str(tmp_path / "odd.glb"), "-o", str(tmp_path / "x.gif"))
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"leafusd render: error: {tmp_path / 'odd.glb'}: the glTF file has no "
+                                             "mesh to draw"]
+    r = run_cli("--debug", "render", str(tmp_path / "odd.glb"), "-o", str(tmp_path / "x.gif"))
+    assert r.returncode == 2 and "leafusd.gltf: " in r.stderr and "unknown type 'ODD!'" in r.stderr

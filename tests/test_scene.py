@@ -518,3 +518,13 @@ def test_the_scene_does_not_load_the_learning_stage():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["False", "False"]
+
+
+def test_the_join_search_in_blocks_finds_the_same_joins(patterns, monkeypatch):
+    """The tails are compared in blocks of at most JOIN_SEARCH_BYTES of candidates: any block size finds the same
+    joins, bit for bit (each distance reads only its own tail and window)."""
+    whole = scene.prepare_patterns(patterns)
+    for size in (1, 5_000, 200_000):  # one tail a block, a few, most of them
+        monkeypatch.setattr(scene, "JOIN_SEARCH_BYTES", size)
+        blocks = scene.prepare_patterns(patterns)
+        assert np.array_equal(blocks.candidates, whole.candidates) and np.array_equal(blocks.entry, whole.entry)

@@ -5,7 +5,9 @@ first camera. pygltflib parses the container.
 
 from __future__ import annotations
 
+import logging
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +31,8 @@ from ..renderscene import (
 from . import image
 from .confine import outside, read_inside
 
+log = logging.getLogger("leafusd.gltf")
+
 #: The largest image file a glTF may name (a texture of 8192 x 8192 RGBA, uncompressed, is 256 MiB).
 MAX_IMAGE_BYTES = 256 * 2**20
 #: The frame rate of a file that does not say its own (leafusd writes ``scenes[0].extras.leafusd.fps``).
@@ -44,9 +48,14 @@ class _Reader:
     def __init__(self, path: Path, *, allow_outside: bool = False):
         self.path, self.allow_outside = path, allow_outside
         try:
-            self.doc = gl.GLTF2.load(str(path))
+            with warnings.catch_warnings(record=True) as said:  # pygltflib's asides on a damaged file
+                warnings.simplefilter("always")
+                self.doc = gl.GLTF2.load(str(path))
         except Exception as e:  # pygltflib raises whatever its parser meets
             raise InputError(f"{path}: not a readable glTF file ({type(e).__name__}: {e})") from None
+        finally:
+            for w in said:  # leafusd's own message says what matters; --debug shows these too
+                log.debug("%s: %s", path, w.message)
         if self.doc is None or not self.doc.asset or not str(self.doc.asset.version).startswith("2"):
             raise InputError(f"{path}: not a glTF 2.0 file")
         self._buffers: dict[int, bytes] = {}
