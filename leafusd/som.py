@@ -437,6 +437,35 @@ if njit is not None:
             r2 = _flushed(r2 * q32)
             r3 = _flushed(r3 * q32)
 
+    @njit(cache=True, inline="always")
+    def _step(samples, w_t, rows, dist2, table, k, k0, t, last):  # pragma: no cover - compiled
+        """Network k's step t: its winner (from the distances to this step's sample), its update with the
+        neighbourhood ``table``, and its distances to the next step's sample, in one sweep."""
+        _, d, n = w_t.shape
+        acc = dist2[k - k0]
+        c = _argmin(acc, n)
+        h = table[n - 1 - c : 2 * n - 1 - c]
+        s = rows[t, k]
+        if last:
+            for j in range(d):
+                xj = samples[s, j]
+                row = w_t[k, j]
+                for i in range(n):
+                    row[i] += h[i] * (xj - row[i])
+        else:
+            s_next = rows[t + 1, k]
+            for i in range(n):
+                acc[i] = 0.0
+            for j in range(d):
+                xj = samples[s, j]
+                xn = samples[s_next, j]
+                row = w_t[k, j]
+                for i in range(n):
+                    m = row[i] + h[i] * (xj - row[i])
+                    row[i] = m
+                    diff = xn - m
+                    acc[i] += diff * diff
+
     @njit(cache=True)
     def _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, k0, k1
                      ):  # pragma: no cover - compiled
@@ -444,10 +473,12 @@ if njit is not None:
         float64; sigma group ``u``'s radius at step t is ``max(sig0[u] * decay[decay_of[u], t], floor)``
         (:class:`Radii`).
 
-        ``table[g, N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
-        step for each sigma group ``u`` the block's networks follow (``g`` is its place among them), so network
-        k's neighbourhood around winner c is the contiguous slice starting at N - 1 - c. The table is filled by
-        multiplies instead of N calls to exp (:func:`_fill_table`). The pass that updates network k also
+        ``table[N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
+        step for each sigma group ``u`` the block's networks follow, and used at once by the networks of that
+        group (so one table, in the first-level cache, serves them all: with a radius for each network, K tables
+        a step had been written and read back from the second level), so network k's neighbourhood around winner c
+        is the contiguous slice starting at N - 1 - c (:func:`_step`). The table is filled by multiplies instead
+        of N calls to exp (:func:`_fill_table`). The pass that updates network k also
         accumulates its squared distances to the sample of step t + 1 (the same arithmetic as a separate pass,
         one sweep over the weights instead of two). No fastmath: reassociation would break run-to-run and
         kernel-to-reference agreement, and the loops vectorise without it.
@@ -457,18 +488,18 @@ if njit is not None:
         """
         _, d, n = w_t.shape
         steps = rows.shape[0]
-        # the block's own sigma groups: slot[u] is group u's row of the table, -1 for a group it does not use
-        slot = np.full(sig0.shape[0], -1, dtype=np.int64)
+        # the block's networks in order of their sigma group: order[first[g]:first[g + 1]] follow group groups[g]
+        order = np.argsort(group[k0:k1], kind="mergesort") + k0
+        first = np.zeros(k1 - k0 + 1, dtype=np.int64)
+        groups = np.empty(k1 - k0, dtype=np.int64)
         used = 0
-        for k in range(k0, k1):
-            if slot[group[k]] < 0:
-                slot[group[k]] = used
+        for r in range(k1 - k0):
+            if r == 0 or group[order[r]] != group[order[r - 1]]:
+                groups[used] = group[order[r]]
+                first[used] = r
                 used += 1
-        groups = np.empty(used, dtype=np.int64)
-        for u in range(sig0.shape[0]):
-            if slot[u] >= 0:
-                groups[slot[u]] = u
-        table = np.zeros((used, 2 * n - 1))
+        first[used] = k1 - k0
+        table = np.zeros(2 * n - 1)  # one group's at a time: it stays in the first-level cache
         dist2 = np.zeros((k1 - k0, n))
         for k in range(k0, k1):
             s = rows[0, k]
@@ -481,35 +512,13 @@ if njit is not None:
                     acc[i] += diff * diff
         for t in range(steps):
             a = alpha[t]
+            last = t == steps - 1
             for g in range(used):
                 u = groups[g]
                 sg = max(sig0[u] * decay[decay_of[u], t], floor)
-                _fill_table(table[g], n, a, np.exp(-1.0 / (2.0 * sg * sg)))
-            last = t == steps - 1
-            for k in range(k0, k1):
-                acc = dist2[k - k0]
-                c = _argmin(acc, n)
-                h = table[slot[group[k]], n - 1 - c : 2 * n - 1 - c]
-                s = rows[t, k]
-                if last:
-                    for j in range(d):
-                        xj = samples[s, j]
-                        row = w_t[k, j]
-                        for i in range(n):
-                            row[i] += h[i] * (xj - row[i])
-                else:
-                    s_next = rows[t + 1, k]
-                    for i in range(n):
-                        acc[i] = 0.0
-                    for j in range(d):
-                        xj = samples[s, j]
-                        xn = samples[s_next, j]
-                        row = w_t[k, j]
-                        for i in range(n):
-                            m = row[i] + h[i] * (xj - row[i])
-                            row[i] = m
-                            diff = xn - m
-                            acc[i] += diff * diff
+                _fill_table(table, n, a, np.exp(-1.0 / (2.0 * sg * sg)))
+                for r in range(first[g], first[g + 1]):
+                    _step(samples, w_t, rows, dist2, table, order[r], k0, t, last)
 
     @njit(cache=True, parallel=True)
     def _train_kernel(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, bounds
