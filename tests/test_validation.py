@@ -16,6 +16,8 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio
@@ -199,3 +201,28 @@ def test_rounded_is_pythons_round_bit_for_bit():
     assert np.isnan(jsonio.rounded([np.nan], 4)[0])
     # any shape, flattened; -1.99995 is -1.99994999... in binary
     assert jsonio.rounded(np.array([[1.23456, 2.0], [3.00015, -1.99995]]), 4) == [1.2346, 2.0, 3.0002, -1.9999]
+
+
+_SCALARS = (st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False, allow_infinity=False)
+            | st.text(max_size=5))
+_DOCS = st.recursive(_SCALARS, lambda inner: st.lists(inner, max_size=6) | st.tuples(inner, inner)
+                     | st.lists(st.floats(allow_nan=False, allow_infinity=False) | st.integers(), max_size=8)
+                     | st.dictionaries(st.text(max_size=4), inner, max_size=5)
+                     | st.dictionaries(st.integers(0, 9) | st.none() | st.booleans(), inner, max_size=3),
+                     max_leaves=40)
+
+
+@settings(max_examples=400, deadline=None)
+@given(_DOCS)
+def test_dumps_writes_what_json_dumps_writes(doc):
+    assert jsonio.dumps(doc) == json.dumps(doc, indent=1, allow_nan=False)
+
+
+def test_dumps_refuses_what_json_dumps_refuses():
+    for bad in ([1.0, float("nan")], {"a": [float("inf")]}, {"a": {"b": float("-inf")}}):
+        with pytest.raises(ValueError):
+            jsonio.dumps(bad)
+    with pytest.raises(TypeError):
+        jsonio.dumps({"a": [object()]})
+    for doc in (json.loads((ROOT / "samples" / "patterns" / "maple.json").read_text()), [], {}, [[]], {"a": {}}):
+        assert jsonio.dumps(doc) == json.dumps(doc, indent=1)
