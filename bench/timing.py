@@ -9,6 +9,7 @@ microseconds a call; the functions timed here are called a few times a command.
 
 from __future__ import annotations
 
+import compileall
 import json
 import os
 import statistics
@@ -70,8 +71,24 @@ class Run:
         return sum(self.spent.get(t, 0.0) for t in targets) / self.wall
 
 
+def byte_compile() -> None:
+    """leafusd's modules byte-compiled (``__pycache__``), as a user's install has them: pip compiles a package it
+    installs, and Python caches what it imports. This machine's environment sets ``PYTHONDONTWRITEBYTECODE``, and
+    the checkout is installed in place (``pip install -e``), so every process would compile leafusd's sources
+    again: about 45 ms of ``leafusd learn``. Once a session, before the first run."""
+    global _compiled
+    if not _compiled:
+        compileall.compile_dir(str(ROOT / "leafusd"), quiet=1)
+        _compiled = True
+
+
+_compiled = False
+
+
 def run(args: list[str], *, timed: tuple[str, ...] = VALIDATION, cwd: Path = ROOT) -> Run:
-    """``leafusd ARGS`` in a fresh process (see the module docstring). Raises RuntimeError if it fails."""
+    """``leafusd ARGS`` in a fresh process (see the module docstring), leafusd byte-compiled first
+    (:func:`byte_compile`). Raises RuntimeError if it fails."""
+    byte_compile()
     with tempfile.NamedTemporaryFile(suffix=".json") as spent_file:
         env = dict(os.environ, PYTHONPATH=str(ROOT), LEAFUSD_BENCH_SPENT=spent_file.name)
         t0 = time.perf_counter()

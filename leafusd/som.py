@@ -293,12 +293,12 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
     lo = np.stack([samples[s].min(axis=0) for s in sets])  # (K, d)
     hi = np.stack([samples[s].max(axis=0) for s in sets])
     weights = lo[:, None, :] + rng.random((k, neurons, d)) * (hi - lo)[:, None, :]
-    sizes = np.array([len(s) for s in sets], dtype=np.int64)
-    local = rng.integers(0, sizes[:, None], size=(k, steps))  # (K, T) positions within each set
-    # Global sample rows, step-major: the kernel walks them t by t and indexes ``samples`` directly.
+    # Global sample rows, step-major: the kernel walks them t by t and indexes ``samples`` directly. Each
+    # network's T positions within its set are drawn in turn: the stream of one (K, T) draw with per-network
+    # bounds, without its 8 K T bytes.
     rows = np.empty((steps, k), dtype=np.int64)
     for j, s in enumerate(sets):
-        rows[:, j] = s[local[j]]
+        rows[:, j] = s[rng.integers(0, len(s), size=steps)]
     alpha = schedule(alpha0, alpha_end, steps)  # (T,)
     # Networks that share a sigma0 share the neighbourhood table at every step: compute it once per step.
     uniq, group = np.unique(sig0, return_inverse=True)

@@ -453,3 +453,17 @@ def test_the_radii_in_factors_are_the_per_network_schedule_bit_for_bit():
     with pytest.raises(ValueError, match="schedule start must be finite and > 0"):
         som.sigma_schedule(np.array([1.0, -2.0]), 5)
     assert som.sigma_schedule(np.full((2, 3), 4.0), 5).shape == (2, 3, 5)
+
+
+def test_the_sample_rows_are_one_draw_of_every_network_in_turn():
+    """_prepare draws each network's positions in turn: the same stream as one (K, T) draw with per-network
+    bounds (what patterns were learned with), without holding that array."""
+    x = np.zeros((400_000, 5))
+    x[:, 0] = np.arange(400_000)  # distinct rows, so the init is drawn within a non-empty range
+    for sizes, steps, seed in (([1, 7, 300_000, 2], 1001, 3), ([50] * 9, 1, 0), ([3, 99_999, 12, 5], 257, 11)):
+        sets = [np.arange(n) + 7 * i for i, n in enumerate(sizes)]
+        rows = som._prepare(x, sets, 4, steps, 0.5, 0.01, 2.0, 0.25, seed)[2]
+        rng = np.random.default_rng(seed)
+        rng.random((len(sets), 4, 5))  # the initial weights come first
+        local = rng.integers(0, np.array(sizes)[:, None], size=(len(sets), steps))
+        assert np.array_equal(rows, np.stack([s[local[j]] for j, s in enumerate(sets)], axis=1))
