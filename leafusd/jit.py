@@ -64,9 +64,10 @@ def start() -> None:
     ``linalg``, the random generators, the typed containers, which import ``scipy.linalg`` to probe for BLAS) and
     refreshes its typing context. That was 0.2-0.3 s of every process that runs a kernel, and loading compiled
     machine code needs none of it: only numba's runtime (NRT, for the arrays a kernel allocates). So the
-    target's ``refresh`` is wrapped: called by the cache loader (``Cache.load_overload``), it initialises the
-    runtime; called by anything else, such as the compiler on a cache miss or a user's own ``@njit``, it is
-    numba's own, in full. tests/test_som.py holds both paths to their results in a fresh process.
+    target's ``refresh`` is wrapped: called by the cache loader (``Cache.load_overload``) for one of leafusd's
+    ``@njit`` kernels, it initialises the runtime; called by anything else, such as the compiler on a cache miss,
+    or the loader for another module's function (a cached ``@vectorize`` builds its wrapper with the compiler's
+    registries), it is numba's own, in full. tests/test_som.py holds both paths to their results in a fresh process.
     """
     global _started
     if _started or numba is None:
@@ -83,12 +84,19 @@ def start() -> None:
     loader = Cache.load_overload.__code__
 
     def refresh() -> None:
-        if sys._getframe(1).f_code is loader:
-            rtsys.initialize(context)  # idempotent: what running cached machine code needs
+        caller = sys._getframe(1)
+        if caller.f_code is loader and _ours(caller.f_locals.get("self")):
+            rtsys.initialize(context)  # idempotent: what running leafusd's cached machine code needs
         else:
             full()
 
     context.refresh = refresh
+
+
+def _ours(cache: object) -> bool:
+    """Whether ``cache`` is the numba cache of one of leafusd's own ``@njit`` kernels. Others get numba's full
+    refresh: a cached ``@vectorize``, for one, builds its ufunc's wrapper with the compiler's registries."""
+    return getattr(getattr(cache, "_py_func", None), "__module__", "").startswith("leafusd.")
 
 
 def first_call(kernel: object) -> contextlib.AbstractContextManager:

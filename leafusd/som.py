@@ -192,9 +192,12 @@ def _radii(sigma0: float | np.ndarray, steps: int, *, sigma_ratio: float, sigma_
     sigma_floor = _check_floor("sigma_floor", sigma_floor)
     steps = _check_int("steps", steps, 1)
     start = np.atleast_1d(np.asarray(sigma0, dtype=np.float64)).ravel()
-    if not np.all(np.isfinite(start)) or np.any(start <= 0):
-        raise ValueError(f"schedule start must be finite and > 0; got {start!r}")
-    decay, which = _decay(start, start * sigma_ratio, steps)
+    with np.errstate(over="ignore", under="ignore"):
+        end = start * sigma_ratio
+    for name, v in (("start", start), ("end", end)):  # as schedule() checks them
+        if not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
+    decay, which = _decay(start, end, steps)
     return Radii(start, decay, which, sigma_floor)
 
 

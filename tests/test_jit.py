@@ -35,3 +35,26 @@ def test_first_call_pauses_the_collector_until_the_kernel_is_loaded():
         assert gc.isenabled()
     with jit.first_call(len):  # not a dispatcher
         assert gc.isenabled()
+
+
+def test_another_modules_cached_ufunc_still_loads_after_leafusds_kernels(tmp_path):
+    """Only leafusd's own kernels load without numba's compiler set up: a user's cached @vectorize, loaded after
+    them, gets numba's full refresh (its ufunc wrapper needs the compiler's registries)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    (tmp_path / "user_ufunc.py").write_text(
+        "from numba import vectorize\n\n\n@vectorize(['float64(float64)'], cache=True)\ndef double(a):\n"
+        "    return a * 2\n")
+    code = ("import sys\nimport numpy as np\nfrom leafusd import som\n"
+            "som.train_networks(np.random.default_rng(0).normal(size=(60, 5)), [np.arange(50)], neurons=4, steps=10, "
+            "sigma0=1.0, seed=0)\nimport user_ufunc\nprint(user_ufunc.double(np.arange(3.0)).tolist())\n")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=f"{root}{os.pathsep}{tmp_path}")
+    for _ in range(2):  # the first run compiles and caches the ufunc, the second loads it from the cache
+        r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0 and r.stdout.split("\n")[0] == "[0.0, 2.0, 4.0]", r.stderr[-2000:]
+    assert list(tmp_path.rglob("*.nbi"))

@@ -452,6 +452,9 @@ def test_the_radii_in_factors_are_the_per_network_schedule_bit_for_bit():
         assert np.array_equal(som.sigma_schedule(sigma0, steps, sigma_ratio=ratio, sigma_floor=floor), direct)
     with pytest.raises(ValueError, match="schedule start must be finite and > 0"):
         som.sigma_schedule(np.array([1.0, -2.0]), 5)
+    for sigma0, ratio in ((1e300, 1e10), (1e-300, 1e-30)):  # an end radius that overflows, or underflows to 0
+        with pytest.raises(ValueError, match="schedule end must be finite and > 0"):
+            som.sigma_schedule(sigma0, 5, sigma_ratio=ratio, sigma_floor=0.0)
     assert som.sigma_schedule(np.full((2, 3), 4.0), 5).shape == (2, 3, 5)
 
 

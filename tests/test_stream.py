@@ -495,3 +495,25 @@ def test_a_gif_plays_at_the_frames_rate(tmp_path, fps, step):
     assert len(delays) == kept == gif.kept_frames(count, fps)
     assert sum(delays) == 10 * round(100 * step * kept / fps)  # the kept frames' time, to a centisecond
     assert min(delays) >= 10 * gif.MIN_DELAY_CS and max(delays) - min(delays) <= 10
+
+
+@pytest.mark.parametrize("fps", [0.005, 0.003])
+def test_a_gif_whose_frames_stay_too_long_is_refused(tmp_path, fps):
+    """A still run is split so that no picture passes a delay's 16 bits; a frame that stays more than half of it
+    could not be split (two identical full frames are merged again): refused, naming the file, nothing written."""
+    still = np.zeros((4, 32, 48, 3), np.uint8)
+    with pytest.raises(InputError, match=r"a\.gif: a preview GIF shows a frame for at most 327\.675 s"):
+        gif.write_gif(tmp_path / "a.gif", still, fps)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_gif_of_frames_that_stay_long_splits_its_still_runs(tmp_path):
+    from PIL import Image
+
+    gif.write_gif(tmp_path / "a.gif", np.zeros((9, 32, 48, 3), np.uint8), 0.0062)  # 322.6 s a kept frame
+    with Image.open(tmp_path / "a.gif") as g:
+        delays = []
+        for k in range(g.n_frames):
+            g.seek(k)
+            delays.append(g.info["duration"])
+    assert max(delays) <= gif.MAX_DELAY_MS and sum(delays) == 10 * round(100 * 2 * 5 / 0.0062)

@@ -18,6 +18,9 @@ from .jsonio import atomic_path, remove_stale
 GIF_WIDTH = 480
 #: The longest a GIF shows one picture: its delay is 16 bits of centiseconds.
 MAX_DELAY_MS = 65535 * 10
+#: The longest one frame of a preview may stay: half of :data:`MAX_DELAY_MS`, so that a still run, which Pillow
+#: shows as one picture, can be split between two frames' worth.
+MAX_FRAME_MS = MAX_DELAY_MS // 2
 #: The least delay a preview gives a picture, in centiseconds: browsers show shorter ones (0 and 1) at 10.
 MIN_DELAY_CS = 2
 #: What Pillow holds of each frame it has been given until it writes the file (it writes them all at the end),
@@ -64,9 +67,9 @@ def write_gif(path: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray]
     second = next(frames, None)
     step = frame_step(1 if second is None else 2, fps)
     longest = math.ceil(100.0 * step / fps)  # cs: the longest delay _Clock gives
-    if longest * 10 > MAX_DELAY_MS:
-        raise InputError(f"{path}: a GIF shows a picture for at most {MAX_DELAY_MS / 1000:g} s; at {fps:g} fps "
-                         f"each of its frames would stay {step / fps:g} s")
+    if longest * 10 > MAX_FRAME_MS:
+        raise InputError(f"{path}: a preview GIF shows a frame for at most {MAX_FRAME_MS / 1000:g} s; at {fps:g} "
+                         f"fps each of its frames would stay {step / fps:g} s")
     size = preview_size((first.shape[1], first.shape[0]))
     everything = itertools.chain([first], [] if second is None else [second], frames)
     del first, second

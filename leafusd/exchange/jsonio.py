@@ -458,8 +458,9 @@ def dumps(doc: Any) -> str:
     With an indent, :mod:`json` encodes in Python, a generator step for every number. Here the dicts and lists
     are walked in Python and each list of plain numbers (most of a leafusd document) goes to the C encoder in one
     call; the one-line list it gives is broken into the lines ``json.dumps`` writes (a number's text holds no
-    ``", "``). Anything else is encoded by ``json.dumps`` too, so the errors are its own: ValueError on NaN,
-    TypeError on what JSON has no type for. A 1.1 MB patterns document: 25-40% less time.
+    ``", "``). Anything else is encoded by ``json.dumps`` too, so the errors are of its classes: ValueError on
+    NaN, TypeError on what JSON has no type for (a list that holds itself, which no leafusd document does, is a
+    RecursionError). A 1.1 MB patterns document: 25-40% less time.
     """
     out: list[str] = []
     _encode(doc, 0, out)
@@ -509,9 +510,9 @@ def rounded(values: np.ndarray, ndigits: int) -> list[float]:
     """
     x = np.asarray(values, dtype=np.float64).ravel()
     scale = 10.0**ndigits
-    scaled = x * scale
-    out = np.round(x, ndigits)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):  # what overflows is rounded by Python below
+        scaled = x * scale
+        out = np.round(x, ndigits)
         near_half = np.abs(np.abs(scaled - np.floor(scaled)) - 0.5) <= 4 * np.spacing(np.abs(scaled))
     result = out.tolist()
     for i in np.flatnonzero(near_half | (np.abs(scaled) >= 2.0**52)):
