@@ -125,9 +125,6 @@ def schedule(
     floor = _check_floor("floor", floor)
     start = np.asarray(start, dtype=np.float64)
     end = np.asarray(end, dtype=np.float64)
-    for name, v in (("start", start), ("end", end)):
-        if not np.all(np.isfinite(v)) or np.any(v <= 0):
-            raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
     decay, which = _decay(start, end, steps)
     return np.maximum(np.broadcast_to(start, which.shape)[..., None] * decay[which], floor)
 
@@ -136,7 +133,11 @@ def _decay(start: np.ndarray, end: np.ndarray, steps: int) -> tuple[np.ndarray, 
     """``(end / start) ** (t / (T - 1))`` as one row per distinct ratio: ``decay`` (R, T) and ``which`` (the
     broadcast shape of ``start`` and ``end``, int64), the row of each. Networks drawn with their own ``sigma0``
     share ``sigma_ratio``, so R is 1 or 2 where the table of every network would be (K, T): 16 MB for 200
-    networks of 10,000 steps, and 0.1 s of faulting in fresh memory on a shared machine."""
+    networks of 10,000 steps, and 0.1 s of faulting in fresh memory on a shared machine. Raises ValueError unless
+    both are finite and > 0."""
+    for name, v in (("start", start), ("end", end)):
+        if not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
     frac = np.arange(steps, dtype=np.float64) / max(steps - 1, 1)
     ratio = end / start
     uniq, which = np.unique(ratio, return_inverse=True)
@@ -194,9 +195,6 @@ def _radii(sigma0: float | np.ndarray, steps: int, *, sigma_ratio: float, sigma_
     start = np.atleast_1d(np.asarray(sigma0, dtype=np.float64)).ravel()
     with np.errstate(over="ignore", under="ignore"):
         end = start * sigma_ratio
-    for name, v in (("start", start), ("end", end)):  # as schedule() checks them
-        if not np.all(np.isfinite(v)) or np.any(v <= 0):
-            raise ValueError(f"schedule {name} must be finite and > 0; got {v!r}")
     decay, which = _decay(start, end, steps)
     return Radii(start, decay, which, sigma_floor)
 
