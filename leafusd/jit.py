@@ -7,7 +7,8 @@ is part of the product: about 1 s of a 2 s command before this module, when the 
   is missing).
 - :func:`start`: what a process does once before its first kernel call. It picks the fork-safe threading layer,
   and lets numba load cached kernels without setting its compiler up.
-- :func:`first_call`: the collector paused for a kernel's first call, which loads it from numba's cache.
+- :func:`first_call`: around each kernel call: :func:`start`, and the collector paused for a kernel's first
+  call, which loads it from numba's cache.
 - :data:`kernel_lock`: one parallel kernel at a time.
 """
 
@@ -67,7 +68,8 @@ def start() -> None:
     target's ``refresh`` is wrapped: called by the cache loader (``Cache.load_overload``) for one of leafusd's
     ``@njit`` kernels, it initialises the runtime; called by anything else, such as the compiler on a cache miss,
     or the loader for another module's function (a cached ``@vectorize`` builds its wrapper with the compiler's
-    registries), it is numba's own, in full. tests/test_som.py holds both paths to their results in a fresh process.
+    registries), it is numba's own, in full. tests/test_som.py and tests/test_jit.py hold both paths to their
+    results in fresh processes.
     """
     global _started
     if _started or numba is None:
@@ -100,6 +102,8 @@ def _ours(cache: object) -> bool:
 
 
 def first_call(kernel: object) -> contextlib.AbstractContextManager:
-    """:func:`collector_paused` for a kernel's first call in this process, which loads it from numba's cache
-    (or compiles it); nothing for the calls after, or for what is not a numba dispatcher."""
+    """Around every kernel call: numba :func:`start`-ed, and :func:`collector_paused` for a kernel's first call in
+    this process, which loads it from numba's cache (or compiles it); nothing for the calls after, or for what is
+    not a numba dispatcher."""
+    start()
     return contextlib.nullcontext() if getattr(kernel, "overloads", True) else collector_paused()

@@ -89,7 +89,6 @@ _TINY = 1e-300
 _warned_no_numba = False
 
 
-
 # --------------------------------------------------------------------------------------------- schedules
 
 
@@ -329,7 +328,7 @@ def _train_numpy(samples, weights, rows, alpha, radii, group):
 def _train_compiled(samples, weights, rows, alpha, radii, group, threads=None):
     """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line: the K
     networks in ``threads`` blocks of consecutive networks, one block a thread."""
-    jit.start()
+    jit.start()  # before numba's thread count is read: it launches the threads
     w_t = np.ascontiguousarray(weights.transpose(0, 2, 1))
     k_nets = w_t.shape[0]
     # no more threads than numba started (NUMBA_NUM_THREADS) or than there are networks
@@ -711,7 +710,6 @@ def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | N
     bmu = np.empty(rows.shape[0], dtype=np.int64)
     dist2 = np.empty(rows.shape[0], dtype=np.float64)
     if _best_matching_kernel is not None:
-        jit.start()
         with jit.first_call(_best_matching_kernel):
             _best_matching_kernel(np.ascontiguousarray(weights.T), samples, rows, bmu, dist2)
         return bmu, dist2

@@ -137,7 +137,6 @@ def frame_samples(values: np.ndarray) -> list[str]:
     leaves, frames, n = v.shape
     out = np.empty(leaves * frames * (len(str(frames)) + 5 + (digits + 8) * n), dtype=np.uint8)
     ends = np.zeros(leaves, dtype=np.int64)
-    jit.start()
     with jit.first_call(_frame_samples_kernel):
         _frame_samples_kernel(v, out, ends, digits)
     text = out[: ends[-1] if leaves else 0].tobytes().decode("ascii")
