@@ -1,0 +1,286 @@
+"""One clip, end to end: checked, cropped, its camera modelled, segmented, tracked, measured and split.
+
+Measurement
+    Moments are weighted by the object's soft coverage (:meth:`.segment.Segmenter.coverage`), the extents come
+    from its half-coverage isoline with the measured blur undone (:func:`leafusd.features.alpha_features`), and
+    the motion blur (speed times ``exposure``) is taken out of both.
+
+Frames where the object is missing, touches the border (of the frame, the ROI or the mask), cannot be told
+from another region, or has merged with something else (its area jumps above ``MERGE_RATIO`` times the clip's
+median) are left out, and the clip is split into sequences around them. Nothing is interpolated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..choices import SHADOW_CHROMA
+from ..exchange import video
+from ..features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
+from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices
+from .camera import FrameBackground, camera_shifts, frame_gain, is_grey, shift_image
+from .overlay import draw_overlay
+from .segment import Region, Segmenter
+from .track import MERGE_RATIO, _runs, track
+
+
+@dataclass
+class ClipResult:
+    source: str
+    frames: int
+    sequences: list[dict] = field(default_factory=list)
+    gaps: list[dict] = field(default_factory=list)
+    rejected: str | None = None
+    overlay: np.ndarray | None = None  # (t, h, w, 3) uint8 RGB, when asked for
+
+
+#: Why a frame was left out, as `clips[].gaps` and the rejection messages say it.
+GAP_REASONS = {
+    "missing": "no moving object found",
+    "border": "the object touches the border of the picture",
+    "ambiguous": "more than one moving object fits the track",
+    "lost": "no moving region continues the track",
+    "merged": "the region merges with others",
+}
+
+
+def _velocity(centres: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Per-frame velocity (px per frame) of tracked centres: central differences within runs of consecutive
+    frames, one-sided at a run's ends, zero for a frame alone."""
+    v = np.zeros_like(centres)
+    for a, b in _runs(np.isin(np.arange(frames.max() + 1 if len(frames) else 0), frames)):
+        sel = np.flatnonzero((frames >= a) & (frames <= b))
+        if len(sel) >= 2:
+            v[sel] = np.gradient(centres[sel], axis=0)
+    return v
+
+
+@dataclass
+class _View:
+    """The part of a clip that is measured: its frames cropped to the ROI, and the mask over them."""
+
+    frames: np.ndarray  # (t, h, w, 3) uint8, a view of the clip's frames
+    valid: np.ndarray | None  # (h, w) uint8, 255 where the mask shows the wall
+    origin: tuple[int, int]  # the crop's (x, y) in the full frame
+    size: tuple[int, int]  # the full frame's (w, h)
+    cropped: bool  # an ROI was given: its frames are not contiguous
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame ``k``, (h, w, 3) uint8, contiguous."""
+        return np.ascontiguousarray(self.frames[k]) if self.cropped else self.frames[k]
+
+
+@dataclass
+class _Camera:
+    """The clip's camera model (:mod:`.camera`): its background, the camera's shifts, the frames' gains."""
+
+    background: np.ndarray  # (h, w, 3) uint8, at the median camera position
+    shifts: np.ndarray | None  # (t, 2) float64 px; None for a camera that stood still
+    bright: float  # the background's 99th percentile, DN
+
+    def positions(self, t: int) -> np.ndarray:
+        """(t, 2) float64: each frame's shift, zero for a camera that stood still."""
+        return np.zeros((t, 2)) if self.shifts is None else self.shifts
+
+    def frame_background(self, view: _View, k: int, *, sigma: float | None, interpolation: int
+                         ) -> tuple[FrameBackground, np.ndarray]:
+        """Frame ``k``'s background and the background moved by its shift (``interpolation``), (h, w, 3) uint8.
+
+        A gain that moves no pixel by half the noise ``sigma`` is not worth a pass over the frame: it is None.
+        """
+        shift = None if self.shifts is None else self.shifts[k]
+        moved = self.background if shift is None else shift_image(self.background, shift,
+                                                                  interpolation=interpolation)
+        g = frame_gain(view.frames[k], moved, view.valid)
+        if sigma is not None and np.all(np.abs(g - 1.0) * self.bright < 0.5 * sigma):
+            g = None
+        return FrameBackground(self.background, shift, g), moved
+
+
+def _crop(roi: tuple[int, int, int, int] | None) -> tuple[slice, slice]:
+    """The rows and columns of the ROI (x, y, w, h), all of them without one."""
+    if roi is None:
+        return slice(None), slice(None)
+    ox, oy, rw, rh = roi
+    return slice(oy, oy + rh), slice(ox, ox + rw)
+
+
+def _check_clip(clip: video.Clip, *, roi: tuple[int, int, int, int] | None, mask: np.ndarray | None) -> str | None:
+    """Why the clip cannot be measured at all (truncated, too short, a mask or ROI that does not fit it), or
+    None."""
+    frames = clip.frames
+    if clip.declared_frames and len(frames) < clip.declared_frames:
+        return (f"truncated: the stream ends after {len(frames)} of the "
+                f"{clip.declared_frames} frames its header declares")
+    if len(frames) == 0:
+        return "the video has no frames"
+    if len(frames) < MIN_SEQUENCE:
+        return f"only {len(frames)} frame; a sequence needs at least {MIN_SEQUENCE}"
+    full_h, full_w = frames.shape[1:3]
+    if mask is not None and mask.shape != (full_h, full_w):
+        return f"the mask is {mask.shape[1]}x{mask.shape[0]}, the video {full_w}x{full_h}"
+    if roi is not None:
+        ox, oy, rw, rh = roi
+        if ox + rw > full_w or oy + rh > full_h:
+            return f"the ROI {rw}x{rh}+{ox}+{oy} does not fit in the {full_w}x{full_h} video"
+    if mask is not None and np.count_nonzero(mask[_crop(roi)] >= 128) < 16 * 16:
+        return "the mask leaves fewer than 256 wall pixels " + ("inside the ROI" if roi else "in the picture")
+    return None
+
+
+def _view(clip: video.Clip, *, roi: tuple[int, int, int, int] | None, mask: np.ndarray | None) -> _View:
+    """The clip's frames and mask cropped to the ROI (a clip :func:`_check_clip` passed)."""
+    full_h, full_w = clip.frames.shape[1:3]
+    valid = None if mask is None else np.where(mask >= 128, 255, 0).astype(np.uint8)
+    if roi is None:
+        return _View(clip.frames, valid, (0, 0), (full_w, full_h), False)
+    ys, xs = _crop(roi)
+    valid = None if valid is None else np.ascontiguousarray(valid[ys, xs])
+    return _View(clip.frames[:, ys, xs], valid, (roi[0], roi[1]), (full_w, full_h), True)
+
+
+def _camera_model(view: _View, *, order: str, background: str, samples: int) -> _Camera:
+    """The background (of the registered frames when the camera moved), the camera's shifts and the light."""
+    bg = BACKGROUNDS[background](view.frames, samples=samples)
+    shifts, bg = camera_shifts(view.frames, bg, conversion=GREY_CONVERSION[order], samples=samples)
+    return _Camera(bg, shifts, float(np.percentile(bg[::4, ::4], 99)))
+
+
+def _segmenter(view: _View, camera: _Camera, *, order: str, samples: int, min_area: int,
+               shadow_chroma: float) -> Segmenter:
+    """The clip's segmenter: its noise measured on the middle frame against that frame's background."""
+    t = len(view.frames)
+    mid = t // 2
+    sample, moved = camera.frame_background(view, mid, sigma=None, interpolation=cv2.INTER_CUBIC)
+    grey = is_grey(*(view.frames[i] for i in sample_indices(t, samples)))
+    return Segmenter(sample.whole(moved), view.frames[mid], min_area=min_area, order=order, valid=view.valid,
+                     grey=grey, shadow_chroma=shadow_chroma)
+
+
+def _segment_frames(view: _View, camera: _Camera, seg: Segmenter
+                    ) -> tuple[list[FrameBackground], list[list[Region]]]:
+    """Each frame's background and its moving regions."""
+    backgrounds, candidates = [], []
+    for k in range(len(view.frames)):
+        # finding the regions needs no bicubic precision; measuring them (crops of FrameBackground) does
+        fb, moved = camera.frame_background(view, k, sigma=seg.sigma, interpolation=cv2.INTER_LINEAR)
+        backgrounds.append(fb)  # each frame's background is made again later, only where it is needed
+        candidates.append(seg.regions(view.frame(k), fb.whole(moved)))
+    return backgrounds, candidates
+
+
+def _track(candidates: list[list[Region]]) -> tuple[list[Region | None], np.ndarray]:
+    """The track's region in each frame, and each frame's status ("ok" or why it is left out), (t,) object."""
+    picks, status = track(candidates)
+    status = np.array(status, dtype=object)
+    for k, r in enumerate(picks):
+        if r is not None and r.touches:
+            status[k] = "border"
+    return picks, status
+
+
+def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], picks: list[Region | None],
+             status: np.ndarray, camera: np.ndarray, exposure: float | None
+             ) -> tuple[dict[int, dict], dict[int, tuple[np.ndarray, tuple[int, int]]]]:
+    """Features of each tracked frame, and the coverage they came from; ``status`` is updated for frames lost
+    (all shadow) or merged.
+
+    Returns
+    -------
+    results : dict of frame -> alpha_features dict, full-frame coordinates at the median camera position
+    alphas : dict of frame -> ((h, w) float64 coverage, (x, y) origin in the view)
+    """
+    ox, oy = view.origin
+    kept = np.array([k for k, r in enumerate(picks) if r is not None and status[k] == "ok"], dtype=int)
+    centres = np.array([picks[k].centre for k in kept]).reshape(-1, 2) - camera[kept]
+    blur = _velocity(centres, kept) * (exposure or 0.0)  # the object's path during each exposure, px
+    alphas: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
+    for j, k in enumerate(kept):
+        alphas[k] = seg.coverage(np.ascontiguousarray(view.frames[k]), backgrounds[k], picks[k],
+                                 smear=float(np.hypot(*blur[j])))
+    results: dict[int, dict] = {}
+    for j, k in enumerate(kept):
+        a, (x0, y0) = alphas[k]
+        if not a.any():  # all of the region was its own shadow: nothing of the object is left
+            status[k] = "lost"
+            del alphas[k]
+            continue
+        origin = (x0 + ox - camera[k, 0], y0 + oy - camera[k, 1])
+        results[k] = alpha_features(a, origin=origin, blur=(float(blur[j, 0]), float(blur[j, 1])))
+    _drop_merged(results, status)
+    return results, alphas
+
+
+def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
+    """Frames whose area is above ``MERGE_RATIO`` times the clip's median have merged with something: out."""
+    if results:
+        limit = MERGE_RATIO * np.median([f["area"] for f in results.values()])
+        for k, f in list(results.items()):
+            if f["area"] > limit:
+                status[k] = "merged"
+                del results[k]
+
+
+def _sequences_and_gaps(res: ClipResult, status: np.ndarray, results: dict[int, dict], *, stem: str,
+                        size: tuple[int, int]) -> None:
+    """Split the clip into sequences of at least ``MIN_SEQUENCE`` tracked frames and list the gaps, in ``res``.
+
+    A sequence is named ``stem``, ``stem#k`` when the clip was split; each gap is one reason's run of frames.
+    """
+    t = len(status)
+    ok = status == "ok"
+    runs = [(a, b) for a, b in _runs(ok) if b - a + 1 >= MIN_SEQUENCE]
+    short = [(a, b) for a, b in _runs(ok) if b - a + 1 < MIN_SEQUENCE]
+    for k, (a, b) in enumerate(runs):
+        seq_id = stem if len(runs) == 1 and a == 0 and b == t - 1 else f"{stem}#{k}"
+        per = {key: np.array([results[j][key] for j in range(a, b + 1)])
+               for key in MEASURED}
+        res.sequences.append(sequence_record(seq_id, res.source, size, np.arange(a, b + 1), per))
+    gaps = [(a, b, str(status[a])) for a, b in _runs(~ok)] + [(a, b, "short") for a, b in short]
+    for a, b, reason in sorted(gaps):
+        # a run of bad frames may mix reasons; split it where the reason changes
+        j = a
+        while j <= b:
+            r = reason if reason == "short" else str(status[j])
+            k = j
+            while k + 1 <= b and (reason == "short" or str(status[k + 1]) == r):
+                k += 1
+            res.gaps.append({"start": j, "end": k, "reason": r})
+            j = k + 1
+    if not res.sequences:
+        counts = {r: int((status == r).sum()) for r in GAP_REASONS}
+        worst = max(counts, key=counts.get)
+        res.rejected = f"{GAP_REASONS[worst]} in {counts[worst]} of {t} frames; no sequence left"
+
+
+def extract_clip(
+    clip: video.Clip, *, name: str | None = None, background: str = "median", samples: int = 15,
+    min_area: int = 40, exposure: float | None = None, roi: tuple[int, int, int, int] | None = None,
+    mask: np.ndarray | None = None, shadow_chroma: float = SHADOW_CHROMA, overlay: bool = False,
+) -> ClipResult:
+    """Segment and track one decoded clip and split it into sequences of tracked frames.
+
+    Sequence ids are ``name`` (default: the file's stem), with ``#k`` appended when the clip was split.
+    ``exposure`` (the shutter's share of the frame interval) sets the motion blur taken out of the features;
+    None takes it as 0. ``roi`` (x, y, w, h) and ``mask`` ((h, w), nonzero where the wall is) restrict the
+    picture; features stay in the full frame's pixel coordinates. ``overlay`` keeps annotated frames.
+    """
+    res = ClipResult(clip.source, len(clip.frames))
+    res.rejected = _check_clip(clip, roi=roi, mask=mask)
+    if res.rejected:
+        return res
+    view = _view(clip, roi=roi, mask=mask)
+    cam = _camera_model(view, order=clip.order, background=background, samples=samples)
+    seg = _segmenter(view, cam, order=clip.order, samples=samples, min_area=min_area, shadow_chroma=shadow_chroma)
+    backgrounds, candidates = _segment_frames(view, cam, seg)
+    picks, status = _track(candidates)
+    camera = cam.positions(len(clip.frames))
+    results, alphas = _measure(view, seg, backgrounds, picks, status, camera, exposure)
+    if overlay:
+        res.overlay = draw_overlay(clip.frames, clip.order, picks, results, alphas, camera, view.origin, status)
+    _sequences_and_gaps(res, status, results, stem=name or Path(clip.source).stem, size=view.size)
+    return res

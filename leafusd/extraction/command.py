@@ -1,0 +1,188 @@
+"""The ``extract`` command: many inputs, decoded and segmented clip by clip (in parallel processes), into one
+leafusd.features document.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .. import __version__
+from ..choices import SHADOW_CHROMA
+from ..errors import InputError, check_choice, check_positive
+from ..exchange import jsonio, video
+from ..parallel import check_jobs, ordered_map
+from .background import BACKGROUNDS
+from .clip import ClipResult, extract_clip
+
+
+def clip_names(paths: list[Path]) -> dict[Path, str]:
+    """Sequence-id stems: the file's stem, or ``folder/stem`` where two inputs share a stem."""
+    stems = [p.stem if p.is_file() else p.name for p in paths]
+    dup = {s for s in stems if stems.count(s) > 1}
+    return {p: (f"{p.parent.name}/{s}" if s in dup else s) for p, s in zip(paths, stems, strict=True)}
+
+
+def _capture_sidecar(paths: list[Path]) -> dict | None:
+    for p in paths:
+        side = (p if p.is_dir() else p.parent) / "capture.json"
+        if side.is_file():
+            return jsonio.read(side, "leafusd.capture")
+    return None
+
+
+_BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One input of :func:`extract`, as a worker process takes it."""
+
+    path: Path
+    name: str  # the sequence-id stem (:func:`clip_names`)
+    options: dict  # extract_clip's keyword options
+    threads: int  # the decoder's threads (0: its own choice)
+    overlay_dir: Path | None
+    fps: float | None  # the frame rate given, for the overlay of a frame folder
+
+
+def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
+    """Decode and segment one input; returns its result (or why it was rejected) and its frame rate."""
+    path, name, options, threads, overlay_dir, fps = (job.path, job.name, job.options, job.threads,
+                                                      job.overlay_dir, job.fps)
+    try:
+        # channel order does not matter to the features, so the frames stay as the decoder gives them
+        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
+    except InputError as e:
+        # the reason is listed under the input's name: what follows it (a frame file's name, then the problem)
+        return str(e).removeprefix(f"{path}: ").removeprefix(f"{path}{os.sep}"), None
+    if clip.frames.base is not None:
+        _BUFFER[0] = clip.frames.base
+    res = extract_clip(clip, name=name, overlay=overlay_dir is not None, **options)
+    if res.overlay is not None:
+        # an overlay is for the eye: a quick encode, without the grain-keeping settings of synthesized footage
+        video.write_video(overlay_dir / f"{name.replace('/', '_')}.mp4", res.overlay, fps or clip.fps or 25.0,
+                          crf=18, preset="veryfast")
+        res.overlay = None
+    return res, clip.fps
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """A ``--mask`` image: (h, w) uint8, at least 128 where the picture shows the wall (its alpha channel when
+    that varies, else its grey level: a JPEG's or an anti-aliased brush's grey edge counts as the half it is
+    nearer)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such mask image")
+    im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if im is None:
+        raise InputError(f"{p}: not a readable mask image")
+    if im.ndim == 3:
+        alpha = im[..., 3] if im.shape[2] == 4 else None
+        # an alpha channel marks the wall only where it varies; an opaque one says nothing
+        varies = alpha is not None and alpha.min() != alpha.max()
+        im = alpha if varies else cv2.cvtColor(im[..., :3], cv2.COLOR_BGR2GRAY)
+    if im.dtype != np.uint8:  # 16-bit PNGs
+        im = (im >> 8).astype(np.uint8) if im.dtype == np.uint16 else np.clip(im, 0, 255).astype(np.uint8)
+    if not np.any(im >= 128):
+        raise InputError(f"{p}: the mask is dark everywhere; white marks the wall to use")
+    return im
+
+
+def _check_clip_options(*, samples: int, min_area: int, exposure: float | None, shadow_chroma: float,
+                        roi: tuple[int, int, int, int] | None) -> None:
+    """Raise InputError for an option of :func:`extract_clip` out of its range."""
+    if samples < 3:
+        raise InputError(f"samples must be at least 3; got {samples}", parameter="samples")
+    if min_area < 1:
+        raise InputError(f"min_area must be at least 1 px; got {min_area}", parameter="min_area")
+    if exposure is not None and not 0.0 <= exposure <= 1.0:
+        raise InputError(f"exposure is a share of the frame interval, from 0 to 1; got {exposure}",
+                         parameter="exposure")
+    if not 0.0 <= shadow_chroma <= 1.0:
+        raise InputError(f"shadow_chroma is the shadow's chroma tolerance in log units, from 0 to 1; got "
+                         f"{shadow_chroma}", parameter="shadow_chroma")
+    if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
+        raise InputError(f"roi must be x, y, w, h with w and h at least 16 px; got {roi}", parameter="roi")
+
+
+def extract(
+    inputs: list[str | Path], *, fps: float | None = None, pixel_size: float | None = None,
+    background: str = "median", samples: int = 15, min_area: int = 40, exposure: float | None = None,
+    roi: tuple[int, int, int, int] | None = None, mask: np.ndarray | None = None,
+    shadow_chroma: float = SHADOW_CHROMA, overlay: str | Path | None = None, jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """Extract features from videos or frame folders; return a leafusd.features document.
+
+    Inputs that fail (unreadable, truncated, no object...) are listed under ``rejected``; the rest are kept.
+    When no input gave a sequence, ``fps`` may be None and the document is not writable.
+
+    ``exposure`` is the shutter's share of the frame interval; when None it comes from a ``capture.json``
+    beside the inputs, else it is taken as 0 (no motion blur is taken out). ``roi`` (x, y, w, h) and ``mask``
+    (:func:`read_mask`) restrict the picture. ``shadow_chroma`` is how far a shadow's colour may stray from the
+    wall's (:func:`.shadow.shadow_pixels`). ``overlay`` names a folder for one annotated MP4 a clip.
+
+    Raises
+    ------
+    InputError
+        An input path is missing, an option is out of range, no input gave a sequence, or the clips disagree
+        on their frame rate.
+    """
+    check_choice("background", background, BACKGROUNDS)
+    check_positive("fps", fps)
+    check_positive("pixel_size", pixel_size)
+    jobs = check_jobs(jobs)
+    _check_clip_options(samples=samples, min_area=min_area, exposure=exposure, shadow_chroma=shadow_chroma,
+                        roi=roi)
+    missing: list[Path] = []
+    paths = video.list_inputs(inputs, missing=missing)
+    side = _capture_sidecar(paths)
+    if exposure is None and side is not None:
+        exposure = side.get("exposure")
+    overlay_dir = None
+    if overlay is not None:
+        overlay_dir = Path(overlay)
+        try:
+            overlay_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"{overlay_dir}: cannot create the overlay folder ({e.strerror})") from None
+    doc = {"format": "leafusd.features", "version": 1, "fps": None,
+           "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [],
+           "rejected": [{"source": str(p), "reason": "no such file or folder"} for p in missing]}
+    rates = set()
+    names = clip_names(paths)
+    options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
+               "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
+    # With several processes the cores are taken; a decoder's own threads would only contend for them.
+    work = [_Job(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps) for p in paths]
+    # results come in input order as they are done, so one clip's decoding overlaps another's segmentation on
+    # the other core, and a clip's result is folded in here and let go before the last clip is done
+    results = ordered_map(_extract_path, work, jobs=jobs, progress=progress)
+    for path, (r, clip_fps) in zip(paths, results, strict=True):
+        reason = r if isinstance(r, str) else r.rejected
+        if reason:
+            doc["rejected"].append({"source": str(path), "reason": reason})
+        else:
+            doc["sequences"].extend(r.sequences)
+            doc["clips"].append({"source": r.source, "frames": r.frames,
+                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
+            if clip_fps:
+                rates.add(round(float(clip_fps), 3))
+    if fps is None:
+        if len(rates) > 1:
+            raise InputError(f"the clips have different frame rates ({sorted(rates)}); extract them separately")
+        fps = rates.pop() if rates else (side["fps"] if side else None)
+    if fps is None and doc["sequences"]:
+        raise InputError("the frame rate is unknown (frame folders carry none); pass fps=RATE", parameter="fps")
+    doc["fps"] = float(fps) if fps else None  # None only when nothing was usable: nothing is written then
+    if pixel_size is None and side:
+        pixel_size = side["pixel_size"]
+    if pixel_size is not None:
+        doc["pixel_size"] = float(pixel_size)
+    return doc

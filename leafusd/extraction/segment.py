@@ -1,0 +1,225 @@
+"""Segmentation: the moving regions of a frame against its background, their shadows taken out, and the
+object's soft coverage.
+
+The moving regions are ``gray(|frame - B_f|)`` above ``NOISE_SIGMAS`` times the robust noise of that
+difference; a region's cast shadow (:mod:`.shadow`) is taken out of it.
+
+``D = gray(|frame - B_f|)`` is linear in the object's coverage of a pixel, so a soft coverage
+``alpha = (D - d0) / (M - d0)`` follows (:meth:`Segmenter.coverage`), with ``d0`` the noise floor and ``M`` the
+object's contrast nearby. Where a shadow touches the object, ``B_f`` is darkened there by the shadow's own
+ratio, so the object's edge is measured against the shadowed wall.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..choices import SHADOW_CHROMA
+from .background import GREY_CONVERSION
+from .camera import is_grey, noise_floor
+from .shadow import _shadow_gain, shadow_pixels
+
+#: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
+#: in 3 million.
+NOISE_SIGMAS = 5.0
+
+
+@dataclass
+class Region:
+    """One moving region of a frame: the object, a hand, a second leaf... with its cast shadow, if any."""
+
+    contour: np.ndarray  # (k, 1, 2) int32, frame pixel coordinates
+    area: float  # px
+    centre: np.ndarray  # (2,) float64, centroid of the filled contour
+    contrast: np.ndarray  # (3,) float64: mean colour less the wall's, over the region
+    touches: bool  # the frame's, ROI's or mask's border
+    shadow: np.ndarray | None = None  # (h, w) bool over ``shadow_box``: the suppressed cast shadow
+    shadow_box: tuple[int, int, int, int] = (0, 0, 0, 0)  # x0, y0, x1, y1
+
+
+class Segmenter:
+    """Per-frame segmentation against a background.
+
+    Parameters
+    ----------
+    background : (h, w, 3) uint8
+    sample_frame : (h, w, 3) uint8
+        A frame of the clip, for the noise floor of the difference (lit as ``background``).
+    min_area : int
+        Regions smaller than this (px) are noise.
+    order : "rgb" or "bgr"
+        Channel order of the frames and background (the features do not depend on it).
+    valid : (h, w) uint8, optional
+        Nonzero where the frame shows the wall (``--mask``); the object must not touch the rest.
+    grey : bool, optional
+        Whether the camera is monochrome (its shadow test has the luminance alone); default: ``is_grey`` of
+        the sample frame.
+    shadow_chroma : float
+        How far a shadow's ratio to the wall may differ between channels, log units (:func:`shadow_pixels`).
+    """
+
+    def __init__(self, background: np.ndarray, sample_frame: np.ndarray, *, min_area: int = 40,
+                 order: str = "rgb", valid: np.ndarray | None = None, grey: bool | None = None,
+                 shadow_chroma: float = SHADOW_CHROMA):
+        self._gray = GREY_CONVERSION[order]
+        self.min_area = min_area
+        self.h, self.w = background.shape[:2]
+        self.valid = valid
+        self._invalid = None if valid is None else (valid == 0)
+        self.grey = is_grey(sample_frame) if grey is None else grey
+        self.shadow_chroma = shadow_chroma
+        self.d0, self.sigma = self.noise(sample_frame, background)
+        self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
+        self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+
+    def noise(self, frame: np.ndarray, background: np.ndarray) -> tuple[float, float]:
+        """Floor and sigma of ``frame``'s difference from ``background`` (:func:`noise_floor`)."""
+        signed = self._grey(frame.astype(np.float32) - background.astype(np.float32))
+        return noise_floor(self.difference(frame, background), signed, self.valid)
+
+    def _shadow(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray) -> np.ndarray:
+        return shadow_pixels(image, background, changed, grey=self.grey, sigma=self.sigma, chroma=self.shadow_chroma)
+
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
+        layouts give the same bits."""
+        r, b = (0, 2) if self._gray == cv2.COLOR_RGB2GRAY else (2, 0)
+        return 0.299 * image[..., r] + 0.587 * image[..., 1] + 0.114 * image[..., b]
+
+    def difference(self, frame: np.ndarray, background: np.ndarray) -> np.ndarray:
+        """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
+        d = cv2.cvtColor(cv2.absdiff(frame, background), self._gray)
+        if self.valid is not None:
+            d = cv2.bitwise_and(d, self.valid)
+        return d
+
+    def regions(self, frame: np.ndarray, background: np.ndarray) -> list[Region]:
+        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out."""
+        binary = cv2.threshold(self.difference(frame, background), self.threshold, 255, cv2.THRESH_BINARY)[1]
+        grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
+        # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
+        # find than labelled connected components.
+        contours = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+        out = []
+        for c in contours:
+            if _pixel_area(c) < self.min_area:
+                continue
+            x, y, w, h = cv2.boundingRect(c)
+            x0, y0, x1, y1 = max(x - 4, 0), max(y - 4, 0), min(x + w + 4, self.w), min(y + h + 4, self.h)
+            img = frame[y0:y1, x0:x1].astype(np.float32)
+            bg = background[y0:y1, x0:x1].astype(np.float32)
+            inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+            moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
+            changed = (inside > 0) & (self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
+            shadow = self._shadow(img, bg, changed) & moving
+            if np.count_nonzero(shadow) < self.min_area:
+                out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
+                continue
+            # what is left of the region without its shadow, less the shadow's thin rims
+            rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
+            rest = cv2.dilate(rest, self._grow)
+            for part in cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
+                if _pixel_area(part) >= self.min_area:
+                    out.append(self._region(part + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
+        return out
+
+    def _region(self, contour: np.ndarray, img: np.ndarray, bg: np.ndarray, box: tuple[int, int, int, int],
+                shadow: np.ndarray | None) -> Region:
+        x0, y0, x1, y1 = box
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        m = cv2.moments(filled, binaryImage=True)
+        centre = np.array([m["m10"] / m["m00"] + x0 + 0.5, m["m01"] / m["m00"] + y0 + 0.5])
+        contrast = (np.array(cv2.mean(img, filled)[:3]) - np.array(cv2.mean(bg, filled)[:3]))
+        x, y, w, h = cv2.boundingRect(contour)
+        touches = x <= 0 or y <= 0 or x + w >= self.w or y + h >= self.h
+        if not touches and self._invalid is not None:
+            near = cv2.dilate(filled, self._grow) > 0
+            touches = bool(np.any(self._invalid[y0:y1, x0:x1] & near))
+        if shadow is not None:
+            shadow = shadow & (filled == 0)
+        return Region(contour, _pixel_area(contour), centre, contrast, touches, shadow, box)
+
+    def coverage(self, frame: np.ndarray, background: np.ndarray, region: Region, *, smear: float = 0.0
+                 ) -> tuple[np.ndarray, tuple[int, int]]:
+        """The object's soft coverage around ``region``: a (h, w) float64 crop and its (x, y) origin.
+
+        The object's contrast at a pixel is the largest difference within 3 px plus ``smear`` (the motion blur's
+        length, px), so that it reaches past a smeared edge onto the object itself.
+
+        Where the region's shadow touches it, the background is darkened by the shadow's own ratio to the wall
+        (spread over the object by normalised convolution), so the edge is measured against the shadowed wall.
+        """
+        x, y, w, h = cv2.boundingRect(region.contour)
+        m = 8 + int(np.ceil(smear))  # room for the soft edge, and for faint parts beyond the threshold
+        x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, self.w), min(y + h + m, self.h)
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [region.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        band = cv2.dilate(filled, self._grow, iterations=2)
+        img = frame[y0:y1, x0:x1].astype(np.float32)
+        bg = background[y0:y1, x0:x1].astype(np.float32)
+        shadow = None
+        own = None if region.shadow is None else self._crop(region, (x0, y0, x1, y1))
+        if own is not None and own.any():
+            # every shadowed pixel around the object, its soft rim too, not only the region's own
+            changed = self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
+            shadow = self._shadow(img, bg, changed) & (filled == 0) | own
+            bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
+        d = self._grey(cv2.absdiff(img, bg)) - self.d0
+        if shadow is not None:
+            # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
+            # the object: only the outline of what still differs is
+            still = ((d > self.threshold - self.d0) & (filled > 0)).astype(np.uint8)
+            parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+            filled = np.zeros_like(filled)
+            if parts:
+                cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
+        reach = 7 + 2 * int(np.ceil(smear))
+        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((reach, reach), np.uint8)),
+                              self.threshold - self.d0)
+        coverage = np.clip(d / contrast, 0.0, 1.0)
+        # hysteresis: what joins the region with a quarter of the object's contrast (and beyond the noise) is
+        # the object too: a thin tip, smeared by the motion, falls under the threshold in places, and a quarter
+        # is half of its half-coverage level; a shadow's rim and a codec's ringing around the object are not
+        faint = ((d > 3.0 * self.sigma) & (coverage >= 0.25)) | (filled > 0)
+        if shadow is not None:
+            faint &= ~shadow | (filled > 0)
+        faint = faint.astype(np.uint8)
+        n, labels = cv2.connectedComponents(faint, connectivity=8)
+        if n > 2:
+            joined = np.zeros(n, bool)
+            joined[np.unique(labels[filled > 0])] = True
+            joined[0] = False
+            support = joined[labels].astype(np.uint8)
+        else:
+            support = faint
+        band = cv2.dilate(support, self._grow, iterations=2)
+        core = cv2.erode(filled, self._grow, iterations=3)
+        alpha = coverage.astype(np.float64)
+        alpha[core > 0] = 1.0
+        alpha[band == 0] = 0.0
+        if shadow is not None:
+            alpha[shadow & (filled == 0)] = 0.0
+        if self._invalid is not None:
+            alpha[self._invalid[y0:y1, x0:x1]] = 0.0
+        return alpha, (x0, y0)
+
+    @staticmethod
+    def _crop(region: Region, box: tuple[int, int, int, int]) -> np.ndarray:
+        """The region's shadow mask over ``box`` (False outside the box it was found in)."""
+        x0, y0, x1, y1 = box
+        sx0, sy0, sx1, sy1 = region.shadow_box
+        out = np.zeros((y1 - y0, x1 - x0), bool)
+        ax0, ay0, ax1, ay1 = max(x0, sx0), max(y0, sy0), min(x1, sx1), min(y1, sy1)
+        if ax1 > ax0 and ay1 > ay0:
+            out[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0] = region.shadow[ay0 - sy0:ay1 - sy0, ax0 - sx0:ax1 - sx0]
+        return out
+
+
+def _pixel_area(contour: np.ndarray) -> float:
+    """Pixels in the region a pixel-centre contour encloses (its polygon area plus the half-pixel rim)."""
+    return cv2.contourArea(contour) + 0.5 * cv2.arcLength(contour, True) + 1.0
