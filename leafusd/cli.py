@@ -266,7 +266,8 @@ def cmd_extract(args: argparse.Namespace) -> int:
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
     report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
-                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"]},
+                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"],
+                  "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]]},
            f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
               f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
               + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))

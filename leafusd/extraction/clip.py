@@ -21,6 +21,7 @@ import numpy as np
 from ..choices import SHADOW_CHROMA
 from ..exchange import video
 from ..features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
+from . import blur as motion_blur
 from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices
 from .camera import FrameBackground, camera_shifts, frame_gain, is_grey, shift_image
 from .overlay import draw_overlay
@@ -35,6 +36,7 @@ class ClipResult:
     sequences: list[dict] = field(default_factory=list)
     gaps: list[dict] = field(default_factory=list)
     rejected: str | None = None
+    exposure: dict | None = None  # the exposure used: {"value", "estimated", "frames"} (clips[].exposure)
     overlay: np.ndarray | None = None  # (t, h, w, 3) uint8 RGB, when asked for
 
 
@@ -183,21 +185,47 @@ def _track(candidates: list[list[Region]]) -> tuple[list[Region | None], np.ndar
     return picks, status
 
 
+def _estimate_exposure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], picks: list[Region | None],
+                       kept: np.ndarray, velocity: np.ndarray) -> dict:
+    """The clip's exposure from its frames' smear (:mod:`.blur`), on crops of the tracked regions."""
+    widths = np.full(len(kept), np.nan)
+    for j, k in enumerate(kept):
+        r = picks[k]
+        x, y, w, h = cv2.boundingRect(r.contour)
+        m = 8 + int(np.ceil(np.hypot(*velocity[j])))  # room for a smear as long as a frame's whole motion
+        x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, seg.w), min(y + h + m, seg.h)
+        img = view.frames[k][y0:y1, x0:x1].astype(np.float32)
+        d = seg._grey(cv2.absdiff(img, backgrounds[k][y0:y1, x0:x1].astype(np.float32))) - seg.d0
+        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(inside, [r.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        shadow = None if r.shadow is None else seg._crop(r, (x0, y0, x1, y1))
+        obj = motion_blur.object_difference(d, inside, sigma=seg.sigma, shadow=shadow)
+        widths[j] = motion_blur.frame_width(obj, velocity=tuple(velocity[j]), sigma=seg.sigma)
+    e, n = motion_blur.clip_exposure(widths, np.hypot(velocity[:, 0], velocity[:, 1]))
+    return {"value": e, "estimated": True, "frames": n}
+
+
 def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], picks: list[Region | None],
              status: np.ndarray, camera: np.ndarray, exposure: float | None
-             ) -> tuple[dict[int, dict], dict[int, tuple[np.ndarray, tuple[int, int]]]]:
-    """Features of each tracked frame, and the coverage they came from; ``status`` is updated for frames lost
-    (all shadow) or merged.
+             ) -> tuple[dict[int, dict], dict[int, tuple[np.ndarray, tuple[int, int]]], dict]:
+    """Features of each tracked frame, the coverage they came from and the exposure used (estimated from the
+    frames when ``exposure`` is None); ``status`` is updated for frames lost (all shadow) or merged.
 
     Returns
     -------
     results : dict of frame -> alpha_features dict, full-frame coordinates at the median camera position
     alphas : dict of frame -> ((h, w) float64 coverage, (x, y) origin in the view)
+    exposure : dict, ``{"value", "estimated", "frames"}``
     """
     ox, oy = view.origin
     kept = np.array([k for k, r in enumerate(picks) if r is not None and status[k] == "ok"], dtype=int)
     centres = np.array([picks[k].centre for k in kept]).reshape(-1, 2) - camera[kept]
-    blur = _velocity(centres, kept) * (exposure or 0.0)  # the object's path during each exposure, px
+    velocity = _velocity(centres, kept)
+    if exposure is None:
+        used = _estimate_exposure(view, seg, backgrounds, picks, kept, velocity)
+    else:
+        used = {"value": float(exposure), "estimated": False}
+    blur = velocity * used["value"]  # the object's path during each exposure, px
     alphas: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
     for j, k in enumerate(kept):
         alphas[k] = seg.coverage(np.ascontiguousarray(view.frames[k]), backgrounds[k], picks[k],
@@ -212,7 +240,7 @@ def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], pi
         origin = (x0 + ox - camera[k, 0], y0 + oy - camera[k, 1])
         results[k] = alpha_features(a, origin=origin, blur=(float(blur[j, 0]), float(blur[j, 1])))
     _drop_merged(results, status)
-    return results, alphas
+    return results, alphas, used
 
 
 def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
@@ -266,8 +294,9 @@ def extract_clip(
 
     Sequence ids are ``name`` (default: the file's stem), with ``#k`` appended when the clip was split.
     ``exposure`` (the shutter's share of the frame interval) sets the motion blur taken out of the features;
-    None takes it as 0. ``roi`` (x, y, w, h) and ``mask`` ((h, w), nonzero where the wall is) restrict the
-    picture; features stay in the full frame's pixel coordinates. ``overlay`` keeps annotated frames.
+    None estimates it from the frames' smear (:mod:`.blur`). ``roi`` (x, y, w, h) and ``mask`` ((h, w),
+    nonzero where the wall is) restrict the picture; features stay in the full frame's pixel coordinates.
+    ``overlay`` keeps annotated frames.
     """
     res = ClipResult(clip.source, len(clip.frames))
     res.rejected = _check_clip(clip, roi=roi, mask=mask)
@@ -279,7 +308,7 @@ def extract_clip(
     backgrounds, candidates = _segment_frames(view, cam, seg)
     picks, status = _track(candidates)
     camera = cam.positions(len(clip.frames))
-    results, alphas = _measure(view, seg, backgrounds, picks, status, camera, exposure)
+    results, alphas, res.exposure = _measure(view, seg, backgrounds, picks, status, camera, exposure)
     if overlay:
         res.overlay = draw_overlay(clip.frames, clip.order, picks, results, alphas, camera, view.origin, status)
     _sequences_and_gaps(res, status, results, stem=name or Path(clip.source).stem, size=view.size)

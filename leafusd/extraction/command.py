@@ -124,7 +124,8 @@ def extract(
     When no input gave a sequence, ``fps`` may be None and the document is not writable.
 
     ``exposure`` is the shutter's share of the frame interval; when None it comes from a ``capture.json``
-    beside the inputs, else it is taken as 0 (no motion blur is taken out). ``roi`` (x, y, w, h) and ``mask``
+    beside the inputs, else each clip's is estimated from its frames' smear (:mod:`.blur`) and reported as
+    ``clips[].exposure`` with ``"estimated": true``. ``roi`` (x, y, w, h) and ``mask``
     (:func:`read_mask`) restrict the picture. ``shadow_chroma`` is how far a shadow's colour may stray from the
     wall's (:func:`.shadow.shadow_pixels`). ``overlay`` names a folder for one annotated MP4 a clip.
 
@@ -171,7 +172,8 @@ def extract(
         else:
             doc["sequences"].extend(r.sequences)
             doc["clips"].append({"source": r.source, "frames": r.frames,
-                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
+                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps,
+                                 "exposure": r.exposure})
             if clip_fps:
                 rates.add(round(float(clip_fps), 3))
     if fps is None:
