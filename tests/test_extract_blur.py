@@ -1,0 +1,120 @@
+"""The exposure estimated from the frames' smear (leafusd.extraction.blur) when none is given."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from leafusd import extract, synth
+from leafusd.exchange import jsonio, video
+from leafusd.extraction import blur
+
+from .conftest import run_cli
+
+
+def smeared_disc(length: float, *, angle: float = 0.0, radius: float = 22.0, contrast: float = 60.0,
+                 size: int = 140) -> np.ndarray:
+    """A disc's difference image smeared by a box of ``length`` px along ``angle`` (rad): the mean of many
+    shifted anti-aliased copies."""
+    out = np.zeros((size, size), np.float64)
+    steps = np.linspace(-0.5, 0.5, 201) * length
+    yy, xx = np.mgrid[:size, :size] + 0.5
+    for t in steps:
+        cx, cy = size / 2 + t * np.cos(angle), size / 2 + t * np.sin(angle)
+        out += np.clip(radius + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)
+    return (contrast * out / len(steps)).astype(np.float32)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.6, 2.0])
+def test_width_along_the_motion_is_the_smear(angle):
+    # a box of length L makes every rise along the motion a ramp of equivalent width L; the disc's own
+    # anti-aliased edge (a pixel) adds under 1 px, and the rows near its top and bottom, shorter than L, count
+    # little (their peak is low). Noise-free: noise inflates the width (its ups and downs along the plateau add
+    # to the line's rise), which is the estimate's known bias, see bench/extract_blur.py
+    widths = [blur.frame_width(smeared_disc(length, angle=angle), velocity=(np.cos(angle), np.sin(angle)),
+                               sigma=0.0) for length in (8.0, 16.0, 30.0)]
+    assert np.allclose(widths, [8.0, 16.0, 30.0], atol=1.0, rtol=0.0), widths
+    assert all(w > length for w, length in zip(widths, (8.0, 16.0, 30.0), strict=True))
+
+
+def test_clip_exposure_recovers_the_slope():
+    rng = np.random.default_rng(3)
+    speeds = rng.uniform(0.0, 30.0, 40)
+    w0, e = 4.0, 0.45
+    widths = np.sqrt(w0**2 + (e * speeds) ** 2) + rng.normal(0.0, 0.3, 40)
+    widths[5] = 60.0  # an outlier frame (another object merged in) does not move the median slope
+    got, n = blur.clip_exposure(widths, speeds)
+    assert abs(got - e) < 0.03 and n == 40
+
+
+def test_still_object_gives_no_blur():
+    disc = smeared_disc(0.0)
+    assert np.isnan(blur.frame_width(disc, velocity=(0.0, 0.0), sigma=0.5))
+    assert blur.clip_exposure(np.full(10, np.nan), np.zeros(10)) == (0.0, 0)
+    # slow frames whose smear stays within the widths' noise: not measurable, 0
+    rng = np.random.default_rng(4)
+    speeds = rng.uniform(0.0, 0.5, 30)
+    assert blur.clip_exposure(3.0 + rng.normal(0.0, 0.3, 30), speeds) == (0.0, 0)
+    assert blur.clip_exposure(np.array([3.0, 3.1]), np.array([1.0, 2.0])) == (0.0, 0)
+
+
+def test_object_difference_keeps_the_faint_ramp_and_drops_the_rest():
+    d = np.zeros((40, 60), np.float32)
+    d[10:30, 10:30] = 50.0
+    d[10:30, 30:38] = 4.0  # a faint smeared tail, under the region's threshold, joined to it
+    d[5:8, 50:55] = 40.0  # something else
+    inside = np.zeros((40, 60), np.uint8)
+    inside[10:30, 10:30] = 1
+    out = blur.object_difference(d, inside, sigma=1.0)
+    assert out[20, 35] == 4.0 and out[6, 52] == 0.0 and out.dtype == np.float32
+
+
+@pytest.fixture(scope="module")
+def fast_footage(tmp_path_factory):
+    """One 60-fps leaf clip at each of two exposures, moved away from its capture.json."""
+    root = tmp_path_factory.mktemp("blur")
+    out = {}
+    for e in (0.3, 0.9):
+        folder = root / f"e{e}"
+        truth = synth.synthesize(folder, clips=1, seed=2024, fps=60.0, exposure=e, codec="ffv1")
+        (folder / "capture.json").unlink()
+        out[e] = (folder, truth)
+    return out
+
+
+def test_estimate_on_clips_of_known_exposure(fast_footage):
+    # bench/extract_blur.py measures the estimate 0.1-0.3 above the true exposure at 0.2-0.5 (the noise
+    # widens the edges: see test_width_along_the_motion_is_the_smear) and within 0.25 at 0.9, over 60 and 125 fps,
+    # grey and colour; 0.3 is that worst case
+    for e, (folder, _truth) in fast_footage.items():
+        doc = extract.extract([folder], fps=60.0)
+        (clip,) = doc["clips"]
+        assert clip["exposure"]["estimated"] is True and clip["exposure"]["frames"] >= 10
+        assert abs(clip["exposure"]["value"] - e) < 0.3, (e, clip["exposure"])
+
+
+def test_given_exposure_overrides_the_estimate(fast_footage):
+    folder, _ = fast_footage[0.9]
+    path = next(folder.glob("clip_*"))
+    clip = video.read_clip(path)
+    given = extract.extract_clip(clip, exposure=0.5)
+    assert given.exposure == {"value": 0.5, "estimated": False}
+    estimated = extract.extract_clip(clip)
+    assert estimated.exposure["estimated"] and estimated.exposure["value"] != 0.5
+    assert given.sequences[0]["l1"] != estimated.sequences[0]["l1"]
+
+
+def test_report_in_the_document_and_json(fast_footage, tmp_path):
+    folder, _ = fast_footage[0.3]
+    out = tmp_path / "f.json"
+    r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    (rep,) = summary["exposure"]
+    assert rep["estimated"] is True and 0.0 < rep["value"] <= 1.0
+    doc = jsonio.read(out, "leafusd.features")  # checked against the schema
+    assert doc["clips"][0]["exposure"] == {k: v for k, v in rep.items() if k != "source"}
+    r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--exposure", "0.25", "--json", "--quiet")
+    assert json.loads(r.stdout)["exposure"][0] == {"source": rep["source"], "value": 0.25, "estimated": False}
