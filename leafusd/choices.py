@@ -12,6 +12,13 @@ from __future__ import annotations
 #: The objects ``synth`` can drop; ``leafusd.synth.KINDS`` holds each one's shape, size and wall.
 KINDS = ("leaf", "petal", "paper")
 
+#: The presets of ``synth --conditions``: none, a real camera's conditions, or those plus a hard appearance that
+#: every clip draws for itself (``leafusd.synth.PRESETS`` holds what each sets).
+CONDITION_PRESETS = ("clean", "real", "hard")
+
+#: The patterns ``synth --texture`` puts on the object: veins (the leaf scans' own, strengthened), stripes, blotches.
+TEXTURES = ("none", "veins", "stripes", "blotches")
+
 #: codec name -> (OpenCV fourcc, or None for imageio-ffmpeg's libx264; file suffix).
 #: h264 (CRF 10, tuned to keep grain, 4:2:0: plays everywhere) keeps most of the sensor noise at ~1 MB a clip;
 #: FFV1 is lossless at ~17 MB a clip (in AVI: Matroska stamps a random segment id, so bytes would differ).

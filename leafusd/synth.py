@@ -25,7 +25,7 @@ import colorsys
 import math
 import re
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cache
 from pathlib import Path
 
@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from . import __version__, memory, physics
+from . import synth_objects as objects
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
 from .features import MEASURED, polygon_features, polygon_moments, sequence_record
@@ -430,11 +431,17 @@ def coverage(polys: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
 #: Keys of the per-condition generators ``default_rng([seed, i, key])``: a condition never draws from the clip's
 #: own generator, so turning it on or off leaves the motion, outline, placement and the other conditions alone.
 RNG_COLOR, RNG_SHADOW, RNG_FLICKER, RNG_SHAKE, RNG_INTRUDER = 1, 2, 3, 4, 5
+#: ... and of the appearance: the object's pattern, the wall's texture, the cast shadow, the hard preset's mix.
+RNG_OBJECT, RNG_WALL, RNG_LIGHT, RNG_MIX = 6, 7, 8, 9
 REC601 = (0.299, 0.587, 0.114)
 MAX_FLICKER = 0.5
 #: Largest --shake; the shaken outline stays inside the frame since every shift is clipped to MARGIN_PX - 1.
 MAX_SHAKE = 3.0
 SHAKE_LIMIT = MARGIN_PX - 1.0
+#: Ranges of the appearance options: (low, high, unit as a message spells it).
+RANGES = {"texture_contrast": (0.0, 0.9, ""), "tone": (0.05, 5.0, ""), "wall_level": (5.0, 235.0, " DN"),
+          "wall_texture": (0.0, 0.5, ""), "light_angle": (0.0, 75.0, " deg"), "wall_distance": (0.0, 1.0, " m"),
+          "light_size": (0.0, 30.0, " deg")}
 
 
 @dataclass(frozen=True)
@@ -447,6 +454,19 @@ class Conditions:
     shake : camera shake, px (per-frame jitter plus a slow drift)
     exposure : shutter time as a fraction of the frame interval
     intruder : a hand that releases the object and leaves the frame in the first frames
+
+    The object's and the wall's appearance (all off by default):
+
+    texture : "none", "veins" (leaf: the scan's own veins strengthened), "stripes" or "blotches" (random, tinted)
+    texture_contrast : the pattern's dark parts are 1 - this of the rest (veins: the darkest 1% of the texels, of
+        their local mean); used when ``texture`` is not "none"
+    tone : the object's mean albedo luminance over the wall's (0.4: 60% darker than the wall); None: its own colours
+    wall_level : the wall's paint, median Rec.601 luminance in DN before the light; None: the kind's wall
+    wall_texture : strength of the wall's grain, mottling, stains and (on some walls) mortar lines; 0 off
+    light_angle, wall_distance, light_size : a shadow cast by geometry (deg off the camera's axis; m from the
+        object to the wall where it comes closest; the light's angular diameter, deg); None: ``shadow`` draws its
+        offset and softness directly
+    mix : the conditions each clip draws for itself (the ``hard`` preset)
     """
 
     color: bool = False
@@ -456,34 +476,77 @@ class Conditions:
     exposure: float = EXPOSURE
     intruder: bool = False
     preset: str = "clean"
+    texture: str = "none"
+    texture_contrast: float = objects.TEXTURE_CONTRAST
+    tone: float | None = None
+    wall_level: float | None = None
+    wall_texture: float = 0.0
+    light_angle: float | None = None
+    wall_distance: float | None = None
+    light_size: float | None = None
+    mix: tuple[str, ...] = ()
 
     @property
     def samples(self) -> int:
         """Exposure sub-samples: 5 at the default exposure, more for longer ones so the blur stays smooth."""
         return max(EXPOSURE_SAMPLES, math.ceil(round(EXPOSURE_SAMPLES * self.exposure / EXPOSURE, 9)))
 
+    @property
+    def cast(self) -> bool:
+        """Whether the shadow comes from the light's geometry."""
+        return self.light_angle is not None
+
     def record(self) -> dict:
-        return {"preset": self.preset, "color": self.color, "shadow": self.shadow, "flicker": self.flicker,
-                "shake": self.shake, "intruder": self.intruder}
+        """capture.json's ``conditions``: the camera's, then those of the appearance that are on."""
+        rec = {"preset": self.preset, "color": self.color, "shadow": self.shadow, "flicker": self.flicker,
+               "shake": self.shake, "intruder": self.intruder}
+        if self.texture != "none":
+            rec |= {"texture": self.texture, "texture_contrast": self.texture_contrast}
+        rec |= {k: getattr(self, k) for k in ("tone", "wall_level") if getattr(self, k) is not None}
+        if self.wall_texture > 0:
+            rec["wall_texture"] = self.wall_texture
+        if self.cast:
+            rec |= {"light_angle": self.light_angle, "wall_distance": self.wall_distance,
+                    "light_size": self.light_size}
+        if self.mix:
+            rec["mix"] = list(self.mix)
+        return rec
 
 
 PRESETS: dict[str, dict] = {
     "clean": {},
     "real": {"color": True, "shadow": True, "flicker": 0.06, "shake": 1.0, "exposure": 0.5},
+    "hard": {"shadow": True, "flicker": 0.06, "shake": 1.0, "exposure": 0.5, "mix": objects.MIXABLE},
 }
 
 
 def make_conditions(
     preset: str = "clean", *, color: bool | None = None, shadow: bool | None = None, flicker: float | None = None,
     shake: float | None = None, exposure: float | None = None, intruder: bool | None = None,
+    texture: str | None = None, texture_contrast: float | None = None, tone: float | None = None,
+    wall_level: float | None = None, wall_texture: float | None = None, light_angle: float | None = None,
+    wall_distance: float | None = None, light_size: float | None = None,
 ) -> Conditions:
-    """The preset's conditions with every argument that is not None put over them; checks the values."""
+    """The preset's conditions with every argument that is not None put over them; checks the values.
+
+    A condition given explicitly is no longer drawn per clip by the ``hard`` preset. Any of ``light_angle``,
+    ``wall_distance`` and ``light_size`` turns the shadow on and casts it by geometry, the others at their defaults
+    (``synth_objects.LIGHT_ANGLE``, ``WALL_DISTANCE``, ``LIGHT_SIZE``) unless the preset draws them.
+    """
     check_choice("conditions", preset, PRESETS)
     given = {"color": color, "shadow": shadow, "flicker": flicker, "shake": shake, "exposure": exposure,
              "intruder": intruder}
+    looks = {"texture": texture, "texture_contrast": texture_contrast, "tone": tone, "wall_level": wall_level,
+             "wall_texture": wall_texture, "light_angle": light_angle, "wall_distance": wall_distance,
+             "light_size": light_size}
     c = {**PRESETS[preset], **{k: v for k, v in given.items() if v is not None}}
-    cond = Conditions(**{k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items()},
-                      preset=preset)
+    camera = {k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items() if k != "mix"}
+    looks = {k: v for k, v in looks.items() if v is not None}
+    mix = tuple(k for k in c.get("mix", ()) if k not in given and k not in looks)
+    checked = _check_looks(looks, camera, mix)  # first: a cast shadow turns the shadow on
+    cond = Conditions(**camera, preset=preset, **checked)
+    if mix:
+        cond = replace(cond, mix=mix)
     if not 0.0 <= cond.flicker <= MAX_FLICKER:
         raise InputError(f"flicker must be a fraction from 0 to {MAX_FLICKER} (e.g. 0.06 for 6%); "
                          f"got {cond.flicker:g}", parameter="flicker")
@@ -493,6 +556,44 @@ def make_conditions(
         raise InputError("exposure must be in (0, 1], the fraction of the frame interval the shutter is open; "
                          f"got {cond.exposure:g}", parameter="exposure")
     return cond
+
+
+def _check_looks(looks: dict, camera: dict, mix: tuple[str, ...]) -> dict:
+    """The appearance options given (not None), checked, with the cast shadow's missing parts filled in."""
+    out: dict = {}
+    if "texture" in looks:
+        out["texture"] = check_choice("texture", str(looks["texture"]), objects.TEXTURES)
+    for k, (lo, hi, unit) in RANGES.items():
+        if k in looks:
+            v = looks[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not lo <= float(v) <= hi:
+                raise InputError(f"{k} must be a number from {lo:g} to {hi:g}{unit}; got {v!r}", parameter=k)
+            out[k] = float(v)
+    if "texture_contrast" in looks and out.get("texture", "none") == "none" and "texture" not in mix:
+        raise InputError("texture_contrast sets the contrast of a texture; give texture=veins, stripes or blotches "
+                         "too", parameter="texture_contrast")
+    geometry = [k for k in ("light_angle", "wall_distance", "light_size") if k in looks]
+    if geometry:
+        if camera.get("shadow") is False:
+            raise InputError(f"{geometry[0]} places a cast shadow; it cannot go with shadow=False",
+                             parameter=geometry[0])
+        camera["shadow"] = True
+        for k, default in (("light_angle", objects.LIGHT_ANGLE), ("wall_distance", objects.WALL_DISTANCE),
+                           ("light_size", objects.LIGHT_SIZE)):
+            if k not in out and k not in mix:
+                out[k] = default
+    return out
+
+
+def clip_conditions(cond: Conditions, kind: str, rng: np.random.Generator) -> Conditions:
+    """The conditions of one clip: what ``cond.mix`` names, drawn from ``rng`` (:func:`synth_objects.mix_draw`);
+    without a shadow, no light is drawn."""
+    if not cond.mix:
+        return cond
+    drawn = objects.mix_draw(kind, float(np.mean(KINDS[kind].size_m)), rng)
+    light = ("light_angle", "wall_distance", "light_size")
+    pick = {k: drawn[k] for k in cond.mix if cond.shadow or k not in light}
+    return replace(cond, **pick, mix=())
 
 
 def condition_rng(seed: int, index: int, key: int) -> np.random.Generator:
@@ -631,6 +732,7 @@ def draw_clip(
     """
     if cond_rng is None:
         cond_rng = lambda key: condition_rng(0, 0, key)  # noqa: E731
+    cond = clip_conditions(cond, kind, cond_rng(RNG_MIX))
     n, width, height = p.frames, cam.width, cam.height
     samples = cond.samples
     cam_p = Camera(cam.focal, width, height, np.radians(p.elevation_deg))
@@ -645,7 +747,7 @@ def draw_clip(
     drawn: dict = {}
     if cond.color:
         drawn["color"] = wall_colour(kind, cond_rng(RNG_COLOR))
-    if cond.shadow:
+    if cond.shadow and not cond.cast:
         drawn["shadow"] = shadow_params(cond_rng(RNG_SHADOW))
     gains = None
     if cond.flicker > 0:
@@ -663,18 +765,83 @@ def draw_clip(
     light = lighting(width, height, rng, margin)
     plate = background_plate(kind, width, height, light, rng, margin=margin,
                              wall_rgb=tuple(drawn["color"]["wall_rgb"]) if cond.color else None)
+    plate, model, cast = _appearance(p, model, kind, cam_p, cond, cond_rng, drawn, plate, light, hs, hs_mid)
     if shifts is not None:
         plate_light = np.dstack([plate, light]).astype(np.float32)
     shade = 0.82 + 0.18 * facing.reshape(n, samples).mean(axis=1)
     frames = _frames(n, width, height, polys, hs_mid, model, cond, drawn, plate, light,
-                     plate_light if shifts is not None else None, shifts, margin, shade, gains, hand, rng)
+                     plate_light if shifts is not None else None, shifts, margin, shade, gains, hand, rng, cast)
     return frames, outlines, drawn
+
+
+def _appearance(p: ClipParams, model: ObjectModel, kind: str, cam: Camera, cond: Conditions,
+                cond_rng: Callable[[int], np.random.Generator], drawn: dict, plate: np.ndarray, light: np.ndarray,
+                hs: np.ndarray, hs_mid: np.ndarray) -> tuple[np.ndarray, ObjectModel, dict | None]:
+    """The wall's texture and level, the object's pattern and tone, and a shadow cast by geometry, each from its
+    own generator; records what it drew in ``drawn``. Returns the plate, the object and the cast shadow (or None).
+    """
+    if cond.wall_texture > 0:
+        factor, drawn["wall"] = objects.wall_texture_map(*plate.shape[:2], cond.wall_texture, cond_rng(RNG_WALL),
+                                                         colour=cond.color)
+        plate = plate * factor
+    paint = float(np.median(objects.luma(plate / light[..., None])))  # the wall's typical paint, before light
+    if cond.wall_level is not None:
+        plate = plate * np.float32(cond.wall_level / paint)
+        paint = cond.wall_level
+    if cond.wall_level is not None or cond.wall_texture > 0:
+        drawn["wall"] = {"level": round(paint, 4), **drawn.get("wall", {})}
+    if cond.texture != "none" or cond.tone is not None:
+        tex, drawn["object"] = objects.dress_object(
+            model.texture, model.outline, model.unit_from_tex, kind=kind, texture=cond.texture,
+            contrast=cond.texture_contrast, tone=cond.tone, wall_luma=paint,
+            px_per_unit=cam.focal * p.size_m / 2.0 / p.distance_m, rng=cond_rng(RNG_OBJECT))
+        model = replace(model, texture=tex)
+    cast = _cast_shadow(model, cam, cond, cond_rng(RNG_LIGHT), drawn, hs, hs_mid) if cond.cast else None
+    return plate, model, cast
+
+
+def _cast_shadow(model: ObjectModel, cam: Camera, cond: Conditions, rng: np.random.Generator, drawn: dict,
+                 hs: np.ndarray, hs_mid: np.ndarray) -> dict:
+    """The shadow of :func:`synth_objects.shadow_geometry`: its exposure polygons (n, s, k, 2) and per-frame disc
+    kernels for drawing, and its record (``drawn["shadow"]``): each frame's offset of the shadow's centroid from
+    the object's, its penumbra and gap, with their medians as ``offset_px`` and ``softness_px`` (the disc's std)."""
+    to_cam = np.linalg.inv(cam.intrinsics)
+    pts = np.c_[model.outline, np.ones(len(model.outline))]
+    g = objects.shadow_geometry(np.einsum("nsij,kj->nski", to_cam @ hs, pts),
+                                np.einsum("nij,kj->nki", to_cam @ hs_mid, pts), cam.intrinsics,
+                                angle_deg=cond.light_angle, distance_m=cond.wall_distance, size_deg=cond.light_size,
+                                rng=rng)
+    centre = lambda q: np.array(polygon_moments(q)[1:3])  # noqa: E731
+    offsets = np.array([centre(s) - centre(o) for s, o in zip(g["mid"], project(hs_mid, model.outline), strict=True)])
+    r4 = lambda a: np.round(np.asarray(a, np.float64), 4).tolist()  # noqa: E731
+    drawn["shadow"] = {
+        "darkness": round(g["darkness"], 4), "offset_px": r4(np.median(offsets, axis=0)),
+        "softness_px": round(float(np.median(g["penumbra_px"])) / 4.0, 4), "light_angle_deg": cond.light_angle,
+        "light_azimuth_deg": round(g["azimuth_deg"], 4), "light_size_deg": cond.light_size,
+        "wall_distance_m": cond.wall_distance, "offsets_px": r4(offsets), "penumbra_px": r4(g["penumbra_px"]),
+        "gaps_m": r4(g["gaps_m"])}
+    return {"polys": g["polys"], "darkness": drawn["shadow"]["darkness"],
+            "kernels": [objects.disc_kernel(d) for d in g["penumbra_px"]]}
+
+
+def _darken(img: np.ndarray, spoly: np.ndarray, pad: int, darkness: float,
+            blur: Callable[[np.ndarray], np.ndarray] | None) -> None:
+    """Multiply the wall under a shadow's (s, k, 2) exposure polygons by 1 - darkness x its blurred coverage."""
+    height, width = img.shape[:2]
+    x0, y0, x1, y1 = _crop(spoly, pad)
+    region = _paste_region(x0, y0, x1, y1, width, height)
+    if region:
+        cov = coverage(spoly, x0, y0, x1 - x0, y1 - y0)
+        if blur is not None:
+            cov = blur(cov)
+        iy, ix, cy, cx = region
+        img[iy, ix] *= (1.0 - darkness * cov[cy, cx])[..., None]
 
 
 def _frames(n: int, width: int, height: int, polys: np.ndarray, hs_mid: np.ndarray, model: ObjectModel,
             cond: Conditions, drawn: dict, plate: np.ndarray, light: np.ndarray, plate_light: np.ndarray | None,
             shifts: np.ndarray | None, margin: int, shade: np.ndarray, gains: np.ndarray | None, hand: dict | None,
-            rng: np.random.Generator) -> Iterator[np.ndarray]:
+            rng: np.random.Generator, cast: dict | None = None) -> Iterator[np.ndarray]:
     """The frames of :func:`draw_clip`, drawn one at a time, in order (the noise comes from ``rng`` in that order)."""
     hand_frames = []
     for f in range(n):
@@ -688,18 +855,16 @@ def _frames(n: int, width: int, height: int, polys: np.ndarray, hs_mid: np.ndarr
             plate_f, light_f = warped[..., :3], warped[..., 3]
             poly_f = poly_f + shift
         img = plate_f.copy()
-        if cond.shadow:  # darkens the wall only, the same factor in every channel
+        if cond.shadow and cast is None:  # darkens the wall only, the same factor in every channel
             sh = drawn["shadow"]
             sigma = sh["softness_px"]
-            spoly = poly_f + sh["offset_px"]
-            x0, y0, x1, y1 = _crop(spoly, int(np.ceil(4 * sigma)) + 2)
-            region = _paste_region(x0, y0, x1, y1, width, height)
-            if region:
-                cov = coverage(spoly, x0, y0, x1 - x0, y1 - y0)
-                if sigma > 0:
-                    cov = cv2.GaussianBlur(cov, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
-                iy, ix, cy, cx = region
-                img[iy, ix] *= (1.0 - sh["darkness"] * cov[cy, cx])[..., None]
+            blur = (lambda c, s=sigma: cv2.GaussianBlur(c, (0, 0), s, borderType=cv2.BORDER_CONSTANT)) \
+                if sigma > 0 else None
+            _darken(img, poly_f + sh["offset_px"], int(np.ceil(4 * sigma)) + 2, sh["darkness"], blur)
+        elif cast is not None:  # the same, at the shadow's own place, its penumbra a disc
+            k = cast["kernels"][f]
+            blur = None if k is None else (lambda c, k=k: cv2.filter2D(c, -1, k, borderType=cv2.BORDER_CONSTANT))
+            _darken(img, cast["polys"][f] + shift, 2 + (0 if k is None else k.shape[0] // 2), cast["darkness"], blur)
         lo = np.floor(poly_f.reshape(-1, 2).min(axis=0)).astype(int) - 2
         hi = np.ceil(poly_f.reshape(-1, 2).max(axis=0)).astype(int) + 2
         x0, y0 = max(lo[0], 0), max(lo[1], 0)
@@ -812,6 +977,8 @@ def clip_frames(
     frames : (n, h, w, 3) uint8 RGB; outlines : (n, k, 2) truth outlines, px; params : the clip's capture.json
     entry (with its ``conditions``); the truth sequence (a features ``sequences[]`` entry)
     """
+    check_choice("kind", kind, KINDS)
+    objects.check_texture(conditions.texture, kind)
     width, height = size
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
     return _clip(i, seed, kind, cam, fps, conditions, video.CODECS["h264"][1])
@@ -879,6 +1046,9 @@ def synthesize(
     kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
     conditions: str = "clean", color: bool | None = None, shadow: bool | None = None, flicker: float | None = None,
     shake: float | None = None, exposure: float | None = None, intruder: bool | None = None, force: bool = False,
+    texture: str | None = None, texture_contrast: float | None = None, tone: float | None = None,
+    wall_level: float | None = None, wall_texture: float | None = None, light_angle: float | None = None,
+    wall_distance: float | None = None, light_size: float | None = None,
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
 
@@ -887,9 +1057,12 @@ def synthesize(
 
     Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
 
-    ``conditions`` is a preset ("clean": none; "real": colour, shadow, flicker 0.06, shake 1 px, exposure 0.5);
-    every other condition argument that is not None overrides it (see :class:`Conditions`). No condition changes
-    the motion or the truth: each draws from its own generator.
+    ``conditions`` is a preset ("clean": none; "real": colour, shadow, flicker 0.06, shake 1 px, exposure 0.5;
+    "hard": real's shadow, flicker, shake and exposure, and every clip draws its own camera (colour or grey),
+    texture, tone, wall and light, see :func:`synth_objects.mix_draw`); every other condition argument that is not
+    None overrides it (see :class:`Conditions`, which also says what the appearance options ``texture``,
+    ``texture_contrast``, ``tone``, ``wall_level``, ``wall_texture``, ``light_angle``, ``wall_distance`` and
+    ``light_size`` do). No condition changes the motion or the truth: each draws from its own generator.
 
     Returns
     -------
@@ -898,7 +1071,10 @@ def synthesize(
     check_choice("kind", kind, KINDS)
     check_choice("codec", codec, video.CODECS)
     cond = make_conditions(conditions, color=color, shadow=shadow, flicker=flicker, shake=shake, exposure=exposure,
-                           intruder=intruder)
+                           intruder=intruder, texture=texture, texture_contrast=texture_contrast, tone=tone,
+                           wall_level=wall_level, wall_texture=wall_texture, light_angle=light_angle,
+                           wall_distance=wall_distance, light_size=light_size)
+    objects.check_texture(cond.texture, kind)
     if clips < 1:
         raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
     jobs = check_jobs(jobs)
