@@ -240,7 +240,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
                            size=args.size, kind=args.kind, codec=args.codec,
                            jobs=args.jobs, progress=bar, conditions=args.conditions, color=args.color,
                            shadow=args.shadow, flicker=args.flicker, shake=args.shake, exposure=args.exposure,
-                           intruder=args.intruder, force=args.force)
+                           intruder=args.intruder, force=args.force, texture=args.texture,
+                           texture_contrast=args.texture_contrast, tone=args.tone, wall_level=args.wall_level,
+                           wall_texture=args.wall_texture, light_angle=args.light_angle,
+                           wall_distance=args.wall_distance, light_size=args.light_size)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
                   "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},
@@ -435,7 +438,17 @@ def build_parser() -> Parser:
 
     # plain names and numbers only: building the parser loads no OpenCV, numba, USD or NumPy (see choices.py)
     from . import exchange
-    from .choices import AUTO_POINTINSTANCER, BACKGROUNDS, CODECS, INSTANCING, KINDS, PACKAGES, SHADOW_CHROMA
+    from .choices import (
+        AUTO_POINTINSTANCER,
+        BACKGROUNDS,
+        CODECS,
+        CONDITION_PRESETS,
+        INSTANCING,
+        KINDS,
+        PACKAGES,
+        SHADOW_CHROMA,
+        TEXTURES,
+    )
 
     p = add("synth", "Synthesize test footage of falling flat objects, with ground truth (truth.json).")
     p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")
@@ -451,9 +464,10 @@ def build_parser() -> Parser:
     p.add_argument("--force", action="store_true", help="replace the footage already in OUT_DIR")
     add_json(p)
     g = p.add_argument_group("real-camera conditions (all off by default; none changes the motion or the truth)")
-    g.add_argument("--conditions", default="clean", choices=["clean", "real"],
-                   help="preset: clean (default, none) or real (--color --shadow --flicker 0.06 --shake 1 "
-                        "--exposure 0.5); the flags below override it")
+    g.add_argument("--conditions", default="clean", choices=list(CONDITION_PRESETS),
+                   help="preset: clean (default, none), real (--color --shadow --flicker 0.06 --shake 1 "
+                        "--exposure 0.5) or hard (real's shadow, flicker, shake and exposure; each clip draws its "
+                        "own camera, texture, tone, wall and light); the flags below override it")
     g.add_argument("--color", action=argparse.BooleanOptionalAction, default=None,
                    help="colour footage, the wall painted a random hue (default: a monochrome camera)")
     g.add_argument("--shadow", action=argparse.BooleanOptionalAction, default=None,
@@ -465,6 +479,23 @@ def build_parser() -> Parser:
                    help="shutter time as a fraction of the frame interval, in (0, 1] (default 0.2)")
     g.add_argument("--intruder", action=argparse.BooleanOptionalAction, default=None,
                    help="a hand releases the object and leaves the frame in the first frames")
+    g = p.add_argument_group("object and wall appearance (all off by default; none changes the motion or the truth)")
+    g.add_argument("--texture", choices=list(TEXTURES),
+                   help="the object's pattern: veins (leaf: the scan's own, strengthened), stripes or blotches")
+    g.add_argument("--texture-contrast", type=float, metavar="FRAC",
+                   help="the pattern's dark parts are 1 - FRAC of the rest, FRAC at most 0.9 (default 0.6)")
+    g.add_argument("--tone", type=float, metavar="RATIO",
+                   help="the object's mean albedo over the wall's, 0.05-5 (0.4: 60%% darker than the wall)")
+    g.add_argument("--wall-level", type=float, metavar="DN",
+                   help="the wall's median luminance before the light, 5-235 DN (a leaf's wall: about 78)")
+    g.add_argument("--wall-texture", type=float, metavar="DEPTH",
+                   help="paint grain, mottling, stains and, on some walls, mortar lines of this strength (at most 0.5)")
+    g.add_argument("--light-angle", type=float, metavar="DEG",
+                   help="cast the shadow by geometry: the light DEG off the camera's axis, at most 75 (default 30)")
+    g.add_argument("--wall-distance", type=float, metavar="M",
+                   help="the object's gap to the wall where it comes closest, m, at most 1 (default 0.1)")
+    g.add_argument("--light-size", type=float, metavar="DEG",
+                   help="the light's angular diameter, at most 30 deg: the penumbra (default 2)")
     p.set_defaults(func=cmd_synth)
 
     p = add("extract", "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders.")

@@ -505,9 +505,8 @@ class Conditions:
         rec |= {k: getattr(self, k) for k in ("tone", "wall_level") if getattr(self, k) is not None}
         if self.wall_texture > 0:
             rec["wall_texture"] = self.wall_texture
-        if self.cast:
-            rec |= {"light_angle": self.light_angle, "wall_distance": self.wall_distance,
-                    "light_size": self.light_size}
+        rec |= {k: getattr(self, k) for k in ("light_angle", "wall_distance", "light_size")
+                if getattr(self, k) is not None}  # the hard preset may draw some of them per clip
         if self.mix:
             rec["mix"] = list(self.mix)
         return rec
@@ -539,7 +538,8 @@ def make_conditions(
     looks = {"texture": texture, "texture_contrast": texture_contrast, "tone": tone, "wall_level": wall_level,
              "wall_texture": wall_texture, "light_angle": light_angle, "wall_distance": wall_distance,
              "light_size": light_size}
-    c = {**PRESETS[preset], **{k: v for k, v in given.items() if v is not None}}
+    given = {k: v for k, v in given.items() if v is not None}
+    c = {**PRESETS[preset], **given}
     camera = {k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items() if k != "mix"}
     looks = {k: v for k, v in looks.items() if v is not None}
     mix = tuple(k for k in c.get("mix", ()) if k not in given and k not in looks)

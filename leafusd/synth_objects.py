@@ -156,7 +156,9 @@ def dress_object(
             m, params = blotches_mask(inside, texels_per_unit, texels_per_px, rng)
         hues = {"leaf": (-0.05, 0.35), "petal": (0.75, 1.02)}.get(kind, (0.0, 1.0))  # browns to greens, reds
         tint = _tint(hues, rng)
-        out = pre * (1.0 - m[..., None]) + pre * ((1.0 - contrast) * tint) * m[..., None]
+        # the pattern's colour is the texel's tinted, scaled to 1 - contrast of the texel's luminance exactly
+        tinted = pre * tint * ((1.0 - contrast) * luma(pre) / np.maximum(luma(pre * tint), 1e-6))[..., None]
+        out = pre * (1.0 - m[..., None]) + tinted * m[..., None]
         record |= {"contrast": _r(contrast), **params, "tint_rgb": [_r(v) for v in tint]}
     if tone is not None:
         out = out * (tone * wall_luma / float(luma(out)[inside].mean()))

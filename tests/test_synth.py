@@ -345,7 +345,7 @@ def test_presets_are_overridden_by_explicit_values():
     ({"flicker": 0.6}, "^flicker must be a fraction from 0 to 0.5"),
     ({"exposure": 0}, r"^exposure must be in \(0, 1\]"),
     ({"exposure": 1.5}, r"^exposure must be in \(0, 1\]"),
-    ({"conditions": "dusk"}, "^conditions must be one of clean, real"),
+    ({"conditions": "dusk"}, "^conditions must be one of clean, hard, real"),
 ])
 def test_bad_condition_values_are_clear(options, message, tmp_path):
     with pytest.raises(InputError, match=message):
