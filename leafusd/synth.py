@@ -438,10 +438,7 @@ MAX_FLICKER = 0.5
 #: Largest --shake; the shaken outline stays inside the frame since every shift is clipped to MARGIN_PX - 1.
 MAX_SHAKE = 3.0
 SHAKE_LIMIT = MARGIN_PX - 1.0
-#: Ranges of the appearance options: (low, high, unit as a message spells it).
-RANGES = {"texture_contrast": (0.0, 0.9, ""), "tone": (0.05, 5.0, ""), "wall_level": (5.0, 235.0, " DN"),
-          "wall_texture": (0.0, 0.5, ""), "light_angle": (0.0, 75.0, " deg"), "wall_distance": (0.0, 1.0, " m"),
-          "light_size": (0.0, 30.0, " deg")}
+
 
 
 @dataclass(frozen=True)
@@ -543,7 +540,7 @@ def make_conditions(
     camera = {k: (float(v) if k in ("flicker", "shake", "exposure") else bool(v)) for k, v in c.items() if k != "mix"}
     looks = {k: v for k, v in looks.items() if v is not None}
     mix = tuple(k for k in c.get("mix", ()) if k not in given and k not in looks)
-    checked = _check_looks(looks, camera, mix)  # first: a cast shadow turns the shadow on
+    checked = objects.check_looks(looks, camera, mix)  # first: a cast shadow turns the shadow on
     cond = Conditions(**camera, preset=preset, **checked)
     if mix:
         cond = replace(cond, mix=mix)
@@ -556,33 +553,6 @@ def make_conditions(
         raise InputError("exposure must be in (0, 1], the fraction of the frame interval the shutter is open; "
                          f"got {cond.exposure:g}", parameter="exposure")
     return cond
-
-
-def _check_looks(looks: dict, camera: dict, mix: tuple[str, ...]) -> dict:
-    """The appearance options given (not None), checked, with the cast shadow's missing parts filled in."""
-    out: dict = {}
-    if "texture" in looks:
-        out["texture"] = check_choice("texture", str(looks["texture"]), objects.TEXTURES)
-    for k, (lo, hi, unit) in RANGES.items():
-        if k in looks:
-            v = looks[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not lo <= float(v) <= hi:
-                raise InputError(f"{k} must be a number from {lo:g} to {hi:g}{unit}; got {v!r}", parameter=k)
-            out[k] = float(v)
-    if "texture_contrast" in looks and out.get("texture", "none") == "none" and "texture" not in mix:
-        raise InputError("texture_contrast sets the contrast of a texture; give texture=veins, stripes or blotches "
-                         "too", parameter="texture_contrast")
-    geometry = [k for k in ("light_angle", "wall_distance", "light_size") if k in looks]
-    if geometry:
-        if camera.get("shadow") is False:
-            raise InputError(f"{geometry[0]} places a cast shadow; it cannot go with shadow=False",
-                             parameter=geometry[0])
-        camera["shadow"] = True
-        for k, default in (("light_angle", objects.LIGHT_ANGLE), ("wall_distance", objects.WALL_DISTANCE),
-                           ("light_size", objects.LIGHT_SIZE)):
-            if k not in out and k not in mix:
-                out[k] = default
-    return out
 
 
 def clip_conditions(cond: Conditions, kind: str, rng: np.random.Generator) -> Conditions:
@@ -1041,6 +1011,29 @@ def truth_features(
     return _truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__} (truth only)")
 
 
+def _prepare_folder(out: Path, *, force: bool) -> Path:
+    """Refuse a folder that holds footage unless ``force`` (then remove that footage), create it, and remove what a
+    killed run left."""
+    old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
+                                                              ("truth.json", "capture.json"))) if out.is_dir() else []
+    if old and not force:
+        shown = ", ".join(p.name for p in old[:4]) + (f" and {len(old) - 4} more" if len(old) > 4 else "")
+        raise InputError(f"{out}: already holds footage ({shown}); pass force=True to overwrite it",
+                         parameter="force")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for p in old:
+            p.unlink()
+    except OSError as e:
+        raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
+    # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
+    stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
+    for suffix in {s for _, s in video.CODECS.values()}:
+        jsonio.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
+    jsonio.remove_stale([out / "truth.json", out / "capture.json"])
+    return out
+
+
 def synthesize(
     out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
     kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
@@ -1092,25 +1085,8 @@ def synthesize(
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     check_memory(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
-    out = Path(out_dir)
-    old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
-                                                              ("truth.json", "capture.json"))) if out.is_dir() else []
-    if old and not force:
-        shown = ", ".join(p.name for p in old[:4]) + (f" and {len(old) - 4} more" if len(old) > 4 else "")
-        raise InputError(f"{out}: already holds footage ({shown}); pass force=True to overwrite it",
-                         parameter="force")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for p in old:
-            p.unlink()
-    except OSError as e:
-        raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
+    out = _prepare_folder(Path(out_dir), force=force)
     cam = Camera(FOCAL_PX_480 * width / 480.0, width, height, 0.0)
-    # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
-    stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
-    for suffix in {s for _, s in video.CODECS.values()}:
-        jsonio.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
-    jsonio.remove_stale([out / "truth.json", out / "capture.json"])
     work = [(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
     results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
     sequences = [r[0] for r in results]

@@ -302,6 +302,42 @@ def shadow_geometry(
             "penumbra_px": intrinsics[0, 0] * wall_disc / wall_z}
 
 
+# ---------------------------------------------------------------------------------------------- the options
+#: Ranges of the appearance options: (low, high, unit as a message spells it).
+RANGES = {"texture_contrast": (0.0, 0.9, ""), "tone": (0.05, 5.0, ""), "wall_level": (5.0, 235.0, " DN"),
+          "wall_texture": (0.0, 0.5, ""), "light_angle": (0.0, 75.0, " deg"), "wall_distance": (0.0, 1.0, " m"),
+          "light_size": (0.0, 30.0, " deg")}
+
+
+def check_looks(looks: dict, camera: dict, mix: tuple[str, ...]) -> dict:
+    """The appearance options given (``looks``, none None), checked, with a cast shadow's missing parts filled in
+    (unless ``mix`` draws them per clip); a cast shadow turns ``camera["shadow"]`` on, and refuses it False."""
+    out: dict = {}
+    if "texture" in looks:
+        out["texture"] = check_choice("texture", str(looks["texture"]), TEXTURES)
+    for k, (lo, hi, unit) in RANGES.items():
+        if k in looks:
+            v = looks[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not lo <= float(v) <= hi:
+                shown = repr(v) if isinstance(v, str) else v
+                raise InputError(f"{k} must be a number from {lo:g} to {hi:g}{unit}; got {shown}", parameter=k)
+            out[k] = float(v)
+    if "texture_contrast" in looks and out.get("texture", "none") == "none" and "texture" not in mix:
+        raise InputError("texture_contrast sets the contrast of a texture; give texture=veins, stripes or blotches "
+                         "too", parameter="texture_contrast")
+    geometry = [k for k in ("light_angle", "wall_distance", "light_size") if k in looks]
+    if geometry:
+        if camera.get("shadow") is False:
+            raise InputError(f"{geometry[0]} places a cast shadow; it cannot go with shadow=False",
+                             parameter=geometry[0])
+        camera["shadow"] = True
+        for k, default in (("light_angle", LIGHT_ANGLE), ("wall_distance", WALL_DISTANCE),
+                           ("light_size", LIGHT_SIZE)):
+            if k not in out and k not in mix:
+                out[k] = default
+    return out
+
+
 # ---------------------------------------------------------------------------------------------- the hard mix
 #: The conditions the ``hard`` preset draws for every clip (unless given explicitly).
 MIXABLE = ("color", "texture", "texture_contrast", "tone", "wall_level", "wall_texture", "light_angle",
