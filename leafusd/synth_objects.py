@@ -193,9 +193,9 @@ def _brick_lines(h: int, w: int, depth: float, rng: np.random.Generator) -> tupl
     dy = np.abs((y + oy) - (row + 0.5) * course)  # from the course's middle
     dx = np.abs(xs - (col + 0.5) * length)
     mortar = np.maximum(np.clip(dy - (course - joint) / 2 + 0.5, 0, 1), np.clip(dx - (length - joint) / 2 + 0.5, 0, 1))
-    ids = (row * 7919 + col).astype(np.int64)
-    uniq, inv = np.unique(ids, return_inverse=True)
-    faces = (1.0 + 0.15 * depth * rng.standard_normal(len(uniq))).astype(np.float32)[inv.reshape(h, w)]
+    row, col = row.astype(np.int32), (col - col.min()).astype(np.int32)
+    levels = 1.0 + 0.15 * depth * rng.standard_normal((int(row.max()) + 1, int(col.max()) + 1))
+    faces = levels.astype(np.float32)[row, col]  # each brick's face a little lighter or darker
     out = faces * (1.0 - mortar) + (1.0 + sign * strength) * mortar
     return out.astype(np.float32), {"course_px": _r(course), "brick_px": _r(length), "joint_px": _r(joint),
                                     "mortar": "dark" if sign < 0 else "light"}
