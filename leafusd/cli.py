@@ -251,6 +251,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
 def cmd_extract(args: argparse.Namespace) -> int:
     from .exchange import jsonio
     from .extract import extract, read_mask
+    from .extraction.command import report_line
 
     mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:
@@ -260,13 +261,19 @@ def cmd_extract(args: argparse.Namespace) -> int:
                       progress=bar)
     for r in doc["rejected"]:
         print(f"{r['source']}: {r['reason']}", file=sys.stderr)
+    # each clip's frames: in view, tracked, and dropped by reason (the rejected ones' too, when they were read)
+    reports = [{"source": c["source"], "report": c["report"]} for c in doc["clips"]] + \
+              [{"source": r["source"], "report": r["report"]} for r in doc["rejected"] if "report" in r]
+    if not args.json:
+        for c in reports:
+            say(args, report_line(c["source"], c["report"]))
     if not doc["sequences"]:
         raise InputError("no input gave a usable sequence; nothing written")
     jsonio.write(args.output, doc, "leafusd.features")
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
     report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
-                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"]},
+                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"], "reports": reports},
            f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
               f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
               + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))

@@ -7,7 +7,8 @@ Measurement
 
 Frames where the object is missing, touches the border (of the frame, the ROI or the mask), cannot be told
 from another region, or has merged with something else (its area jumps above ``MERGE_RATIO`` times the clip's
-median) are left out, and the clip is split into sequences around them. Nothing is interpolated.
+median) are left out, and the clip is split into sequences around them. Nothing is interpolated. Each frame left
+out has one reason of :data:`GAP_REASONS`, and :func:`clip_report` counts them.
 """
 
 from __future__ import annotations
@@ -36,16 +37,42 @@ class ClipResult:
     gaps: list[dict] = field(default_factory=list)
     rejected: str | None = None
     overlay: np.ndarray | None = None  # (t, h, w, 3) uint8 RGB, when asked for
+    report: dict | None = None  # clip_report's counts; None for a clip _check_clip refused
 
 
-#: Why a frame was left out, as `clips[].gaps` and the rejection messages say it.
+#: Why a frame was left out, as ``clips[].gaps``, ``clips[].report.dropped`` and the rejection messages say it
+#: (each description reads before "in n of t frames"). A frame has exactly one reason:
+#:
+#: - "missing": nothing moves in the frame, while something moves before it and after it (the object hidden,
+#:   or too faint to be found); a clip where nothing ever moves is "missing" throughout.
+#: - "border": the region tracked touches the border of the picture (the frame's, the ``--roi``'s or the
+#:   ``--mask``'s): part of the object is out of view, so its outline is cut.
+#: - "ambiguous": two or more moving regions fit the track and the better is not twice as close.
+#: - "lost": regions move, but none of them continues the track.
+#: - "merged": the tracked region has grown into another one (:func:`.track._grow_track`), or its area is above
+#:   ``MERGE_RATIO`` times the clip's median.
+#: - "outside": nothing moves, before the first frame where anything moves or after the last: the object has
+#:   not come into the picture yet, or has left it.
+#: - "shadow-only": a region was tracked, but all of it was its own cast shadow (:mod:`.shadow`): nothing of
+#:   the object was left to measure.
+#: - "short": tracked and measured, but in a run of fewer than ``MIN_SEQUENCE`` frames, too short for a
+#:   sequence.
+#:
+#: "border" and "outside" are the frames out of view (:data:`OUT_OF_VIEW`). The first five are as older versions
+#: wrote them, except that "missing" frames before or after everything that moves are now "outside", and
+#: all-shadow frames, once "lost", are "shadow-only".
 GAP_REASONS = {
     "missing": "no moving object found",
     "border": "the object touches the border of the picture",
     "ambiguous": "more than one moving object fits the track",
     "lost": "no moving region continues the track",
     "merged": "the region merges with others",
+    "outside": "the object is out of the picture (nothing moves before it comes in or after it leaves)",
+    "shadow-only": "the region found is all its own cast shadow",
+    "short": f"the object's tracked runs are too short for a sequence (under {MIN_SEQUENCE} frames)",
 }
+#: The reasons of frames where the object is out of view; ``report["in_view"]`` counts the others.
+OUT_OF_VIEW = ("border", "outside")
 
 
 def _velocity(centres: np.ndarray, frames: np.ndarray) -> np.ndarray:
@@ -225,34 +252,87 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
                 del results[k]
 
 
-def _sequences_and_gaps(res: ClipResult, status: np.ndarray, results: dict[int, dict], *, stem: str,
+def _mark_outside(status: np.ndarray) -> None:
+    """Mark "missing" frames before the first frame where anything moves, or after the last, "outside" (the
+    object has not come in yet, or has left); in place. Where nothing moves at all, the frames stay
+    "missing"."""
+    moving = np.flatnonzero(status != "missing")
+    if len(moving):
+        k = np.arange(len(status))
+        status[(status == "missing") & ((k < moving[0]) | (k > moving[-1]))] = "outside"
+
+
+def _mark_shadow_only(status: np.ndarray, tracked: np.ndarray) -> None:
+    """Mark frames that were tracked (``tracked``, (t,) bool, before measuring) and that the measurement left
+    out as "lost" "shadow-only", in place: :func:`_measure` leaves a tracked frame "lost" only when all of its
+    region was the object's cast shadow."""
+    status[tracked & (status == "lost")] = "shadow-only"
+
+
+def frame_reasons(status: np.ndarray) -> np.ndarray:
+    """Each frame's reason, (t,) object: ``status`` ("ok" or a reason of :data:`GAP_REASONS`), with the frames of
+    a tracked run shorter than ``MIN_SEQUENCE`` "short"."""
+    reasons = status.copy()
+    for a, b in _runs(status == "ok"):
+        if b - a + 1 < MIN_SEQUENCE:
+            reasons[a:b + 1] = "short"
+    return reasons
+
+
+def clip_report(reasons: np.ndarray) -> dict:
+    """The clip's report: its frames, those in view, those tracked (in sequences) and those dropped by reason.
+
+    Parameters
+    ----------
+    reasons : (t,) object
+        Each frame's reason (:func:`frame_reasons`): "ok" or one of :data:`GAP_REASONS`.
+
+    Returns
+    -------
+    dict
+        ``{"frames": t, "in_view": n, "tracked": n, "dropped": {reason: n for each of GAP_REASONS}}``;
+        ``tracked + sum(dropped) == frames`` and ``in_view == frames -`` the :data:`OUT_OF_VIEW` frames.
+
+    Raises
+    ------
+    ValueError
+        A reason that is not in :data:`GAP_REASONS` (a new one must be defined there).
+    """
+    unknown = set(map(str, reasons)) - set(GAP_REASONS) - {"ok"}
+    if unknown:
+        raise ValueError(f"frame reasons {sorted(unknown)} are not defined in GAP_REASONS")
+    t = len(reasons)
+    dropped = {r: int(np.count_nonzero(reasons == r)) for r in GAP_REASONS}
+    return {"frames": t, "in_view": t - sum(dropped[r] for r in OUT_OF_VIEW),
+            "tracked": int(np.count_nonzero(reasons == "ok")), "dropped": dropped}
+
+
+def _sequences_and_gaps(res: ClipResult, reasons: np.ndarray, results: dict[int, dict], *, stem: str,
                         size: tuple[int, int]) -> None:
-    """Split the clip into sequences of at least ``MIN_SEQUENCE`` tracked frames and list the gaps, in ``res``.
+    """Split the clip into sequences of the runs of "ok" frames in ``reasons`` (:func:`frame_reasons`: each at
+    least ``MIN_SEQUENCE`` long), list the gaps and count the frames (:func:`clip_report`), in ``res``.
 
     A sequence is named ``stem``, ``stem#k`` when the clip was split; each gap is one reason's run of frames.
     """
-    t = len(status)
-    ok = status == "ok"
-    runs = [(a, b) for a, b in _runs(ok) if b - a + 1 >= MIN_SEQUENCE]
-    short = [(a, b) for a, b in _runs(ok) if b - a + 1 < MIN_SEQUENCE]
+    t = len(reasons)
+    runs = _runs(reasons == "ok")
     for k, (a, b) in enumerate(runs):
         seq_id = stem if len(runs) == 1 and a == 0 and b == t - 1 else f"{stem}#{k}"
         per = {key: np.array([results[j][key] for j in range(a, b + 1)])
                for key in MEASURED}
         res.sequences.append(sequence_record(seq_id, res.source, size, np.arange(a, b + 1), per))
-    gaps = [(a, b, str(status[a])) for a, b in _runs(~ok)] + [(a, b, "short") for a, b in short]
-    for a, b, reason in sorted(gaps):
-        # a run of bad frames may mix reasons; split it where the reason changes
+    for a, b in _runs(reasons != "ok"):
+        # a run of frames left out may mix reasons; split it where the reason changes
         j = a
         while j <= b:
-            r = reason if reason == "short" else str(status[j])
             k = j
-            while k + 1 <= b and (reason == "short" or str(status[k + 1]) == r):
+            while k + 1 <= b and reasons[k + 1] == reasons[j]:
                 k += 1
-            res.gaps.append({"start": j, "end": k, "reason": r})
+            res.gaps.append({"start": j, "end": k, "reason": str(reasons[j])})
             j = k + 1
+    res.report = clip_report(reasons)
     if not res.sequences:
-        counts = {r: int((status == r).sum()) for r in GAP_REASONS}
+        counts = res.report["dropped"]
         worst = max(counts, key=counts.get)
         res.rejected = f"{GAP_REASONS[worst]} in {counts[worst]} of {t} frames; no sequence left"
 
@@ -278,9 +358,14 @@ def extract_clip(
     seg = _segmenter(view, cam, order=clip.order, samples=samples, min_area=min_area, shadow_chroma=shadow_chroma)
     backgrounds, candidates = _segment_frames(view, cam, seg)
     picks, status = _track(candidates)
+    _mark_outside(status)
     camera = cam.positions(len(clip.frames))
+    tracked = status == "ok"
     results, alphas = _measure(view, seg, backgrounds, picks, status, camera, exposure)
+    _mark_shadow_only(status, tracked)
+    reasons = frame_reasons(status)
     if overlay:
-        res.overlay = draw_overlay(clip.frames, clip.order, picks, results, alphas, camera, view.origin, status)
-    _sequences_and_gaps(res, status, results, stem=name or Path(clip.source).stem, size=view.size)
+        res.overlay = draw_overlay(clip.frames, clip.order, picks, results, alphas, camera, view.origin, reasons,
+                                   candidates=candidates)
+    _sequences_and_gaps(res, reasons, results, stem=name or Path(clip.source).stem, size=view.size)
     return res

@@ -18,7 +18,7 @@ from ..errors import InputError, check_choice, check_positive
 from ..exchange import jsonio, video
 from ..parallel import check_jobs, ordered_map
 from .background import BACKGROUNDS
-from .clip import ClipResult, extract_clip
+from .clip import OUT_OF_VIEW, ClipResult, extract_clip
 
 
 def clip_names(paths: list[Path]) -> dict[Path, str]:
@@ -72,6 +72,15 @@ def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
     return res, clip.fps
 
 
+def report_line(source: str, report: dict) -> str:
+    """One line of a clip's report (:func:`.clip.clip_report`): the frames in view, tracked, and those in view
+    that were dropped, by reason, e.g. ``"clip.mp4: 78 of 82 frames in view, 74 tracked; dropped: 3 ambiguous,
+    1 merged"``; the frames out of view are those that ``in view`` leaves out."""
+    dropped = [f"{n} {reason}" for reason, n in report["dropped"].items() if n and reason not in OUT_OF_VIEW]
+    return (f"{source}: {report['in_view']} of {report['frames']} frames in view, {report['tracked']} tracked"
+            + (f"; dropped: {', '.join(dropped)}" if dropped else ""))
+
+
 def read_mask(path: str | Path) -> np.ndarray:
     """A ``--mask`` image: (h, w) uint8, at least 128 where the picture shows the wall (its alpha channel when
     that varies, else its grey level: a JPEG's or an anti-aliased brush's grey edge counts as the half it is
@@ -121,6 +130,8 @@ def extract(
     """Extract features from videos or frame folders; return a leafusd.features document.
 
     Inputs that fail (unreadable, truncated, no object...) are listed under ``rejected``; the rest are kept.
+    Each clip's entry (``clips``, or ``rejected`` for a clip read that gave no sequence) carries its ``report``
+    (:func:`.clip.clip_report`): its frames in view, tracked, and dropped by reason.
     When no input gave a sequence, ``fps`` may be None and the document is not writable.
 
     ``exposure`` is the shutter's share of the frame interval; when None it comes from a ``capture.json``
@@ -167,11 +178,15 @@ def extract(
     for path, (r, clip_fps) in zip(paths, results, strict=True):
         reason = r if isinstance(r, str) else r.rejected
         if reason:
-            doc["rejected"].append({"source": str(path), "reason": reason})
+            entry = {"source": str(path), "reason": reason}
+            if not isinstance(r, str) and r.report is not None:
+                entry["report"] = r.report  # why a clip that was read gave nothing, frame by frame
+            doc["rejected"].append(entry)
         else:
             doc["sequences"].extend(r.sequences)
             doc["clips"].append({"source": r.source, "frames": r.frames,
-                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps})
+                                 "sequences": [s["id"] for s in r.sequences], "gaps": r.gaps,
+                                 "report": r.report})
             if clip_fps:
                 rates.add(round(float(clip_fps), 3))
     if fps is None:
