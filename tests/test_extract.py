@@ -157,7 +157,7 @@ def test_object_leaving_the_frame_splits_at_the_border(tmp_path):
     (clip,) = doc["clips"]
     assert [s["id"] for s in doc["sequences"]] == ["exit#0"]
     reasons = [g["reason"] for g in clip["gaps"]]
-    assert reasons == ["border", "missing"]
+    assert reasons == ["border", "outside"]  # the frames after it has left are out of view, not missing
     seq = doc["sequences"][0]
     assert seq["frames"][0] == 0 and seq["frames"][-1] + 1 == clip["gaps"][0]["start"]
     assert clip["gaps"][-1]["end"] == 79
