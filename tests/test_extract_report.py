@@ -272,14 +272,8 @@ def test_overlay_draws_the_shadow_the_pieces_and_each_dropped_frames_reason():
     only_shadow = _filled(poly + [9.0, 6.0]) & ~cv2.dilate(_filled(poly).astype(np.uint8), np.ones((5, 5))).astype(bool)
     blue = (ov[k, ..., 2] - ov[k, ..., 0] > 60) & (ov[k, ..., 2] - ov[k, ..., 1] > 40)
     assert blue[only_shadow].mean() > 0.5 and not blue[:, :60].any()
-    # the region's own contour (its one piece, until a Region carries its pieces) is drawn in the first colour,
-    # on the region's edge, which the 3x3 grouping of segmentation puts a pixel or so outside the leaf's
-    piece = np.all(np.abs(ov[k] - overlay.PIECES[0]) < 60, axis=2)
-    ys, xs = np.nonzero(piece)
-    assert len(xs) > 20
-    d = [cv2.pointPolygonTest(poly.astype(np.float32).reshape(-1, 1, 2), (x + 0.5, y + 0.5), True)
-         for x, y in zip(xs, ys, strict=True)]
-    assert np.median(np.abs(d)) <= 2.5
+    # a region of one piece is what the green outline shows: its own contour is not drawn beside it
+    assert not np.all(np.abs(ov[k] - overlay.PIECES[0]) < 60, axis=2).any()
     # a dropped frame (nothing moves in it: nothing else to draw) is dimmed, with its reason written on it
     want = cv2.addWeighted(frames[27], 0.6, np.zeros_like(frames[27]), 0.4, 0.0)
     cv2.putText(want, "frame 27: left out (missing)", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1,
@@ -296,6 +290,16 @@ def test_overlay_writes_the_refined_reasons(tmp_path):
     cv2.putText(want, f"frame {last}: left out (outside)", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                 (255, 255, 255), 1, cv2.LINE_AA)
     np.testing.assert_array_equal(res.overlay[last], want)
+    # where the region was not measured (it touches the border), its own contour is drawn in the first piece's
+    # colour, on its edge, which the 3x3 grouping of segmentation puts a pixel or so outside the leaf's
+    k = res.gaps[0]["start"] + 2
+    poly = falling(k, speed=3.0)[0]
+    piece = np.all(np.abs(res.overlay[k].astype(int) - overlay.PIECES[0]) < 60, axis=2)
+    ys, xs = np.nonzero(piece)
+    assert len(xs) > 20
+    d = [cv2.pointPolygonTest(poly.astype(np.float32).reshape(-1, 1, 2), (x + 0.5, y + 0.5), True)
+         for x, y in zip(xs, ys, strict=True)]
+    assert np.median(np.abs(d)) <= 2.5
 
 
 def test_region_pieces_hook_takes_the_pieces_when_a_region_has_them():

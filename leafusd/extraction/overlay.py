@@ -83,7 +83,8 @@ def draw_overlay(
     Green: the outline (the coverage's half-coverage contour). White: the l1 x l2 box along theta. Yellow: the
     principal axis through the centroid, and the centroid's path so far. Blue tint and outline: what was taken
     for the tracked region's cast shadow. Magenta, then orange, cyan...: the outline of each piece the tracked
-    region was grouped from (:func:`region_pieces`). Grey: the other moving regions of ``candidates`` (each
+    region was grouped from (:func:`region_pieces`), or of the region itself where it is one piece and the frame
+    was not measured (the green outline shows it where it was). Grey: the other moving regions of ``candidates`` (each
     frame's, :meth:`.segment.Segmenter.regions`), when given. Frames left out (``status`` not "ok": the reasons of
     :data:`.clip.GAP_REASONS`) are dimmed, with the reason written on them; the path starts again after them.
     """
@@ -103,7 +104,11 @@ def draw_overlay(
                 cv2.polylines(img, [pts], True, OTHER, 1, cv2.LINE_AA, shift=SUB)
         if r is not None:
             _draw_shadow(img, r, offset)
-            draw_pieces(img, region_pieces(r), offset)
+            pieces = region_pieces(r)
+            # a region of one piece is what the outline shows, where the frame was measured; drawn beside the
+            # outline it would only blur it (and the codec's shared chroma would take its green away)
+            if len(pieces) > 1 or k not in features:
+                draw_pieces(img, pieces, offset)
         label = f"frame {k}" if reason == "ok" else f"frame {k}: left out ({reason})"
         cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         f = features.get(k)
