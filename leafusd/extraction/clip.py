@@ -26,7 +26,7 @@ from . import blur as motion_blur
 from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices
 from .camera import FrameBackground, camera_shifts, frame_gain, is_grey, shift_image
 from .overlay import draw_overlay
-from .segment import Region, Segmenter
+from .segment import Region, Segmenter, steady_shadows
 from .track import MERGE_RATIO, _runs, track
 
 
@@ -204,7 +204,7 @@ def _segment_frames(view: _View, camera: _Camera, seg: Segmenter
 
 def _track(candidates: list[list[Region]]) -> tuple[list[Region | None], np.ndarray]:
     """The track's region in each frame, and each frame's status ("ok" or why it is left out), (t,) object."""
-    picks, status = track(candidates)
+    picks, status = track(steady_shadows(candidates))
     status = np.array(status, dtype=object)
     for k, r in enumerate(picks):
         if r is not None and r.touches:

@@ -20,13 +20,14 @@ import numpy as np
 from ..choices import SHADOW_CHROMA
 from .background import GREY_CONVERSION
 from .camera import is_grey, noise_floor
-from .shadow import _shadow_gain, shadow_pixels
+from .shadow import LUMA, _shadow_gain, shadow_pixels, texture_cue, unjudged_pieces, wall_seen
 
 #: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
 #: in 3 million.
 NOISE_SIGMAS = 5.0
 
 
+# ---------------------------------------------------------------------------------------------- regions
 @dataclass
 class Region:
     """One moving region of a frame: the object, a hand, a second leaf... with its cast shadow, if any."""
@@ -38,6 +39,7 @@ class Region:
     touches: bool  # the frame's, ROI's or mask's border
     shadow: np.ndarray | None = None  # (h, w) bool over ``shadow_box``: the suppressed cast shadow
     shadow_box: tuple[int, int, int, int] = (0, 0, 0, 0)  # x0, y0, x1, y1
+    shadow_like: bool = False  # all of it passed the shadow's ratio test, and nothing else told (grey footage)
 
 
 class Segmenter:
@@ -71,6 +73,7 @@ class Segmenter:
         self._invalid = None if valid is None else (valid == 0)
         self.grey = is_grey(sample_frame) if grey is None else grey
         self.shadow_chroma = shadow_chroma
+        self._weights = LUMA if order == "rgb" else LUMA[::-1]
         self.d0, self.sigma = self.noise(sample_frame, background)
         self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
         self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
@@ -80,8 +83,14 @@ class Segmenter:
         signed = self._grey(frame.astype(np.float32) - background.astype(np.float32))
         return noise_floor(self.difference(frame, background), signed, self.valid)
 
-    def _shadow(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray) -> np.ndarray:
-        return shadow_pixels(image, background, changed, grey=self.grey, sigma=self.sigma, chroma=self.shadow_chroma)
+    def _texture(self, image: np.ndarray, background: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return texture_cue(image, background, sigma=self.sigma, weights=self._weights)
+
+    def _shadow(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray,
+                texture: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        return shadow_pixels(image, background, changed, grey=self.grey, sigma=self.sigma, chroma=self.shadow_chroma,
+                             texture=self._texture(image, background) if texture is None else texture,
+                             weights=self._weights)
 
     def _grey(self, image: np.ndarray) -> np.ndarray:
         """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
@@ -115,16 +124,28 @@ class Segmenter:
             cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
             moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
             changed = (inside > 0) & (self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
-            shadow = self._shadow(img, bg, changed) & moving
+            texture = self._texture(img, bg)
+            shadow = self._shadow(img, bg, changed, texture) & moving
+            judged = moving & texture[0] & ~texture[1]
+            shadow = unjudged_pieces(shadow, judged, self._grey(img) / (self._grey(bg) + 0.5))
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
             # what is left of the region without its shadow, less the shadow's thin rims
             rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
             rest = cv2.dilate(rest, self._grow)
-            for part in cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
-                if _pixel_area(part) >= self.min_area:
-                    out.append(self._region(part + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
+            pieces = cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+            parts = [p for p in pieces if _pixel_area(p) >= self.min_area]
+            if not parts:
+                # nothing but pixels a shadow could be: a shadow only when the wall's texture is seen through it or,
+                # in colour, its hue is the wall's; in grey the ratio alone is not enough, and a dark object stays
+                if self.grey and not wall_seen(shadow, texture, min_area=self.min_area):
+                    out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
+                    out[-1].shadow_like = True  # a shadow only at a steady offset from an object (steady_shadows)
+                continue
+            # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
+            whole = one_object(parts, moving, shadow & texture[1])
+            out.append(self._region(whole + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
         return out
 
     def _region(self, contour: np.ndarray, img: np.ndarray, bg: np.ndarray, box: tuple[int, int, int, int],
@@ -223,3 +244,55 @@ class Segmenter:
 def _pixel_area(contour: np.ndarray) -> float:
     """Pixels in the region a pixel-centre contour encloses (its polygon area plus the half-pixel rim)."""
     return cv2.contourArea(contour) + 0.5 * cv2.arcLength(contour, True) + 1.0
+
+
+def one_object(parts: list[np.ndarray], moving: np.ndarray, wall: np.ndarray) -> np.ndarray:
+    """One outline for the pieces of one moving region left once its shadow-like pixels are out.
+
+    An object's own dark veins, stripes or blotches pass the shadow's ratio test where the wall has no texture
+    to tell them by, and cut it into pieces. What joins the pieces within their convex hull is the object: a
+    shadow lies beside it, outside the hull of its lit parts. Only what the texture says is the wall under a
+    shadow (``wall``) is kept out.
+
+    Parameters
+    ----------
+    parts : list of (k, 1, 2) int32 contours, crop coordinates
+    moving, wall : (h, w) bool
+        The region's pixels beyond the noise; those that show the wall's texture under a shadow.
+
+    Returns
+    -------
+    (k, 1, 2) int32 contour, crop coordinates
+    """
+    if len(parts) == 1:
+        return parts[0]
+    mask = np.zeros(moving.shape, np.uint8)
+    cv2.drawContours(mask, parts, -1, 1, thickness=cv2.FILLED)
+    hull = np.zeros_like(mask)
+    cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(parts)), 1)
+    mask |= (moving & ~wall & (hull > 0)).astype(np.uint8)
+    outlines = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+    if len(outlines) > 1:  # the hull's moving pixels did not join them (a wall-coloured band between): the hull
+        outlines = cv2.findContours(hull, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+    return max(outlines, key=cv2.contourArea)
+
+
+def steady_shadows(candidates: list[list[Region]]) -> list[list[Region]]:
+    """The clip's regions less the shadow-like ones that keep a steady offset from the object.
+
+    A shadow cast on the wall lies at the object's distance from the wall times the tangent of the light's
+    angle: the same offset all through a fall. A shadow-like region (:attr:`Region.shadow_like`) is taken for
+    the shadow in the frames with one other region, where its offset from that one is within half the object's
+    size (what the object hiding part of it can move its centroid) of the clip's median offset; a dark object
+    moves on its own, and one alone in the picture is never taken out.
+    """
+    pairs = []
+    for regions in candidates:
+        others = [r for r in regions if not r.shadow_like]
+        if len(others) == 1:
+            pairs += [(r, r.centre - others[0].centre, np.sqrt(others[0].area)) for r in regions if r.shadow_like]
+    if not pairs:
+        return candidates
+    middle = np.median([off for _, off, _ in pairs], axis=0)
+    drop = {id(r) for r, off, size in pairs if np.linalg.norm(off - middle) <= 0.5 * size}
+    return [[r for r in regions if id(r) not in drop] for regions in candidates]

@@ -12,6 +12,8 @@ Array functions only: images in, masks and gains out.
 
 from __future__ import annotations
 
+from statistics import NormalDist
+
 import cv2
 import numpy as np
 
@@ -21,14 +23,99 @@ from ..choices import SHADOW_CHROMA
 SHADOW_DARKEST = 0.4
 
 
-def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray, *, grey: bool,
-                  sigma: float, chroma: float = SHADOW_CHROMA) -> np.ndarray:
-    """The changed pixels that are the wall in a cast shadow.
+#: The texture cue's window, px: 25 pixels, so that a correlation's sampling noise (Fisher's 1/sqrt(n - 5)) is
+#: 0.22, and small enough to fit inside a shadow's crescent beside the object, and its ratio nearly linear across
+#: it.
+TEXTURE_WINDOW = 5
 
-    A shadow divides the wall's light by a factor common to every channel: the pixel's ratio to the background
-    is at least ``SHADOW_DARKEST`` and below 1, and in colour the channels' log-ratios agree within
-    ``chroma`` plus 4 σ of their noise. A 3x3 median makes the mask whole: it drops the odd pixel of an
-    object's soft edge that is nearly the wall's colour, and fills the odd noisy one of a faint shadow.
+#: A correlation this many of its sampling sigmas from what a hypothesis predicts rejects it: one pixel in 740.
+TEXTURE_SIGMAS = 3.0
+
+#: Rec. 601 luma weights, in the channel order of the images given (reverse them for BGR).
+LUMA = (0.299, 0.587, 0.114)
+
+
+def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weights: tuple[float, float, float] = LUMA,
+                window: int = TEXTURE_WINDOW) -> tuple[np.ndarray, np.ndarray]:
+    """Where the wall's own texture is seen through a change, and where it can be judged at all.
+
+    A cast shadow divides the wall's light, ``frame ≈ r(x)·B(x)`` with ``r`` smooth, so the wall's grain,
+    mortar lines and paint survive under it; an object replaces them with its own (Sanin, Sanderson & Lovell,
+    Pattern Recognition 45(4), 2012: small-region correlation with the background was among the most robust
+    cues). Over a ``window`` x ``window`` neighbourhood (n pixels), the partial correlation of frame and
+    background, their local means and linear trends taken out (so a penumbra's ramp of ``r`` does not count), is
+    compared with what each hypothesis predicts:
+
+    - *wall under shadow*: with ``s²`` the background's detrended local variance and ``σ`` the noise of the
+      difference, ``ρ = r·s / sqrt(r²s² + σ²)`` (all of ``σ`` put on the frame: the lower bound);
+    - *an object*: its picture is independent of the wall's texture, ``ρ = 0``.
+
+    Fisher's ``z = atanh(ρ̂)`` is normal with sigma ``1/sqrt(n - 5)`` (two trend terms besides the mean). A
+    window is the wall's when its ``z`` is within ``TEXTURE_SIGMAS`` of the shadow's prediction and beyond ``k'``
+    of the object's, ``k'`` the Bonferroni bound for the n windows a pixel lies in (3.9 sigmas for 25), and every
+    pixel of such a window is *wall*: a window across a shadow's edge, or across the object's beside it, sees the
+    edge, and those wholly inside the shadow decide. A pixel is *informative* where the two predictions lie at
+    least ``TEXTURE_SIGMAS + k'`` apart: where the wall's texture is not well above the noise, texture says
+    nothing, and the pixel is not judged by it.
+
+    Parameters
+    ----------
+    image, background : (h, w, 3) float32
+    sigma : float
+        Noise of the grey difference, DN.
+    weights : 3 floats
+        The grey's weights, in the images' channel order (those of ``sigma``).
+
+    Returns
+    -------
+    informative, wall : (h, w) bool
+    """
+    w = np.asarray(weights, np.float64)
+    mean_level = float(np.mean(background))  # taken off first: the sums of squares keep their precision
+    i = (image.astype(np.float64) @ w) - mean_level
+    b = (background.astype(np.float64) @ w) - mean_level
+    n, half = window * window, window // 2
+    ramp, ones = np.arange(-half, half + 1, dtype=np.float64), np.ones(window)
+    sxx = window * float(ramp @ ramp)
+
+    def box(a: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(a, -1, (window, window), normalize=False, borderType=cv2.BORDER_REFLECT)
+
+    def trends(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (cv2.sepFilter2D(a, -1, ramp, ones, borderType=cv2.BORDER_REFLECT),
+                cv2.sepFilter2D(a, -1, ones, ramp, borderType=cv2.BORDER_REFLECT))
+
+    si, sb = box(i), box(b)
+    (ix, iy), (bx, by) = trends(i), trends(b)
+    cii = box(i * i) - si * si / n - (ix * ix + iy * iy) / sxx
+    cbb = box(b * b) - sb * sb / n - (bx * bx + by * by) / sxx
+    cib = box(i * b) - si * sb / n - (ix * bx + iy * by) / sxx
+    s2 = np.maximum(cbb, 0.0) / (n - 3)
+    r = np.clip((si / n + mean_level) / np.maximum(sb / n + mean_level, 1.0), 0.0, 1.0)
+    rho = r * np.sqrt(s2) / np.sqrt(r * r * s2 + sigma * sigma)
+    se = 1.0 / np.sqrt(n - 5)
+    # a pixel lies in n windows: each must reject an object n times as surely for the pixel to (Bonferroni)
+    strict = NormalDist().inv_cdf(1.0 - NormalDist().cdf(-TEXTURE_SIGMAS) / n)
+    z0 = np.arctanh(np.minimum(rho, 0.9999))
+    informative = z0 >= (TEXTURE_SIGMAS + strict) * se
+    z = np.arctanh(np.clip(cib / np.sqrt(np.maximum(cii * cbb, 1e-12)), -0.9999, 0.9999))
+    seen = informative & (z >= z0 - TEXTURE_SIGMAS * se) & (z >= strict * se)
+    wall = cv2.dilate(seen.astype(np.uint8), np.ones((window, window), np.uint8)) > 0
+    return informative | wall, wall
+
+def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray, *, grey: bool,
+                  sigma: float, chroma: float = SHADOW_CHROMA, texture: tuple[np.ndarray, np.ndarray] | None = None,
+                  weights: tuple[float, float, float] = LUMA) -> np.ndarray:
+    """The changed pixels that may be the wall in a cast shadow.
+
+    A shadow divides the wall's light: the pixel's ratio to the background is at least ``SHADOW_DARKEST`` and
+    below 1. Where the wall has texture enough to judge by (:func:`texture_cue`), the texture decides: a pixel
+    that does not show the wall's texture is an object, whatever its ratio, and one that does is a shadow even
+    when its channels' ratios differ (a shadow is lit by the room's other light, rarely of the lamp's colour).
+    Elsewhere, in colour, the channels' log-ratios must agree within ``chroma`` plus 4 σ of their noise; grey
+    footage has only the ratio, and a dark object there passes: :meth:`Segmenter.regions` keeps a region that
+    is nothing but such pixels. A 3x3 median makes the mask whole: it drops the odd pixel of an object's soft
+    edge that is nearly the wall's colour, and fills the odd noisy one of a faint shadow.
 
     Parameters
     ----------
@@ -37,6 +124,10 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
         Pixels that differ from the background beyond the noise.
     sigma : float
         Noise of the difference, DN.
+    texture : (informative, wall) of :func:`texture_cue`, optional
+        Computed here when not given.
+    weights : 3 floats
+        The grey's weights in the images' channel order (:func:`texture_cue`).
 
     Returns
     -------
@@ -45,11 +136,14 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
     ratio = (image + 0.5) / (background + 0.5)
     mean = ratio.mean(axis=2)
     shadow = changed & (mean >= SHADOW_DARKEST) & (mean < 1.0)
+    informative, wall = texture_cue(image, background, sigma=sigma, weights=weights) if texture is None else texture
+    shadow &= wall | ~informative
     if not grey:
         log = np.log(np.maximum(ratio, 1e-3))
         spread = log.max(axis=2) - log.min(axis=2)
-        shadow &= spread <= chroma + 4.0 * sigma / (background.min(axis=2) + 0.5)
-    return cv2.medianBlur(shadow.astype(np.uint8), 3) > 0
+        shadow &= (spread <= chroma + 4.0 * sigma / (background.min(axis=2) + 0.5)) | wall
+    # the median must not give back what the texture said is an object
+    return (cv2.medianBlur(shadow.astype(np.uint8), 3) > 0) & (wall | ~informative)
 
 
 def _shadow_gain(img: np.ndarray, bg: np.ndarray, shadow: np.ndarray, *, wall: np.ndarray) -> np.ndarray:
@@ -64,3 +158,51 @@ def _shadow_gain(img: np.ndarray, bg: np.ndarray, shadow: np.ndarray, *, wall: n
     den = cv2.GaussianBlur(known, (0, 0), 2.0)[..., None]
     gain = np.where(den > 1e-3, num / np.maximum(den, 1e-3), 1.0)
     return np.where(known[..., None] > 0, value, gain).astype(np.float32)
+
+
+def unjudged_pieces(shadow: np.ndarray, judged_object: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+    """``shadow`` less its pieces that texture could not judge and that continue the object beside them.
+
+    Where the wall under a dark object has no texture to go by (a smooth patch), that part of the object passes
+    the ratio test; next to it, the texture said "object" (``judged_object``). A piece of ``shadow`` that texture
+    did not confirm, touches the judged object, and whose median ratio to the wall lies within the 5th-95th
+    percentiles of the judged object's ratio beside it (its pixels a window clear of its edge, within two windows
+    of the piece), is the object: a shadow beside an object is lit by another ratio than the object's own.
+
+    Parameters
+    ----------
+    shadow, judged_object : (h, w) bool
+    ratio : (h, w) float
+        The grey frame over the grey background.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    if not judged_object.any() or not shadow.any():
+        return shadow
+    # the judged object's own pixels, clear of the windows that straddle its edge (a thin shadow's are among them)
+    core = cv2.erode(judged_object.astype(np.uint8), np.ones((TEXTURE_WINDOW, TEXTURE_WINDOW), np.uint8)) > 0
+    n, labels = cv2.connectedComponents(shadow.astype(np.uint8), connectivity=8)
+    out = shadow.copy()
+    ring = np.ones((3 + 2 * TEXTURE_WINDOW, 3 + 2 * TEXTURE_WINDOW), np.uint8)
+    for j in range(1, n):
+        piece = labels == j
+        grown = cv2.dilate(piece.astype(np.uint8), ring) > 0
+        near = grown & core
+        if not (cv2.dilate(piece.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0)[judged_object].any():
+            continue
+        if np.count_nonzero(near) < 9:
+            continue
+        lo, hi = np.percentile(ratio[near], [5, 95])
+        if lo <= float(np.median(ratio[piece])) <= hi:
+            out[piece] = False
+    return out
+
+
+def wall_seen(shadow: np.ndarray, texture: tuple[np.ndarray, np.ndarray], *, min_area: int) -> bool:
+    """Whether the texture says that ``shadow`` ((h, w) bool) is the wall under a shadow: at least ``min_area`` of
+    its pixels can be judged by texture (:func:`texture_cue`), and most of those show the wall's."""
+    informative, wall = texture
+    judged = np.count_nonzero(shadow & informative)
+    return judged >= min_area and 2 * np.count_nonzero(shadow & wall) > judged
