@@ -4,6 +4,8 @@
 #   - Node.js with the Khronos glTF-Validator, three.js and playwright-core (npm ci from the committed
 #     package-lock.json)
 #   - Debian's chromium (apt), the headless browser that tests/test_preview.py drives through playwright-core
+#   - Debian's godot3-server (Godot 3.2.3, the headless editor build) and assimp-utils (assimp 5.2.5), and from npm
+#     @babylonjs/core + @babylonjs/loaders and @gltf-transform/cli: tests/test_interop_engines.py
 # Usage: setup_engines.sh [node]   (node: only Node.js and the npm packages, what `leafusd validate` uses)
 # It does nothing that is already done. apt-get needs root (or sudo); CI runs as root.
 set -euo pipefail
@@ -20,6 +22,8 @@ if [ "${1:-all}" != "node" ]; then
     command -v g++ >/dev/null || missing+=(g++)
     command -v pkg-config >/dev/null || missing+=(pkg-config)
     [ -x /usr/bin/chromium ] || missing+=(chromium)
+    command -v godot3-server >/dev/null || missing+=(godot3-server)
+    command -v assimp >/dev/null || missing+=(assimp-utils)
 fi
 command -v node >/dev/null || missing+=(nodejs)
 command -v npm >/dev/null || missing+=(npm)
