@@ -325,7 +325,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     patterns = load_input(source, seed=cfg.seed)
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, formats=formats, name=args.name, instancing=args.instancing,
-                         force=args.force, package=args.package, viewer=args.viewer, progress=bar)
+                         force=args.force, package=args.package, viewer=args.viewer, progress=bar, split=args.split)
+    for warning in summary["warnings"]:
+        print(f"leafusd export: warning: {warning}", file=sys.stderr)
     report(args, {k: v for k, v in summary.items() if k != "tracks"},
            f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
               f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
@@ -534,6 +536,9 @@ def build_parser() -> Parser:
     p.add_argument("--package", choices=sorted(PACKAGES), help="also write a Unity package (com.leafusd.<name>/)")
     p.add_argument("--viewer", action="store_true",
                    help="also write viewer.html and viewer/ (three.js), which play the .glb from any static server")
+    p.add_argument("--split", type=int, metavar="N",
+                   help="also write N .glb parts (<name>_partK.glb), each with its own animation of a run of the "
+                        "leaves: Godot 3 animates at most 1024 nodes at once")
     add_json(p)
     p.set_defaults(func=cmd_export)
 

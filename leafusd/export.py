@@ -96,12 +96,18 @@ def write_textures(cfg: SceneConfig, names: AssetNames, out: Path) -> float | No
 def export(
     patterns: dict, cfg: SceneConfig, out_dir: str | Path, *, formats: list[str], name: str | None = None,
     instancing: str = "auto", force: bool = False, package: str | None = None, viewer: bool = False, progress=None,
+    split: int | None = None,
 ) -> dict:
     """Build the scene's tracks and write the requested formats into ``out_dir``. Returns a summary.
 
     ``formats`` are registry names (:func:`leafusd.exchange.writable`); they are written in the registry's order.
     ``viewer`` also writes ``viewer.html`` and its assets (``viewer/``, :mod:`leafusd.viewer`), playing the .glb
     (or the .gltf), so that any static server shows the export; a Unity package leaves them out.
+
+    ``split`` N (2 or more) also writes ``<name>_part<k>.glb`` for k = 1..N: the leaves in N runs of about equal
+    size, each part a whole scene (camera, plate) with its own animation, so that each stays within what Godot 3
+    animates at once (:data:`~leafusd.exchange.gltf_write.ENGINE_NODE_LIMIT` nodes). The summary's ``warnings``
+    say when a glTF animation would animate more.
     """
     from .exchange.layout import resolve_instancing
 
@@ -115,6 +121,8 @@ def export(
     out = Path(out_dir)
     steps = [f for f in exchange.formats() if f in chosen]
     outputs = [out / file for f in steps for file in f.files(names.name)]
+    parts = _split_parts(split, cfg.leaves)
+    outputs += [out / f"{names.name}_part{k + 1}.glb" for k in range(len(parts) if split else 0)]
     if package == "upm":
         from .exchange import upm
 
@@ -146,6 +154,12 @@ def export(
                 written.append(target)
                 if progress:
                     progress(n, len(steps))
+            if split:
+                from .exchange import gltf_write
+                for k, leaves in enumerate(parts):
+                    target = staging / f"{names.name}_part{k + 1}.glb"
+                    gltf_write.write_gltf(target, layout.part(leaves))
+                    written.append(target)
             if model is not None:
                 page = _viewer.write(staging, model)[0]
                 written += [page, staging / _viewer.ASSET_DIR]  # the page, and the folder of its assets
@@ -166,8 +180,24 @@ def export(
         finally:
             shutil.rmtree(staging, ignore_errors=True)
     files = [str(out / f.relative_to(staging)) for f in written]
+    warnings = []
+    if split or any(f.name in ("glb", "gltf") for f in steps):
+        from .exchange.gltf_write import engine_warnings
+        warnings = engine_warnings(max(len(p) for p in parts) if split else len(tracks.ids))
     return {"name": names.name, "folder": str(out), "files": files, "leaves": len(tracks.ids),
-            "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing, "tracks": tracks}
+            "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing, "warnings": warnings,
+            "tracks": tracks}
+
+
+def _split_parts(split: int | None, leaves: int) -> list:
+    """The leaf indices of each part of a split glTF export: ``split`` runs of about equal size."""
+    if split is None:
+        return []
+    if isinstance(split, bool) or not isinstance(split, int) or not 2 <= split <= max(2, leaves):
+        raise InputError(f"split: {split!r} parts; a split export writes from 2 to as many parts as there are "
+                         f"leaves ({leaves})", parameter="split")
+    import numpy as np
+    return np.array_split(np.arange(leaves), split)
 
 
 #: The hidden folder an export is built in, inside its target.

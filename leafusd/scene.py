@@ -44,9 +44,12 @@ Sides
 -----
 In ``sprite`` mode the card is rotated by theta about the view axis and resized by ``l1 / rest_l1`` and
 ``l2 / rest_l2``; its front and back swap wherever the sign of its own horizontal motion (the swing, without wind)
-changes between output frames, as in the paper. In ``tilt`` mode the card is not squashed across: it tilts about its
-principal axis by ``arccos(l2 / rest_l2)``, past 90° while its back is shown, so it turns over physically; the turn
-is spread over ``FLIP_FRAMES`` output frames so the angle never jumps.
+changes between output frames, as in the paper. The swap is a turn of the card about its long axis
+(:func:`sprite_turns`), so one transform carries it and engines show the side by back-face culling: the turn
+crosses edge-on halfway between the frames, and at every output frame the side facing the camera is the paper's.
+In ``tilt`` mode the card is not squashed across: it tilts about its principal axis by ``arccos(l2 / rest_l2)``,
+past 90° while its back is shown, so it turns over physically; the turn is spread over ``FLIP_FRAMES`` output
+frames so the angle never jumps.
 
 Wind
 ----
@@ -70,6 +73,12 @@ BLEND = 12  # capture frames cross-faded at a join (fewer for very short pattern
 #: Bytes of candidate windows the join search compares at once (a few such temporaries are alive together).
 JOIN_SEARCH_BYTES = 32 * 2**20
 FLIP_FRAMES = 5  # output frames over which a tilt-mode card turns over
+#: Output frames over which a sprite-mode card turns over, centred between the frames of the paper's swap. Over 1, so
+#: no key-to-key turn is half a revolution (which way a player turns would be undefined); under 2, so each frame keeps
+#: the paper's side even when swaps follow frame after frame. At 1.25 a frame's turn is at most 36 degrees off its
+#: side's 0 or 180 (:func:`sprite_turns`): with a view slanted less than 54 degrees off the card's axis (the
+#: default camera's frame corners are 36.6 degrees off its axis), the side facing the camera is the paper's.
+SPRITE_TURN_FRAMES = 1.25
 #: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
 #: the most it may hold: a scene over the budget is refused before any work, with the figure.
 BYTES_PER_LEAF_FRAME = 300
@@ -157,7 +166,7 @@ class Tracks:
     velocity : (L, F, 3) float64, m/s
     swing : (L, F) float64, the leaf's own horizontal velocity without wind, m/s (its sign picks the side)
     visible : (L, F) bool, appeared and not removed
-    front : (L, F) bool, the front sprite is shown (sprite mode; in tilt mode the side facing the camera)
+    front : (L, F) bool, the front faces the camera (sprite mode: the paper's side, which the card turns to show)
     """
 
     fps: float
@@ -673,7 +682,8 @@ def choose_sides(swing: np.ndarray, *, rng: np.random.Generator) -> tuple[np.nda
 def orient_sprite(values: np.ndarray, world_scale: np.ndarray, rest: np.ndarray, front: np.ndarray,
                   flips: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sprite mode: the card turns by theta about the view axis and is resized by ``l1 / rest_l1`` and
-    ``l2 / rest_l2``; the sides swap instantly, as chosen.
+    ``l2 / rest_l2``; the sides swap as chosen, each by a quick turn about the card's long axis
+    (:func:`sprite_turns`).
 
     Parameters
     ----------
@@ -698,7 +708,31 @@ def orient_sprite(values: np.ndarray, world_scale: np.ndarray, rest: np.ndarray,
     c = world_scale[:, None]
     cz = c * np.ones((1, values.shape[1]))
     scale = np.stack([c * values[..., 1] / rest[0], c * values[..., 2] / rest[1], cz], axis=-1)
-    return quat_z(values[..., 0]), scale, front
+    half = sprite_turns(front, flips) / 2.0
+    zero = np.zeros_like(half)
+    orientation = quat_mul(quat_z(values[..., 0]), np.stack([np.cos(half), np.sin(half), zero, zero], axis=-1))
+    return orientation, scale, front
+
+
+def sprite_turns(front: np.ndarray, flips: np.ndarray) -> np.ndarray:
+    """The sprite card's turn about its long axis, radians (L, F) float64: 0 while the front faces the camera, pi
+    while the back does, and each swap at frame f a ramp over ``SPRITE_TURN_FRAMES`` frames centred on f - 1/2.
+    With a ramp under 2 frames, the turn at a frame is off its side's 0 or pi by at most ``2 lag pi`` (``lag`` of a
+    half turn still to come from the swap at that frame, and ``lag`` already made of one at the next, ``lag = 1/2 -
+    1/(2 SPRITE_TURN_FRAMES)``, 0.1 at 1.25): the side facing the view axis at every frame is ``front``.
+
+    Parameters
+    ----------
+    front, flips : (L, F) bool
+        From :func:`choose_sides`.
+    """
+    side = (~front).astype(np.float64)  # 0 front, 1 back, in half turns
+    step = np.zeros_like(side)
+    step[:, 1:] = np.where(flips[:, 1:], np.diff(side, axis=1), 0.0)
+    ahead = np.zeros_like(step)  # the swap at the next frame, already under way
+    ahead[:, :-1] = step[:, 1:]
+    lag = 0.5 - 0.5 / SPRITE_TURN_FRAMES  # how much of a swap is still to come at its own frame
+    return np.pi * (side - lag * step + lag * ahead)
 
 
 def orient_tilt(values: np.ndarray, world_scale: np.ndarray, rest: np.ndarray, front: np.ndarray,

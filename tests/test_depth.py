@@ -52,9 +52,9 @@ def measures(path: Path, tracks) -> dict[int, dict[str, float]]:
     comp = Compositor(scene, SIZE)
     got: dict[int, dict[str, list]] = {}
     for card in scene.cards:
-        if not card.name.endswith("_front"):
+        if not card.name.endswith(("_front", "/0")):  # USD's front card, or the front primitive of a glTF leaf
             continue
-        i = tracks.ids.index(card.name.removesuffix("_front"))
+        i = tracks.ids.index(card.name.removesuffix("_front").removesuffix("/0"))
         corners = np.swapaxes(card.world @ np.c_[card.points, np.ones(4)].T, 1, 2)  # (F, 4, 4)
         screen, _ = comp.project(corners)
         centre_world, centre_screen = corners[:, :, :3].mean(axis=1), screen.mean(axis=1)

@@ -30,12 +30,11 @@ def write_toy(path: Path, layout: ExportLayout) -> None:
     world = [trs_matrices(tracks.position[i], layout.rotation_xyzw[i], tracks.exported_scale()[i])
              for i in range(len(tracks.ids))]
     cards = []
-    for i, (front, back) in enumerate(layout.side_masks()):
+    for i in range(len(tracks.ids)):  # both cards back to back: the leaf's turn shows one
         k = int(tracks.species[i])
-        for s, shown in enumerate((front, back)):
+        for s in range(2):
             cards.append({"size": [float(v) for v in tracks.card[k]], "texture": layout.textures[k][s],
-                          "turned": bool(s and not layout.sides_face_camera), "world": world[i].tolist(),
-                          "visible": shown.tolist()})
+                          "turned": bool(s), "world": world[i].tolist(), "visible": tracks.visible[i].tolist()})
     doc = {"name": layout.name, "fps": tracks.fps, "frames": tracks.frames, "cutoff": layout.cutoff,
            "camera": tracks.camera, "cards": cards}
     path.write_text(json.dumps(doc))

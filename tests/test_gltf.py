@@ -71,13 +71,9 @@ def read_glb(path: Path) -> tuple[dict, bytes]:
     return json.loads(data[20: 20 + jlen]), data[28 + jlen: 28 + jlen + blen]
 
 
-def side_shown(tracks, i: int, frame: float) -> tuple[bool, bool]:
-    """Which sides the model shows at a (fractional) frame: sides step at whole frames."""
-    f = int(np.floor(frame + 1e-9))
-    visible = bool(tracks.visible[i, f])
-    if tracks.mode == "sprite":
-        return visible and bool(tracks.front[i, f]), visible and not bool(tracks.front[i, f])
-    return visible, visible
+def faces_camera(tracks, world: np.ndarray) -> bool:
+    """The card's front (local +Z, the front primitive's side) faces the camera: what back-face culling shows."""
+    return float(world[:3, 2] @ (np.asarray(tracks.camera["position"]) - world[:3, 3])) > 0
 
 
 # ---------------------------------------------------------------------------------------------- the validator
@@ -114,14 +110,21 @@ def test_layout_names_metadata_and_materials(scenes):
     assert names[:5] == ["World", "Camera", "Background", "plate", "Leaves"]
     leaves = doc["nodes"][names.index("Leaves")]["children"]
     assert [doc["nodes"][k]["name"] for k in leaves] == tracks.ids
+    species = [m["name"] for m in doc["meshes"]]
+    records = doc["scenes"][0]["extras"]["leafusd"].pop("leaves")
     for i, k in enumerate(leaves):
         node = doc["nodes"][k]
-        meta = node["extras"]["leafusd"]
+        meta = node["extras"]  # flat scalars: importers copy them, and assimp aborts on nested ones
         assert meta == {"layer": int(tracks.layer[i]), "depthCoefficient": pytest.approx(tracks.coefficient[i]),
-                        "species": meta["species"], "appearFrame": int(tracks.appear[i]),
-                        "patterns": tracks.patterns[i]}
-        assert [doc["nodes"][c]["name"] for c in node["children"]] == [f"{tracks.ids[i]}_front",
-                                                                        f"{tracks.ids[i]}_back"]
+                        "species": species[node["mesh"]], "appearFrame": int(tracks.appear[i])}
+        assert records[i] == {"id": tracks.ids[i], **meta, "patterns": tracks.patterns[i]}
+        assert "children" not in node  # one node per leaf: the mesh holds both sides
+        mesh = doc["meshes"][node["mesh"]]
+        assert [doc["materials"][p["material"]]["name"] for p in mesh["primitives"]] == [
+            f"{mesh['name']}_front", f"{mesh['name']}_back"]
+    channels = doc["animations"][0]["channels"]
+    assert len(channels) == 3 * len(leaves) and {c["target"]["node"] for c in channels} == set(leaves)
+    assert all(s.get("interpolation", "LINEAR") == "LINEAR" for s in doc["animations"][0]["samplers"])
     extras = doc["scenes"][0]["extras"]["leafusd"]
     assert extras == {"name": "autumn_street", "mode": "sprite", "fps": 30.0, "frames": tracks.frames,
                       "background": "textures/background.png"}
@@ -193,26 +196,25 @@ def test_trimesh_reads_the_scene_graph(scenes):
     folder, tracks = scenes["autumn_street"]
     scene = trimesh.load(folder / "autumn_street.glb", force="scene")
     nodes = set(scene.graph.nodes)
-    assert set(tracks.ids) <= nodes and {f"{leaf}_front" for leaf in tracks.ids} <= nodes
+    assert set(tracks.ids) <= nodes
     doc, _ = read_glb(folder / "autumn_street.glb")
-    assert set(scene.geometry) == {m["name"] for m in doc["meshes"]} and "plate" in scene.geometry
+    assert len(scene.geometry) == sum(len(m["primitives"]) for m in doc["meshes"])
     assert all(g.vertices.shape == (4, 3) and len(g.faces) == 2 for g in scene.geometry.values())
 
 
 # ---------------------------------------------------------------------------------------------- the loaders
 def check_loader(tracks, nodes: dict, times: list[float]) -> int:
-    """Every leaf's world matrix against the model, and its sides' scales (0 or 1) against the model's sides."""
+    """Every leaf's world matrix against the model, and the side it turns to the camera at whole frames."""
     scale = tracks.exported_scale()
     checked = 0
     for i, leaf in enumerate(tracks.ids):
         for k, t in enumerate(times):
             frame = round(t * tracks.fps, 9)
             got = np.array(nodes[leaf][k]).reshape(4, 4)
-            assert_close(got, model_matrix(tracks, i, frame, scale), metres=1e-5, radians=1e-4)
-            for side, shown in zip(("front", "back"), side_shown(tracks, i, frame), strict=True):
-                world = np.array(nodes[f"{leaf}_{side}"][k]).reshape(4, 4)
-                factor = np.linalg.norm(world[:3, :3]) / max(np.linalg.norm(got[:3, :3]), 1e-12)
-                assert factor == pytest.approx(1.0 if shown and scale[i, int(frame)].any() else 0.0, abs=1e-6)
+            want = model_matrix(tracks, i, frame, scale)
+            assert_close(got, want, metres=1e-5, radians=1e-4)
+            if frame.is_integer() and scale[i, int(frame)].any():
+                assert faces_camera(tracks, got) == faces_camera(tracks, want)
             checked += 1
     return checked
 
@@ -224,7 +226,7 @@ def test_tinygltf_agrees_with_the_model(scenes, tinygltf, scene, suffix):
     times = [f / tracks.fps for f in FRAMES]
     data = sample_tinygltf(tinygltf, folder / f"{scene}.{suffix}", times)
     assert check_loader(tracks, data["nodes"], times) == len(tracks.ids) * len(times)
-    assert data["meshes"]["plate" if scene == "autumn_street" else f"{tracks.ids[0]}_front"]
+    assert data["meshes"]["plate" if scene == "autumn_street" else tracks.ids[0]]
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -237,7 +239,7 @@ def test_threejs_agrees_with_the_model(scenes, scene):
     data = json.loads(r.stdout)
     assert check_loader(tracks, data["nodes"], times) == len(tracks.ids) * len(times)
     assert data["animations"][0]["tracks"] >= 3 * len(tracks.ids)
-    front = data["materials"][f"{tracks.ids[0]}_front"]
+    front = next(m for m in data["materials"].values() if m["name"].endswith("_front"))
     assert front["alphaTest"] == ALPHA_CUTOFF and front["map"]["png"] and front["type"] == "MeshBasicMaterial"
     camera = data["cameras"][0]
     if tracks.layer_mode == "flat":  # an orthographic camera framing the nearest layer's frame
@@ -301,3 +303,38 @@ def test_cli_exports_gltf_and_refuses_an_unknown_format(tmp_path):
     assert r.returncode == 2 and "fbx" in r.stderr and "glb" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("export", str(PATTERNS), "-o", str(tmp_path), *small, "--format", "gltf")
     assert r.returncode == 2 and "--force" in r.stderr and "cherry_blossom.bin" in r.stderr
+
+
+# ---------------------------------------------------------------------------------------------- engine limits
+def test_a_split_export_writes_parts_that_share_the_leaves_out(tmp_path):
+    patterns = jsonio.read(PATTERNS, "leafusd.patterns")
+    cfg = scenefile.load_scene(SAMPLES / "scenes" / "cherry_blossom.toml", leaves=7, duration=0.3)
+    summary = export.export(patterns, cfg, tmp_path, formats=["glb"], split=3)
+    tracks = summary["tracks"]
+    assert summary["warnings"] == []
+    seen = []
+    for k in (1, 2, 3):
+        doc, _ = read_glb(tmp_path / f"cherry_blossom_part{k}.glb")
+        leaves = [n["name"] for n in doc["nodes"] if n.get("name", "").startswith("leaf_")]
+        assert len(doc["animations"]) == 1 and len(doc["animations"][0]["channels"]) == 3 * len(leaves)
+        assert [r["id"] for r in doc["scenes"][0]["extras"]["leafusd"]["leaves"]] == leaves
+        seen += leaves
+    assert seen == tracks.ids  # every leaf once, in order, in runs of 3, 2 and 2
+    with pytest.raises(InputError, match="split: 1 parts"):
+        export.export(patterns, cfg, tmp_path / "x", formats=["glb"], split=1)
+
+
+def test_an_animation_past_godot_3s_node_limit_is_warned_of():
+    assert gltf_write.engine_warnings(gltf_write.ENGINE_NODE_LIMIT) == []
+    (warning,) = gltf_write.engine_warnings(2049)
+    assert "2049 leaf nodes" in warning and "at most 1024" in warning and "--split 3" in warning
+
+
+def test_the_cli_prints_the_warning_and_takes_split(tmp_path):
+    small = ("--scene", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "--leaves", "1030", "--duration", "0.1")
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "a"), *small, "--format", "glb")
+    assert r.returncode == 0 and "warning: the glTF animation moves 1030 leaf nodes" in r.stderr, r.stderr
+    r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "b"), *small, "--format", "glb", "--split", "2")
+    assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+    assert sorted(p.name for p in (tmp_path / "b").glob("*.glb")) == [
+        "cherry_blossom.glb", "cherry_blossom_part1.glb", "cherry_blossom_part2.glb"]

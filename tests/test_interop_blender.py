@@ -55,13 +55,12 @@ def test_blender_sees_the_scene_models_leaves(blender, exported, tmp_path, suffi
             want = C @ model_matrix(tracks, i, f, scale, steps=True)
             assert_close(got, want, metres=1e-5, radians=1e-4)
             checked += 1
-        # sides: Blender shows the front card and scales the back one to nothing, or the other way round
+        # sides: both cards, back to back, carry the leaf's own transform; its turn shows one to the camera
         for f in FRAMES:
-            if float(f).is_integer() and tracks.visible[i, int(f)]:
-                front = np.array(data["objects"][f"{leaf}_front"]["frames"][f"{f:g}"]["world_scale"])
-                back = np.array(data["objects"][f"{leaf}_back"]["frames"][f"{f:g}"]["world_scale"])
-                shown, hidden = (front, back) if tracks.front[i, int(f)] else (back, front)
-                assert shown.min() > 1e-3 and np.abs(hidden).max() < 1e-9
+            leaf_scale = np.array(obj["frames"][f"{f:g}"]["world_scale"])
+            for side in ("front", "back"):
+                card = np.array(data["objects"][f"{leaf}_{side}"]["frames"][f"{f:g}"]["world_scale"])
+                np.testing.assert_allclose(card, leaf_scale, atol=1e-6)
     assert checked == len(names) * len(FRAMES)
 
 
@@ -81,31 +80,25 @@ def test_blender_plays_the_gltf(blender, exported, tmp_path, suffix):
             assert_close(got, want, metres=1e-5, radians=1e-4)
             if float(f).is_integer():
                 assert_close(got, C @ model_matrix(tracks, i, f, scale) @ C.T, metres=1e-5, radians=1e-4)
-            whole = int(f)
-            shows = (tracks.visible[i, whole] and tracks.front[i, whole], tracks.visible[i, whole]
-                     and not tracks.front[i, whole])
-            for side, shown in zip(("front", "back"), shows, strict=True):
-                world = np.array(data["objects"][f"{leaf}_{side}"]["frames"][f"{f:g}"]["world_scale"])
-                leaf_scale = np.array(data["objects"][leaf]["frames"][f"{f:g}"]["world_scale"])
-                # a side shown has its leaf's scale (its own is 1); a side hidden has none
-                np.testing.assert_allclose(world, leaf_scale if shown else 0.0, atol=1e-6)
-                assert not shown or world.min() > 1e-3
+            # one object per leaf, both sides in its mesh: its matrix (above) carries the turn that shows a side
+            assert f"{leaf}_front" not in data["objects"]
 
 
 def test_blender_sees_the_pointinstancer(blender, exported, tmp_path):
     out, _, tracks = exported
     data = dump(blender, out / "inst" / "autumn_street.usdc", tmp_path / "i.json", "--instances")
     for f in (0.0, 20.0, 41.0):
-        rows = data["instances"][f"{f:g}"]
+        # each point instances its prototype: the species' Xform (an empty) and its two card meshes
+        rows = [r for r in data["instances"][f"{f:g}"] if r["data"] is not None]
         shown = np.flatnonzero(tracks.visible[:, int(f)])
-        assert sorted(r["point_index"] for r in rows) == shown.tolist()  # invisibleIds are not drawn
+        # invisibleIds are not drawn; each point draws its prototype's two cards, back to back
+        assert sorted(r["point_index"] for r in rows) == sorted(2 * shown.tolist())
         for r in rows:
             i = r["point_index"]
             want = C @ model_matrix(tracks, i, f, tracks.scale)
             # PointInstancer orientations are half precision (quath): about 2e-3 rad
             assert_close(np.array(r["matrix_world"]), want, metres=1e-5, radians=2.5e-3)
-            side = "front" if tracks.front[i, int(f)] else "back"
-            assert r["name"].endswith(side)
+        assert sorted(r["name"].rsplit("_", 1)[1] for r in rows) == ["back"] * len(shown) + ["front"] * len(shown)
 
 
 def test_dump_refuses_a_missing_leaf(blender, exported, tmp_path):

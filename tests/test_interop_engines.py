@@ -122,14 +122,21 @@ def shown_sides(nodes: dict, leaf: str, k: int, camera) -> tuple[bool, bool]:
     return front, not front
 
 
+def model_sides(tracks, i: int, f: int) -> tuple[bool, bool]:
+    """The sides the file shows of leaf i at frame f: none while hidden, else the one its card turns to the camera
+    (in sprite mode the paper's side, except where a swap's turn and the view's slant together pass 90 degrees)."""
+    if not tracks.visible[i, f]:
+        return False, False
+    front = facing_camera(model_matrix(tracks, i, f, tracks.exported_scale()), tracks.camera["position"])
+    return front, not front
+
+
 def wrong_sides(tracks, nodes: dict, frames) -> int:
-    """Samples where a loader shows another side than the model (the side chosen, where the leaf is visible)."""
+    """Samples where a loader shows another side than the file."""
     wrong = 0
     for i, leaf in enumerate(tracks.ids):
         for k, f in enumerate(frames):
-            visible = bool(tracks.visible[i, f])
-            want = (visible and bool(tracks.front[i, f]), visible and not bool(tracks.front[i, f]))
-            wrong += shown_sides(nodes, leaf, k, tracks.camera["position"]) != want
+            wrong += shown_sides(nodes, leaf, k, tracks.camera["position"]) != model_sides(tracks, i, f)
     return wrong
 
 
@@ -168,8 +175,6 @@ def test_godot_shows_the_files_side_at_every_frame(small, tmp_path, record_prope
     assert wrong == 0, f"{wrong} of {len(tracks.ids) * len(frames)} samples show the other side"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23: the export animates each leaf and its two side nodes, 3,000 nodes "
-                                       "for 1,000 leaves, past Godot 3's 1,024")
 def test_godot_moves_every_leaf_of_a_thousand(big, tmp_path, record_property):
     folder, tracks = big
     frames = [0, 5, 14]
@@ -180,7 +185,8 @@ def test_godot_moves_every_leaf_of_a_thousand(big, tmp_path, record_property):
     assert within(figures, GODOT), figures
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23: .glb textures import with repeat on (Godot 3.2 ignores samplers)")
+@pytest.mark.xfail(strict=True, reason="Godot 3.2 imports a .glb's embedded textures with repeat on: its glTF importer "
+                                       "has no samplers, so no file can ask for clamp")
 def test_godot_reads_the_leaf_materials_as_written(small, tmp_path):
     folder, tracks = small
     run = engines.godot_sample(folder / "autumn_street.glb", [0.0], tmp_path)
@@ -275,10 +281,9 @@ def test_assimp_reads_every_channel_and_key(small, tmp_path):
         np.testing.assert_allclose(ch["position"], tracks.position[i], atol=1.5e-6)
         np.testing.assert_allclose(ch["scaling"], tracks.exported_scale()[i], atol=1.5e-6)
         np.testing.assert_allclose(ch["position_times"] / dump.ticks_per_second, tracks.times, atol=1e-6)
+    check_dump(dump, doc)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23: nested extras abort assimp's SceneCombiner, and side nodes with a "
-                                       "zero rest scale get a non-unit filler quaternion")
 @pytest.mark.parametrize("fmt,suffix", [("assbin", "assbin"), ("glb2", "glb")])
 def test_assimp_exports_and_reads_back_the_same_animation(small, tmp_path, fmt, suffix):
     folder, _ = small

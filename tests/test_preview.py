@@ -124,8 +124,8 @@ def glb_json(path: Path) -> dict:
 
 
 def leaf_layers(path: Path) -> dict[str, int]:
-    return {n["name"]: n["extras"]["leafusd"]["layer"] for n in glb_json(path)["nodes"]
-            if "leafusd" in n.get("extras", {}) and "layer" in n["extras"]["leafusd"]}
+    return {n["name"]: n["extras"]["layer"] for n in glb_json(path)["nodes"]  # a leaf node's flat extras
+            if "layer" in n.get("extras", {})}
 
 
 @pytest.fixture(scope="module")
@@ -222,7 +222,7 @@ def leaves_only(scene: RenderScene, keep=lambda card: True) -> RenderScene:
 
 
 def leaf_of(card: Card) -> str:
-    return card.name.rsplit("_", 1)[0]
+    return card.name.split("/")[0]  # a leaf's front and back are its mesh's primitives, "<leaf>/0" and "<leaf>/1"
 
 
 def shot(run, name: str) -> np.ndarray:
@@ -348,18 +348,22 @@ def test_orbit_moves_away_from_the_shot_and_back(run):
 
 
 def usd_sides(usdc: Path, leaves: list[str], frames: list[int]) -> dict[tuple[str, int], str | None]:
-    """The side the USD stage shows of each leaf at each frame (pxr's ComputeVisibility), or None (hidden)."""
+    """The side the USD stage shows of each leaf at each frame, or None (hidden): its cards are back to back and
+    single-sided, so the side is the one its world transform (pxr) turns to the stage's camera."""
     from pxr import Usd, UsdGeom
 
     stage = Usd.Stage.Open(str(usdc))
+    camera = np.array(UsdGeom.Xformable(stage.GetPrimAtPath("/World/Camera")).ComputeLocalToWorldTransform(0))
+    eye = camera[3, :3]
     out = {}
     for leaf in leaves:
-        prims = {s: UsdGeom.Imageable(stage.GetPrimAtPath(f"/World/Leaves/{leaf}/{leaf}_{s}")) for s in ("front",
-                                                                                                         "back")}
+        prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
         for f in frames:
-            shown = [s for s, p in prims.items() if p.ComputeVisibility(f) != UsdGeom.Tokens.invisible]
-            assert len(shown) <= 1, (leaf, f, shown)
-            out[leaf, f] = shown[0] if shown else None
+            if UsdGeom.Imageable(prim).ComputeVisibility(f) == UsdGeom.Tokens.invisible:
+                out[leaf, f] = None
+                continue
+            m = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(f))  # row vectors
+            out[leaf, f] = "front" if float(m[2, :3] @ (eye - m[3, :3])) > 0 else "back"
     return out
 
 
@@ -378,10 +382,11 @@ def test_the_tint_matches_the_usd_stages_sides(run):
         # an id image: each leaf's card drawn in its own flat colour, wherever its file puts it at f
         cards = []
         for n, leaf in enumerate(leaves, 1):
-            alive = [c for c in by_leaf[leaf] if c.visible[f] and abs(np.linalg.det(c.world[f][:3, :3])) > 1e-18]
+            # hidden: at most 1e-5 across (a key time rounded down in float32 leaves a leaf appearing at the next
+            # frame a few 1e-6 of its size, as the other loaders' tests allow)
+            alive = [c for c in by_leaf[leaf] if c.visible[f] and abs(np.linalg.det(c.world[f][:3, :3])) > 1e-15]
             assert bool(alive) == (sides[leaf, f] is not None), (leaf, f)  # the .glb and the .usdc agree on hiding
-            if alive:
-                c = alive[0]
+            for c in alive:  # both cards, back to back: the one facing the camera is drawn
                 tex = c.texture.copy()
                 tex[..., :3] = (n & 255, n >> 8, 77)
                 cards.append(Card(c.name, c.points, c.uv, c.faces, tex, c.cutoff, c.world, c.visible))

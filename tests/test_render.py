@@ -117,10 +117,10 @@ def test_numpy_gltf_sampler_agrees_with_tinygltf(samples, tinygltf):
         rs = render.read_scene(path)
         data = sample_tinygltf(tinygltf, path, np.arange(rs.frames) / rs.fps)
         checked = 0
-        for card in rs.cards:
-            if card.name in data["nodes"]:
-                np.testing.assert_allclose(card.world, np.array(data["nodes"][card.name]).reshape(-1, 4, 4),
-                                           atol=1e-6)
+        for card in rs.cards:  # a leaf's two cards are its mesh's primitives, "<leaf>/0" and "<leaf>/1"
+            node = card.name.split("/")[0]
+            if node in data["nodes"]:
+                np.testing.assert_allclose(card.world, np.array(data["nodes"][node]).reshape(-1, 4, 4), atol=1e-6)
                 checked += 1
         assert checked == len(rs.cards)
 

@@ -182,11 +182,40 @@ def test_petals_fall_at_their_coefficient(patterns):
     np.testing.assert_allclose(ratio[np.abs(leaves.velocity[..., 1][fly]) > 1e-9], 0.6)
 
 
+def theta_only(sprite) -> np.ndarray:
+    """A sprite-mode leaf's rotation by theta about the view axis, without its turn about the long axis."""
+    qx = scene.sprite_turns(sprite.front, flips_of(sprite.front)) / 2
+    zero = np.zeros_like(qx)
+    turn = np.stack([np.cos(qx), -np.sin(qx), zero, zero], axis=-1)  # the inverse of the turn
+    return scene.quat_mul(sprite.orientation, turn)
+
+
+def flips_of(front: np.ndarray) -> np.ndarray:
+    flips = np.zeros(front.shape, dtype=bool)
+    flips[:, 1:] = front[:, 1:] != front[:, :-1]
+    return flips
+
+
+def test_sprite_swaps_are_turns_that_show_the_papers_side_at_every_frame(patterns):
+    _, t = tracks(patterns, leaves=60, duration=4.0)
+    q = theta_only(t)
+    np.testing.assert_allclose(q[..., 1:3], 0.0, atol=1e-12)  # what is left is theta about the view axis alone
+    normal_z = 1 - 2 * (t.orientation[..., 1] ** 2 + t.orientation[..., 2] ** 2)
+    np.testing.assert_array_equal(normal_z > 0, t.front)  # the front faces the view axis where the paper shows it
+    lag = 0.5 - 0.5 / scene.SPRITE_TURN_FRAMES
+    assert np.abs(normal_z).min() >= np.cos(2 * lag * np.pi) - 1e-12  # never nearer edge-on than two lags
+    # from key to key the card turns well short of half a revolution (a quaternion dot far from 0 next to float32's
+    # rounding, 1e-7), so every player's slerp or nlerp turns it the same way
+    dots = np.abs(np.einsum("lfk,lfk->lf", t.orientation[:, 1:], t.orientation[:, :-1]))
+    assert dots.min() > 1e-3
+    assert flips_of(t.front).sum() > 20
+
+
 def test_tilt_mode_turns_over_without_jumps(patterns):
     _, flat = tracks(patterns, leaves=40, duration=5.0)
     _, t = tracks(patterns, leaves=40, duration=5.0, mode="tilt")
     # tilt = the rotation left after undoing theta about the view axis (the same draws in both modes)
-    qz = flat.orientation * np.array([1, -1, -1, -1])  # conjugate of the sprite-mode rotation
+    qz = theta_only(flat) * np.array([1, -1, -1, -1])  # conjugate of theta about the view axis
     qx = scene.quat_mul(qz, t.orientation)
     np.testing.assert_allclose(qx[..., 2:], 0.0, atol=1e-12)  # only a rotation about the card's long axis
     tilt = np.degrees(2 * np.arctan2(qx[..., 1], qx[..., 0]))
@@ -495,7 +524,7 @@ def test_a_negative_seed_is_refused(tmp_path):
 def test_tilt_turn_overs_complete_even_at_the_start(patterns):
     _, flat = tracks(patterns, leaves=60, duration=3.0)
     _, t = tracks(patterns, leaves=60, duration=3.0, mode="tilt")
-    qx = scene.quat_mul(flat.orientation * np.array([1, -1, -1, -1]), t.orientation)
+    qx = scene.quat_mul(theta_only(flat) * np.array([1, -1, -1, -1]), t.orientation)
     tilt = 2 * np.arctan2(qx[..., 1], qx[..., 0])
     lean = np.arccos(np.clip(flat.scale[..., 1] / flat.world_scale[:, None], 0, 1))
     target = np.where(flat.front, lean, np.pi - lean)  # the side each frame shows, squarely

@@ -110,29 +110,34 @@ def test_fractional_time_codes_interpolate_between_frames(exported):
         np.testing.assert_allclose(got[i, 0, 3, :3], mid, atol=2e-6)
 
 
-def test_sides_and_appearance_are_time_sampled_visibility(exported):
+def test_appearance_is_time_sampled_visibility_and_the_leaf_turns_its_side_to_the_camera(exported):
     out, summary = exported
     tracks = summary["tracks"]
     stage = Usd.Stage.Open(str(out / "autumn_street.usdc"))
+    cache = UsdGeom.XformCache()
     for i, leaf in enumerate(tracks.ids):
         prim = stage.GetPrimAtPath(f"/World/Leaves/{leaf}")
-        front = UsdGeom.Imageable(stage.GetPrimAtPath(f"/World/Leaves/{leaf}/{leaf}_front"))
-        back = UsdGeom.Imageable(stage.GetPrimAtPath(f"/World/Leaves/{leaf}/{leaf}_back"))
+        front = stage.GetPrimAtPath(f"/World/Leaves/{leaf}/{leaf}_front")
+        back = stage.GetPrimAtPath(f"/World/Leaves/{leaf}/{leaf}_back")
+        for card, z in ((front, 1.0), (back, -1.0)):  # back to back, single-sided, not animated
+            mesh = UsdGeom.Mesh(card)
+            assert not mesh.GetDoubleSidedAttr().Get() and list(mesh.GetNormalsAttr().Get()[0]) == [0, 0, z]
+            assert not UsdGeom.Imageable(card).GetVisibilityAttr().GetNumTimeSamples()
+            assert not UsdGeom.Xformable(card).GetOrderedXformOps()
         for f in range(0, tracks.frames, 7):
             leaf_vis = UsdGeom.Imageable(prim).ComputeVisibility(f) != UsdGeom.Tokens.invisible
             assert leaf_vis == tracks.visible[i, f]
-            if tracks.visible[i, f]:
-                assert (front.ComputeVisibility(f) != UsdGeom.Tokens.invisible) == tracks.front[i, f]
-                assert (back.ComputeVisibility(f) != UsdGeom.Tokens.invisible) == (not tracks.front[i, f])
+            cache.SetTime(Usd.TimeCode(f))
+            world = np.array(cache.GetLocalToWorldTransform(prim)).T
+            if tracks.visible[i, f]:  # the paper's side faces the view axis
+                assert (world[2, 2] > 0) == tracks.front[i, f]
+            else:  # a hidden leaf is also scaled to nothing, for Blender, which ignores visibility
+                np.testing.assert_array_equal(world[:3, :3], 0.0)
         assert prim.GetAttribute("leafusd:layer").Get() == tracks.layer[i]
         assert prim.GetAttribute("leafusd:depthCoefficient").Get() == pytest.approx(tracks.coefficient[i])
         assert prim.GetAttribute("leafusd:appearFrame").Get() == tracks.appear[i]
         assert list(prim.GetAttribute("leafusd:patterns").Get()) == tracks.patterns[i]
         assert prim.GetAttribute("leafusd:species").Get().startswith("maple")
-        # the same, as scales that Blender reads: a hidden leaf or side is scaled to nothing
-        for f in range(0, tracks.frames, 7):
-            side = np.array(UsdGeom.Xformable(front.GetPrim()).GetLocalTransformation(f))[0, 0]
-            assert side == (1.0 if tracks.front[i, f] else 0.0)
 
 
 def test_cards_have_uvs_normals_extents_and_cutout_materials(exported):
@@ -198,8 +203,7 @@ def test_pointinstancer_form(tmp_path):
         assert np.degrees(2 * np.arccos(np.clip(dots, 0, 1))).max() < 0.1  # half precision
         hidden = set(inst.GetInvisibleIdsAttr().Get(f))
         assert hidden == set(np.flatnonzero(~tracks.visible[:, f]))
-        side = np.array(inst.GetProtoIndicesAttr().Get(f)) % 2
-        np.testing.assert_array_equal(side == 0, tracks.front[:, f])
+        np.testing.assert_array_equal(inst.GetProtoIndicesAttr().Get(f), tracks.species)  # both sides in each
         assert np.array(inst.GetVelocitiesAttr().Get(f)).shape == (50, 3)
     # the instance world transforms agree with the scene model (invisible instances are left out)
     xf = inst.ComputeInstanceTransformsAtTime(Usd.TimeCode(17), Usd.TimeCode(17))

@@ -11,18 +11,21 @@ glTF is Y-up in metres, as the scene is; output frame f is at time f / fps.
 - ``World`` (the scene's one root) with children ``Camera`` (a perspective camera at the scene camera, looking
   along -Z; orthographic, ``xmag``/``ymag`` the frame's half width and height, with flat layers), ``Background``
   (translated; child ``plate``, the plate's card, when the scene has one) and ``Leaves``.
-- ``Leaves/leaf_NNNN``: one node per leaf with ``extras.leafusd`` = ``layer``, ``depthCoefficient`` (c_k, the
-  layer's screen-space coefficient),
-  ``species``, ``appearFrame``, ``patterns``; children ``leaf_NNNN_front`` and ``leaf_NNNN_back``, single-sided
-  card meshes (in sprite mode both face the camera; in tilt mode they are back to back and the card turns over).
+- ``Leaves/leaf_NNNN``: one node per leaf, the only animated nodes (one per leaf: Godot 3 plays at most
+  ``ENGINE_NODE_LIMIT`` animated nodes in one animation), with the species' card mesh: two primitives back to
+  back, the front facing +Z and the back -Z, each single-sided with its own material, so back-face culling shows
+  the side the leaf turns to the camera. ``extras`` are flat scalars (``layer``, ``depthCoefficient`` (c_k, the
+  layer's screen-space coefficient), ``species``, ``appearFrame``): importers copy them into their own metadata,
+  and assimp aborts on nested ones.
 - One animation: translation, rotation and scale of every leaf at every output frame, LINEAR, on one shared time
-  accessor; the leaf's scale is zero while it is hidden, as in the USD stage. Each side node has a STEP scale
-  channel of 0 or 1: it shows while the leaf is visible and that side is the one shown. A side that never
-  changes has no channel.
+  accessor; the leaf's scale is zero while it is hidden, as in the USD stage. There is no STEP channel: engines
+  that resample animations (Godot 3 bakes every channel into linear keys) would switch a step late.
 - Materials: ``KHR_materials_unlit``, the sprite as ``baseColorTexture``, ``alphaMode`` MASK with
   ``alphaCutoff`` the layout's cut-off (``layout.ALPHA_CUTOFF``, the USD materials' ``opacityThreshold``); the
-  plate is OPAQUE.
-- The scene's ``extras.leafusd`` holds ``name``, ``mode``, ``fps``, ``frames`` and ``background``.
+  plate is OPAQUE. For an engine that ignores unlit, the PBR fallback is metallic 0 and roughness 1: the
+  texture's colour under the engine's light.
+- The scene's ``extras.leafusd`` holds ``name``, ``mode``, ``fps``, ``frames``, ``background`` and ``leaves``:
+  each leaf's full record (``id``, ``species``, ``layer``, ``depthCoefficient``, ``appearFrame``, ``patterns``).
 
 A .glb embeds its textures; a .gltf has ``<name>.bin`` beside it and names the textures by relative URI
 (``textures/…``, the files that the USD stages use too).
@@ -47,6 +50,19 @@ except ImportError:  # pragma: no cover - pygltflib is a dependency
 
 TYPES = {1: gl.SCALAR, 2: gl.VEC2, 3: gl.VEC3, 4: gl.VEC4}
 UNLIT = "KHR_materials_unlit"
+#: The most animated nodes Godot 3's AnimationPlayer applies a frame (``NODE_CACHE_UPDATE_MAX`` in every Godot 3
+#: release); the rest stay at rest. An export that animates more says so (:func:`engine_warnings`).
+ENGINE_NODE_LIMIT = 1024
+
+
+def engine_warnings(leaves: int) -> list[str]:
+    """What an engine will not play right in a glTF animation of ``leaves`` animated leaf nodes."""
+    if leaves <= ENGINE_NODE_LIMIT:
+        return []
+    parts = -(-leaves // ENGINE_NODE_LIMIT)
+    return [f"the glTF animation moves {leaves} leaf nodes; Godot 3 plays at most {ENGINE_NODE_LIMIT} animated nodes "
+            f"in one animation and leaves the rest still: split the export into {parts} or more .glb parts "
+            f"(--split {parts}), or use USD's PointInstancer for tens of thousands of leaves"]
 
 
 class _Blob:
@@ -115,6 +131,16 @@ def _continuous(quats: np.ndarray) -> np.ndarray:
     return q
 
 
+def _leaf_record(tracks, i: int, species: str, *, patterns: bool = True) -> dict:
+    """Leaf ``i``'s metadata: flat scalars (a node's extras), and with ``patterns`` the patterns it plays too (the
+    scene's record of every leaf)."""
+    record = {"layer": int(tracks.layer[i]), "depthCoefficient": _short(tracks.coefficient[i])[0], "species": species,
+              "appearFrame": int(tracks.appear[i])}
+    if patterns:
+        record["patterns"] = list(tracks.patterns[i])
+    return record
+
+
 def _material(doc: gl.GLTF2, name: str, texture: int, *, cutoff: float | None) -> int:
     """An unlit material of ``texture``: a MASK cut-out at ``cutoff``, or OPAQUE when it is None."""
     doc.materials.append(gl.Material(
@@ -161,7 +187,7 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
     files = [f for pair in textures for f in pair] + ([background[0]] if background else [])
     tex = _textures(doc, blob, folder, files, embed=embed)
 
-    # geometry: one card mesh per species and side, and the plate
+    # geometry: one card mesh per species (front and back primitives, back to back), and the plate
     cards = [card for k in range(len(species)) for card in layout.side_cards(k)]
     if background:
         centre, w, h = tracks.background_card(background[1])
@@ -176,18 +202,22 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
     iview = blob.view(np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16).tobytes(), target=gl.ELEMENT_ARRAY_BUFFER)
     indices = _accessor(doc, iview, 0, np.array([0, 1, 2, 0, 2, 3], dtype=np.uint16), bounds=False,
                         component=gl.UNSIGNED_SHORT)
+    primitives = []
     for m, block in enumerate(vertex):
         attrs = [_accessor(doc, views[j], m * a.nbytes, a, bounds=j == 0) for j, a in enumerate(block)]
         if m < 2 * len(species):
-            mesh_name = f"{species[m // 2]}_{('front', 'back')[m % 2]}"
-            material = _material(doc, mesh_name, tex[m], cutoff=layout.cutoff)
+            material = _material(doc, f"{species[m // 2]}_{('front', 'back')[m % 2]}", tex[m], cutoff=layout.cutoff)
         else:
-            mesh_name, material = "plate", _material(doc, "background", tex[-1], cutoff=None)
-        doc.meshes.append(gl.Mesh(name=mesh_name, primitives=[gl.Primitive(
-            attributes=gl.Attributes(POSITION=attrs[0], NORMAL=attrs[1], TEXCOORD_0=attrs[2]),
-            indices=indices, material=material)]))
+            material = _material(doc, "background", tex[-1], cutoff=None)
+        primitives.append(gl.Primitive(attributes=gl.Attributes(POSITION=attrs[0], NORMAL=attrs[1],
+                                                                TEXCOORD_0=attrs[2]), indices=indices,
+                                       material=material))
+    for k, sp in enumerate(species):
+        doc.meshes.append(gl.Mesh(name=sp, primitives=primitives[2 * k: 2 * k + 2]))
+    if background:
+        doc.meshes.append(gl.Mesh(name="plate", primitives=[primitives[-1]]))
 
-    # nodes: World, Camera, Background (+ plate), Leaves, then each leaf and its two sides
+    # nodes: World, Camera, Background (+ plate), Leaves, then each leaf
     cam = tracks.camera
     if layout.orthographic:  # xmag and ymag are the half width and half height of the frame
         half = float(cam["half_height"])
@@ -214,67 +244,31 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
     rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
     scale = tracks.exported_scale().astype(np.float32)
     times = key_times(frames, tracks.fps)
-    # the side keys: one input per leaf (frame 0 and each frame where either side changes) and a 0/1 VEC3
-    # output per side; a side that always shows has no channel. Outputs are shared: a value sequence (say
-    # 1, 0, 1, 0, ... over 59 keys) is stored once, with one accessor, for every side that plays it
-    side_keys = []  # per leaf: None, or (key times, [output key or None for front and back])
-    outputs: dict[bytes, np.ndarray] = {}
-    for front, back in layout.side_masks():
-        change = np.flatnonzero(np.r_[True, (front[1:] != front[:-1]) | (back[1:] != back[:-1])])
-        keys = []
-        for shown in (front, back):
-            if change.size == 1 and shown[0]:
-                keys.append(None)
-                continue
-            values = np.repeat(shown[change].astype(np.float32)[:, None], 3, axis=1)
-            keys.append(outputs.setdefault(values.tobytes(), values).tobytes())
-        side_keys.append(None if keys == [None, None] else (times[change], keys))
-    # all animation data in one view: the time input, every leaf's T, R, S, the shared side outputs, the key times
-    parts = [times, position, rotation, scale, *outputs.values()] + [keys[0] for keys in side_keys if keys]
+    # all animation data in one view: the time input, then every leaf's T, R and S
+    parts = [times, position, rotation, scale]
     offsets = np.cumsum([0] + [p.nbytes for p in parts[:-1]]).tolist()
-    output_part = {key: 4 + j for j, key in enumerate(outputs)}
-    output_accessor: dict[bytes, int] = {}
     aview = blob.view(b"".join(p.tobytes() for p in parts))
     time_acc = _accessor(doc, aview, 0, times, bounds=True)
     anim = gl.Animation(name=name, samplers=[], channels=[])
-
-    def channel(node: int, path: str, inp: int, out: int, interpolation: str | None = None) -> None:
-        anim.samplers.append(gl.AnimationSampler(input=inp, output=out, interpolation=interpolation))
-        anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
-                                                 target=gl.AnimationChannelTarget(node=node, path=path)))
-
-    next_part = 4 + len(outputs)
     for i, leaf in enumerate(tracks.ids):
         node = len(nodes)
         k = int(tracks.species[i])
         nodes.append(gl.Node(
-            name=leaf, children=[node + 1, node + 2], translation=_short(position[i, 0]),
-            rotation=_short(rotation[i, 0]), scale=_short(scale[i, 0]),
-            extras={"leafusd": {"layer": int(tracks.layer[i]), "depthCoefficient": _short(tracks.coefficient[i])[0],
-                                "species": species[k], "appearFrame": int(tracks.appear[i]),
-                                "patterns": list(tracks.patterns[i])}}))
+            name=leaf, mesh=k, translation=_short(position[i, 0]), rotation=_short(rotation[i, 0]),
+            scale=_short(scale[i, 0]), extras=_leaf_record(tracks, i, species[k], patterns=False)))
         nodes[leaves_node].children.append(node)
         for part, path in ((1, "translation"), (2, "rotation"), (3, "scale")):
             row = parts[part][i]
-            channel(node, path, time_acc, _accessor(doc, aview, offsets[part] + i * row.nbytes, row, bounds=False))
-        keys = side_keys[i]
-        for s, side in enumerate(("front", "back")):
-            hidden_at_0 = keys is not None and keys[1][s] is not None and outputs[keys[1][s]][0, 0] == 0.0
-            nodes.append(gl.Node(name=f"{leaf}_{side}", mesh=2 * k + s, scale=[0.0, 0.0, 0.0] if hidden_at_0 else None))
-        if keys is None:
-            continue
-        inp = _accessor(doc, aview, offsets[next_part], keys[0], bounds=True)
-        next_part += 1
-        for s, key in enumerate(keys[1]):
-            if key is None:
-                continue
-            if key not in output_accessor:
-                output_accessor[key] = _accessor(doc, aview, offsets[output_part[key]], outputs[key], bounds=False)
-            channel(node + 1 + s, "scale", inp, output_accessor[key], gl.ANIM_STEP)
+            anim.samplers.append(gl.AnimationSampler(input=time_acc, output=_accessor(
+                doc, aview, offsets[part] + i * row.nbytes, row, bounds=False)))
+            anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
+                                                     target=gl.AnimationChannelTarget(node=node, path=path)))
     doc.animations.append(anim)
     doc.scenes.append(gl.Scene(name=name, nodes=[0], extras={"leafusd": {
         "name": name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(frames),
-        "background": background[0] if background else None}}))
+        "background": background[0] if background else None,
+        "leaves": [{"id": leaf, **_leaf_record(tracks, i, species[int(tracks.species[i])])}
+                   for i, leaf in enumerate(tracks.ids)]}}))
     data = blob.bytes()
     doc.buffers.append(gl.Buffer(byteLength=len(data)))
     return doc, data

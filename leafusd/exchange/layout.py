@@ -3,7 +3,7 @@
 An export folder holds ``<name>.<suffix>`` per format and the textures they share under ``textures/``:
 ``<species>_front.png`` and ``<species>_back.png`` per species (the species' name made safe for a file and a
 prim) and ``background.png``. Each writer takes an :class:`ExportLayout`, which holds those names and paths, the
-side masks, both quaternion orders, the alpha cut-off and the camera's clip planes, so no writer works them out
+side cards, both quaternion orders, the alpha cut-off and the camera's clip planes, so no writer works them out
 again.
 """
 
@@ -113,47 +113,30 @@ class ExportLayout:
         plate = (f"{prefix}/{self.background[0]}", self.background[1]) if self.background else None
         return dataclasses.replace(self, textures=textures, background=plate)
 
+    def part(self, leaves: np.ndarray) -> ExportLayout:
+        """The same layout with only the leaves at index ``leaves`` (K,) int: one of the parts a split export
+        writes, each a whole scene (camera, plate) with its own animation."""
+        t = self.tracks
+        per_leaf = {k: getattr(t, k)[leaves] for k in ("species", "layer", "coefficient", "appear", "land",
+                                                       "position", "orientation", "scale", "velocity", "swing",
+                                                       "visible", "front")}
+        tracks = dataclasses.replace(t, ids=[t.ids[i] for i in leaves], patterns=[t.patterns[i] for i in leaves],
+                                     world_scale=None if t.world_scale is None else t.world_scale[leaves], **per_leaf)
+        return dataclasses.replace(self, tracks=tracks)
+
     @property
     def orthographic(self) -> bool:
         """The camera is orthographic (flat layers), framing ``tracks.camera["half_height"]`` metres each way."""
         return self.tracks.camera.get("projection") == "orthographic"
 
     # ------------------------------------------------------------------------------------------ sides
-    @property
-    def sides_face_camera(self) -> bool:
-        """Sprite mode: both side cards face the camera and the shown one swaps. Otherwise (tilt) they are back to
-        back, and the card turns over."""
-        return self.tracks.mode == "sprite"
-
-    @property
-    def side_shown(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Where each side is the one shown, apart from the leaf's own visibility: (front, back), each (L, F) bool;
-        None when both sides always are (tilt)."""
-        if not self.sides_face_camera:
-            return None
-        return self.tracks.front, ~self.tracks.front
-
-    @property
-    def side_index(self) -> np.ndarray:
-        """The side shown, 0 front and 1 back (tilt: always 0, one card with both sides): (L, F) int64."""
-        if not self.sides_face_camera:
-            return np.zeros(self.tracks.front.shape, dtype=np.int64)
-        return np.where(self.tracks.front, 0, 1)
-
     def side_cards(self, species: int) -> tuple[tuple, tuple]:
-        """The front and back card of a species, each ``(points, st, normal)`` of :func:`card_geometry`: in sprite
-        mode both face the camera (+Z); otherwise the back is turned to face -Z, back to back with the front."""
+        """The front and back card of a species, each ``(points, st, normal)`` of :func:`card_geometry`, back to
+        back: the front faces +Z and the back -Z. In every mode the leaf's own rotation turns the side it shows to
+        the camera, and back-face culling hides the other (sprite mode's swaps are turns:
+        :func:`~leafusd.scene.sprite_turns`)."""
         length, width = self.tracks.card[species]
-        return (card_geometry(length, width),
-                card_geometry(length, width, facing_back=not self.sides_face_camera))
-
-    def side_masks(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per leaf, where its front and back cards show, the leaf's visibility included: (F,) bool each."""
-        visible = self.tracks.visible
-        shown = self.side_shown
-        if shown is None:
-            return [(v, v) for v in visible]
-        return list(zip(visible & shown[0], visible & shown[1], strict=True))
+        return card_geometry(length, width), card_geometry(length, width, facing_back=True)
 
     # ------------------------------------------------------------------------------------------ rotations
     @property

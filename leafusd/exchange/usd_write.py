@@ -15,14 +15,15 @@ is output frame f):
 - Xform form: ``/World/Leaves/leaf_NNNN`` Xforms with time-sampled ``translate`` (float3), ``orient`` (quatd: USD
   evaluates a quatf near identity through acos of its float real part, up to 3e-4 rad off) and ``scale`` (float3) at
   every output frame and time-sampled ``visibility`` (hidden before the leaf appears and after it is removed);
-  children ``leaf_NNNN_front`` and ``leaf_NNNN_back`` card meshes, single-sided; in sprite mode both face the camera
-  and ``visibility`` swaps them, in tilt mode they are back to back and the card turns over. Blender's USD importer
-  ignores ``visibility``, so each hide is also a zero scale: the leaf's ``scale`` is zero while it is hidden, and
-  each side mesh has a ``xformOp:scale:side`` of 1 or 0. Both change as steps (two samples ``STEP`` apart). Per-leaf
+  children ``leaf_NNNN_front`` and ``leaf_NNNN_back``, single-sided card meshes back to back (front +Z, back
+  -Z): the leaf's ``orient`` turns the side it shows to the camera in either mode, as in the glTF asset, and
+  nothing else is animated. Blender's USD importer ignores ``visibility``, so each hide is also a zero scale: the
+  leaf's ``scale`` is zero while it is hidden, and changes as a step (two samples ``STEP`` apart). Per-leaf
   metadata: ``leafusd:layer``, ``leafusd:depthCoefficient`` (c_k, the layer's screen-space coefficient),
   ``leafusd:species``, ``leafusd:appearFrame``, ``leafusd:patterns``.
 - PointInstancer form: ``/World/Leaves/instancer`` with time-sampled ``positions``, ``orientations`` (quath),
-  ``scales``, ``protoIndices`` (species x side), ``invisibleIds`` and ``velocities``; ``ids`` are the leaf numbers.
+  ``scales``, ``protoIndices`` (the species: one prototype each, its two cards back to back), ``invisibleIds`` and
+  ``velocities``; ``ids`` are the leaf numbers.
 """
 
 from __future__ import annotations
@@ -175,7 +176,7 @@ def _step_entries(first: bool, changes: list[int], on: str, off: str, *, hold: b
     return "\n".join(entries)
 
 
-INHERITED, INVISIBLE, ONE, ZERO = '"inherited"', '"invisible"', "(1, 1, 1)", "(0, 0, 0)"
+INHERITED, INVISIBLE = '"inherited"', '"invisible"'
 
 
 def _card_text(geometry: tuple, material: str) -> str:
@@ -195,21 +196,15 @@ def _card_text(geometry: tuple, material: str) -> str:
     ])
 
 
-def _card_mesh(name: str, body: str, side: tuple[bool, list[int]] | None) -> str:
-    """A leaf's card mesh child; ``side`` (sprite mode: shown at frame 0, and the frames where that flips) is
-    where it shows, as visibility and a step scale."""
-    lines = [f'def Mesh "{name}" (\nprepend apiSchemas = ["MaterialBindingAPI"]\n)\n{{', body]
-    if side is not None:
-        lines += [f"token visibility.timeSamples = {{\n{_step_entries(*side, INHERITED, INVISIBLE, hold=True)}\n}}",
-                  f"float3 xformOp:scale:side.timeSamples = {{\n{_step_entries(*side, ONE, ZERO, hold=False)}\n}}",
-                  'uniform token[] xformOpOrder = ["xformOp:scale:side"]']
-    return "\n".join(lines) + "\n}"
+def _card_mesh(name: str, body: str) -> str:
+    """A leaf's card mesh child."""
+    return "\n".join([f'def Mesh "{name}" (\nprepend apiSchemas = ["MaterialBindingAPI"]\n)\n{{', body]) + "\n}"
 
 
 def _leaves_text(layout: ExportLayout) -> str:
     """``/World/Leaves`` of the Xform form as USD text: each leaf Xform with its metadata, its time-sampled
     translate, orient, scale and visibility, and its two card meshes."""
-    tracks, species, sides = layout.tracks, layout.species, layout.side_shown
+    tracks, species = layout.tracks, layout.species
     scale = tracks.exported_scale().astype(np.float32)
     translate = usdtext.frame_samples(tracks.position.astype(np.float32))
     # quatd, not quatf: USD turns an orient into a matrix through acos(real part), which a float32 real part
@@ -221,7 +216,6 @@ def _leaves_text(layout: ExportLayout) -> str:
              for k, name in enumerate(species)]
     visible = tracks.visible
     visible_changes = _changes(visible)
-    side_changes = [_changes(shown) for shown in sides] if sides is not None else None
     parts = ['#usda 1.0\ndef Xform "World"\n{\ndef Scope "Leaves"\n{']
     for i, leaf in enumerate(tracks.ids):
         k = int(tracks.species[i])
@@ -241,8 +235,7 @@ def _leaves_text(layout: ExportLayout) -> str:
             f"quatd xformOp:orient.timeSamples = {{\n{orient[i]}\n}}",
             f"float3 xformOp:scale.timeSamples = {{\n{steps}{scales[i]}\n}}",
             'uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:orient", "xformOp:scale"]',
-            *(_card_mesh(f"{leaf}_{side}", cards[k][s], None if sides is None else
-                         (bool(sides[s][i, 0]), side_changes[s][i])) for s, side in enumerate(("front", "back"))),
+            *(_card_mesh(f"{leaf}_{side}", cards[k][s]) for s, side in enumerate(("front", "back"))),
             "}",
         ]
     parts.append("}\n}\n")
@@ -255,20 +248,13 @@ def _instancer(stage: Usd.Stage, layout: ExportLayout, looks: list[tuple]) -> No
     inst = UsdGeom.PointInstancer.Define(stage, "/World/Leaves/instancer")
     protos = UsdGeom.Scope.Define(stage, "/World/Leaves/instancer/Prototypes")
     targets = []
-    sprite_mode = layout.sides_face_camera
-    for k, name in enumerate(layout.species):
+    for k, name in enumerate(layout.species):  # one prototype per species: both cards, back to back
         cards = layout.side_cards(k)
-        if sprite_mode:  # one prototype per side: protoIndices swap them
-            for s, side in enumerate(("front", "back")):
-                m = _mesh(stage, f"{protos.GetPath()}/{name}_{side}", cards[s])
-                _bind(m.GetPrim(), looks[k][s])
-                targets.append(m.GetPath())
-        else:  # tilt mode: the card turns over, both sides in one prototype
-            xf = UsdGeom.Xform.Define(stage, f"{protos.GetPath()}/{name}")
-            for s, side in enumerate(("front", "back")):
-                m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", cards[s])
-                _bind(m.GetPrim(), looks[k][s])
-            targets.append(xf.GetPath())
+        xf = UsdGeom.Xform.Define(stage, f"{protos.GetPath()}/{name}")
+        for s, side in enumerate(("front", "back")):
+            m = _mesh(stage, f"{xf.GetPath()}/{name}_{side}", cards[s])
+            _bind(m.GetPrim(), looks[k][s])
+        targets.append(xf.GetPath())
     inst.CreatePrototypesRel().SetTargets(targets)
     n = len(tracks.ids)
     inst.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(n, dtype=np.int64)))
@@ -288,7 +274,7 @@ def _instancer(stage: Usd.Stage, layout: ExportLayout, looks: list[tuple]) -> No
     pos = by_frame(tracks.position, np.float32)
     scale = by_frame(tracks.scale, np.float32)
     vel = by_frame(tracks.velocity, np.float32)
-    proto = by_frame(tracks.species[:, None] * (2 if sprite_mode else 1) + layout.side_index, np.int32)
+    proto = by_frame(np.broadcast_to(tracks.species[:, None], tracks.visible.shape), np.int32)
     hidden = by_frame(~tracks.visible, bool)
     ids = np.arange(n, dtype=np.int64)
     with Sdf.ChangeBlock():

@@ -277,10 +277,18 @@ def main(argv: list[str]) -> int:
                 )
                 for name, p in points.items()
             }
+            # a prototype of several meshes (a leaf's two cards) gives that many rows per point, point by point
+            per_point = {}
+            for r in rows:
+                per_point[r["instancer"]] = per_point.get(r["instancer"], 0) + 1
+            for name, count in per_point.items():
+                shown = len(visible_idx.get(name, []))
+                per_point[name] = count // shown if shown and count % shown == 0 else 1
             for r in rows:
                 k = seen.get(r["instancer"], 0)
                 seen[r["instancer"]] = k + 1
                 idx = visible_idx.get(r["instancer"], [])
+                k //= per_point[r["instancer"]]
                 r["point_index"] = idx[k] if k < len(idx) else None
             instances[frame_key(f)] = rows
             instancer_points[frame_key(f)] = points

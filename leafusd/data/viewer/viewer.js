@@ -74,13 +74,14 @@ async function load() {
   view.frames = Number(meta.frames) || (clip ? Math.round(clip.duration * view.fps) + 1 : 1);
 
   root.traverse((obj) => {
-    const info = obj.userData.leafusd;
-    if (info && info.layer !== undefined) leaves.push({ node: obj, layer: info.layer, species: info.species });
-    if (obj.name === 'Background') plateNode = obj;
-    const side = /_(front|back)$/.exec(obj.name);
-    if (side) {
-      obj.traverse((m) => { if (m.isMesh) sides.push({ mesh: m, side: side[1], material: m.material, tinted: null }); });
+    const info = obj.userData;  // a leaf node's extras: flat scalars (layer, species, depthCoefficient, appearFrame)
+    if (info.layer !== undefined && info.species !== undefined) {
+      leaves.push({ node: obj, layer: info.layer, species: info.species });
     }
+    if (obj.name === 'Background') plateNode = obj;
+    // a leaf's card mesh holds its front and back back to back, each with its material <species>_front / _back
+    const side = obj.isMesh && obj.material && /_(front|back)$/.exec(obj.material.name);
+    if (side) sides.push({ mesh: obj, side: side[1], material: obj.material, tinted: null });
     if (obj.isMesh) {
       for (const mat of [].concat(obj.material)) {
         if (mat.map) {  // raw texels, one bilinear sample a pixel, as the compositor draws them
