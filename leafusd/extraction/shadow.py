@@ -1,11 +1,12 @@
 """The cast-shadow test: which changed pixels are the wall in the object's shadow, and the shadow's light.
 
-In colour, a region's pixels that are darker than the wall by a common factor in every channel (at most
-``SHADOW_DARKEST``, within ``SHADOW_CHROMA`` of each other) are the object's cast shadow (Cucchiara et al.,
-IEEE TPAMI 25(10), 2003): a shadow takes light away and keeps the wall's hue and texture, while an object brings
-its own colour. Grey footage has only the luminance ratio, so there a shadow is a region darker than the wall by
-at most ``SHADOW_DARKEST`` and a dark object is taken for one. A shadow as dark as the object, or an object of
-the wall's hue, cannot be told apart in either.
+A cast shadow divides the wall's light and keeps what the wall has. Where the wall has texture, that texture is
+seen through the shadow and replaced by an object (:func:`texture_cue`: local correlation with the background,
+its threshold from the noise), and it decides. Elsewhere a shadow's pixels are darker than the wall by a common
+factor in every channel (at most ``SHADOW_DARKEST``, within ``SHADOW_CHROMA`` of each other; Cucchiara et al.,
+IEEE TPAMI 25(10), 2003), while an object brings its own colour. Grey footage on a smooth wall has only the
+luminance ratio: a region of nothing but such pixels is then kept as the object unless it keeps a steady
+offset from another (:func:`leafusd.extraction.segment.steady_shadows`), so a dark object does not vanish.
 
 Array functions only: images in, masks and gains out.
 """
