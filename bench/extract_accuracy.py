@@ -5,9 +5,10 @@ Synthesizes footage with a seed and strengths the tests do not use, for each con
 60 fps, all of them together), extracts it, and prints the median and 95th-percentile error of each feature
 against truth.json (theta modulo 180, only where the outline is elongated), and the fraction of frames
 tracked. Then compares the background models on clean clips, which is how the default was chosen, and the same
-clips written losslessly (FFV1).
+clips written losslessly (FFV1). Last, the committed clips that Blender's Cycles rendered (tests/data/cycles:
+a real leaf scan tumbling in front of a textured wall, a soft shadow that is detached in some clips).
 
-    python bench/extract_accuracy.py [--clips 24] [--seed 20261215] [--subset 12]
+    python bench/extract_accuracy.py [--clips 24] [--seed 20261215] [--subset 12] [--cycles-only]
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ import time
 from pathlib import Path
 
 from leafusd import evaluate, extract, synth
+from leafusd.exchange import jsonio
+
+CYCLES = Path(__file__).resolve().parent.parent / "tests" / "data" / "cycles"
 
 CLEAN = {"theta": 0.3, "l1": 0.7, "l2": 0.7, "cx": 0.3, "cy": 0.3, "dx": 0.15, "dy": 0.15}
 REAL = {"theta": 1.0, "l1": 1.5, "l2": 1.5, "cx": 1.0, "cy": 1.0, "dx": 0.4, "dy": 0.4}
@@ -49,14 +53,29 @@ def table(title: str, summary: dict, targets: dict, tracked: float) -> None:
     print(f"  tracked  {100 * t['fraction']:.2f}% of {t['frames']} frames (target {100 * tracked:.0f}%)  {ok}")
 
 
+def cycles_clips(jobs: int) -> None:
+    """The committed Cycles clips against their truth.json, with the REAL targets."""
+    truth = jsonio.read(CYCLES / "truth.json", "leafusd.features")
+    t0 = time.perf_counter()
+    doc = extract.extract([CYCLES], jobs=jobs)
+    table(f"Blender Cycles clips ({len(truth['sequences'])} in {CYCLES.name}/, extracted in "
+          f"{time.perf_counter() - t0:.1f} s)", evaluate.summary(doc, truth), REAL, 0.95)
+    for r in doc["rejected"]:
+        print(f"  rejected: {Path(r['source']).name}: {r['reason']}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--clips", type=int, default=24, help="clips per condition")
     ap.add_argument("--seed", type=int, default=20261215)
     ap.add_argument("--subset", type=int, default=12, help="clips for the background and codec comparisons")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cycles-only", action="store_true", help="only the committed Cycles clips")
     args = ap.parse_args()
     print(f"units: theta in degrees, the rest in px (dx, dy in px per frame); ELONGATED = {evaluate.ELONGATED}")
+    if args.cycles_only:
+        cycles_clips(args.jobs)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         for n, (name, (options, targets, tracked)) in enumerate(CONDITIONS.items()):
@@ -91,6 +110,7 @@ def main() -> None:
         mb264 = sum(p.stat().st_size for p in sub) / len(sub) / 1e6
         table(f"lossless FFV1 on the same {len(sub)} clips ({mb:.1f} MB a clip; H.264 {mb264:.2f} MB)",
               evaluate.summary(lossless, sub_truth), CLEAN, 0.99)
+    cycles_clips(args.jobs)
 
 
 if __name__ == "__main__":
