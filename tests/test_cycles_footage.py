@@ -44,6 +44,20 @@ def test_the_committed_clips_come_from_the_current_scripts(maker):
     assert recorded == maker.source_hash(), f"the Cycles scripts changed since the clips were rendered: {REGENERATE}"
 
 
+def test_a_changed_script_or_sprite_changes_the_hash(maker, tmp_path):
+    for rel in maker.sources():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes((ROOT / rel).read_bytes())
+    assert maker.source_hash(tmp_path) == maker.source_hash()
+    assert {"tests/interop/cycles_footage.py", "tests/interop/cycles_scene.py",
+            "tests/interop/make_cycles_footage.py"} <= set(maker.sources())
+    for rel in maker.sources():
+        before = (tmp_path / rel).read_bytes()
+        (tmp_path / rel).write_bytes(before + b"\n")
+        assert maker.source_hash(tmp_path) != maker.source_hash(), rel
+        (tmp_path / rel).write_bytes(before)
+
+
 def test_the_clips_decode_to_the_stated_frames(capture, maker):
     assert capture["frame_size"] == [maker.WIDTH, maker.HEIGHT] and capture["fps"] == maker.FPS
     assert len(capture["clips"]) == len(maker.CLIPS)
