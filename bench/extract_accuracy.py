@@ -1,11 +1,12 @@
 """Accuracy of `leafusd extract` against the exact truth of synthesized footage, condition by condition.
 
 Synthesizes footage with a seed and strengths the tests do not use, for each condition of a real shoot that
-`leafusd synth` can make (clean grey and colour, a cast shadow, mains flicker, camera shake, motion blur at
-60 fps, all of them together), extracts it, and prints the median and 95th-percentile error of each feature
-against truth.json (theta modulo 180, only where the outline is elongated), and the fraction of frames
-tracked. Then compares the background models on clean clips, which is how the default was chosen, and the same
-clips written losslessly (FFV1). Last, the committed clips that Blender's Cycles rendered (tests/data/cycles:
+`leafusd synth` can make (clean grey and colour, a cast shadow, mains flicker, camera shake, motion blur at 60
+fps, all of them together) and for the objects and walls of real leaves (dark, veined, striped, blotched and light
+objects, detached shadows, the `hard` preset's mix), extracts it, and prints the median and 95th-percentile error
+of each feature against truth.json (theta modulo 180, only where the outline is elongated), and the fraction of
+frames tracked. Then compares the background models on clean clips, which is how the default was chosen, and the
+same clips written losslessly (FFV1). Last, the committed clips that Blender's Cycles rendered (tests/data/cycles:
 a real leaf scan tumbling in front of a textured wall, a soft shadow that is detached in some clips).
 
     python bench/extract_accuracy.py [--clips 24] [--seed 20261215] [--subset 12] [--cycles-only]
@@ -38,6 +39,19 @@ CONDITIONS = {
     "motion blur, 60 fps, exposure 1/3": ({"fps": 60.0, "exposure": 1 / 3}, REAL, 0.95),
     "all together (colour, shadow, flicker 9%, shake 1.8 px, exposure 0.45)": (
         {"conditions": "real", "flicker": 0.09, "shake": 1.8, "exposure": 0.45}, REAL, 0.95),
+    # the objects real leaves are, which the extractor once dropped whole (issue 22); tone, wall and texture
+    # strengths differ from tests/test_segment_cues.py's own generator and from the `hard` preset's draws
+    "clean grey, a dark leaf (tone 0.55) on a light grey wall": ({"tone": 0.55, "wall_level": 180.0}, CLEAN, 0.99),
+    "clean grey, veined leaf (contrast 0.7)": ({"texture": "veins", "texture_contrast": 0.7}, CLEAN, 0.99),
+    "clean grey, striped leaf": ({"texture": "stripes", "texture_contrast": 0.55}, CLEAN, 0.99),
+    "clean colour, blotched leaf": ({"color": True, "texture": "blotches", "texture_contrast": 0.65}, CLEAN, 0.99),
+    "clean grey, a light leaf (tone 3) on a dark wall": ({"tone": 3.0, "wall_level": 30.0}, CLEAN, 0.99),
+    "detached shadow on a textured wall, grey": (
+        {"light_angle": 50.0, "wall_distance": 0.22, "wall_texture": 0.25}, REAL, 0.95),
+    "detached shadow on a plain wall, colour": (
+        {"color": True, "light_angle": 50.0, "wall_distance": 0.22}, REAL, 0.95),
+    "hard (each clip: grey or colour, dark or light or textured, shadow, flicker, shake, blur)": (
+        {"conditions": "hard"}, REAL, 0.95),
 }
 
 
