@@ -171,19 +171,6 @@ def test_hidden_object_splits_the_clip_without_inventing_values(tmp_path):
     assert doc["sequences"][1]["frames"][0] == 30
 
 
-def test_merged_region_is_left_out(tmp_path):
-    def shapes(k):
-        s = falling(k)
-        if 30 <= k < 36:  # something joins the object for a few frames
-            c = s[0].mean(axis=0)
-            s.append(ellipse(c[0] + 22, c[1], 16, 10, 0))
-        return s
-
-    doc = extract.extract([write(tmp_path / "merge.avi", make_frames(60, shapes))])
-    assert {"start": 30, "end": 35, "reason": "merged"} in doc["clips"][0]["gaps"]
-
-
-# ------------------------------------------------------------------------------------------- bad input
 def test_missing_file(tmp_path):
     r = run_cli("extract", str(tmp_path / "nope.avi"), "-o", str(tmp_path / "f.json"))
     assert r.returncode == 2

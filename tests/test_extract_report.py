@@ -105,6 +105,7 @@ def test_two_objects_merging_are_merged(tmp_path):
 
     doc = extract.extract([write(tmp_path / "merge.avi", make_frames(60, shapes))])
     _only(_check_counts(doc, doc["clips"][0]), merged=6)
+    assert {"start": 30, "end": 35, "reason": "merged"} in doc["clips"][0]["gaps"]
 
 
 def test_a_region_that_does_not_continue_the_track_is_lost(tmp_path):
