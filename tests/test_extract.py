@@ -11,6 +11,7 @@ from leafusd import evaluate, extract
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio, video
 from leafusd.synth import polygon_coverage, truth_sequence
+from leafusd.synth import polygon_features as synth_features
 
 from .conftest import run_cli
 
@@ -182,6 +183,32 @@ def test_merged_region_is_left_out(tmp_path):
     doc = extract.extract([write(tmp_path / "merge.avi", make_frames(60, shapes))])
     assert {"start": 30, "end": 35, "reason": "merged"} in doc["clips"][0]["gaps"]
 
+
+
+def _turning(k, n=60):
+    """A card that turns face-on as it falls: an ellipse whose minor axis widens from 5 to 14 px (2.8x the area),
+    slowly at first, so that the last frames are 1.9x the clip's median area."""
+    return [ellipse(120 + 15 * np.sin(k / 6), 30 + 2.5 * k, 18, 5 + 9 * (k / (n - 1)) ** 2, 20 + 2 * k)]
+
+
+def test_an_object_whose_area_grows_as_it_turns_is_not_merged(tmp_path):
+    doc = extract.extract([write(tmp_path / "turn.avi", make_frames(60, _turning))])
+    (clip,) = doc["clips"]
+    assert clip["gaps"] == [] and [s["id"] for s in doc["sequences"]] == ["turn"]
+    want = [synth_features(_turning(k)[0]) for k in range(60)]
+    np.testing.assert_allclose(doc["sequences"][0]["l2"], [w["l2"] for w in want], atol=0.7)
+
+
+def test_an_object_that_joins_a_turning_card_is_merged(tmp_path):
+    def shapes(k):
+        s = _turning(k)
+        if 30 <= k < 36:  # something joins the card for a few frames, as in test_merged_region_is_left_out
+            c = s[0].mean(axis=0)
+            s.append(ellipse(c[0] + 22, c[1], 16, 10, 0))
+        return s
+
+    doc = extract.extract([write(tmp_path / "turnmerge.avi", make_frames(60, shapes))])
+    assert doc["clips"][0]["gaps"] == [{"start": 30, "end": 35, "reason": "merged"}]
 
 # ------------------------------------------------------------------------------------------- bad input
 def test_missing_file(tmp_path):

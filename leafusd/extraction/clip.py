@@ -271,13 +271,34 @@ def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], pi
 
 
 def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
-    """Frames whose area is above ``MERGE_RATIO`` times the clip's median have merged with something: out."""
-    if results:
-        limit = MERGE_RATIO * np.median([f["area"] for f in results.values()])
-        for k, f in list(results.items()):
-            if f["area"] > limit:
+    """Frames where the measured area steps up by more than ``MERGE_RATIO`` off its own local trend and later
+    steps down again by as much have merged with something for those frames: out.
+
+    A tumbling leaf's area changes smoothly with its tilt, however far it swings over the clip; another object
+    that joins the region adds its area from one frame to the next, and takes it away when it leaves. A step is
+    the change in log area from one measured frame to the next less the local slope (the median of the two
+    steps either side, per frame). Frames from an up-step to the next down-step are the merge; a step up that
+    never comes down (a leaf turning face-on out of a sliver) is not one.
+    """
+    frames = np.array(sorted(results), dtype=int)
+    if len(frames) < 3:
+        return
+    loga = np.log([results[k]["area"] for k in frames])
+    rate = np.diff(loga) / np.diff(frames)  # log area per frame between measured frames
+    jump = float(np.log(MERGE_RATIO))
+    steps = np.zeros(len(rate))
+    for i in range(len(rate)):
+        side = np.r_[rate[max(i - 2, 0):i], rate[i + 1:i + 3]]
+        steps[i] = (rate[i] - (np.median(side) if len(side) else 0.0)) * (frames[i + 1] - frames[i])
+    start = None
+    for i, s in enumerate(steps):
+        if s > jump and start is None:
+            start = i + 1  # the first frame after the step up
+        elif s < -jump and start is not None:
+            for k in frames[start:i + 1]:
                 status[k] = "merged"
                 del results[k]
+            start = None
 
 
 def _mark_outside(status: np.ndarray) -> None:

@@ -8,6 +8,7 @@ ambiguous.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from .segment import Region
@@ -49,17 +50,60 @@ def _cost(region: Region, history: list[tuple[int, Region]], frame: int) -> floa
     return dist + abs(float(np.log(region.area / r1.area))) + colour
 
 
-def _near(region: Region, others: list[Region]) -> bool:
-    """Whether another region is within reach of touching ``region``: centres closer than their sizes."""
-    return any(o is not region and np.linalg.norm(o.centre - region.centre) < np.sqrt(o.area) + np.sqrt(region.area)
-               for o in others)
+def _near_one(region: Region, other: Region) -> bool:
+    """Whether ``other`` is within reach of touching ``region``: centres closer than their sizes."""
+    return bool(np.linalg.norm(other.centre - region.centre) < np.sqrt(other.area) + np.sqrt(region.area))
+
+
+#: The track's own areas that predict the next one (:func:`_area_trend`): the fewest for a median of slopes that
+#: one bad frame (a piece lost to the wall, a sliver) cannot move.
+TREND_FRAMES = 5
+
+
+def _area_trend(trend: list[tuple[int, float]], frame: int, outline: float) -> tuple[float, float]:
+    """The log area that the track's last areas predict at ``frame``, and how far above it a region still follows.
+
+    ``trend`` holds (frame, log area) of the frames tracked, the prediction is their robust line (median of the
+    pairwise slopes, median intercept) over the last :data:`TREND_FRAMES`, and the band is three robust
+    standard deviations of their residuals, at least ``outline`` (the log area that half a pixel all round the
+    outline makes). A tumbling leaf's area follows that line from frame to frame; a merge steps off it.
+    """
+    f = np.array([t[0] for t in trend[-TREND_FRAMES:]], float)
+    a = np.array([t[1] for t in trend[-TREND_FRAMES:]], float)
+    slopes = [(a[j] - a[i]) / (f[j] - f[i]) for i in range(len(f)) for j in range(i + 1, len(f))]
+    slope = float(np.median(slopes)) if slopes else 0.0
+    base = float(np.median(a - slope * f))
+    scatter = 1.4826 * float(np.median(np.abs(a - slope * f - base)))
+    return base + slope * frame, max(3.0 * scatter, outline)
+
+
+def _outline_band(region: Region) -> float:
+    """The log area that half a pixel all round ``region``'s outline makes: the least change that is not the
+    outline's own pixels."""
+    return 0.5 * float(cv2.arcLength(region.contour, True)) / max(region.area, 1.0)
+
+
+def _joined(pick: Region, trend: list[tuple[int, float]], frame: int, parts: list[float]) -> bool:
+    """Whether ``pick`` holds some of the regions next to the track in the frame before (areas ``parts``) that are
+    gone now: its area is above the track's own trend by more than the band, nearer the trend plus the smallest
+    of them than the trend alone, and no more than the trend plus all of them (within the band). A step larger
+    than everything that could have joined is the object's own area coming back (a piece lost to the wall or to
+    its shadow in the frames before), not a merge.
+    """
+    if not parts:
+        return False
+    pred, band = _area_trend(trend, frame, _outline_band(pick))
+    excess = pick.area - np.exp(pred)
+    room = np.expm1(band) * np.exp(pred)  # the band, in px
+    return bool(np.log(pick.area) - pred > band and 0.5 * min(parts) < excess <= sum(parts) + room)
 
 
 def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region | None], list[str]]:
     """The track through ``candidates`` from the single region of frame ``seed``, forwards and backwards.
 
-    A region next to the track's that vanishes while the track's region grows has merged with it: those
-    frames are "merged" until the two part again or the region is back to its size before.
+    A region next to the track's that vanishes while the track's region steps above its own area trend by at
+    least half that region (:func:`_joined`) has merged with it: those frames are "merged" until the two part
+    again or the area follows the trend again (within its band, :func:`_area_trend`).
     """
     n = len(candidates)
     picks: list[Region | None] = [None] * n
@@ -68,41 +112,53 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
     for step in (1, -1):
         history = [(seed, candidates[seed][0])]
         sizes = [candidates[seed][0].area]
-        last, last_near, merged_from = candidates[seed][0], False, None
+        trend = [(seed, float(np.log(candidates[seed][0].area)))]
+        last_parts: list[float] = []  # areas of the regions next to the last region tracked
+        merged = False
         f = seed + step
         while 0 <= f < n:
             cands = candidates[f]
-            costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
-            fits = [(c, i) for c, i in costs if np.isfinite(c)]
-            pick, reseed = None, False
-            # the better of two is taken when it is twice as close to the prediction (in the summed relative
-            # differences of position, area and colour): each counts as one object size, one e-fold of area or
-            # the object's whole contrast
-            if len(fits) == 1 or (len(fits) > 1 and fits[1][0] >= 2.0 * fits[0][0]):
-                pick = cands[fits[0][1]]
-            elif len(fits) > 1:
-                reasons[f] = "ambiguous"
-            elif cands:
-                reasons[f] = "lost"
-                typical = float(np.median(sizes))
-                if abs(f - history[-1][0]) > 3 and len(cands) == 1 and \
-                        1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
-                    pick, reseed = cands[0], True
+            pick, reseed = _choose(cands, history, sizes, f, reasons)
             if pick is not None:
-                near = _near(pick, cands)
-                if merged_from is not None and (near or pick.area <= 1.1 * merged_from):
-                    merged_from = None  # parted, or back to its own size
-                elif merged_from is None and last_near and not near and pick.area > 1.1 * last.area:
-                    merged_from = last.area
-                if merged_from is not None:
+                parts = [o.area for o in cands if o is not pick and _near_one(pick, o)]
+                if merged:
+                    pred, band = _area_trend(trend, f, _outline_band(pick))
+                    # parted again, or back on the trend (or at the size before): the other is out of the region
+                    merged = not parts and np.log(pick.area) > max(pred, trend[-1][1]) + band
+                elif not parts:
+                    merged = _joined(pick, trend, f, last_parts)
+                if merged:
                     reasons[f] = "merged"
                 else:
                     picks[f], reasons[f] = pick, "ok"
                     history = [(f, pick)] if reseed else (history + [(f, pick)])[-2:]
                     sizes.append(pick.area)
-                    last, last_near = pick, near
+                    trend.append((f, float(np.log(pick.area))))
+                    last_parts = parts
             f += step
     return picks, reasons
+
+
+def _choose(cands: list[Region], history: list[tuple[int, Region]], sizes: list[float], f: int,
+            reasons: list[str]) -> tuple[Region | None, bool]:
+    """The region of frame ``f`` that continues the track, and whether it takes a lost track up again (reseed);
+    ``reasons[f]`` says why there is none ("ambiguous" or "lost")."""
+    costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
+    fits = [(c, i) for c, i in costs if np.isfinite(c)]
+    # the better of two is taken when it is twice as close to the prediction (in the summed relative
+    # differences of position, area and colour): each counts as one object size, one e-fold of area or
+    # the object's whole contrast
+    if len(fits) == 1 or (len(fits) > 1 and fits[1][0] >= 2.0 * fits[0][0]):
+        return cands[fits[0][1]], False
+    if len(fits) > 1:
+        reasons[f] = "ambiguous"
+    elif cands:
+        reasons[f] = "lost"
+        typical = float(np.median(sizes))
+        if abs(f - history[-1][0]) > 3 and len(cands) == 1 and \
+                1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
+            return cands[0], True
+    return None, False
 
 
 def track(candidates: list[list[Region]], *, seeds: int = 4) -> tuple[list[Region | None], list[str]]:
