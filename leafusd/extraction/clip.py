@@ -277,8 +277,9 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
     A tumbling leaf's area changes smoothly with its tilt, however far it swings over the clip; another object
     that joins the region adds its area from one frame to the next, and takes it away when it leaves. A step is
     the change in log area from one measured frame to the next less the local slope (the median of the two
-    steps either side, per frame). Frames from an up-step to the next down-step are the merge; a step up that
-    never comes down (a leaf turning face-on out of a sliver) is not one.
+    steps either side, per frame). Frames from an up-step to the next down-step are the merge. A step up that
+    never comes down, or a step down with none before it, marks the frames on its high side only where they are
+    fewer than the rest: a leaf that turns face-on out of a sliver in one frame keeps its larger part.
     """
     frames = np.array(sorted(results), dtype=int)
     if len(frames) < 3:
@@ -290,15 +291,24 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
     for i in range(len(rate)):
         side = np.r_[rate[max(i - 2, 0):i], rate[i + 1:i + 3]]
         steps[i] = (rate[i] - (np.median(side) if len(side) else 0.0)) * (frames[i + 1] - frames[i])
+    merged = np.zeros(len(frames), bool)
     start = None
     for i, s in enumerate(steps):
         if s > jump and start is None:
             start = i + 1  # the first frame after the step up
-        elif s < -jump and start is not None:
-            for k in frames[start:i + 1]:
-                status[k] = "merged"
-                del results[k]
+        elif s < -jump:
+            # the frames since the step up; a step down with none before it closes a merge that the clip begins
+            # with, when those frames are the fewer (the object alone is what most frames show, as it is
+            # for a step up that never comes down, below)
+            a = start if start is not None else (0 if i + 1 < len(frames) - i - 1 else None)
+            if a is not None:
+                merged[a:i + 1] = True
             start = None
+    if start is not None and len(frames) - start < start:
+        merged[start:] = True
+    for k in frames[merged]:
+        status[k] = "merged"
+        del results[k]
 
 
 def _mark_outside(status: np.ndarray) -> None:
