@@ -279,7 +279,7 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
     the change in log area from one measured frame to the next less the local slope (the median of the two
     steps either side, per frame). Frames from an up-step to the next down-step are the merge. A step up that
     never comes down, or a step down with none before it, marks the frames on its high side only where they are
-    fewer than the rest: a leaf that turns face-on out of a sliver in one frame keeps its larger part.
+    fewer than the rest and larger than its median by ``MERGE_RATIO`` (:func:`_unmatched_merge`).
     """
     frames = np.array(sorted(results), dtype=int)
     if len(frames) < 3:
@@ -300,15 +300,27 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
             # the frames since the step up; a step down with none before it closes a merge that the clip begins
             # with, when those frames are the fewer (the object alone is what most frames show, as it is
             # for a step up that never comes down, below)
-            a = start if start is not None else (0 if i + 1 < len(frames) - i - 1 else None)
-            if a is not None:
-                merged[a:i + 1] = True
+            if start is not None:
+                merged[start:i + 1] = True
+            elif _unmatched_merge(loga, slice(0, i + 1), jump):
+                merged[:i + 1] = True
             start = None
-    if start is not None and len(frames) - start < start:
+    if start is not None and _unmatched_merge(loga, slice(start, None), jump):
         merged[start:] = True
     for k in frames[merged]:
         status[k] = "merged"
         del results[k]
+
+
+def _unmatched_merge(loga: np.ndarray, high: slice, jump: float) -> bool:
+    """Whether the frames ``high`` on the high side of a step that the clip's end (or start) leaves unmatched
+    are a merge: they are the fewer, and their median area is above ``jump`` (log ``MERGE_RATIO``) over the
+    median of the rest, as an object and what joined it are. A leaf that turns face-on in its last frames out
+    of a sliver steps up by as much, but stays within that of its own typical size."""
+    inside = np.zeros(len(loga), bool)
+    inside[high] = True
+    rest = loga[~inside]
+    return bool(inside.sum() < len(rest) and np.median(loga[inside]) - np.median(rest) > jump)
 
 
 def _mark_outside(status: np.ndarray) -> None:
