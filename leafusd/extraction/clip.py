@@ -279,7 +279,8 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
     the change in log area from one measured frame to the next less the local slope (the median of the two
     steps either side, per frame). Frames from an up-step to the next down-step are the merge. A step up that
     never comes down, or a step down with none before it, marks the frames on its high side only where they are
-    fewer than the rest and larger than its median by ``MERGE_RATIO`` (:func:`_unmatched_merge`).
+    fewer than the rest and larger than its median by ``MERGE_RATIO`` (:func:`_unmatched_merge`). Either way a
+    merged frame's area is above ``MERGE_RATIO`` times the median of the frames alone.
     """
     frames = np.array(sorted(results), dtype=int)
     if len(frames) < 3:
@@ -307,6 +308,10 @@ def _drop_merged(results: dict[int, dict], status: np.ndarray) -> None:
             start = None
     if start is not None and _unmatched_merge(loga, slice(start, None), jump):
         merged[start:] = True
+    if merged.any() and not merged.all():
+        # and what joined it makes the region too large for the object: over MERGE_RATIO times its median alone
+        # (a fast tumble at a low frame rate steps by as much from a sliver, but stays within its own size)
+        merged &= loga > np.median(loga[~merged]) + jump
     for k in frames[merged]:
         status[k] = "merged"
         del results[k]
