@@ -1,4 +1,5 @@
-"""Telling a shadow from an object by the wall's texture, and one object as one region.
+"""Telling a shadow from an object by the wall's texture or, on a flat wall, by its penumbra, and one object as
+one region.
 
 The footage is drawn here, independently of `leafusd.synth`: a wall (flat, or with seeded grain and mortar
 lines), an object drawn by supersampling an implicit shape (an ellipse or a leaf) with its own pattern (plain,
@@ -162,26 +163,21 @@ def test_a_dark_object_on_a_grey_wall_is_found_in_every_frame(textured):
 
 @pytest.mark.parametrize("kind", ["ellipse", "leaf"])
 @pytest.mark.parametrize("textured, colour", [
-    pytest.param(False, False, marks=pytest.mark.xfail(strict=True, reason=LIMIT + "on a flat grey wall a dark end "
-                                                       "stripe is outside the hull of the lit ones: taken for shadow")),
-    (True, False), (False, True), (True, True)], ids=["flat-grey", "textured-grey", "flat-colour", "textured-colour"])
+    (False, False), (True, False), (False, True), (True, True)],
+    ids=["flat-grey", "textured-grey", "flat-colour", "textured-colour"])
 def test_a_striped_object_is_one_region(kind, textured, colour):
     err, seq, _ = measured(kind=kind, pattern="stripes", textured=textured, colour=colour, seed=1)
     assert np.median(err) <= 0.6 and err.max() <= 2.0
 
 
 @pytest.mark.parametrize("textured, colour", [
-    pytest.param(False, False, marks=pytest.mark.xfail(strict=True, reason=LIMIT + "on a flat grey wall a blotch at "
-                                                       "the edge is outside the hull of the lit parts")),
-    (True, False), (True, True)], ids=["flat-grey", "textured-grey", "textured-colour"])
+    (False, False), (True, False), (True, True)], ids=["flat-grey", "textured-grey", "textured-colour"])
 def test_a_blotched_object_is_one_region(textured, colour):
     err, seq, _ = measured(kind="leaf", pattern="blotches", textured=textured, colour=colour, seed=2)
     assert np.median(err) <= 0.5 and err.max() <= 1.5
 
 
-@pytest.mark.parametrize("colour", [pytest.param(False, marks=pytest.mark.xfail(
-    strict=True, reason=LIMIT + "centroid 0.54 px median, 0.4 asked: the crescent is narrow for the windows")), True],
-    ids=["grey", "colour"])
+@pytest.mark.parametrize("colour", [False, True], ids=["grey", "colour"])
 def test_a_touching_shadow_on_a_textured_wall_is_not_the_object(colour):
     # a dark object and its shadow, touching: only the wall's texture tells them apart in grey
     ratio = [0.62, 0.66, 0.74] if colour else [0.65] * 3
@@ -198,3 +194,43 @@ def test_a_detached_shadow_lit_by_the_room_is_not_a_second_object(colour):
     err, seq, _ = measured(textured=True, colour=colour, pattern="blotches", kind="leaf",
                            shadow=(-40.0, 20.0, ratio, 2.0), seed=4)
     assert np.median(err) <= 0.4 and err.max() <= 1.5
+
+
+# ---------------------------------------------------------------------------------------------- the edge cue
+@pytest.mark.parametrize("soft", [1.0, 2.0])
+def test_a_penumbra_tells_a_touching_shadow_from_a_dark_object_on_a_flat_grey_wall(soft):
+    # no texture: the shadow's gradual edge (its penumbra, sigma 1-2 px) against the object's sharp one
+    err, seq, _ = measured(textured=False, dark=0.3, shadow=(8.0, 6.0, [0.65] * 3, soft), seed=3)
+    assert np.median(err) <= 0.4 and err.max() <= 1.0
+    assert abs(np.median(seq["l2"]) - 20.0) <= 1.0 and abs(np.median(seq["l1"]) - 48.0) <= 1.0
+
+
+def _edge_scene(soft):
+    """A flat wall (ratio 1), a lit square (ratio 1.5, sharp) and beside it, touching, a dark band (0.6) whose
+    outer edge is blurred by ``soft`` px; the ratio image and the masks."""
+    rng = np.random.default_rng(11)
+    r = np.ones((60, 80))
+    r[15:45, 15:40] = 1.5
+    band = np.zeros((60, 80))
+    band[15:45, 40:52] = 1.0
+    if soft > 0:
+        band = cv2.GaussianBlur(band, (0, 0), soft)
+        band[15:45, 40:44] = 1.0  # the side against the object stays the object's sharp edge
+        band[:, :40] = 0.0
+    r = r - 0.4 * band + rng.normal(0, 0.01, r.shape)
+    changed = np.abs(r - 1.0) > 0.08
+    lit, dark = changed & (r > 1.0), changed & (r < 1.0)
+    return r.astype(np.float32), lit, dark, ~changed
+
+
+@pytest.mark.parametrize("soft, is_shadow", [(0.0, False), (2.0, True)])
+def test_edge_pieces_judge_a_piece_by_its_edge_against_the_objects(soft, is_shadow):
+    r, lit, dark, wall_ = _edge_scene(soft)
+    sharp, soft_ = shadows.edge_pieces(dark, lit, wall_, r)
+    assert (soft_ if is_shadow else sharp)[dark].all() and not (sharp if is_shadow else soft_).any()
+    # the steepness is the inverse of the width: a 2-px penumbra falls at most 1 / (2·sqrt(2π)) = 0.2 a px
+    q = shadows.edge_steepness(r, dark, wall_, exclude=lit)[0]
+    if is_shadow:
+        assert 0.12 <= np.median(q) <= 0.25
+    else:
+        assert np.median(q) >= 0.6

@@ -20,7 +20,7 @@ import numpy as np
 from ..choices import SHADOW_CHROMA
 from .background import GREY_CONVERSION
 from .camera import is_grey, noise_floor
-from .shadow import LUMA, _shadow_gain, shadow_pixels, texture_cue, unjudged_pieces, wall_seen
+from .shadow import LUMA, _shadow_gain, edge_pieces, shadow_pixels, texture_cue, unjudged_pieces, wall_seen
 
 #: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
 #: in 3 million.
@@ -127,12 +127,21 @@ class Segmenter:
             texture = self._texture(img, bg)
             shadow = self._shadow(img, bg, changed, texture) & moving
             judged = moving & texture[0] & ~texture[1]
-            shadow = unjudged_pieces(shadow, judged, self._grey(img) / (self._grey(bg) + 0.5))
+            ratio = self._grey(img) / (self._grey(bg) + 0.5)
+            shadow = unjudged_pieces(shadow, judged, ratio)
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
             # what is left of the region without its shadow, less the shadow's thin rims
             rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
+            confirmed = shadow & texture[1]  # what a cue says is the wall under a shadow
+            if rest.any():
+                # a piece as sharp against the wall as the object is the object; one softer is a shadow
+                sharp, soft = edge_pieces(shadow & ~confirmed, rest > 0, binary[y0:y1, x0:x1] == 0, ratio)
+                confirmed |= soft
+                if sharp.any():
+                    shadow &= ~sharp
+                    rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
             rest = cv2.dilate(rest, self._grow)
             pieces = cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             parts = [p for p in pieces if _pixel_area(p) >= self.min_area]
@@ -144,7 +153,7 @@ class Segmenter:
                     out[-1].shadow_like = True  # a shadow only at a steady offset from an object (steady_shadows)
                 continue
             # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
-            whole = one_object(parts, moving, shadow & texture[1])
+            whole = one_object(parts, moving, confirmed)
             out.append(self._region(whole + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
         return out
 
@@ -251,21 +260,20 @@ def one_object(parts: list[np.ndarray], moving: np.ndarray, wall: np.ndarray) ->
 
     An object's own dark veins, stripes or blotches pass the shadow's ratio test where the wall has no texture
     to tell them by, and cut it into pieces. What joins the pieces within their convex hull is the object: a
-    shadow lies beside it, outside the hull of its lit parts. Only what the texture says is the wall under a
-    shadow (``wall``) is kept out.
+    shadow lies beside it, outside the hull of its lit parts. Only what a cue says is the wall under a shadow
+    (``wall``: its texture seen through, or a penumbra's gradual edge, :func:`.shadow.edge_pieces`) is kept out.
+    A single piece is treated alike: a blotch that cuts its thin rim open is within its hull.
 
     Parameters
     ----------
     parts : list of (k, 1, 2) int32 contours, crop coordinates
     moving, wall : (h, w) bool
-        The region's pixels beyond the noise; those that show the wall's texture under a shadow.
+        The region's pixels beyond the noise; those that a cue says are the wall under a shadow.
 
     Returns
     -------
     (k, 1, 2) int32 contour, crop coordinates
     """
-    if len(parts) == 1:
-        return parts[0]
     mask = np.zeros(moving.shape, np.uint8)
     cv2.drawContours(mask, parts, -1, 1, thickness=cv2.FILLED)
     hull = np.zeros_like(mask)

@@ -206,3 +206,125 @@ def wall_seen(shadow: np.ndarray, texture: tuple[np.ndarray, np.ndarray], *, min
     informative, wall = texture
     judged = np.count_nonzero(shadow & informative)
     return judged >= min_area and 2 * np.count_nonzero(shadow & wall) > judged
+
+
+#: Offsets along an edge's normal at which its profile is sampled, px: 2 px either side of the boundary pixel
+#: reach the half-contrast point of a penumbra whose threshold crossing lies up to a sigma or two off it.
+EDGE_PROFILE = np.arange(-2.5, 2.51, 0.5)
+
+
+def edge_steepness(ratio: np.ndarray, piece: np.ndarray, wall: np.ndarray, *, exclude: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """How sharply ``piece`` gives way to the wall: per outer boundary pixel, the steepest fall of its
+    normalised contrast along the outward normal, per px, and the normal's orientation.
+
+    A step blurred by a Gaussian of sigma ``s`` falls by at most ``1 / (s·sqrt(2π))`` of its contrast per px:
+    the steepness is the inverse of the edge's width, whatever the contrast. The contrast is ``ratio - 1`` over
+    the piece's level (its 90th percentile away from 1), so a dark piece and a light one compare. Only the piece's
+    pixels 4-adjacent to the wall and at least 3 px from ``exclude`` count: there the profile (its samples, 2.5 px
+    either way) crosses nothing but the wall's edge.
+
+    Parameters
+    ----------
+    ratio : (h, w) float32
+        The grey frame over the grey background.
+    piece, wall, exclude : (h, w) bool
+        The piece; the pixels that did not change (the wall); the other moving pixels (the object's other parts).
+
+    Returns
+    -------
+    steepness, orientation : (n,) float64
+        Per px; the normal's angle modulo π, rad (a motion blurs the edges across it, whichever side).
+    """
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    near = cv2.dilate(exclude.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    edge = piece & (cv2.dilate(wall.astype(np.uint8), cross) > 0) & ~near
+    ys, xs = np.nonzero(edge)
+    away = ratio[piece] - 1.0
+    level = float(np.percentile(away, 90) if np.median(away) > 0 else np.percentile(away, 10)) if len(away) else 0.0
+    if len(xs) == 0 or abs(level) < 1e-3:
+        return np.zeros(0), np.zeros(0)
+    a = ((ratio - 1.0) / level).astype(np.float32)
+    # the outward normal: the gradient of the smoothed wall mask
+    soft = cv2.GaussianBlur(wall.astype(np.float32), (0, 0), 1.5)
+    nx, ny = cv2.Sobel(soft, cv2.CV_32F, 1, 0)[ys, xs], cv2.Sobel(soft, cv2.CV_32F, 0, 1)[ys, xs]
+    norm = np.hypot(nx, ny)
+    ok = norm > 1e-6
+    nx, ny, xs, ys = nx[ok] / norm[ok], ny[ok] / norm[ok], xs[ok], ys[ok]
+    t = EDGE_PROFILE.astype(np.float32)
+    mx = (xs[:, None] + t[None, :] * nx[:, None]).astype(np.float32)
+    my = (ys[:, None] + t[None, :] * ny[:, None]).astype(np.float32)
+    prof = cv2.remap(a, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    steep = np.max(prof[:, :-2] - prof[:, 2:], axis=1)  # fall over 1 px (two 0.5 px steps), outwards
+    return steep, np.mod(np.arctan2(ny, nx), np.pi).astype(np.float64)
+
+
+#: Orientation bins of the edge comparison: a motion's smear widens the edges across it and not those along it,
+#: so an edge is compared with the object's own of the same orientation, within 30°.
+EDGE_BINS = 6
+
+
+def _robust_error(x: np.ndarray) -> float:
+    """Standard error of the median of ``x``: 1.2533 times the robust sigma (MAD) over the square root of the
+    independent samples, a third of them (neighbouring boundary pixels share their 3-px profiles' pixels)."""
+    return 1.2533 * 1.4826 * float(np.median(np.abs(x - np.median(x)))) / np.sqrt(max(len(x) / 3.0, 1.0))
+
+
+def edge_pieces(shadow: np.ndarray, parts: np.ndarray, wall: np.ndarray, ratio: np.ndarray, *,
+                min_edge: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """The pieces of ``shadow`` that touch the object, judged by their edge against the wall: as sharp as the
+    object's own (the object), or more gradual (a cast shadow).
+
+    Where the wall has no texture, a dark stripe or blotch at an object's edge passes the shadow's ratio test and
+    lies outside the hull of its lit parts. What still tells it from a cast shadow is its edge: the shadow's edge
+    on the wall is blurred by the light's size on top of the camera's blur (its penumbra), the object's own by the
+    camera's alone, and that is what the object's lit parts show (:func:`edge_steepness`). Each edge pixel's
+    log-steepness is taken relative to the median of the object's own edge pixels of its orientation
+    (:data:`EDGE_BINS`: the motion's smear is the same for the object and its shadow, and differs with the edge's
+    orientation). A piece that touches the object (``parts``) is a shadow when the median of its relative
+    log-steepness is below 0 by more than ``TEXTURE_SIGMAS`` of the combined standard errors of its and the
+    object's, and the object otherwise. A piece with fewer than ``min_edge`` edge pixels to compare (two
+    independent profiles), or an object with none, is in neither: the ratio's verdict stands. A shadow as sharp
+    as the object (a small light, the object close to the wall) is the object here: nothing in a flat grey picture
+    tells them apart.
+
+    Parameters
+    ----------
+    shadow, parts, wall : (h, w) bool
+        The shadow-like pixels, the object's other moving pixels, those that did not change.
+    ratio : (h, w) float32
+        The grey frame over the grey background.
+
+    Returns
+    -------
+    sharp, soft : (h, w) bool
+        The pieces judged the object, and those judged a shadow.
+    """
+    sharp, soft = np.zeros_like(shadow), np.zeros_like(shadow)
+    if not shadow.any() or not parts.any():
+        return sharp, soft
+    own, angle = edge_steepness(ratio, parts, wall, exclude=shadow)
+    own_bin = np.minimum((angle / np.pi * EDGE_BINS).astype(int), EDGE_BINS - 1)
+    ref = np.full(EDGE_BINS, np.nan)
+    for b in range(EDGE_BINS):
+        if np.count_nonzero(own_bin == b) >= 3:  # a median of three is one independent profile's
+            ref[b] = np.median(np.log(np.maximum(own[own_bin == b], 1e-3)))
+    rel_own = np.log(np.maximum(own, 1e-3)) - ref[own_bin]
+    rel_own = rel_own[np.isfinite(rel_own)]
+    if len(rel_own) < min_edge:
+        return sharp, soft
+    se_own = _robust_error(rel_own)
+    touching = cv2.dilate(parts.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    n, labels = cv2.connectedComponents(shadow.astype(np.uint8), connectivity=8)
+    for j in range(1, n):
+        piece = labels == j
+        if not touching[piece].any():
+            continue
+        q, a = edge_steepness(ratio, piece, wall, exclude=parts | (shadow & ~piece))
+        rel = np.log(np.maximum(q, 1e-3)) - ref[np.minimum((a / np.pi * EDGE_BINS).astype(int), EDGE_BINS - 1)]
+        rel = rel[np.isfinite(rel)]
+        if len(rel) < min_edge:
+            continue
+        gradual = np.median(rel) < -TEXTURE_SIGMAS * np.hypot(se_own, _robust_error(rel))
+        (soft if gradual else sharp)[piece] = True
+    return sharp, soft
