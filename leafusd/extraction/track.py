@@ -29,6 +29,27 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+def _steady_runs(candidates: list[list[Region]]) -> list[tuple[int, int]]:
+    """Inclusive (start, end) of the runs of frames with a single region that moves with its neighbours.
+
+    A run of frames with one region each is cut where that region jumps from one frame to the next by more
+    than ``TRACK_GATE`` of its size, or its area changes by more than ``MERGE_RATIO``: there it is another
+    object (the object hidden while a still blob shows elsewhere), and a track seeded across the cut would
+    follow the wrong one.
+    """
+    out = []
+    for a, b in _runs(np.array([len(c) == 1 for c in candidates], bool)):
+        start = a
+        for f in range(a + 1, b + 1):
+            r0, r1 = candidates[f - 1][0], candidates[f][0]
+            jump = float(np.linalg.norm(r1.centre - r0.centre)) / np.sqrt(r0.area)
+            if jump > TRACK_GATE or not 1.0 / MERGE_RATIO <= r1.area / r0.area <= MERGE_RATIO:
+                out.append((start, f - 1))
+                start = f
+        out.append((start, b))
+    return out
+
+
 def _cost(region: Region, history: list[tuple[int, Region]], frame: int) -> float:
     """How far ``region`` is from what the track predicts at ``frame``, in object sizes (inf: outside the gate).
 
@@ -74,6 +95,10 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
             cands = candidates[f]
             costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
             fits = [(c, i) for c, i in costs if np.isfinite(c)]
+            if abs(f - history[-1][0]) > 1:
+                # taking the track up after frames without it: only a region of its size (MERGE_RATIO) may
+                typical = float(np.median(sizes))
+                fits = [(c, i) for c, i in fits if 1.0 / MERGE_RATIO <= cands[i].area / typical <= MERGE_RATIO]
             pick, reseed = None, False
             # the better of two is taken when it is twice as close to the prediction (in the summed relative
             # differences of position, area and colour): each counts as one object size, one e-fold of area or
@@ -105,29 +130,51 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
     return picks, reasons
 
 
+def _merged_run(candidates: list[list[Region]], a: int, b: int) -> bool:
+    """Whether the single region of frames ``a``-``b`` is two objects merged: at either end of the run, it is
+    above ``MERGE_RATIO`` times every region of the next frame beyond, which holds several."""
+    for f, g in ((a, a - 1), (b, b + 1)):
+        if 0 <= g < len(candidates) and len(candidates[g]) > 1 and \
+                candidates[f][0].area > MERGE_RATIO * max(r.area for r in candidates[g]):
+            return True
+    return False
+
+
+def _followed(picks: list[Region | None], reasons: list[str]) -> int:
+    """The frames a track follows one object through: those picked, less those whose area is above
+    ``MERGE_RATIO`` times the track's median (merged with something, as the measurement will find them)."""
+    areas = np.array([p.area for p, r in zip(picks, reasons, strict=True) if r == "ok"])
+    return int(np.count_nonzero(areas <= MERGE_RATIO * np.median(areas))) if len(areas) else 0
+
+
 def track(candidates: list[list[Region]], *, seeds: int = 4) -> tuple[list[Region | None], list[str]]:
     """One region per frame that continues the track, or None with the reason.
 
-    A track starts in the middle of a run of frames with a single region and grows forwards and backwards.
-    A frame's pick is the region within the gate (:func:`_cost`); where two fit and the better is not twice
-    as close, the frame is "ambiguous"; where regions move but none continues the track, it is "lost"; where
-    another region joined it, it is "merged" (:func:`_grow_track`). After three lost frames a region of the
-    track's size may take it up again. The track is grown from the middle of each of the ``seeds`` longest runs (a
-    run may be two objects merged), and the one that follows an object through the most frames is kept,
-    completed where it could not choose by the others that agree with it wherever both picked (growing from
-    the other side of a crossing, they see it the other way round). Without any frame of a single region,
-    nothing tells the objects apart: every frame with regions is "ambiguous".
+    A track starts in the middle of a run of frames with a single region that moves with its neighbours
+    (:func:`_steady_runs`) and grows forwards and backwards. A frame's pick is the region within the gate
+    (:func:`_cost`); where two fit and the better is not twice as close, the frame is "ambiguous"; where regions
+    move but none continues the track, it is "lost"; where another region joined it, it is "merged"
+    (:func:`_grow_track`). After three lost frames a region of the track's size may take it up again. The track
+    is grown from the middle of each of the ``seeds`` longest runs (those of two objects merged,
+    :func:`_merged_run`, last); the one seeded in one object that follows an object through the most frames
+    (:func:`_followed`) is kept, completed where it could not choose by the others that agree with it wherever
+    both picked (growing from the other side of a crossing, they see it the other way round). Without any frame
+    of a single region, nothing tells the objects apart: every frame with regions is "ambiguous".
 
     Returns
     -------
     picks : list of Region or None
     reasons : list of str, "ok", "missing", "lost", "ambiguous" or "merged"
     """
-    runs = _runs(np.array([len(c) == 1 for c in candidates], bool))
+    runs = _steady_runs(candidates)
     if not runs:
         return [None] * len(candidates), ["missing" if not c else "ambiguous" for c in candidates]
-    runs = sorted(runs, key=lambda r: (r[0] - r[1], r[0]))[:seeds]  # longest first, then earliest
-    tracks = sorted((_grow_track(candidates, (a + b) // 2) for a, b in runs), key=lambda t: -t[1].count("ok"))
+    # runs of one object first (not of two merged), then the longest, then the earliest; a track seeded in one
+    # object is kept before one seeded in two merged, then the one that follows an object through more frames
+    merged = {r: _merged_run(candidates, *r) for r in runs}
+    runs = sorted(runs, key=lambda r: (merged[r], r[0] - r[1], r[0]))[:seeds]
+    grown = [(merged[(a, b)], _grow_track(candidates, (a + b) // 2)) for a, b in runs]
+    tracks = [t for _, t in sorted(grown, key=lambda m_t: (m_t[0], -_followed(*m_t[1])))]
     picks, reasons = (list(x) for x in tracks[0])
     for other, other_reasons in tracks[1:]:
         # a track from another seed that picked the same regions wherever both picked one follows the same
