@@ -14,7 +14,7 @@ from leafusd.extraction import clip as clipmod
 from leafusd.extraction import overlay
 from leafusd.extraction.command import report_line
 from leafusd.extraction.segment import Segmenter
-from leafusd.synth import polygon_coverage
+from leafusd.synth import polygon_coverage, polygon_features
 
 from .conftest import run_cli
 from .test_extract import H, W, ellipse, falling, make_frames, write
@@ -128,7 +128,8 @@ def test_a_single_tracked_frame_between_gaps_is_short(tmp_path):
 def test_a_region_that_is_all_shadow_is_shadow_only(tmp_path, monkeypatch):
     # When all of a tracked region is its own cast shadow, the coverage left is zero (Segmenter.coverage takes
     # the shadow out). Which footage does that depends on the shadow test's thresholds (a uniform darkening of
-    # the wall vanishes in segmentation and is "missing"; a tint beyond the chroma test is measured); so the
+    # the wall alone is taken out in segmentation, test_a_shadow_in_view_without_its_object_is_shadow_only; a tint
+    # beyond the chroma test is measured); so the
     # coverage is made zero here for frames 20-24, and the frames must be reported shadow-only, not lost.
     real = Segmenter.coverage
 
@@ -317,3 +318,36 @@ def test_region_pieces_hook_takes_the_pieces_when_a_region_has_them():
         brightest = drawn[drawn.sum(axis=1).argmax()].astype(int)
         nearest = min(overlay.PIECES, key=lambda c: np.abs(brightest - c).sum())
         assert nearest == colour
+
+
+# ------------------------------------------------------------------------------------------- shadow in view
+def _leaving_with_its_shadow(k, rng):
+    """A green leaf falling out of the picture, its soft cast shadow 45 px above it: in view for longer."""
+    img = np.ones((H, W, 3)) * [95.0, 80.0, 70.0]
+    poly = _leaving(k)[0]
+    shade = cv2.GaussianBlur(polygon_coverage(poly + [0.0, -45.0], W, H), (0, 0), 1.5)
+    img *= 1.0 - 0.4 * shade[..., None]
+    a = polygon_coverage(poly, W, H)[..., None]
+    img = img * (1 - a) + np.array([60.0, 150.0, 40.0]) * a
+    return np.clip(img + rng.normal(0, 1.2, img.shape) + 0.5, 0, 255).astype(np.uint8)
+
+
+def test_a_shadow_in_view_without_its_object_is_shadow_only(tmp_path):
+    n, rng = 85, np.random.default_rng(5)
+    doc = extract.extract([write(tmp_path / "shade.avi", np.stack([_leaving_with_its_shadow(k, rng)
+                                                                    for k in range(n)]))])
+    (entry,) = doc["clips"]
+    rep = _check_counts(doc, entry)
+    # by geometry: the leaf is gone (its rim too) while its shadow still shows (a pixel of soft rim either way)
+    gone = [k for k in range(n) if _leaving(k)[0][:, 1].min() > H + 1.0]
+    shown = [k for k in gone if (_leaving(k)[0][:, 1] - 45.0).min() < H - 2.0]
+    assert len(shown) >= 8
+    assert abs(rep["dropped"]["shadow-only"] - len(shown)) <= 2
+    assert rep["dropped"]["missing"] == 0 and rep["dropped"]["lost"] == 0
+    reasons = [g["reason"] for g in entry["gaps"]]
+    # the last of the shadow, cut by the edge, may pass for a region at the border: out of view either way
+    assert reasons[:2] == ["border", "shadow-only"] and reasons[-1] == "outside"
+    assert set(reasons[2:]) <= {"border", "outside"}
+    (seq,) = doc["sequences"]
+    want = np.array([[f["cx"], f["cy"]] for f in (polygon_features(_leaving(k)[0]) for k in seq["frames"])])
+    assert np.abs(np.c_[seq["cx"], seq["cy"]] - want).max() <= 0.5

@@ -56,7 +56,8 @@ class ClipResult:
 #: - "outside": nothing moves, before the first frame where anything moves or after the last: the object has
 #:   not come into the picture yet, or has left it.
 #: - "shadow-only": a region was tracked, but all of it was its own cast shadow (:mod:`.shadow`): nothing of
-#:   the object was left to measure.
+#:   the object was left to measure; or all that moves in the frame was taken for cast shadow (the object out
+#:   of sight, its shadow in view).
 #: - "short": tracked and measured, but in a run of fewer than ``MIN_SEQUENCE`` frames, too short for a
 #:   sequence.
 #:
@@ -191,21 +192,33 @@ def _segmenter(view: _View, camera: _Camera, *, order: str, samples: int, min_ar
 
 
 def _segment_frames(view: _View, camera: _Camera, seg: Segmenter
-                    ) -> tuple[list[FrameBackground], list[list[Region]]]:
-    """Each frame's background and its moving regions."""
-    backgrounds, candidates = [], []
+                    ) -> tuple[list[FrameBackground], list[list[Region]], np.ndarray]:
+    """Each frame's background, its moving regions and how many regions of it were all cast shadow, (t,) int."""
+    backgrounds, candidates, shadows = [], [], np.zeros(len(view.frames), int)
     for k in range(len(view.frames)):
         # finding the regions needs no bicubic precision; measuring them (crops of FrameBackground) does
         fb, moved = camera.frame_background(view, k, sigma=seg.sigma, interpolation=cv2.INTER_LINEAR)
         backgrounds.append(fb)  # each frame's background is made again later, only where it is needed
-        candidates.append(seg.regions(view.frame(k), fb.whole(moved)))
-    return backgrounds, candidates
+        found: list[np.ndarray] = []
+        candidates.append(seg.regions(view.frame(k), fb.whole(moved), shadows=found))
+        shadows[k] = len(found)
+    return backgrounds, candidates, shadows
 
 
-def _track(candidates: list[list[Region]]) -> tuple[list[Region | None], np.ndarray]:
-    """The track's region in each frame, and each frame's status ("ok" or why it is left out), (t,) object."""
-    picks, status = track(steady_shadows(candidates))
+def _track(candidates: list[list[Region]], shadows: np.ndarray | None = None
+           ) -> tuple[list[Region | None], np.ndarray]:
+    """The track's region in each frame, and each frame's status ("ok" or why it is left out), (t,) object.
+
+    A frame where nothing but cast shadows moves (``shadows``, (t,) int: the regions :meth:`Segmenter.regions`
+    found all shadow; and those :func:`steady_shadows` takes out) is "shadow-only": the object's shadow is in
+    view, the object is not."""
+    kept = steady_shadows(candidates)
+    picks, status = track(kept)
     status = np.array(status, dtype=object)
+    removed = np.array([len(c) - len(k) for c, k in zip(candidates, kept, strict=True)], int)
+    if shadows is not None:
+        removed = removed + shadows
+    status[(status == "missing") & (removed > 0)] = "shadow-only"
     for k, r in enumerate(picks):
         if r is not None and r.touches:
             status[k] = "border"
@@ -385,8 +398,8 @@ def extract_clip(
     view = _view(clip, roi=roi, mask=mask)
     cam = _camera_model(view, order=clip.order, background=background, samples=samples)
     seg = _segmenter(view, cam, order=clip.order, samples=samples, min_area=min_area, shadow_chroma=shadow_chroma)
-    backgrounds, candidates = _segment_frames(view, cam, seg)
-    picks, status = _track(candidates)
+    backgrounds, candidates, shadows = _segment_frames(view, cam, seg)
+    picks, status = _track(candidates, shadows)
     _mark_outside(status)
     camera = cam.positions(len(clip.frames))
     tracked = status == "ok"

@@ -105,8 +105,13 @@ class Segmenter:
             d = cv2.bitwise_and(d, self.valid)
         return d
 
-    def regions(self, frame: np.ndarray, background: np.ndarray) -> list[Region]:
-        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out."""
+    def regions(self, frame: np.ndarray, background: np.ndarray, *, shadows: list[np.ndarray] | None = None
+                ) -> list[Region]:
+        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out.
+
+        ``shadows``, when given, gets the contours ((k, 1, 2) int32, frame coordinates) of the regions that were
+        all cast shadow and so are not among those returned: a frame where they are all that moves shows the
+        object's shadow without the object."""
         binary = cv2.threshold(self.difference(frame, background), self.threshold, 255, cv2.THRESH_BINARY)[1]
         grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
         # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
@@ -151,6 +156,8 @@ class Segmenter:
                 if self.grey and not wall_seen(shadow, texture, min_area=self.min_area):
                     out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                     out[-1].shadow_like = True  # a shadow only at a steady offset from an object (steady_shadows)
+                elif shadows is not None:
+                    shadows.append(c)
                 continue
             # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
             whole = one_object(parts, moving, confirmed)
