@@ -27,3 +27,38 @@ def test_the_track_seeds_where_the_region_moves_with_its_neighbours(tmp_path):
         assert np.abs(got - want).max() <= 1.0
     assert {g["reason"] for g in entry["gaps"]} <= {"lost", "missing", "ambiguous"}
     assert sum(g["end"] - g["start"] + 1 for g in entry["gaps"]) == n - len(tracked)
+
+
+def _in_two(k, *, band=6.0):
+    """A frame of ``falling``'s leaf with a band ``band`` px wide across its middle of the wall's own colour: the
+    object matches the wall there, and comes as two regions."""
+    from leafusd.synth import polygon_coverage
+
+    from .test_extract import H, W
+    rng = np.random.default_rng(k)
+    wall = np.array([70.0, 85.0, 100.0])
+    poly = falling(k)[0]
+    centre = poly.mean(axis=0)
+    t = np.radians(20 + 2 * k)
+    along, across = np.array([np.cos(t), -np.sin(t)]), np.array([np.sin(t), np.cos(t)])
+    rect = np.array([centre + sa * band / 2 * along + sb * 12.0 * across for sa, sb in
+                     ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    img = np.ones((H, W, 3)) * wall
+    a = polygon_coverage(poly, W, H)[..., None]
+    img = img * (1 - a) + np.array([210.0, 180.0, 40.0]) * a
+    b = polygon_coverage(rect, W, H)[..., None]
+    img = img * (1 - b) + wall * b
+    return np.clip(img + rng.normal(0, 1.5, img.shape) + 0.5, 0, 255).astype(np.uint8)
+
+
+def test_an_object_in_two_pieces_is_one_region(tmp_path):
+    n = 50
+    doc = extract.extract([write(tmp_path / "two.avi", np.stack([_in_two(k) for k in range(n)]))])
+    assert not doc["rejected"], doc["rejected"]
+    (entry,) = doc["clips"]
+    assert entry["report"]["tracked"] == n
+    (seq,) = doc["sequences"]
+    want = np.array([falling(k)[0].mean(axis=0) for k in seq["frames"]])
+    # the band is across the middle: the centroid of the two pieces joined is the leaf's
+    assert np.abs(np.c_[seq["cx"], seq["cy"]] - want).max() <= 0.5
+    assert abs(np.median(seq["l1"]) - 36.0) <= 1.5 and abs(np.median(seq["l2"]) - 16.0) <= 1.5

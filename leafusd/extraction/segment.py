@@ -311,3 +311,55 @@ def steady_shadows(candidates: list[list[Region]]) -> list[list[Region]]:
     middle = np.median([off for _, off, _ in pairs], axis=0)
     drop = {id(r) for r, off, size in pairs if np.linalg.norm(off - middle) <= 0.5 * size}
     return [[r for r in regions if id(r) not in drop] for regions in candidates]
+
+
+def _canvas(pieces: list[Region], margin: int) -> tuple[list[np.ndarray], tuple[int, int], tuple[int, int]]:
+    """Each piece filled on a canvas that holds them all with ``margin`` px around: the masks, the canvas's
+    (x, y) origin and its (w, h)."""
+    pts = np.concatenate([p.contour for p in pieces]).reshape(-1, 2)
+    x0, y0 = (int(v) for v in pts.min(axis=0) - margin)
+    w, h = (int(v) for v in pts.max(axis=0) - (x0, y0) + margin + 1)
+    masks = []
+    for p in pieces:
+        m = np.zeros((h, w), np.uint8)
+        cv2.drawContours(m, [p.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        masks.append(m)
+    return masks, (x0, y0), (w, h)
+
+
+def piece_gap(a: Region, b: Region) -> float:
+    """The gap between two regions, px: the least distance from a pixel of one to a pixel of the other, less 1
+    (0 when they touch)."""
+    (ma, mb), _, _ = _canvas([a, b], 2)
+    if np.any(ma & mb):
+        return 0.0
+    dist = cv2.distanceTransform((mb == 0).astype(np.uint8), cv2.DIST_L2, 5)
+    return max(float(dist[ma > 0].min()) - 1.0, 0.0)
+
+
+def join_pieces(pieces: list[Region]) -> Region:
+    """One region for the pieces of one object: their outlines filled and closed across the gaps between them.
+
+    The closing's disc spans the widest gap between a piece and its nearest other (:func:`piece_gap`), plus the
+    3x3 that joins fragments in :meth:`Segmenter.regions`: what the object hid by matching the wall there is
+    inside the outline, as it is inside the outline of a region with a hole. Its area is the outline's, its
+    contrast the pieces' area-weighted mean; it touches the border when a piece does, and keeps the largest
+    piece's shadow.
+    """
+    if len(pieces) == 1:
+        return pieces[0]
+    gap = max(min(piece_gap(p, q) for q in pieces if q is not p) for p in pieces)
+    k = 2 * int(np.ceil(gap / 2.0)) + 3
+    masks, (x0, y0), _ = _canvas(pieces, k + 1)
+    mask = np.bitwise_or.reduce(masks)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    outline = max(cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0], key=cv2.contourArea)
+    filled = np.zeros_like(mask)
+    cv2.drawContours(filled, [outline], -1, 1, thickness=cv2.FILLED)
+    m = cv2.moments(filled, binaryImage=True)
+    centre = np.array([m["m10"] / m["m00"] + x0 + 0.5, m["m01"] / m["m00"] + y0 + 0.5])
+    areas = np.array([p.area for p in pieces])
+    contrast = (np.array([p.contrast for p in pieces]) * areas[:, None]).sum(axis=0) / areas.sum()
+    big = pieces[int(np.argmax(areas))]
+    return Region(outline + [x0, y0], _pixel_area(outline), centre, contrast, any(p.touches for p in pieces),
+                  big.shadow, big.shadow_box, all(p.shadow_like for p in pieces))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .segment import Region
+from .segment import Region, join_pieces, piece_gap
 
 #: A tracked region that grows above this many times the object's size has merged with something else; a
 #: region that takes a lost track up again is within this factor of the track's size.
@@ -76,8 +76,39 @@ def _near(region: Region, others: list[Region]) -> bool:
                for o in others)
 
 
-def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region | None], list[str]]:
-    """The track through ``candidates`` from the single region of frame ``seed``, forwards and backwards.
+def _pieces(cands: list[Region], fits: list[tuple[float, int]], history: list[tuple[int, Region]], frame: int,
+            typical: float) -> tuple[Region | None, float, set[int]]:
+    """The object in pieces: the regions within the gate that, joined, fit the track better than the best alone.
+
+    An object seen edge-on (a sliver that breaks) or matching the wall in part comes as several regions, each
+    moving with the track (each is within the gate of its prediction). Starting from the best fit, a region is
+    joined when it lies closer than the object's size (the square root of ``typical``, its median area) to the
+    pieces so far, the pieces joined are no larger than ``MERGE_RATIO`` times the object, and their cost
+    (:func:`_cost`) is lower than without it. A second object is a whole object's size: joined to this one, it is
+    too large.
+
+    Returns
+    -------
+    joined : Region or None (no piece joined), its cost, and the indices in ``cands`` of its pieces
+    """
+    group, cost = [cands[fits[0][1]]], fits[0][0]
+    used = {fits[0][1]}
+    for _, i in fits[1:]:
+        r = cands[i]
+        if min(piece_gap(r, g) for g in group) >= np.sqrt(typical):
+            continue
+        joined = join_pieces(group + [r])
+        c = _cost(joined, history, frame)
+        if joined.area <= MERGE_RATIO * typical and c < cost:
+            group, cost = group + [r], c
+            used.add(i)
+    return (join_pieces(group) if len(group) > 1 else None), cost, used
+
+
+def _grow_track(candidates: list[list[Region]], seed: int, start: Region | None = None
+                ) -> tuple[list[Region | None], list[str]]:
+    """The track through ``candidates`` from the single region of frame ``seed`` (or ``start``, the pieces of
+    that frame joined), forwards and backwards.
 
     A region next to the track's that vanishes while the track's region grows has merged with it: those
     frames are "merged" until the two part again or the region is back to its size before.
@@ -85,26 +116,32 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
     n = len(candidates)
     picks: list[Region | None] = [None] * n
     reasons = ["missing" if not c else "ambiguous" for c in candidates]
-    picks[seed], reasons[seed] = candidates[seed][0], "ok"
+    first = candidates[seed][0] if start is None else start
+    picks[seed], reasons[seed] = first, "ok"
     for step in (1, -1):
-        history = [(seed, candidates[seed][0])]
-        sizes = [candidates[seed][0].area]
-        last, last_near, merged_from = candidates[seed][0], False, None
+        history = [(seed, first)]
+        sizes = [first.area]
+        last, last_near, merged_from, seen = first, False, None, seed
         f = seed + step
         while 0 <= f < n:
             cands = candidates[f]
             costs = sorted((_cost(r, history, f), i) for i, r in enumerate(cands))
             fits = [(c, i) for c, i in costs if np.isfinite(c)]
-            if abs(f - history[-1][0]) > 1:
-                # taking the track up after frames without it: only a region of its size (MERGE_RATIO) may
+            if abs(f - seen) > 1:
+                # taking the track up after frames without it (a merge is with it): only a region of its size may
                 typical = float(np.median(sizes))
                 fits = [(c, i) for c, i in fits if 1.0 / MERGE_RATIO <= cands[i].area / typical <= MERGE_RATIO]
-            pick, reseed = None, False
+            pick, reseed, others, joined = None, False, cands, None
+            if len(fits) > 1:  # the object's own pieces are one region
+                joined, cost, used = _pieces(cands, fits, history, f, float(np.median(sizes)))
+                if joined is not None:
+                    fits = sorted([(cost, -1)] + [(c, i) for c, i in fits if i not in used])
+                    others = [joined] + [r for i, r in enumerate(cands) if i not in used]
             # the better of two is taken when it is twice as close to the prediction (in the summed relative
             # differences of position, area and colour): each counts as one object size, one e-fold of area or
             # the object's whole contrast
             if len(fits) == 1 or (len(fits) > 1 and fits[1][0] >= 2.0 * fits[0][0]):
-                pick = cands[fits[0][1]]
+                pick = joined if fits[0][1] < 0 else cands[fits[0][1]]
             elif len(fits) > 1:
                 reasons[f] = "ambiguous"
             elif cands:
@@ -114,7 +151,8 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
                         1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
                     pick, reseed = cands[0], True
             if pick is not None:
-                near = _near(pick, cands)
+                seen = f
+                near = _near(pick, others)
                 if merged_from is not None and (near or pick.area <= 1.1 * merged_from):
                     merged_from = None  # parted, or back to its own size
                 elif merged_from is None and last_near and not near and pick.area > 1.1 * last.area:
@@ -128,6 +166,20 @@ def _grow_track(candidates: list[list[Region]], seed: int) -> tuple[list[Region 
                     last, last_near = pick, near
             f += step
     return picks, reasons
+
+
+def _one_cluster(regions: list[Region]) -> bool:
+    """Whether ``regions`` are linked, each to another, by gaps smaller than their joint size (the square root
+    of their summed area): the pieces of one object, if it is the only thing that moves."""
+    size = np.sqrt(sum(r.area for r in regions))
+    linked, todo = {0}, [0]
+    while todo:
+        i = todo.pop()
+        for j, r in enumerate(regions):
+            if j not in linked and piece_gap(regions[i], r) < size:
+                linked.add(j)
+                todo.append(j)
+    return len(linked) == len(regions)
 
 
 def _merged_run(candidates: list[list[Region]], a: int, b: int) -> bool:
@@ -158,22 +210,29 @@ def track(candidates: list[list[Region]], *, seeds: int = 4) -> tuple[list[Regio
     is grown from the middle of each of the ``seeds`` longest runs (those of two objects merged,
     :func:`_merged_run`, last); the one seeded in one object that follows an object through the most frames
     (:func:`_followed`) is kept, completed where it could not choose by the others that agree with it wherever
-    both picked (growing from the other side of a crossing, they see it the other way round). Without any frame
-    of a single region, nothing tells the objects apart: every frame with regions is "ambiguous".
+    both picked (growing from the other side of a crossing, they see it the other way round). A frame's regions
+    that are the object's pieces are joined (:func:`_pieces`). Without any frame of a single region, the seeds are
+    the frames whose regions are linked into one (:func:`_one_cluster`); without those either, nothing tells the
+    objects apart: every frame with regions is "ambiguous".
 
     Returns
     -------
     picks : list of Region or None
     reasons : list of str, "ok", "missing", "lost", "ambiguous" or "merged"
     """
-    runs = _steady_runs(candidates)
+    runs, starts = _steady_runs(candidates), {}
+    if not runs:
+        # no frame of a single region: the object may come in pieces in every frame; seed where they join
+        grouped = [[join_pieces(c)] if len(c) > 1 and _one_cluster(c) else c for c in candidates]
+        runs = _steady_runs(grouped)
+        starts = {(a + b) // 2: grouped[(a + b) // 2][0] for a, b in runs}
     if not runs:
         return [None] * len(candidates), ["missing" if not c else "ambiguous" for c in candidates]
     # runs of one object first (not of two merged), then the longest, then the earliest; a track seeded in one
     # object is kept before one seeded in two merged, then the one that follows an object through more frames
     merged = {r: _merged_run(candidates, *r) for r in runs}
     runs = sorted(runs, key=lambda r: (merged[r], r[0] - r[1], r[0]))[:seeds]
-    grown = [(merged[(a, b)], _grow_track(candidates, (a + b) // 2)) for a, b in runs]
+    grown = [(merged[(a, b)], _grow_track(candidates, (a + b) // 2, starts.get((a + b) // 2))) for a, b in runs]
     tracks = [t for _, t in sorted(grown, key=lambda m_t: (m_t[0], -_followed(*m_t[1])))]
     picks, reasons = (list(x) for x in tracks[0])
     for other, other_reasons in tracks[1:]:
