@@ -140,8 +140,9 @@ class Segmenter:
             # what is left of the region without its shadow, less the shadow's thin rims
             rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
             confirmed = shadow & texture[1]  # what a cue says is the wall under a shadow
-            if rest.any():
-                # a piece as sharp against the wall as the object is the object; one softer is a shadow
+            if rest.any() and self.grey:
+                # a piece as sharp against the wall as the object is the object; one softer is a shadow (in grey,
+                # where nothing else tells: in colour the hue has said it)
                 sharp, soft = edge_pieces(shadow & ~confirmed, rest > 0, binary[y0:y1, x0:x1] == 0, ratio)
                 confirmed |= soft
                 if sharp.any():
@@ -160,7 +161,9 @@ class Segmenter:
                     shadows.append(c)
                 continue
             # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
-            whole = one_object(parts, moving, confirmed)
+            # in colour, what passed the hue test beside a single piece is its shadow; in grey, a blotch may have
+            # cut the piece's thin rim open, and what the cues did not confirm within its hull is the object
+            whole = parts[0] if len(parts) == 1 and not self.grey else one_object(parts, moving, confirmed)
             out.append(self._region(whole + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
         return out
 
