@@ -62,3 +62,30 @@ def test_an_object_in_two_pieces_is_one_region(tmp_path):
     # the band is across the middle: the centroid of the two pieces joined is the leaf's
     assert np.abs(np.c_[seq["cx"], seq["cy"]] - want).max() <= 0.5
     assert abs(np.median(seq["l1"]) - 36.0) <= 1.5 and abs(np.median(seq["l2"]) - 16.0) <= 1.5
+
+
+def _turning(k):
+    """``falling``'s path, the leaf turning edge-on (its width through zero) in frames 0, 25 and 50."""
+    b = 8.0 * abs(np.sin((k - 25) / 8.0)) + 0.1
+    return [ellipse(120 + 15 * np.sin(k / 6), 30 + 2.5 * k, 18, b, 20 + 2 * k, n=96)]
+
+
+def test_an_object_that_vanishes_edge_on_is_a_gap_not_the_end(tmp_path):
+    from leafusd.synth import polygon_coverage, polygon_features
+
+    from .test_extract import H, W
+    rng, wall, n = np.random.default_rng(0), np.array([70.0, 85.0, 100.0]), 60
+    frames = []
+    for k in range(n):  # a faint leaf (14 DN above the wall): edge-on, its sliver is below the noise's threshold
+        a = polygon_coverage(_turning(k)[0], W, H)[..., None]
+        img = np.ones((H, W, 3)) * wall * (1 - a) + (wall + 14.0) * a + rng.normal(0, 1.5, (H, W, 3))
+        frames.append(np.clip(img + 0.5, 0, 255).astype(np.uint8))
+    doc = extract.extract([write(tmp_path / "turn.avi", np.stack(frames))])
+    (entry,) = doc["clips"]
+    gaps = [(g["start"], g["end"], g["reason"]) for g in entry["gaps"]]
+    # the frames edge-on are gaps in the middle; the track goes on after each
+    assert [g for g in gaps if g[0] > 0] == [(25, 25, "missing"), (50, 50, "missing")]
+    assert entry["report"]["tracked"] == n - 3 and len(doc["sequences"]) == 3
+    for s in doc["sequences"]:
+        want = np.array([[f["cx"], f["cy"]] for f in (polygon_features(_turning(k)[0]) for k in s["frames"])])
+        assert np.median(np.abs(np.c_[s["cx"], s["cy"]] - want)) <= 0.3

@@ -1,9 +1,9 @@
 """Tracking: of several moving regions a frame, the one that continues the track.
 
 Its position (extrapolated from the two frames before), area and colour are predicted, and the region that
-alone fits is taken. The track grows out of the longest run of frames with one region, forwards and backwards,
-so a hand that lets the leaf go or a second leaf that crosses it costs only the frames where the choice is
-ambiguous.
+alone fits is taken; where the object came in pieces, they are joined first. The track grows out of the longest
+run of frames with one region that moves with its neighbours, forwards and backwards, so a hand that lets the
+leaf go or a second leaf that crosses it costs only the frames where the choice is ambiguous.
 """
 
 from __future__ import annotations
