@@ -57,7 +57,8 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
     """One frame (H, W, 3) uint8 RGB and the object's truth: centroid (2,), area px, half-lengths (a, b).
 
     ``pattern``: "plain" (the wall's grey times ``dark``), "stripes" (across the length, alternately 0.55 and 1.5
-    times the wall), "blotches" (a light object with dark blotches at 0.6 of the wall). ``shadow``: None, or
+    times the wall), "blotches" (a light object with dark blotches at 0.6 of the wall), "dark blotches" (the
+    wall's grey times ``dark``, blotches at 0.3 of it). ``shadow``: None, or
     (offset x, offset y, ratio per channel (3,), penumbra sigma px).
     """
     rng = np.random.default_rng(1000 * seed + k)
@@ -75,10 +76,10 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
         tone = np.full(inside.shape, dark)
     elif pattern == "stripes":
         tone = np.where(np.floor(u / 6.0) % 2 == 0, 0.55, 1.5)
-    else:
-        tone = np.full(inside.shape, 1.45)
+    else:  # "blotches", or "dark blotches": a dark object (``dark``) with darker ones (0.3 of the wall)
+        tone = np.full(inside.shape, 1.45 if pattern == "blotches" else dark)
         for bu, bv, br in ((-9, 2, 4.5), (6, -3, 3.5), (14, 3, 3.0)):
-            tone[(u - bu) ** 2 + (v - bv) ** 2 <= br * br] = 0.6
+            tone[(u - bu) ** 2 + (v - bv) ** 2 <= br * br] = 0.6 if pattern == "blotches" else 0.3
     cov = down(inside.astype(float))
     # the object's own colour: the wall's times its tone, averaged over the pixel's subsamples inside it
     paint = down(np.where(inside, tone, 0.0)) / np.maximum(cov, 1e-9)
@@ -234,3 +235,11 @@ def test_edge_pieces_judge_a_piece_by_its_edge_against_the_objects(soft, is_shad
         assert 0.12 <= np.median(q) <= 0.25
     else:
         assert np.median(q) >= 0.6
+
+
+def test_a_dark_object_with_darker_blotches_on_a_flat_grey_wall_is_whole():
+    # all of it passes the shadow's ratio test but the blotches (below SHADOW_DARKEST): no cue says shadow, and
+    # what could be one outnumbers the rest, so the region stays whole
+    err, seq, _ = measured(kind="leaf", pattern="dark blotches", dark=0.5, seed=6)
+    assert np.median(err) <= 0.3 and err.max() <= 1.0
+    assert abs(np.median(seq["l1"]) - 48.0) <= 1.5

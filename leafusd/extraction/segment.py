@@ -151,7 +151,11 @@ class Segmenter:
             rest = cv2.dilate(rest, self._grow)
             pieces = cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             parts = [p for p in pieces if _pixel_area(p) >= self.min_area]
-            if not parts:
+            # in grey, shadow-like pixels that no cue judged and that outnumber the rest: the ratio alone says no
+            # more of them than of a region with nothing else (the rest, the darkest bits of a dark object)
+            unjudged = self.grey and bool(parts) and \
+                np.count_nonzero(shadow & ~confirmed) > sum(_pixel_area(p) for p in parts)
+            if not parts or (unjudged and not wall_seen(shadow, texture, min_area=self.min_area)):
                 # nothing but pixels a shadow could be: a shadow only when the wall's texture is seen through it or,
                 # in colour, its hue is the wall's; in grey the ratio alone is not enough, and a dark object stays
                 if self.grey and not wall_seen(shadow, texture, min_area=self.min_area):
