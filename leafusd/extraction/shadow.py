@@ -213,8 +213,15 @@ def wall_seen(shadow: np.ndarray, texture: tuple[np.ndarray, np.ndarray], *, min
 EDGE_PROFILE = np.arange(-2.5, 2.51, 0.5)
 
 
-def edge_steepness(ratio: np.ndarray, piece: np.ndarray, wall: np.ndarray, *, exclude: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def wall_normals(wall: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The outward normal's field about ``wall`` ((h, w) bool): the gradient of the mask smoothed by 1.5 px,
+    (x, y) components, (h, w) float32 each, unnormalised."""
+    soft = cv2.GaussianBlur(wall.astype(np.float32), (0, 0), 1.5)
+    return cv2.Sobel(soft, cv2.CV_32F, 1, 0), cv2.Sobel(soft, cv2.CV_32F, 0, 1)
+
+
+def edge_steepness(ratio: np.ndarray, piece: np.ndarray, wall: np.ndarray, *, exclude: np.ndarray,
+                   normals: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """How sharply ``piece`` gives way to the wall: per outer boundary pixel, the steepest fall of its
     normalised contrast along the outward normal, per px, and the normal's orientation.
 
@@ -230,6 +237,8 @@ def edge_steepness(ratio: np.ndarray, piece: np.ndarray, wall: np.ndarray, *, ex
         The grey frame over the grey background.
     piece, wall, exclude : (h, w) bool
         The piece; the pixels that did not change (the wall); the other moving pixels (the object's other parts).
+    normals : :func:`wall_normals` of ``wall``, optional
+        Computed here when not given.
 
     Returns
     -------
@@ -245,9 +254,8 @@ def edge_steepness(ratio: np.ndarray, piece: np.ndarray, wall: np.ndarray, *, ex
     if len(xs) == 0 or abs(level) < 1e-3:
         return np.zeros(0), np.zeros(0)
     a = ((ratio - 1.0) / level).astype(np.float32)
-    # the outward normal: the gradient of the smoothed wall mask
-    soft = cv2.GaussianBlur(wall.astype(np.float32), (0, 0), 1.5)
-    nx, ny = cv2.Sobel(soft, cv2.CV_32F, 1, 0)[ys, xs], cv2.Sobel(soft, cv2.CV_32F, 0, 1)[ys, xs]
+    gx, gy = wall_normals(wall) if normals is None else normals
+    nx, ny = gx[ys, xs], gy[ys, xs]
     norm = np.hypot(nx, ny)
     ok = norm > 1e-6
     nx, ny, xs, ys = nx[ok] / norm[ok], ny[ok] / norm[ok], xs[ok], ys[ok]
@@ -303,7 +311,8 @@ def edge_pieces(shadow: np.ndarray, parts: np.ndarray, wall: np.ndarray, ratio: 
     sharp, soft = np.zeros_like(shadow), np.zeros_like(shadow)
     if not shadow.any() or not parts.any():
         return sharp, soft
-    own, angle = edge_steepness(ratio, parts, wall, exclude=shadow)
+    normals = wall_normals(wall)
+    own, angle = edge_steepness(ratio, parts, wall, exclude=shadow, normals=normals)
     own_bin = np.minimum((angle / np.pi * EDGE_BINS).astype(int), EDGE_BINS - 1)
     ref = np.full(EDGE_BINS, np.nan)
     for b in range(EDGE_BINS):
@@ -315,12 +324,14 @@ def edge_pieces(shadow: np.ndarray, parts: np.ndarray, wall: np.ndarray, ratio: 
         return sharp, soft
     se_own = _robust_error(rel_own)
     touching = cv2.dilate(parts.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    n, labels = cv2.connectedComponents(shadow.astype(np.uint8), connectivity=8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(shadow.astype(np.uint8), connectivity=8)
     for j in range(1, n):
+        if stats[j, cv2.CC_STAT_AREA] < min_edge:  # too small to have min_edge edge pixels
+            continue
         piece = labels == j
         if not touching[piece].any():
             continue
-        q, a = edge_steepness(ratio, piece, wall, exclude=parts | (shadow & ~piece))
+        q, a = edge_steepness(ratio, piece, wall, exclude=parts | (shadow & ~piece), normals=normals)
         rel = np.log(np.maximum(q, 1e-3)) - ref[np.minimum((a / np.pi * EDGE_BINS).astype(int), EDGE_BINS - 1)]
         rel = rel[np.isfinite(rel)]
         if len(rel) < min_edge:
