@@ -20,7 +20,7 @@ import numpy as np
 from ..choices import SHADOW_CHROMA
 from .background import GREY_CONVERSION
 from .camera import is_grey, noise_floor
-from .shadow import LUMA, _shadow_gain, shadow_pixels, texture_cue, unjudged_pieces, wall_seen
+from .shadow import LUMA, _shadow_gain, edge_pieces, shadow_pixels, texture_cue, unjudged_pieces, wall_seen
 
 #: A moving region is this many noise sigmas (of the signed grey difference) above the floor: a false pixel
 #: in 3 million.
@@ -105,8 +105,13 @@ class Segmenter:
             d = cv2.bitwise_and(d, self.valid)
         return d
 
-    def regions(self, frame: np.ndarray, background: np.ndarray) -> list[Region]:
-        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out."""
+    def regions(self, frame: np.ndarray, background: np.ndarray, *, shadows: list[np.ndarray] | None = None
+                ) -> list[Region]:
+        """The moving regions of ``frame`` of at least ``min_area`` px, each with its shadow taken out.
+
+        ``shadows``, when given, gets the contours ((k, 1, 2) int32, frame coordinates) of the regions that were
+        all cast shadow and so are not among those returned: a frame where they are all that moves shows the
+        object's shadow without the object."""
         binary = cv2.threshold(self.difference(frame, background), self.threshold, 255, cv2.THRESH_BINARY)[1]
         grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
         # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
@@ -127,24 +132,42 @@ class Segmenter:
             texture = self._texture(img, bg)
             shadow = self._shadow(img, bg, changed, texture) & moving
             judged = moving & texture[0] & ~texture[1]
-            shadow = unjudged_pieces(shadow, judged, self._grey(img) / (self._grey(bg) + 0.5))
+            ratio = self._grey(img) / (self._grey(bg) + 0.5)
+            shadow = unjudged_pieces(shadow, judged, ratio)
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
             # what is left of the region without its shadow, less the shadow's thin rims
             rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
+            confirmed = shadow & texture[1]  # what a cue says is the wall under a shadow
+            if rest.any() and self.grey:
+                # a piece as sharp against the wall as the object is the object; one softer is a shadow (in grey,
+                # where nothing else tells: in colour the hue has said it)
+                sharp, soft = edge_pieces(shadow & ~confirmed, rest > 0, binary[y0:y1, x0:x1] == 0, ratio)
+                confirmed |= soft
+                if sharp.any():
+                    shadow &= ~sharp
+                    rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
             rest = cv2.dilate(rest, self._grow)
             pieces = cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             parts = [p for p in pieces if _pixel_area(p) >= self.min_area]
-            if not parts:
+            # in grey, shadow-like pixels that no cue judged and that outnumber the rest: the ratio alone says no
+            # more of them than of a region with nothing else (the rest, the darkest bits of a dark object)
+            unjudged = self.grey and bool(parts) and \
+                np.count_nonzero(shadow & ~confirmed) > sum(_pixel_area(p) for p in parts)
+            if not parts or (unjudged and not wall_seen(shadow, texture, min_area=self.min_area)):
                 # nothing but pixels a shadow could be: a shadow only when the wall's texture is seen through it or,
                 # in colour, its hue is the wall's; in grey the ratio alone is not enough, and a dark object stays
                 if self.grey and not wall_seen(shadow, texture, min_area=self.min_area):
                     out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                     out[-1].shadow_like = True  # a shadow only at a steady offset from an object (steady_shadows)
+                elif shadows is not None:
+                    shadows.append(c)
                 continue
             # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
-            whole = one_object(parts, moving, shadow & texture[1])
+            # in colour, what passed the hue test beside a single piece is its shadow; in grey, a blotch may have
+            # cut the piece's thin rim open, and what the cues did not confirm within its hull is the object
+            whole = parts[0] if len(parts) == 1 and not self.grey else one_object(parts, moving, confirmed)
             out.append(self._region(whole + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
         return out
 
@@ -251,21 +274,20 @@ def one_object(parts: list[np.ndarray], moving: np.ndarray, wall: np.ndarray) ->
 
     An object's own dark veins, stripes or blotches pass the shadow's ratio test where the wall has no texture
     to tell them by, and cut it into pieces. What joins the pieces within their convex hull is the object: a
-    shadow lies beside it, outside the hull of its lit parts. Only what the texture says is the wall under a
-    shadow (``wall``) is kept out.
+    shadow lies beside it, outside the hull of its lit parts. Only what a cue says is the wall under a shadow
+    (``wall``: its texture seen through, or a penumbra's gradual edge, :func:`.shadow.edge_pieces`) is kept out.
+    A single piece is treated alike: a blotch that cuts its thin rim open is within its hull.
 
     Parameters
     ----------
     parts : list of (k, 1, 2) int32 contours, crop coordinates
     moving, wall : (h, w) bool
-        The region's pixels beyond the noise; those that show the wall's texture under a shadow.
+        The region's pixels beyond the noise; those that a cue says are the wall under a shadow.
 
     Returns
     -------
     (k, 1, 2) int32 contour, crop coordinates
     """
-    if len(parts) == 1:
-        return parts[0]
     mask = np.zeros(moving.shape, np.uint8)
     cv2.drawContours(mask, parts, -1, 1, thickness=cv2.FILLED)
     hull = np.zeros_like(mask)
@@ -296,3 +318,55 @@ def steady_shadows(candidates: list[list[Region]]) -> list[list[Region]]:
     middle = np.median([off for _, off, _ in pairs], axis=0)
     drop = {id(r) for r, off, size in pairs if np.linalg.norm(off - middle) <= 0.5 * size}
     return [[r for r in regions if id(r) not in drop] for regions in candidates]
+
+
+def _canvas(pieces: list[Region], margin: int) -> tuple[list[np.ndarray], tuple[int, int], tuple[int, int]]:
+    """Each piece filled on a canvas that holds them all with ``margin`` px around: the masks, the canvas's
+    (x, y) origin and its (w, h)."""
+    pts = np.concatenate([p.contour for p in pieces]).reshape(-1, 2)
+    x0, y0 = (int(v) for v in pts.min(axis=0) - margin)
+    w, h = (int(v) for v in pts.max(axis=0) - (x0, y0) + margin + 1)
+    masks = []
+    for p in pieces:
+        m = np.zeros((h, w), np.uint8)
+        cv2.drawContours(m, [p.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
+        masks.append(m)
+    return masks, (x0, y0), (w, h)
+
+
+def piece_gap(a: Region, b: Region) -> float:
+    """The gap between two regions, px: the least distance from a pixel of one to a pixel of the other, less 1
+    (0 when they touch)."""
+    (ma, mb), _, _ = _canvas([a, b], 2)
+    if np.any(ma & mb):
+        return 0.0
+    dist = cv2.distanceTransform((mb == 0).astype(np.uint8), cv2.DIST_L2, 5)
+    return max(float(dist[ma > 0].min()) - 1.0, 0.0)
+
+
+def join_pieces(pieces: list[Region]) -> Region:
+    """One region for the pieces of one object: their outlines filled and closed across the gaps between them.
+
+    The closing's disc spans the widest gap between a piece and its nearest other (:func:`piece_gap`), plus the
+    3x3 that joins fragments in :meth:`Segmenter.regions`: what the object hid by matching the wall there is
+    inside the outline, as it is inside the outline of a region with a hole. Its area is the outline's, its
+    contrast the pieces' area-weighted mean; it touches the border when a piece does, and keeps the largest
+    piece's shadow.
+    """
+    if len(pieces) == 1:
+        return pieces[0]
+    gap = max(min(piece_gap(p, q) for q in pieces if q is not p) for p in pieces)
+    k = 2 * int(np.ceil(gap / 2.0)) + 3
+    masks, (x0, y0), _ = _canvas(pieces, k + 1)
+    mask = np.bitwise_or.reduce(masks)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    outline = max(cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0], key=cv2.contourArea)
+    filled = np.zeros_like(mask)
+    cv2.drawContours(filled, [outline], -1, 1, thickness=cv2.FILLED)
+    m = cv2.moments(filled, binaryImage=True)
+    centre = np.array([m["m10"] / m["m00"] + x0 + 0.5, m["m01"] / m["m00"] + y0 + 0.5])
+    areas = np.array([p.area for p in pieces])
+    contrast = (np.array([p.contrast for p in pieces]) * areas[:, None]).sum(axis=0) / areas.sum()
+    big = pieces[int(np.argmax(areas))]
+    return Region(outline + [x0, y0], _pixel_area(outline), centre, contrast, any(p.touches for p in pieces),
+                  big.shadow, big.shadow_box, all(p.shadow_like for p in pieces))
