@@ -102,7 +102,7 @@ def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, a
     time.sleep(after)
     run.send_signal(signal.SIGKILL)
     run.wait()
-    visible = [p.name for p in out.iterdir() if not p.name.startswith(".")] if out.exists() else []
+    visible = sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) if out.exists() else []
     assert visible in ([], EXPECTED)  # nothing, or (if it finished first) the whole set
     r = subprocess.run(command(out, "--force"), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
