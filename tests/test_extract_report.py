@@ -153,9 +153,6 @@ def test_mark_helpers_label_frames_in_place():
     still = np.array(["missing"] * 4, dtype=object)
     clipmod._mark_outside(still)  # nothing ever moves: no first or last sighting, all missing
     assert list(still) == ["missing"] * 4
-    status = np.array(["ok", "lost", "lost", "ok"], dtype=object)
-    clipmod._mark_shadow_only(status, np.array([True, True, False, True]))
-    assert list(status) == ["ok", "shadow-only", "lost", "ok"]
     reasons = clipmod.frame_reasons(np.array(["ok", "missing", "ok", "ok", "merged", "ok"], dtype=object))
     assert list(reasons) == ["short", "missing", "ok", "ok", "merged", "short"]
 

@@ -63,7 +63,7 @@ class ClipResult:
 #:
 #: "border" and "outside" are the frames out of view (:data:`OUT_OF_VIEW`). The first five are as older versions
 #: wrote them, except that "missing" frames before or after everything that moves are now "outside", and
-#: all-shadow frames, once "lost", are "shadow-only".
+#: all-shadow frames, once "lost", are "shadow-only" (:func:`_measure` and :func:`_track` say so).
 GAP_REASONS = {
     "missing": "no moving object found",
     "border": "the object touches the border of the picture",
@@ -249,7 +249,8 @@ def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], pi
              status: np.ndarray, camera: np.ndarray, exposure: float | None
              ) -> tuple[dict[int, dict], dict[int, tuple[np.ndarray, tuple[int, int]]], dict]:
     """Features of each tracked frame, the coverage they came from and the exposure used (estimated from the
-    frames when ``exposure`` is None); ``status`` is updated for frames lost (all shadow) or merged.
+    frames when ``exposure`` is None); ``status`` is updated for frames that were all shadow ("shadow-only") or
+    merged.
 
     Returns
     -------
@@ -274,7 +275,7 @@ def _measure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], pi
     for j, k in enumerate(kept):
         a, (x0, y0) = alphas[k]
         if not a.any():  # all of the region was its own shadow: nothing of the object is left
-            status[k] = "lost"
+            status[k] = "shadow-only"
             del alphas[k]
             continue
         origin = (x0 + ox - camera[k, 0], y0 + oy - camera[k, 1])
@@ -349,13 +350,6 @@ def _mark_outside(status: np.ndarray) -> None:
     if len(moving):
         k = np.arange(len(status))
         status[(status == "missing") & ((k < moving[0]) | (k > moving[-1]))] = "outside"
-
-
-def _mark_shadow_only(status: np.ndarray, tracked: np.ndarray) -> None:
-    """Mark frames that were tracked (``tracked``, (t,) bool, before measuring) and that the measurement left
-    out as "lost" "shadow-only", in place: :func:`_measure` leaves a tracked frame "lost" only when all of its
-    region was the object's cast shadow."""
-    status[tracked & (status == "lost")] = "shadow-only"
 
 
 def frame_reasons(status: np.ndarray) -> np.ndarray:
@@ -450,9 +444,7 @@ def extract_clip(
     picks, status = _track(candidates, shadows)
     _mark_outside(status)
     camera = cam.positions(len(clip.frames))
-    tracked = status == "ok"
     results, alphas, res.exposure = _measure(view, seg, backgrounds, picks, status, camera, exposure)
-    _mark_shadow_only(status, tracked)
     reasons = frame_reasons(status)
     if overlay:
         res.overlay = draw_overlay(clip.frames, clip.order, picks, results, alphas, camera, view.origin, reasons,

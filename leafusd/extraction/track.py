@@ -23,6 +23,11 @@ MERGE_RATIO = 1.6
 TRACK_GATE = 1.0
 
 
+def _of_its_size(area: float, typical: float) -> bool:
+    """Whether a region of ``area`` is the object of ``typical`` area: within ``MERGE_RATIO`` either way."""
+    return 1.0 / MERGE_RATIO <= area / typical <= MERGE_RATIO
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Inclusive (start, end) of the runs of True in a 1-D bool array."""
     padded = np.r_[False, mask, False].astype(np.int8)
@@ -44,7 +49,7 @@ def _steady_runs(candidates: list[list[Region]]) -> list[tuple[int, int]]:
         for f in range(a + 1, b + 1):
             r0, r1 = candidates[f - 1][0], candidates[f][0]
             jump = float(np.linalg.norm(r1.centre - r0.centre)) / np.sqrt(r0.area)
-            if jump > TRACK_GATE or not 1.0 / MERGE_RATIO <= r1.area / r0.area <= MERGE_RATIO:
+            if jump > TRACK_GATE or not _of_its_size(r1.area, r0.area):
                 out.append((start, f - 1))
                 start = f
         out.append((start, b))
@@ -203,7 +208,7 @@ def _choose(cands: list[Region], history: list[tuple[int, Region]], sizes: list[
     fits = [(c, i) for c, i in costs if np.isfinite(c)]
     typical = float(np.median(sizes))
     if resumed:
-        fits = [(c, i) for c, i in fits if 1.0 / MERGE_RATIO <= cands[i].area / typical <= MERGE_RATIO]
+        fits = [(c, i) for c, i in fits if _of_its_size(cands[i].area, typical)]
     others, joined = cands, None
     if len(fits) > 1:  # the object's own pieces are one region
         joined, cost, used = _pieces(cands, fits, history, f, typical)
@@ -219,8 +224,7 @@ def _choose(cands: list[Region], history: list[tuple[int, Region]], sizes: list[
         reasons[f] = "ambiguous"
     elif cands:
         reasons[f] = "lost"
-        if abs(f - history[-1][0]) > 3 and len(cands) == 1 and \
-                1.0 / MERGE_RATIO <= cands[0].area / typical <= MERGE_RATIO:
+        if abs(f - history[-1][0]) > 3 and len(cands) == 1 and _of_its_size(cands[0].area, typical):
             return cands[0], True, others
     return None, False, others
 
