@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: venv engines test lint demo bench clean
+.PHONY: venv engines test lint docs demo bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -22,7 +22,11 @@ engines:
 lint: $(STAMP)
 	$(PY) -m ruff check leafusd tests bench docs samples
 
-test: $(STAMP) lint engines
+# The documentation site (Sphinx, MyST pages, the CLI reference from the parser), warnings as errors.
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -n -q -b html docs docs/_build/html
+
+test: $(STAMP) lint engines docs
 	$(PY) -m pytest -q
 
 # The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores. The glTF
@@ -47,4 +51,4 @@ bench: $(STAMP)
 	$(PY) bench/memory_estimates.py
 
 clean:
-	rm -rf $(VENV) $(DEMO) .pytest_cache tests/interop/node_modules
+	rm -rf $(VENV) $(DEMO) .pytest_cache tests/interop/node_modules docs/_build
