@@ -24,7 +24,7 @@ lint: $(STAMP)
 
 # The documentation site (Sphinx, MyST pages, the CLI reference from the parser), warnings as errors.
 docs: $(STAMP)
-	$(PY) -m sphinx -W --keep-going -n -q -b html docs docs/_build/html
+	$(PY) -m sphinx -E -W --keep-going -n -q -b html docs docs/_build/html
 
 test: $(STAMP) lint engines docs
 	$(PY) -m pytest -q

@@ -16,8 +16,9 @@ from docutils.parsers.rst import Directive, directives
 SCHEMA = Path(__file__).resolve().parents[2] / "schemas" / "scene.schema.json"
 
 
-def keys(schema: dict, prefix: str = "") -> list[tuple[str, dict]]:
-    """Every leaf key of ``schema``'s objects, dotted, in the schema's order; an array of tables gets ``[]``."""
+def keys(schema: dict, prefix: str = "") -> list[tuple[str, dict, bool]]:
+    """Every leaf key of ``schema``'s objects, dotted, in the schema's order, and whether its table requires it;
+    an array of tables gets ``[]``."""
     rows = []
     for name, spec in schema.get("properties", {}).items():
         key = prefix + name
@@ -26,8 +27,12 @@ def keys(schema: dict, prefix: str = "") -> list[tuple[str, dict]]:
         elif spec.get("type") == "array" and spec.get("items", {}).get("type") == "object":
             rows.extend(keys(spec["items"], key + "[]."))
         else:
-            rows.append((key, spec))
+            rows.append((key, spec, name in schema.get("required", ())))
     return rows
+
+
+def number(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else json.dumps(value)
 
 
 def toml_type(spec: dict) -> str:
@@ -42,7 +47,7 @@ def toml_type(spec: dict) -> str:
     bounds = []
     for word, sign in (("minimum", "≥"), ("exclusiveMinimum", ">"), ("maximum", "≤"), ("exclusiveMaximum", "<")):
         if word in spec:
-            bounds.append(f"{sign} {spec[word]:g}")
+            bounds.append(f"{sign} {number(spec[word])}")
     return kind + (f" ({', '.join(bounds)})" if bounds else "")
 
 
@@ -73,12 +78,15 @@ class SceneKeys(Directive):
             head += cell(nodes.Text(title))
         group += nodes.thead("", head)
         body = nodes.tbody()
-        for key, spec in keys(schema):
+        for key, spec, required in keys(schema):
             row = nodes.row(ids=[nodes.make_id("scene-key-" + key)])
-            default = json.dumps(spec["default"]) if "default" in spec else "—"
             row += cell(nodes.literal(key, key))
             row += cell(nodes.Text(toml_type(spec)))
-            row += cell(nodes.literal(default, default) if "default" in spec else nodes.Text(default))
+            if "default" in spec:
+                default = json.dumps(spec["default"])
+                row += cell(nodes.literal(default, default))
+            else:
+                row += cell(nodes.Text("required" if required else "—"))
             row += cell(*text_nodes(spec.get("description", "")))
             body += row
         group += body
