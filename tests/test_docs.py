@@ -11,6 +11,7 @@ import os
 import re
 import subprocess
 import sys
+import tomllib
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -191,3 +192,14 @@ def test_the_example_scene_exports(page, tmp_path):
     summary = json.loads(r.stdout)
     assert summary["leaves"] == 150 and summary["frames"] == 180  # leaves = 150, 6 s at 30 fps
     assert (tmp_path / "out" / "my_street.glb").stat().st_size > 100_000
+
+
+@pytest.mark.parametrize("name", ["autumn_street", "cherry_blossom"])
+def test_the_samples_readme_describes_the_sample_scenes(name):
+    scene = tomllib.loads((ROOT / "samples" / "scenes" / f"{name}.toml").read_text())
+    row = next(line for line in (ROOT / "samples" / "README.md").read_text().splitlines()
+               if line.startswith(f"| `scenes/{name}.toml`"))
+    layers = scene["layers"]
+    assert f"{scene['leaves']} " in row and f"{layers['count']} " in row
+    assert f"({layers['near']:g}-{layers['far']:g} m)" in row and f"{scene['duration']:g} s" in row
+    assert f"{scene['mode']} mode" in row
