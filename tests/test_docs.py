@@ -178,11 +178,14 @@ def scene_block(text: str) -> str:
     return blocks[0]
 
 
-@pytest.mark.parametrize("page", ["README.md", "docs/scenes.md"])
-def test_the_example_scene_exports(page, tmp_path):
-    """The annotated scene, saved beside the samples as the page says, is one that export accepts as it is."""
+@pytest.mark.parametrize(("page", "leaves", "frames"), [("README.md", 150, 180), ("docs/scenes.md", 150, 180),
+                                                     ("docs/tutorial.md", 300, 240)])
+def test_the_example_scene_exports(page, leaves, frames, tmp_path):
+    """The page's scene, saved beside the samples (and the tutorial's patterns.json) as the page says, is one that
+    export accepts as it is."""
     scene = scene_block((ROOT / page).read_text())
     (tmp_path / "samples").symlink_to(ROOT / "samples")
+    (tmp_path / "patterns.json").symlink_to(ROOT / "samples" / "patterns" / "maple.json")
     (tmp_path / "my_street.toml").write_text(scene)
     if page == "README.md":
         assert len(scene.strip().splitlines()) <= 16
@@ -190,7 +193,7 @@ def test_the_example_scene_exports(page, tmp_path):
                 "--format", "glb", "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary["leaves"] == 150 and summary["frames"] == 180  # leaves = 150, 6 s at 30 fps
+    assert (summary["leaves"], summary["frames"]) == (leaves, frames)  # the scene's leaves, duration x 30 fps
     assert (tmp_path / "out" / "my_street.glb").stat().st_size > 100_000
 
 
