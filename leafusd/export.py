@@ -14,6 +14,7 @@ import os
 import shutil
 import tempfile
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import exchange
@@ -109,6 +110,42 @@ def export(
     animates at once (:data:`~leafusd.exchange.gltf_write.ENGINE_NODE_LIMIT` nodes). The summary's ``warnings``
     say when a glTF animation would animate more.
     """
+    plan = _plan(cfg, formats=formats, name=name, instancing=instancing, package=package, viewer=viewer,
+                 split=split)
+    out = Path(out_dir)
+    outputs = [out / file for file in plan.outputs]
+    _writable(out, [], force)  # the folder exists and can be written; what it holds is checked under the lock
+    with _locked(out):
+        _writable(out, outputs + [out / t for t in plan.names.texture_files()], force)
+        _clean_leftovers(out, [plan.names.name, *(Path(p).stem for p in _viewer.files())])
+        tracks: Tracks = build_tracks(patterns, cfg)
+        with _staging(out) as staging:
+            layout = ExportLayout.of(tracks, plan.names, folder=staging,
+                                     plate_aspect=write_textures(cfg, plan.names, staging), instancing=instancing)
+            written = _write_outputs(staging, layout, plan, tracks, progress=progress)
+            _publish(staging, out)
+    files = [str(out / f.relative_to(staging)) for f in written]
+    return {"name": plan.names.name, "folder": str(out), "files": files, "leaves": len(tracks.ids),
+            "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing,
+            "warnings": _engine_warnings(plan, tracks), "tracks": tracks}
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What an export writes, worked out (and its options checked) before any work."""
+
+    names: AssetNames
+    steps: list  # the chosen formats, in the registry's order
+    parts: list  # the leaf indices of each part of a split glTF export ([] without split)
+    split: bool
+    package: str | None
+    model: str | None  # the file the viewer plays, or None without a viewer
+    outputs: list[str]  # every file written but the textures, relative to the output folder
+
+
+def _plan(cfg: SceneConfig, *, formats: list[str], name: str | None, instancing: str, package: str | None,
+          viewer: bool, split: int | None) -> _Plan:
+    """Check :func:`export`'s options, in the order it always has, and list the files it will write."""
     from .exchange.layout import resolve_instancing
 
     chosen = [exchange.get(f) for f in formats]
@@ -118,75 +155,82 @@ def export(
     if package is not None:
         check_choice("package", package, PACKAGES)
     names = AssetNames.of(cfg, check_stem(name) if name is not None else None)
-    out = Path(out_dir)
     steps = [f for f in exchange.formats() if f in chosen]
-    outputs = [out / file for f in steps for file in f.files(names.name)]
+    outputs = [file for f in steps for file in f.files(names.name)]
     parts = _split_parts(split, cfg.leaves)
-    outputs += [out / f"{names.name}_part{k + 1}.glb" for k in range(len(parts) if split else 0)]
+    outputs += [f"{names.name}_part{k + 1}.glb" for k in range(len(parts) if split else 0)]
     if package == "upm":
         from .exchange import upm
 
         if "glb" not in [f.name for f in steps]:
             raise InputError("a Unity package needs the .glb: add glb to formats=LIST", parameter="formats")
-        outputs.append(out / upm.package_name(names.name))
+        outputs.append(upm.package_name(names.name))
     model = None
     if viewer:
         model = next((file for f in steps for file in f.files(names.name)
                       if Path(file).suffix in _viewer.MODEL_SUFFIXES), None)
         if model is None:
             raise InputError("the viewer plays a .glb or a .gltf: add glb to formats=LIST", parameter="formats")
-        outputs += [out / file for file in _viewer.files()]
-    _writable(out, [], force)  # the folder exists and can be written; what it holds is checked under the lock
-    with _locked(out):
-        _writable(out, outputs + [out / t for t in names.texture_files()], force)
-        _clean_leftovers(out, [names.name, *(Path(p).stem for p in _viewer.files())])
-        tracks: Tracks = build_tracks(patterns, cfg)
-        # everything is written into a hidden staging folder inside the target, then renamed into place at once:
-        # a failure or a kill before that leaves the target as it was (the next run removes the staging folder)
-        staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
-        try:
-            layout = ExportLayout.of(tracks, names, folder=staging,
-                                     plate_aspect=write_textures(cfg, names, staging), instancing=instancing)
-            written = []
-            for n, fmt in enumerate(steps, 1):
-                target = staging / fmt.files(names.name)[0]
-                fmt.write(target, layout)
-                written.append(target)
-                if progress:
-                    progress(n, len(steps))
-            if split:
-                from .exchange import gltf_write
-                for k, leaves in enumerate(parts):
-                    target = staging / f"{names.name}_part{k + 1}.glb"
-                    gltf_write.write_gltf(target, layout.part(leaves))
-                    written.append(target)
-            if model is not None:
-                page = _viewer.write(staging, model)[0]
-                written += [page, staging / _viewer.ASSET_DIR]  # the page, and the folder of its assets
-            if package == "upm":
-                assets = [f for f in written if f.suffix in (".glb", ".usdz")]
-                written.append(upm.write_package(staging, names.name, assets, leaves=len(tracks.ids),
-                                                 frames=tracks.frames, fps=tracks.fps))
-            _publish(staging, out)
-        except InputError as e:  # the user's file is named, not its place in the staging folder
-            e.args = (str(e).replace(f"{staging}{os.sep}", f"{out}{os.sep}"),)
-            raise
-        except OSError as e:
-            if e.errno in (errno.ENOSPC, errno.EDQUOT):
-                name = Path(e.filename) if e.filename else staging
-                raise jsonio.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
-                                      ) from None
-            raise
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
-    files = [str(out / f.relative_to(staging)) for f in written]
-    warnings = []
-    if split or any(f.name in ("glb", "gltf") for f in steps):
-        from .exchange.gltf_write import engine_warnings
-        warnings = engine_warnings(max(len(p) for p in parts) if split else len(tracks.ids))
-    return {"name": names.name, "folder": str(out), "files": files, "leaves": len(tracks.ids),
-            "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing, "warnings": warnings,
-            "tracks": tracks}
+        outputs += _viewer.files()
+    return _Plan(names=names, steps=steps, parts=parts, split=bool(split), package=package, model=model,
+                 outputs=outputs)
+
+
+@contextmanager
+def _staging(out: Path):
+    """A hidden staging folder inside ``out`` to write everything into, then rename into place at once: a failure
+    or a kill before that leaves the target as it was (the next run removes the staging folder). Errors name the
+    files' places in ``out``, not in the staging folder."""
+    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
+    try:
+        yield staging
+    except InputError as e:  # the user's file is named, not its place in the staging folder
+        e.args = (str(e).replace(f"{staging}{os.sep}", f"{out}{os.sep}"),)
+        raise
+    except OSError as e:
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            name = Path(e.filename) if e.filename else staging
+            raise jsonio.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
+                                  ) from None
+        raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_outputs(staging: Path, layout: ExportLayout, plan: _Plan, tracks: Tracks, *, progress) -> list[Path]:
+    """Write every planned output into ``staging``: each format, the split parts, the viewer and the package.
+    Returns what was written (a folder stands for what it holds)."""
+    written = []
+    for n, fmt in enumerate(plan.steps, 1):
+        target = staging / fmt.files(plan.names.name)[0]
+        fmt.write(target, layout)
+        written.append(target)
+        if progress:
+            progress(n, len(plan.steps))
+    if plan.split:
+        from .exchange import gltf_write
+        for k, leaves in enumerate(plan.parts):
+            target = staging / f"{plan.names.name}_part{k + 1}.glb"
+            gltf_write.write_gltf(target, layout.part(leaves))
+            written.append(target)
+    if plan.model is not None:
+        page = _viewer.write(staging, plan.model)[0]
+        written += [page, staging / _viewer.ASSET_DIR]  # the page, and the folder of its assets
+    if plan.package == "upm":
+        from .exchange import upm
+
+        assets = [f for f in written if f.suffix in (".glb", ".usdz")]
+        written.append(upm.write_package(staging, plan.names.name, assets, leaves=len(tracks.ids),
+                                         frames=tracks.frames, fps=tracks.fps))
+    return written
+
+
+def _engine_warnings(plan: _Plan, tracks: Tracks) -> list[str]:
+    """What the summary warns of a glTF animation that animates more nodes than an engine plays at once."""
+    if not (plan.split or any(f.name in ("glb", "gltf") for f in plan.steps)):
+        return []
+    from .exchange.gltf_write import engine_warnings
+    return engine_warnings(max(len(p) for p in plan.parts) if plan.split else len(tracks.ids))
 
 
 def _split_parts(split: int | None, leaves: int) -> list:

@@ -177,18 +177,29 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
     ``embed`` puts the textures in the buffer (.glb) rather than naming them by URI relative to the layout's
     folder (.gltf).
     """
-    tracks, species, textures, background = layout.tracks, layout.species, layout.textures, layout.background
-    folder, name = layout.folder, layout.name
-    n_leaves, frames = len(tracks.ids), tracks.frames
-    if n_leaves == 0:
+    tracks, textures, background = layout.tracks, layout.textures, layout.background
+    if len(tracks.ids) == 0:
         raise InputError("the scene has no leaves to export")
     doc = gl.GLTF2(asset=gl.Asset(version="2.0", generator="leafusd"), extensionsUsed=[UNLIT], scene=0)
     blob = _Blob(doc)
     files = [f for pair in textures for f in pair] + ([background[0]] if background else [])
-    tex = _textures(doc, blob, folder, files, embed=embed)
+    tex = _textures(doc, blob, layout.folder, files, embed=embed)
+    centre = _card_meshes(doc, blob, layout, tex)
+    _camera(doc, layout)
+    leaves_node = _scene_nodes(doc, layout, centre)
+    _leaf_animation(doc, blob, layout, leaves_node)
+    doc.scenes.append(gl.Scene(name=layout.name, nodes=[0], extras={"leafusd": _scene_record(layout)}))
+    data = blob.bytes()
+    doc.buffers.append(gl.Buffer(byteLength=len(data)))
+    return doc, data
 
-    # geometry: one card mesh per species (front and back primitives, back to back), and the plate
+
+def _card_meshes(doc: gl.GLTF2, blob: _Blob, layout: ExportLayout, tex: list[int]) -> np.ndarray | None:
+    """One card mesh per species (front and back primitives, back to back), and the plate's, on vertex views
+    shared by all of them. Returns the plate's centre, or None without a plate."""
+    tracks, species, background = layout.tracks, layout.species, layout.background
     cards = [card for k in range(len(species)) for card in layout.side_cards(k)]
+    centre = None
     if background:
         centre, w, h = tracks.background_card(background[1])
         cards.append(card_geometry(w, h))
@@ -216,10 +227,14 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
         doc.meshes.append(gl.Mesh(name=sp, primitives=primitives[2 * k: 2 * k + 2]))
     if background:
         doc.meshes.append(gl.Mesh(name="plate", primitives=[primitives[-1]]))
+    return centre
 
-    # nodes: World, Camera, Background (+ plate), Leaves, then each leaf
-    cam = tracks.camera
-    if layout.orthographic:  # xmag and ymag are the half width and half height of the frame
+
+def _camera(doc: gl.GLTF2, layout: ExportLayout) -> None:
+    """The scene camera: orthographic (``xmag`` and ``ymag`` the half width and half height of the frame) or
+    perspective."""
+    cam = layout.tracks.camera
+    if layout.orthographic:
         half = float(cam["half_height"])
         doc.cameras.append(gl.Camera(type="orthographic", name="Camera", orthographic=gl.Orthographic(
             xmag=half * float(cam["aspect"]), ymag=half, znear=layout.clip[0], zfar=layout.clip[1])))
@@ -227,29 +242,40 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
         doc.cameras.append(gl.Camera(type="perspective", name="Camera", perspective=gl.Perspective(
             yfov=float(np.radians(cam["fov"])), aspectRatio=float(cam["aspect"]), znear=layout.clip[0],
             zfar=layout.clip[1])))
+
+
+def _scene_nodes(doc: gl.GLTF2, layout: ExportLayout, centre: np.ndarray | None) -> int:
+    """The nodes above the leaves: World, Camera, Background (+ plate, centred at ``centre``) and Leaves. Returns
+    the index of Leaves."""
     nodes = doc.nodes
     nodes.append(gl.Node(name="World", children=[]))
-    nodes.append(gl.Node(name="Camera", camera=0, translation=[float(v) for v in cam["position"]]))
+    nodes.append(gl.Node(name="Camera", camera=0, translation=[float(v) for v in layout.tracks.camera["position"]]))
     nodes[0].children.append(1)
-    if background:
+    if layout.background:
         nodes.append(gl.Node(name="Background", translation=centre.tolist(), children=[3]))
         nodes.append(gl.Node(name="plate", mesh=len(doc.meshes) - 1))
         nodes[0].children.append(2)
     leaves_node = len(nodes)
     nodes.append(gl.Node(name="Leaves", children=[]))
     nodes[0].children.append(leaves_node)
+    return leaves_node
 
+
+def _leaf_animation(doc: gl.GLTF2, blob: _Blob, layout: ExportLayout, leaves_node: int) -> None:
+    """One node per leaf under ``leaves_node``, and the one animation of their translation, rotation and scale at
+    every output frame, all in one buffer view: the shared time input, then every leaf's T, R and S."""
+    tracks, species = layout.tracks, layout.species
+    nodes = doc.nodes
     position = tracks.position.astype(np.float32)
     rotation = _continuous(layout.rotation_xyzw).astype(np.float32)
     rotation /= np.linalg.norm(rotation, axis=-1, keepdims=True)
     scale = tracks.exported_scale().astype(np.float32)
-    times = key_times(frames, tracks.fps)
-    # all animation data in one view: the time input, then every leaf's T, R and S
+    times = key_times(tracks.frames, tracks.fps)
     parts = [times, position, rotation, scale]
     offsets = np.cumsum([0] + [p.nbytes for p in parts[:-1]]).tolist()
     aview = blob.view(b"".join(p.tobytes() for p in parts))
     time_acc = _accessor(doc, aview, 0, times, bounds=True)
-    anim = gl.Animation(name=name, samplers=[], channels=[])
+    anim = gl.Animation(name=layout.name, samplers=[], channels=[])
     for i, leaf in enumerate(tracks.ids):
         node = len(nodes)
         k = int(tracks.species[i])
@@ -264,14 +290,15 @@ def build(layout: ExportLayout, *, embed: bool = True) -> tuple[gl.GLTF2, bytes]
             anim.channels.append(gl.AnimationChannel(sampler=len(anim.samplers) - 1,
                                                      target=gl.AnimationChannelTarget(node=node, path=path)))
     doc.animations.append(anim)
-    doc.scenes.append(gl.Scene(name=name, nodes=[0], extras={"leafusd": {
-        "name": name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(frames),
-        "background": background[0] if background else None,
-        "leaves": [{"id": leaf, **_leaf_record(tracks, i, species[int(tracks.species[i])])}
-                   for i, leaf in enumerate(tracks.ids)]}}))
-    data = blob.bytes()
-    doc.buffers.append(gl.Buffer(byteLength=len(data)))
-    return doc, data
+
+
+def _scene_record(layout: ExportLayout) -> dict:
+    """The scene's ``extras.leafusd``: the export's name, mode, fps, frames and plate, and every leaf's record."""
+    tracks, species, background = layout.tracks, layout.species, layout.background
+    return {"name": layout.name, "mode": tracks.mode, "fps": float(tracks.fps), "frames": int(tracks.frames),
+            "background": background[0] if background else None,
+            "leaves": [{"id": leaf, **_leaf_record(tracks, i, species[int(tracks.species[i])])}
+                       for i, leaf in enumerate(tracks.ids)]}
 
 
 def write_gltf(path: str | os.PathLike, layout: ExportLayout) -> None:

@@ -5,7 +5,7 @@ leafusd.features document.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -157,17 +157,10 @@ def extract(
     side = _capture_sidecar(paths)
     if exposure is None and side is not None:
         exposure = side.get("exposure")
-    overlay_dir = None
-    if overlay is not None:
-        overlay_dir = Path(overlay)
-        try:
-            overlay_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise InputError(f"{overlay_dir}: cannot create the overlay folder ({e.strerror})") from None
+    overlay_dir = _overlay_folder(overlay)
     doc = {"format": "leafusd.features", "version": 1, "fps": None,
            "generator": f"leafusd extract {__version__}", "sequences": [], "clips": [],
            "rejected": [{"source": str(p), "reason": "no such file or folder"} for p in missing]}
-    rates = set()
     names = clip_names(paths)
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
                "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
@@ -176,6 +169,32 @@ def extract(
     # results come in input order as they are done, so one clip's decoding overlaps another's segmentation on
     # the other core, and a clip's result is folded in here and let go before the last clip is done
     results = ordered_map(_extract_path, work, jobs=jobs, progress=progress)
+    rates = _fold_results(doc, paths, results)
+    doc["fps"] = _frame_rate(fps, rates, side, usable=bool(doc["sequences"]))
+    if pixel_size is None and side:
+        pixel_size = side["pixel_size"]
+    if pixel_size is not None:
+        doc["pixel_size"] = float(pixel_size)
+    return doc
+
+
+def _overlay_folder(overlay: str | Path | None) -> Path | None:
+    """The folder for the overlays, created, or None without ``overlay``."""
+    if overlay is None:
+        return None
+    overlay_dir = Path(overlay)
+    try:
+        overlay_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"{overlay_dir}: cannot create the overlay folder ({e.strerror})") from None
+    return overlay_dir
+
+
+def _fold_results(doc: dict, paths: list[Path],
+                  results: Iterable[tuple[ClipResult | str, float | None]]) -> set[float]:
+    """Add each input's sequences and clip entry, or its rejection, to ``doc``, in input order; returns the
+    frame rates the clips gave (rounded to 3 decimals)."""
+    rates = set()
     for path, (r, clip_fps) in zip(paths, results, strict=True):
         reason = r if isinstance(r, str) else r.rejected
         if reason:
@@ -190,15 +209,16 @@ def extract(
                                  "exposure": r.exposure, "report": r.report})
             if clip_fps:
                 rates.add(round(float(clip_fps), 3))
+    return rates
+
+
+def _frame_rate(fps: float | None, rates: set[float], side: dict | None, *, usable: bool) -> float | None:
+    """The document's frame rate: ``fps`` as given, else the clips' one rate, else the capture sidecar's; None
+    only when nothing was usable (nothing is written then)."""
     if fps is None:
         if len(rates) > 1:
             raise InputError(f"the clips have different frame rates ({sorted(rates)}); extract them separately")
         fps = rates.pop() if rates else (side["fps"] if side else None)
-    if fps is None and doc["sequences"]:
+    if fps is None and usable:
         raise InputError("the frame rate is unknown (frame folders carry none); pass fps=RATE", parameter="fps")
-    doc["fps"] = float(fps) if fps else None  # None only when nothing was usable: nothing is written then
-    if pixel_size is None and side:
-        pixel_size = side["pixel_size"]
-    if pixel_size is not None:
-        doc["pixel_size"] = float(pixel_size)
-    return doc
+    return float(fps) if fps else None
