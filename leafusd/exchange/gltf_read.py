@@ -22,6 +22,7 @@ from ..renderscene import (
     BLEND_CUTOFF,
     DEFAULT_ASPECT,
     MAX_FRAMES,
+    Camera,
     Card,
     RenderScene,
     SceneBuilder,
@@ -216,10 +217,30 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
         raise InputError(f"{path}: the glTF file has no scene")
     scene = doc.scenes[scene_index]
     meta = (scene.extras or {}).get("leafusd", {}) if isinstance(scene.extras, dict) else {}
+    fps = _frame_rate(path, meta)
+    anim = doc.animations[0] if doc.animations else None
+    builder = SceneBuilder(path, kind="glTF file")
+    frames = _frame_count(r, anim, meta, fps=fps, builder=builder)
+    builder.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
+    local = _local_matrices(r, anim, np.arange(frames) / fps)
+    world = _world_matrices(path, doc, scene.nodes, local)
+    builder.cards += _cards(r, builder, world)
+    builder.camera = _first_camera(doc, world)
+    return builder.finish(name=str(meta.get("name") or path.stem), fps=fps, frames=frames)
+
+
+def _frame_rate(path: Path, meta: dict) -> float:
+    """The file's frame rate (``extras.leafusd.fps``), else ``DEFAULT_FPS``."""
     fps = float(meta.get("fps") or DEFAULT_FPS)
     if not (np.isfinite(fps) and 0 < fps <= 1000):
         raise InputError(f"{path}: scenes[0].extras.leafusd.fps is {fps}; it must be a frame rate from 0 to 1000")
-    anim = doc.animations[0] if doc.animations else None
+    return fps
+
+
+def _frame_count(r: _Reader, anim: gl.Animation | None, meta: dict, *, fps: float, builder: SceneBuilder) -> int:
+    """The frames to read: those the animation's keys reach, or fewer where ``extras.leafusd.frames`` says so
+    (never more: frames past the last key would repeat it, memory spent on what the file does not hold)."""
+    path = r.path
     end = 0.0
     if anim:
         end = max(float(r.accessor(s.input)[:, 0].max()) for s in anim.samplers)
@@ -232,16 +253,17 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
                                                                              and not claimed.is_integer()):
         raise InputError(f"{path}: scenes[0].extras.leafusd.frames is {claimed!r}; it must be a whole number of "
                          "frames")
-    builder = SceneBuilder(path, kind="glTF file")
     frames = builder.check_frames(int(claimed))
-    if frames > span:  # frames past the last key would repeat it: memory spent on what the file does not hold
+    if frames > span:
         raise InputError(f"{path}: scenes[0].extras.leafusd.frames claims {frames} frames, but its animation's keys "
                          f"end at frame {span - 1} ({end:g} s at {fps:g} fps)")
-    builder.check_memory(frames, cards=2 * len(doc.nodes), per_card=16 * 8)  # every node's local and world matrix
-    times = np.arange(frames) / fps
+    return frames
 
-    # local matrices: static from the node, animated paths sampled
-    n = len(doc.nodes)
+
+def _local_matrices(r: _Reader, anim: gl.Animation | None, times: np.ndarray) -> np.ndarray:
+    """Every node's local matrix at ``times`` (F,): static from the node, its animated paths sampled.
+    (N, F, 4, 4)"""
+    doc, frames = r.doc, len(times)
     trs = []
     for node in doc.nodes:
         if node.matrix and len(node.matrix) == 16:
@@ -250,21 +272,9 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
             trs.append([np.array(node.translation or [0, 0, 0], np.float64),
                         np.array(node.rotation or [0, 0, 0, 1], np.float64),
                         np.array(node.scale or [1, 1, 1], np.float64)])
-    animated: dict[int, dict[str, np.ndarray]] = {}
-    if anim:
-        for ch in anim.channels:
-            target = ch.target
-            if target.node is None or target.path not in ("translation", "rotation", "scale"):
-                continue  # weights and extensions are not drawn
-            smp = anim.samplers[ch.sampler]
-            if smp.interpolation not in (None, "LINEAR", "STEP", "CUBICSPLINE"):
-                raise InputError(f"{path}: animation sampler {ch.sampler}: interpolation must be LINEAR, STEP or "
-                                 f"CUBICSPLINE, not {smp.interpolation!r}")
-            values = sample(times, r.accessor(smp.input)[:, 0], r.accessor(smp.output), smp.interpolation,
-                            rotation=target.path == "rotation")
-            animated.setdefault(target.node, {})[target.path] = values
-    local = np.empty((n, frames, 4, 4))
-    for k in range(n):
+    animated = _animated_paths(r, anim, times)
+    local = np.empty((len(doc.nodes), frames, 4, 4))
+    for k in range(len(doc.nodes)):
         if isinstance(trs[k], np.ndarray):
             local[k] = trs[k]
             continue
@@ -273,8 +283,32 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
         local[k] = trs_matrices(paths.get("translation", np.tile(t, (frames, 1))),
                                 paths.get("rotation", np.tile(q, (frames, 1))),
                                 paths.get("scale", np.tile(s, (frames, 1))))
-    world = np.full((n, frames, 4, 4), np.nan)
-    stack = [(k, np.broadcast_to(np.eye(4), (frames, 4, 4))) for k in scene.nodes]
+    return local
+
+
+def _animated_paths(r: _Reader, anim: gl.Animation | None, times: np.ndarray) -> dict[int, dict[str, np.ndarray]]:
+    """The animation's translation, rotation and scale channels sampled at ``times``, by node and path."""
+    animated: dict[int, dict[str, np.ndarray]] = {}
+    for ch in anim.channels if anim else []:
+        target = ch.target
+        if target.node is None or target.path not in ("translation", "rotation", "scale"):
+            continue  # weights and extensions are not drawn
+        smp = anim.samplers[ch.sampler]
+        if smp.interpolation not in (None, "LINEAR", "STEP", "CUBICSPLINE"):
+            raise InputError(f"{r.path}: animation sampler {ch.sampler}: interpolation must be LINEAR, STEP or "
+                             f"CUBICSPLINE, not {smp.interpolation!r}")
+        values = sample(times, r.accessor(smp.input)[:, 0], r.accessor(smp.output), smp.interpolation,
+                        rotation=target.path == "rotation")
+        animated.setdefault(target.node, {})[target.path] = values
+    return animated
+
+
+def _world_matrices(path: Path, doc: gl.GLTF2, roots: list[int], local: np.ndarray) -> np.ndarray:
+    """Every node's world matrix, down the hierarchy from the scene's ``roots``; NaN for a node the scene does
+    not reach. (N, F, 4, 4)"""
+    frames = local.shape[1]
+    world = np.full(local.shape, np.nan)
+    stack = [(k, np.broadcast_to(np.eye(4), (frames, 4, 4))) for k in roots]
     seen: set[int] = set()
     while stack:
         k, parent = stack.pop()
@@ -283,8 +317,13 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
         seen.add(k)
         world[k] = parent @ local[k]
         stack.extend((c, world[k]) for c in doc.nodes[k].children or [])
+    return world
 
-    scene = builder  # the glTF scene's nodes are walked; from here on, the cards are built
+
+def _cards(r: _Reader, builder: SceneBuilder, world: np.ndarray) -> list[Card]:
+    """A card for every triangle primitive of every mesh node the scene reaches."""
+    doc, frames = r.doc, world.shape[1]
+    cards = []
     for k, node in enumerate(doc.nodes):
         if node.mesh is None or np.isnan(world[k]).any():
             continue
@@ -296,34 +335,45 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
                   else np.zeros((len(points), 2)))
             faces = (r.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None
                      else np.arange(len(points))).reshape(-1, 3)
-            texture, cutoff = flat_texture(), None
-            if prim.material is not None:
-                mat = doc.materials[prim.material]
-                pbr = mat.pbrMetallicRoughness
-                factor = np.array(pbr.baseColorFactor if pbr and pbr.baseColorFactor else [1, 1, 1, 1])
-                if pbr and pbr.baseColorTexture is not None:
-                    source = doc.textures[pbr.baseColorTexture.index].source
-                    texture = scene.texture(source, lambda source=source: r.image(source))
-                if not np.allclose(factor, 1.0):
-                    texture = np.clip(texture * factor, 0, 255).astype(np.uint8)
-                if mat.alphaMode in ("MASK", "BLEND"):  # BLEND is drawn as a cut-out at 0.5
-                    cutoff = float(mat.alphaCutoff if mat.alphaCutoff is not None and mat.alphaMode == "MASK"
-                                   else BLEND_CUTOFF)
+            texture, cutoff = _material(r, builder, prim.material)
             name = node.name or f"node_{k}"
-            scene.cards.append(Card(
+            cards.append(Card(
                 name=name if len(doc.meshes[node.mesh].primitives) == 1 else f"{name}/{p}", points=points, uv=uv,
                 faces=faces, texture=texture, cutoff=cutoff, world=world[k], visible=np.ones(frames, bool)))
+    return cards
+
+
+def _material(r: _Reader, builder: SceneBuilder, index: int | None) -> tuple[np.ndarray, float | None]:
+    """A primitive's texture (RGBA uint8, its base colour texture times its base colour factor, each image decoded
+    once) and alpha cut-off (None: opaque; BLEND is drawn as a cut-out at ``BLEND_CUTOFF``)."""
+    texture, cutoff = flat_texture(), None
+    if index is None:
+        return texture, cutoff
+    mat = r.doc.materials[index]
+    pbr = mat.pbrMetallicRoughness
+    factor = np.array(pbr.baseColorFactor if pbr and pbr.baseColorFactor else [1, 1, 1, 1])
+    if pbr and pbr.baseColorTexture is not None:
+        source = r.doc.textures[pbr.baseColorTexture.index].source
+        texture = builder.texture(source, lambda: r.image(source))
+    if not np.allclose(factor, 1.0):
+        texture = np.clip(texture * factor, 0, 255).astype(np.uint8)
+    if mat.alphaMode in ("MASK", "BLEND"):
+        cutoff = float(mat.alphaCutoff if mat.alphaCutoff is not None and mat.alphaMode == "MASK" else BLEND_CUTOFF)
+    return texture, cutoff
+
+
+def _first_camera(doc: gl.GLTF2, world: np.ndarray) -> Camera | None:
+    """The camera of the first node the scene reaches that has a perspective or orthographic camera, at that node's
+    first-frame matrix; None without one."""
     for k, node in enumerate(doc.nodes):
         if node.camera is not None and not np.isnan(world[k]).any():
             cam = doc.cameras[node.camera]
             if cam.type == "perspective" and cam.perspective is not None:
-                scene.camera = camera_at(world[k][0], fov=np.degrees(cam.perspective.yfov),
-                                         aspect=cam.perspective.aspectRatio or DEFAULT_ASPECT,
-                                         near=cam.perspective.znear or 0.01)
-                break
+                return camera_at(world[k][0], fov=np.degrees(cam.perspective.yfov),
+                                 aspect=cam.perspective.aspectRatio or DEFAULT_ASPECT,
+                                 near=cam.perspective.znear or 0.01)
             if cam.type == "orthographic" and cam.orthographic is not None and cam.orthographic.ymag:
                 o = cam.orthographic
-                scene.camera = camera_at(world[k][0], fov=0.0, aspect=abs(o.xmag / o.ymag), near=o.znear or 0.0,
-                                         projection="orthographic", half_height=abs(o.ymag))
-                break
-    return scene.finish(name=str(meta.get("name") or path.stem), fps=fps, frames=frames)
+                return camera_at(world[k][0], fov=0.0, aspect=abs(o.xmag / o.ymag), near=o.znear or 0.0,
+                                 projection="orthographic", half_height=abs(o.ymag))
+    return None
