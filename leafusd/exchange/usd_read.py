@@ -14,7 +14,7 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("reading USD needs usd-core: pip install usd-core") from None
 
 from ..errors import InputError
-from ..renderscene import BLEND_CUTOFF, Card, RenderScene, SceneBuilder, camera_at, flat_texture
+from ..renderscene import BLEND_CUTOFF, Camera, Card, RenderScene, SceneBuilder, camera_at, flat_texture
 from . import image
 from .confine import outside
 from .usd_diagnostics import problem, quiet
@@ -159,24 +159,47 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
     if problems := [str(e) for e in stage.GetCompositionErrors()]:  # USD draws what it could; a render must not
         more = f"; and {len(problems) - 3} more" if len(problems) > 3 else ""
         raise InputError(f"{path}: USD cannot compose the stage: {'; '.join(problems[:3])}{more}")
+    scene = SceneBuilder(path, kind="stage")
+    times = _time_codes(stage, scene)
+    caches = [UsdGeom.XformCache(t) for t in times]
+    for inst in _add_meshes(stage, scene, times, caches):
+        _add_instances(stage, scene, inst, times, caches)
+    scene.camera = _first_camera(stage, times[0])
+    data = stage.GetRootLayer().customLayerData
+    return scene.finish(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),
+                        frames=len(times))
+
+
+def _time_codes(stage: Usd.Stage, scene: SceneBuilder) -> list[Usd.TimeCode]:
+    """The stage's time codes from its start to its end, one a frame (time code 0 alone without a range)."""
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     if not stage.HasAuthoredTimeCodeRange():
         start, end = 0.0, 0.0
-    scene = SceneBuilder(path, kind="stage")
     if not (np.isfinite(start) and np.isfinite(end)) or end < start:
-        raise InputError(f"{path}: the stage's time codes run from {start} to {end}; the end must not come before "
-                         "the start")
+        raise InputError(f"{scene.path}: the stage's time codes run from {start} to {end}; the end must not come "
+                         "before the start")
     frames = scene.check_frames(int(round(end - start)) + 1)
-    times = [Usd.TimeCode(start + f) for f in range(frames)]
-    caches = [UsdGeom.XformCache(t) for t in times]
+    return [Usd.TimeCode(start + f) for f in range(frames)]
 
-    def texture(prim):
-        file, threshold, colour = _texture_of(prim)
-        if file is None:
-            return flat_texture(colour), threshold
-        return scene.texture(file, lambda: _read_texture(file)), threshold
 
-    cards = scene.cards
+def _world_matrices(caches: list[UsdGeom.XformCache], prim: Usd.Prim) -> np.ndarray:
+    """A prim's world matrix at each cache's time, as column-vector matrices: (F, 4, 4)."""
+    return np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
+
+
+def _material(scene: SceneBuilder, prim: Usd.Prim) -> tuple[np.ndarray, float | None]:
+    """The texture (RGBA uint8, each file decoded once, else a flat colour) and opacity threshold (None: opaque)
+    of a prim's bound material."""
+    file, threshold, colour = _texture_of(prim)
+    if file is None:
+        return flat_texture(colour), threshold
+    return scene.texture(file, lambda: _read_texture(file)), threshold
+
+
+def _add_meshes(stage: Usd.Stage, scene: SceneBuilder, times: list[Usd.TimeCode],
+                caches: list[UsdGeom.XformCache]) -> list[UsdGeom.PointInstancer]:
+    """A card for every mesh of the stage outside a PointInstancer, with its world matrix and visibility at each
+    time. Returns the PointInstancers, whose prototypes are drawn only as instances."""
     instancers = []
     it = iter(Usd.PrimRange(stage.GetPseudoRoot()))
     for prim in it:
@@ -186,61 +209,80 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
             continue
         if not prim.IsA(UsdGeom.Mesh):
             continue
-        mesh = UsdGeom.Mesh(prim)
-        points, uv, faces = _mesh_card_geometry(mesh, Usd.TimeCode.Default())
+        points, uv, faces = _mesh_card_geometry(UsdGeom.Mesh(prim), Usd.TimeCode.Default())
         if not len(faces):
             continue
-        tex, threshold = texture(prim)
+        tex, threshold = _material(scene, prim)
         img = UsdGeom.Imageable(prim)
-        scene.check_memory(frames, cards=len(cards) + 1)
-        world = np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
+        scene.check_memory(len(times), cards=len(scene.cards) + 1)
+        world = _world_matrices(caches, prim)
         visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
-        cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex, cutoff=threshold,
-                          world=world, visible=visible))
-    for inst in instancers:
-        targets = inst.GetPrototypesRel().GetTargets()
-        protos = []  # per prototype: its meshes (local-to-prototype matrix, card geometry, texture)
-        for target in targets:
-            root = stage.GetPrimAtPath(target)
-            meshes = []
-            for p in Usd.PrimRange(root):
-                if p.IsA(UsdGeom.Mesh):
-                    rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
-                        else np.eye(4)
-                    meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
-                                   texture(p)))
-            protos.append(meshes)
-        parent = np.array([np.array(c.GetLocalToWorldTransform(inst.GetPrim())).T for c in caches])  # (F, 4, 4)
-        # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
-        xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
-            t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)) for t in times])
-        xforms = parent[:, None] @ np.swapaxes(xforms, -1, -2)
-        proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
-        count = proto_index.shape[1] if frames else 0
-        ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
-        shown = np.ones((frames, count), bool)  # not in invisibleIds
-        for f, t in enumerate(times):
-            hidden = np.array(invisible_attr.Get(t) or [], dtype=np.int64)
-            if hidden.size:
-                ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
-                shown[f] = ~np.isin(ids, hidden)
-        scene.check_memory(frames, cards=len(cards) + count * max(1, max(len(p) for p in protos) if protos else 1))
-        for i in range(count):
-            for pidx in np.unique(proto_index[:, i]).tolist():
-                visible = (proto_index[:, i] == pidx) & shown[:, i]
-                for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
-                    cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
-                                      faces=faces, texture=tex, cutoff=threshold, world=xforms[:, i] @ rel,
-                                      visible=visible))
+        scene.cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex,
+                                cutoff=threshold, world=world, visible=visible))
+    return instancers
+
+
+def _prototypes(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointInstancer) -> list[list[tuple]]:
+    """Per prototype of ``inst``: its meshes, each as (name, local-to-prototype matrix, card geometry, (texture,
+    threshold))."""
+    protos = []
+    for target in inst.GetPrototypesRel().GetTargets():
+        root = stage.GetPrimAtPath(target)
+        meshes = []
+        for p in Usd.PrimRange(root):
+            if p.IsA(UsdGeom.Mesh):
+                rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
+                    else np.eye(4)
+                meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
+                               _material(scene, p)))
+        protos.append(meshes)
+    return protos
+
+
+def _instances_shown(inst: UsdGeom.PointInstancer, times: list[Usd.TimeCode], count: int) -> np.ndarray:
+    """Which of the ``count`` instances are not in ``invisibleIds``, at each time: (F, count) bool."""
+    ids_attr, invisible_attr = inst.GetIdsAttr(), inst.GetInvisibleIdsAttr()
+    shown = np.ones((len(times), count), bool)
+    for f, t in enumerate(times):
+        hidden = np.array(invisible_attr.Get(t) or [], dtype=np.int64)
+        if hidden.size:
+            ids = np.array(ids_attr.Get(t)) if ids_attr.HasValue() else np.arange(count)
+            shown[f] = ~np.isin(ids, hidden)
+    return shown
+
+
+def _add_instances(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointInstancer, times: list[Usd.TimeCode],
+                   caches: list[UsdGeom.XformCache]) -> None:
+    """A card for every mesh of every instance of a PointInstancer, with its world matrix at each time, visible
+    while the instance shows that prototype."""
+    frames = len(times)
+    protos = _prototypes(stage, scene, inst)
+    parent = _world_matrices(caches, inst.GetPrim())  # (F, 4, 4)
+    # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
+    xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
+        t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)) for t in times])
+    xforms = parent[:, None] @ np.swapaxes(xforms, -1, -2)
+    proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
+    count = proto_index.shape[1] if frames else 0
+    shown = _instances_shown(inst, times, count)
+    scene.check_memory(frames, cards=len(scene.cards) + count * max(1, max(len(p) for p in protos) if protos else 1))
+    for i in range(count):
+        for pidx in np.unique(proto_index[:, i]).tolist():
+            visible = (proto_index[:, i] == pidx) & shown[:, i]
+            for name, rel, (points, uv, faces), (tex, threshold) in protos[pidx]:
+                scene.cards.append(Card(name=f"{inst.GetPrim().GetName()}_{i}_{name}", points=points, uv=uv,
+                                        faces=faces, texture=tex, cutoff=threshold, world=xforms[:, i] @ rel,
+                                        visible=visible))
+
+
+def _first_camera(stage: Usd.Stage, time: Usd.TimeCode) -> Camera | None:
+    """The stage's first camera at ``time``, or None without one."""
     for prim in stage.Traverse():
         if prim.IsA(UsdGeom.Camera):
-            gf = UsdGeom.Camera(prim).GetCamera(times[0])
+            gf = UsdGeom.Camera(prim).GetCamera(time)
             ortho = gf.projection == Gf.Camera.Orthographic
-            scene.camera = camera_at(np.array(gf.transform).T, fov=gf.GetFieldOfView(Gf.Camera.FOVVertical),
-                                     aspect=gf.aspectRatio, near=gf.clippingRange.min,
-                                     projection="orthographic" if ortho else "perspective",
-                                     half_height=gf.verticalAperture * Gf.Camera.APERTURE_UNIT / 2 if ortho else None)
-            break
-    data = stage.GetRootLayer().customLayerData
-    return scene.finish(name=str(data.get("leafusd:name", path.stem)), fps=float(stage.GetTimeCodesPerSecond()),
-                        frames=frames)
+            return camera_at(np.array(gf.transform).T, fov=gf.GetFieldOfView(Gf.Camera.FOVVertical),
+                             aspect=gf.aspectRatio, near=gf.clippingRange.min,
+                             projection="orthographic" if ortho else "perspective",
+                             half_height=gf.verticalAperture * Gf.Camera.APERTURE_UNIT / 2 if ortho else None)
+    return None
