@@ -42,6 +42,8 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
         raise InputError(f"clips must be at least 1, got {clips}", parameter="clips")
     if networks < 1:
         raise InputError(f"networks must be at least 1, got {networks}", parameter="networks")
+    if seed < 0:  # synth and learn refuse it too, but only after the folder is made
+        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     jobs = check_jobs(jobs)
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)

@@ -97,7 +97,7 @@ def test_an_internal_error_has_its_own_exit_code_and_asks_for_a_report(monkeypat
 
     parser = cli.build_parser()
     monkeypatch.setattr(cli, "build_parser", lambda: parser)
-    parser._subparsers._group_actions[0].choices["compare"].set_defaults(func=broken)
+    parser.commands["compare"].set_defaults(func=broken)
     assert cli.main(["compare", "a.json", "b.json"]) == 3
     err = capsys.readouterr().err
     assert "internal error: ZeroDivisionError: division by zero" in err and "please report it" in err
@@ -132,14 +132,14 @@ def test_as_option_rewrites_only_the_parameter_it_is_told(tmp_path):
     from leafusd import cli
     from leafusd.errors import InputError
 
-    export = cli.build_parser()._subparsers._group_actions[0].choices["export"]
+    export = cli.build_parser().commands["export"]
     force = InputError(f"{tmp_path}/force/x: already holds a.usda; pass force=True to overwrite", parameter="force")
     assert cli.as_option(force, export) == f"{tmp_path}/force/x: already holds a.usda; pass --force to overwrite"
     assert cli.as_option(InputError("name 'a/b': a stem", parameter="name"), export) == "--name 'a/b': a stem"
     assert cli.as_option(InputError("steps must be > 0", parameter="steps"), export) == "steps must be > 0"
     assert cli.as_option(InputError("formats: none"), export) == "formats: none"
     patterns = InputError("patterns/x.toml: names no patterns file; pass patterns=PATH", parameter="patterns")
-    plot = cli.build_parser()._subparsers._group_actions[0].choices["plot"]
+    plot = cli.build_parser().commands["plot"]
     assert cli.as_option(patterns, plot) == "patterns/x.toml: names no patterns file; pass --patterns"
 
 
@@ -186,8 +186,7 @@ def test_the_parser_offers_what_the_core_takes():
     assert set(extract.BACKGROUNDS) == set(choices.BACKGROUNDS)
     assert video.CODECS is choices.CODECS and layout.INSTANCING is choices.INSTANCING
     assert export.PACKAGES is choices.PACKAGES and extract.SHADOW_CHROMA == choices.SHADOW_CHROMA == 0.15
-    subs = next(a for a in build_parser()._actions if a.dest == "command").choices
-    offered = {(name, a.dest): sorted(a.choices) for name, p in subs.items() for a in p._actions
+    offered = {(name, a.dest): sorted(a.choices) for name, p in build_parser().commands.items() for a in p.actions
                if a.choices and not isinstance(a.choices, dict)}
     assert offered[("synth", "kind")] == sorted(synth.KINDS)
     assert offered[("synth", "codec")] == sorted(video.CODECS)
@@ -207,3 +206,52 @@ def test_the_command_exits_with_mains_code_and_leaves_the_objects_to_the_os(tmp_
         assert "missing.json: no such file" in capsys.readouterr().err
     finally:
         gc.unfreeze()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["synth", "-o", "{tmp}/out", "--clips", "1", "--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+    (["learn", "{samples}/features/maple_small.json", "-o", "{tmp}/out/p.json", "--seed", "-1"],
+     "--seed must be a non-negative integer; got -1"),
+    (["demo", "-o", "{tmp}/out", "--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+    (["export", "{samples}/patterns/maple.json", "-o", "{tmp}/out", "--seed", "-1"],
+     "(with the command-line overrides): seed: -1 is less than the minimum of 0"),
+    (["extract", "{data}/cycles", "-o", "{tmp}/out/f.json", "--exposure", "1.5"],
+     "--exposure is a share of the frame interval, from 0 to 1; got 1.5"),
+    (["extract", "{data}/cycles", "-o", "{tmp}/out/f.json", "--exposure", "nan"],
+     "--exposure is a share of the frame interval, from 0 to 1; got nan"),
+    (["extract", "{data}/cycles", "-o", "{tmp}/out/f.json", "--roi=-1,0,100,100"],
+     "--roi must be x, y, w, h with x and y at least 0 and w and h at least 16 px; got (-1, 0, 100, 100)"),
+    (["extract", "{data}/cycles", "-o", "{tmp}/out/f.json", "--roi", "0,0,100,15"],
+     "--roi must be x, y, w, h with x and y at least 0 and w and h at least 16 px; got (0, 0, 100, 15)"),
+])
+def test_the_core_checks_the_ranges_and_names_the_option_and_the_value(tmp_path, args, message):
+    """The CLI parses; the range is checked once, by the core, whose message the CLI shows with the option."""
+    where = {"tmp": tmp_path, "samples": ROOT / "samples", "data": ROOT / "tests" / "data"}
+    r = run_cli(*(a.format(**where) for a in args))
+    assert r.returncode == 2 and f"leafusd {args[0]}: error: " in r.stderr and message in r.stderr, r.stderr
+    assert "usage:" not in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()  # refused before anything is written
+
+
+def test_the_options_a_command_passes_on_are_its_core_functions_parameters():
+    import inspect
+
+    from leafusd import demo, export, extract, learn, preview, render, synth, validate
+
+    core = {"synth": [synth.synthesize], "extract": [extract.extract], "learn": [learn.learn],
+            "export": [export.export], "render": [render.render], "validate": [validate.validate, validate.checks],
+            "demo": [demo.demo], "preview": [preview.serve]}
+    commands = cli.build_parser().commands
+    for name, functions in core.items():
+        passed = commands[name].keywords["core"]
+        assert passed, name
+        for f in functions:
+            assert set(passed) <= set(inspect.signature(f).parameters), (name, f.__name__)
+    assert commands["export"].keywords["scene"] == ["leaves", "layers", "fps", "duration", "seed"]
+    assert "alpha0" in commands["learn"].keywords["core"] and "formats" in commands["export"].keywords["core"]
+
+
+def test_a_mistyped_option_of_a_group_or_a_parent_is_suggested_too():
+    for typed, meant in (("--tonee", "--tone"), ("--wall-levle", "--wall-level"), ("--quite", "--quiet")):
+        r = run_cli("synth", "-o", "x", typed)
+        assert r.returncode == 2 and f"(did you mean '{meant}'?)" in r.stderr, (typed, r.stderr)

@@ -208,7 +208,7 @@ def test_bad_roi_and_mask_are_clear(tmp_path):
     r = run_cli("extract", str(path), "-o", str(tmp_path / "f.json"), "--roi", "0,0,10")
     assert r.returncode == 2 and "--roi: must be X,Y,W,H" in r.stderr
     r = run_cli("extract", str(path), "-o", str(tmp_path / "f.json"), "--exposure", "1.5")
-    assert r.returncode == 2 and "--exposure: is a share of the frame interval, from 0 to 1" in r.stderr
+    assert r.returncode == 2 and "error: --exposure is a share of the frame interval, from 0 to 1; got 1.5" in r.stderr
     doc = extract.extract([path], roi=(100, 0, 200, 200))
     assert "the ROI 200x200+100+0 does not fit in the 240x200 video" in doc["rejected"][0]["reason"]
     r = run_cli("extract", str(path), "-o", str(tmp_path / "f.json"), "--mask", str(tmp_path / "none.png"))

@@ -91,15 +91,15 @@ def test_validate_and_the_cli_see_a_registered_format(toy, tmp_path):
     findings = validate.validate(tmp_path)
     agree = [f for f in findings if f.check == "formats-agree" and f.asset == "cherry_blossom.toy"]
     assert len(agree) == 1 and agree[0].status == "pass", agree
-    assert cli.formats_type("usdc, .TOY") == ["usdc", "toy"]
-    export_help = cli.build_parser()._subparsers._group_actions[0].choices["export"].format_help()
+    assert cli.options.formats_type("usdc, .TOY") == ["usdc", "toy"]
+    export_help = cli.build_parser().commands["export"].format_help()
     assert "toy" in export_help
 
 
 def test_an_unregistered_format_is_refused_with_the_valid_ones(tmp_path):
     valid = "format must be one of glb, gltf, usda, usdc, usdz; got"
     with pytest.raises(argparse.ArgumentTypeError, match=f"{valid} 'toy'"):
-        cli.formats_type("usdc,toy")
+        cli.options.formats_type("usdc,toy")
     with pytest.raises(InputError, match=f"{valid} 'usd'"):
         export.export({}, None, tmp_path, formats=["usd"])  # read only: refused before any work
     (tmp_path / "x.toy").write_text("{}")

@@ -117,7 +117,8 @@ def _check_clip_options(*, samples: int, min_area: int, exposure: float | None, 
         raise InputError(f"shadow_chroma is the shadow's chroma tolerance in log units, from 0 to 1; got "
                          f"{shadow_chroma}", parameter="shadow_chroma")
     if roi is not None and (len(roi) != 4 or min(roi) < 0 or roi[2] < 16 or roi[3] < 16):
-        raise InputError(f"roi must be x, y, w, h with w and h at least 16 px; got {roi}", parameter="roi")
+        raise InputError(f"roi must be x, y, w, h with x and y at least 0 and w and h at least 16 px; got {roi}",
+                         parameter="roi")
 
 
 def extract(

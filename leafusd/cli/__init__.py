@@ -1,0 +1,208 @@
+"""The ``leafusd`` command: a thin layer over the Python API.
+
+The CLI parses: every option becomes a typed value here (sizes are tuples, frame runs are slices), and the core
+takes those and checks their ranges. Each command's module (``leafusd.cli.synth``, ...) adds its options next to
+the handler that uses them; the options it passes to the core as they are go through
+:meth:`Parser.core_options`, so that adding one is one line. Options common to commands come from one builder
+each (:mod:`.options`: ``-o``, ``--jobs``, ``--seed``, ``--json``; ``--quiet`` and ``--debug`` everywhere). The
+core's errors name its parameters; the CLI shows the option instead (:func:`as_option`).
+
+Exit codes: 0 ok, 1 validation failed, 2 bad usage or bad input, 3 a bug in leafusd. Errors name the file and the
+problem; ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import gc
+import re
+import sys
+import traceback
+from collections.abc import Sequence
+from typing import Any, NoReturn, Protocol
+
+from .. import __version__
+from ..errors import LeafusdError
+from . import compare, demo, export, extract, learn, plot, preview, render, synth, validate
+from .terminal import quiet_libraries
+
+#: The commands, in the order ``leafusd --help`` lists them; each module has ``HELP``, ``EXAMPLE``,
+#: ``add_options(parser)`` and ``run(args)``.
+COMMANDS = (synth, extract, compare, learn, export, render, validate, demo, preview, plot)
+#: The top help's examples follow the pipeline, with plot after the files it draws.
+EXAMPLES = (synth, extract, compare, learn, export, plot, render, validate, demo, preview)
+
+
+class AddsArguments(Protocol):
+    """A parser or an argument group: what ``add_argument`` is called on."""
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action: ...
+
+
+class Options:
+    """Where options are added: a parser or one of its argument groups, as :meth:`Parser.core_options` gives it.
+
+    Every option added here is recorded in the parser's ``actions``; with a ``call``, its dest is also listed as a
+    keyword argument of that core function (:meth:`Parser.core_keywords`)."""
+
+    def __init__(self, parser: Parser, container: AddsArguments, call: str | None) -> None:
+        self.parser, self.container, self.call = parser, container, call
+
+    def add_argument(self, *args, **kwargs) -> argparse.Action:
+        action = self.container.add_argument(*args, **kwargs)
+        if self.container is not self.parser:  # a group's options reach the parser without its add_argument
+            self.parser.actions.append(action)
+        if self.call is not None:
+            self.parser.keywords.setdefault(self.call, []).append(action.dest)
+        return action
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a suggestion for a mistyped command or option, and the options a command passes to its core.
+
+    argparse lists neither a parser's options nor its subcommands in its public API, so this parser keeps them as
+    they are added: ``actions`` (its own, its parents' and its groups'; a group's options are added through
+    :meth:`core_options`) and ``commands`` (the parsers of :meth:`add_command`).
+    """
+
+    def __init__(self, *args, parents: Sequence[Parser] = (), **kwargs) -> None:
+        # set before argparse's own __init__, which adds -h with add_argument; parents' options come in without it
+        self.actions: list[argparse.Action] = [a for p in parents for a in p.actions]
+        self.commands: dict[str, Parser] = {}
+        self.keywords: dict[str, list[str]] = {}
+        self._command_adder: Any = None  # what add_subparsers returns, once a command is added
+        super().__init__(*args, parents=list(parents), **kwargs)
+
+    def add_argument(self, *args, **kwargs) -> argparse.Action:
+        action = super().add_argument(*args, **kwargs)
+        self.actions.append(action)
+        return action
+
+    def core_options(self, *, call: str = "core", title: str | None = None) -> Options:
+        """Where to add the options that go to the core function ``call`` unchanged, as the keyword argument of
+        their dest's name (in a new argument group when ``title`` is given)."""
+        return Options(self, self.add_argument_group(title) if title else self, call)
+
+    def core_keywords(self, args: argparse.Namespace, call: str = "core") -> dict:
+        """The values of the options added through ``core_options(call=call)``, by dest."""
+        return {dest: getattr(args, dest) for dest in self.keywords.get(call, [])}
+
+    def add_command(self, name: str, helptext: str, example: str, *, parents: Sequence[Parser]) -> Parser:
+        """A subcommand's parser, with ``helptext`` as its help and description and ``example`` as its epilog."""
+        if self._command_adder is None:
+            self._command_adder = self.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+        p = self._command_adder.add_parser(name, parents=parents, help=helptext, description=helptext,
+                                           allow_abbrev=False, epilog=f"example:\n  {example}",
+                                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.set_defaults(parser=p)
+        self.commands[name] = p
+        return p
+
+    def error(self, message: str) -> NoReturn:
+        # what to suggest from: the commands and every option, the commands' too (the top parser reports an
+        # unrecognized option of any command)
+        choices = list(self.commands) + [o for p in (self, *self.commands.values()) for a in p.actions
+                                         for o in a.option_strings]
+        # what the user typed, as argparse quotes it: an invalid choice, or unrecognized options
+        typed = re.findall(r"invalid choice: '([^']*)'", message)
+        unrecognized = re.search(r"unrecognized arguments: (.*)", message)
+        if unrecognized:
+            typed += [w.split("=")[0] for w in unrecognized.group(1).split() if w.startswith("-")]
+        hint = ""
+        for w in typed:
+            close = difflib.get_close_matches(w, choices, n=1, cutoff=0.6)
+            if close and close[0] != w:
+                hint = f" (did you mean {close[0]!r}?)"
+                break
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}{hint}\n")
+
+
+def build_parser() -> Parser:
+    """The ``leafusd`` parser. Plain names and numbers only: building it loads no OpenCV, numba, USD or NumPy
+    (see :mod:`leafusd.choices`)."""
+    common = Parser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    common.add_argument("--quiet", action="store_true", help="no progress bars, no summary")
+    # the same flags after the command; without a default of their own, they keep what came before it
+    after = Parser(add_help=False)
+    after.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    after.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress bars, no summary")
+
+    top = Parser(prog="leafusd", parents=[common], formatter_class=argparse.RawDescriptionHelpFormatter,
+                 allow_abbrev=False,
+                 description="Learn how flat objects fall from video and ship new falling motion as assets.",
+                 epilog="examples:\n" + "\n".join(f"  {m.EXAMPLE}" for m in EXAMPLES))
+    top.add_argument("--version", action="version", version=f"leafusd {__version__}")
+    for command in COMMANDS:
+        p = top.add_command(command.__name__.rpartition(".")[2], command.HELP, command.EXAMPLE, parents=[after])
+        command.add_options(p)
+        p.set_defaults(func=command.run)
+    return top
+
+
+def as_option(error: LeafusdError, parser: Parser) -> str:
+    """An error's message with the parameter it names spelled as the command's option: ``min_area must be``
+    becomes ``--min-area must be``, and ``pass force=True`` becomes ``pass --force``. An option's dest is the
+    name of the core's parameter it sets."""
+    text, parameter = str(error), error.parameter
+    if not parameter:
+        return text
+    flags = [a.option_strings[-1] for a in parser.actions if a.dest == parameter and a.option_strings]
+    if not flags:
+        return text
+    # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
+    # spelled as a keyword argument, name=VALUE
+    text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
+    return re.sub(rf"\b{re.escape(parameter)}=\w+(?::\w+)?", flags[0], text, count=1)  # frames=A:B too
+
+
+#: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
+INTERNAL_ERROR = 3
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    quiet_libraries(debug=args.debug)
+    try:
+        return int(args.func(args))
+    except LeafusdError as e:
+        if args.debug:
+            traceback.print_exc()
+        print(f"leafusd {args.command}: error: {as_option(e, args.parser)}", file=sys.stderr)
+        return e.exit_code
+    except OSError as e:  # e.g. an output folder that cannot be written
+        if args.debug:
+            traceback.print_exc()
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"leafusd {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if args.debug:
+            raise
+        print(f"leafusd {args.command}: internal error: {type(e).__name__}: {e} "
+              "(this is a bug in leafusd: please report it with the command and --debug's traceback)",
+              file=sys.stderr)
+        return INTERNAL_ERROR
+
+
+def run(argv: list[str] | None = None) -> NoReturn:
+    """The ``leafusd`` command: :func:`main`, then the exit without the interpreter's last collections.
+
+    At exit CPython frees what the modules hold a reference cycle at a time; after a SOM kernel ran, numba's
+    object graph made that 0.25-0.35 s of a 2 s ``leafusd learn`` (bench/learn_command.py). Frozen
+    (:func:`gc.freeze`), those objects are left to the OS, which takes a process's memory back at once. Files and
+    temporaries are closed and removed before: by the commands themselves and by :mod:`atexit`, which still runs.
+    """
+    code = main(argv)
+    gc.freeze()
+    sys.exit(code)

@@ -1,0 +1,5 @@
+"""``python -m leafusd.cli``: the ``leafusd`` command."""
+
+from . import run
+
+run()

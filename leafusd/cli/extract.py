@@ -1,0 +1,74 @@
+"""``leafusd extract``: per-frame features from videos or frame folders."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import TYPE_CHECKING
+
+from ..choices import BACKGROUNDS, SHADOW_CHROMA
+from ..errors import InputError
+from .options import add_jobs, add_json, add_output, roi_type
+from .terminal import progress_bar, report, say
+
+if TYPE_CHECKING:
+    from . import Parser
+
+HELP = "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders."
+EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"
+
+
+def add_options(p: Parser) -> None:
+    core = p.core_options()  # extract's keyword arguments
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="video files, folders of videos, frame folders")
+    add_output(p, "features JSON to write")
+    core.add_argument("--fps", type=float, help="frame rate, for frame folders (videos carry theirs)")
+    core.add_argument("--pixel-size", type=float, help="metres per pixel, kept in the output for later stages")
+    core.add_argument("--background", default="median", choices=sorted(BACKGROUNDS),
+                      help="background model (default median: the most accurate measured)")
+    core.add_argument("--samples", type=int, default=15, help="frames in the median background (default 15)")
+    core.add_argument("--min-area", type=int, default=40, help="smallest object region in px (default 40)")
+    core.add_argument("--exposure", type=float,
+                      help="shutter time as a share of the frame interval (0-1), for the motion blur; default: "
+                           "capture.json's, else 0 (no blur taken out)")
+    core.add_argument("--roi", type=roi_type, metavar="X,Y,W,H",
+                      help="use only this rectangle of the picture (px); features stay in full-frame pixels")
+    p.add_argument("--mask", metavar="IMAGE",
+                   help="image of the frame's size, white where the wall is; the rest is ignored")
+    core.add_argument("--shadow-chroma", type=float, default=SHADOW_CHROMA, metavar="LOG",
+                      help="how far a cast shadow's colour may stray from the wall's, in log units (default "
+                           "%(default)s: indoor light; 0.3 for shadows lit by a blue sky)")
+    core.add_argument("--overlay", metavar="DIR",
+                      help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
+    add_jobs(core, "parallel processes: one clip decodes while another is segmented")
+    add_json(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..exchange import jsonio
+    from ..extract import extract, read_mask
+    from ..extraction.command import report_line
+
+    mask = read_mask(args.mask) if args.mask else None
+    with progress_bar("extract", not args.quiet) as bar:
+        doc = extract(args.inputs, mask=mask, progress=bar, **args.parser.core_keywords(args))
+    for r in doc["rejected"]:
+        print(f"{r['source']}: {r['reason']}", file=sys.stderr)
+    # each clip's frames: in view, tracked, and dropped by reason (the rejected ones' too, when they were read)
+    reports = [{"source": c["source"], "report": c["report"]} for c in doc["clips"]] + \
+              [{"source": r["source"], "report": r["report"]} for r in doc["rejected"] if "report" in r]
+    if not args.json:
+        for c in reports:
+            say(args, report_line(c["source"], c["report"]))
+    if not doc["sequences"]:
+        raise InputError("no input gave a usable sequence; nothing written")
+    jsonio.write(args.output, doc, "leafusd.features")
+    frames = sum(len(s["frames"]) for s in doc["sequences"])
+    split = sum(1 for c in doc["clips"] if c["gaps"])
+    report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
+                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"], "reports": reports,
+                  "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]]},
+           f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
+              f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
+              + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))
+    return 2 if doc["rejected"] else 0

@@ -1,0 +1,56 @@
+"""``leafusd render``: an exported file drawn by the reference compositor."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import TYPE_CHECKING
+
+from ..errors import InputError
+from .options import add_allow_outside, add_jobs, add_json, add_output, frames_type, size_type
+from .terminal import progress_bar, report
+
+if TYPE_CHECKING:
+    from . import Parser
+
+HELP = "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF."
+EXAMPLE = ("leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"
+           "  leafusd render out/autumn_street.usdc -o out/preview.mp4\n"
+           "  leafusd render out/autumn_street.usdc --reference-out ref/ --size 320x180")
+
+
+def add_options(p: Parser) -> None:
+    from .. import exchange  # the registry of formats: names only, no reader loaded
+
+    core = p.core_options()  # render's keyword arguments
+    readable = [s for f in exchange.formats() if f.reader is not None for s in f.suffixes]
+    p.add_argument("file", metavar="FILE", help=", ".join(readable))
+    add_output(p, "a folder (frame_00000.png, ...), a .mp4 (H.264) or a .gif (preview)", required=False)
+    core.add_argument("--frames", type=frames_type, help="A:B (B excluded), A: or N; 0-based (default: all)")
+    core.add_argument("--size", type=size_type,
+                      help="WxH in pixels (default: 720 px high, at the camera's aspect)")
+    core.add_argument("--background", help="an image to fill the frame behind every card")
+    add_jobs(core, "processes rendering frames in parallel")
+    core.add_argument("--reference-out", metavar="REF_DIR",
+                      help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
+    add_allow_outside(core)
+    add_json(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..render import render
+
+    if args.output is None and args.reference_out is None:
+        raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
+    with progress_bar("render", not args.quiet) as bar:
+        summary = render(args.file, args.output, progress=bar, **args.parser.core_keywords(args))
+    if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON
+        print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
+              file=sys.stderr if args.json else sys.stdout)
+    first, last = summary["frames"]
+    where = [args.output] if args.output else []
+    if args.reference_out:
+        where.append(f"reference frames {summary['reference']['frames']} to {args.reference_out}")
+    report(args, summary, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
+                          f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
+    return 0
