@@ -38,12 +38,10 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     from .exchange import jsonio, scenefile
     from .extract import extract
 
-    if clips < 1:
-        raise InputError(f"clips must be at least 1, got {clips}", parameter="clips")
-    if networks < 1:
-        raise InputError(f"networks must be at least 1, got {networks}", parameter="networks")
-    if seed < 0:  # synth and learn refuse it too, but only after the folder is made
-        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    # the seed too: synth and learn refuse a negative one, but only after the folder is made
+    for name, value, least in (("clips", clips, 1), ("networks", networks, 1), ("seed", seed, 0)):
+        if value < least:
+            raise InputError(f"{name} must be at least {least}, got {value}", parameter=name)
     jobs = check_jobs(jobs)
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)

@@ -212,7 +212,7 @@ def test_the_command_exits_with_mains_code_and_leaves_the_objects_to_the_os(tmp_
     (["synth", "-o", "{tmp}/out", "--clips", "1", "--seed", "-1"], "--seed must be a non-negative integer; got -1"),
     (["learn", "{samples}/features/maple_small.json", "-o", "{tmp}/out/p.json", "--seed", "-1"],
      "--seed must be a non-negative integer; got -1"),
-    (["demo", "-o", "{tmp}/out", "--seed", "-1"], "--seed must be a non-negative integer; got -1"),
+    (["demo", "-o", "{tmp}/out", "--seed", "-1"], "--seed must be at least 0, got -1"),
     (["export", "{samples}/patterns/maple.json", "-o", "{tmp}/out", "--seed", "-1"],
      "(with the command-line overrides): seed: -1 is less than the minimum of 0"),
     (["extract", "{data}/cycles", "-o", "{tmp}/out/f.json", "--exposure", "1.5"],

@@ -34,7 +34,7 @@ LAYERS = [
                  "leafusd.exchange.upm"]),
     ("drawing and writing", ["leafusd.compositor", "leafusd.export", "leafusd.plot", "leafusd.viewer"]),
     ("commands", ["leafusd.render", "leafusd.validate", "leafusd.demo", "leafusd.preview"]),
-    ("cli", ["leafusd.cli", "leafusd.cli.__main__", "leafusd.cli.options", "leafusd.cli.terminal",
+    ("cli", ["leafusd.cli", "leafusd.cli.__main__", "leafusd.cli.parser", "leafusd.cli.options", "leafusd.cli.terminal",
              "leafusd.cli.synth", "leafusd.cli.extract", "leafusd.cli.compare", "leafusd.cli.learn",
              "leafusd.cli.export", "leafusd.cli.render", "leafusd.cli.validate", "leafusd.cli.demo",
              "leafusd.cli.preview", "leafusd.cli.plot"]),

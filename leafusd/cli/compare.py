@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from .options import add_json
-
-if TYPE_CHECKING:
-    from . import Parser
+from .parser import Parser
 
 HELP = "Compare extracted features with ground truth: median and 95th-percentile errors."
 EXAMPLE = "leafusd compare features.json footage/truth.json"

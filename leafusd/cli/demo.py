@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import TYPE_CHECKING
 
 from .options import add_jobs, add_json, add_seed
+from .parser import Parser
 from .terminal import progress_bar
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = ("Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the autumn "
         "street in every format, render previews and validate.")

@@ -5,15 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
 from .options import add_json, add_output, add_seed, formats_type, stem_type
+from .parser import Parser
 from .terminal import progress_bar, report
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) assets."
 EXAMPLE = ("leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING
 
 from ..choices import BACKGROUNDS, SHADOW_CHROMA
 from ..errors import InputError
 from .options import add_jobs, add_json, add_output, roi_type
+from .parser import Parser
 from .terminal import progress_bar, report, say
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders."
 EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"

@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
 
 from .options import add_jobs, add_json, add_output, add_seed, sigma_type
+from .parser import Parser
 from .terminal import report
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns."
 EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1"

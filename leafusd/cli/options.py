@@ -6,12 +6,9 @@ run that could not be one."""
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
 
 from ..errors import InputError
-
-if TYPE_CHECKING:
-    from . import AddsArguments
+from .parser import AddsArguments
 
 
 def roi_type(text: str) -> tuple[int, int, int, int]:

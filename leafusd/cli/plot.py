@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
 
 from .options import add_json, add_output
+from .parser import Parser
 from .terminal import report
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Plot features or patterns (feature curves and the (θ, L1, L2) space), or a scene's tracks."
 EXAMPLE = ("leafusd plot patterns.json -o patterns.png --samples features.json\n"

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
 
+from .parser import Parser
 from .terminal import say
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = ("Play an export in the browser: serve a three.js page on localhost that draws the .glb through its camera, "
         "with play, scrub, layer and side controls.")

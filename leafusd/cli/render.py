@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from .options import add_allow_outside, add_jobs, add_json, add_output, frames_type, size_type
+from .parser import Parser
 from .terminal import progress_bar, report
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF."
 EXAMPLE = ("leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"

@@ -4,18 +4,28 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
 from .options import add_jobs, add_json, add_output, add_seed, size_type
+from .parser import Parser
 from .terminal import progress_bar, report
-
-if TYPE_CHECKING:
-    from . import Parser
 
 HELP = "Synthesize test footage of falling flat objects, with ground truth (truth.json)."
 EXAMPLE = "leafusd synth -o footage/ --clips 70 --seed 1"
+
+#: The appearance options that take a number: flag, metavar, help.
+APPEARANCE = (
+    ("--texture-contrast", "FRAC", "the pattern's dark parts are 1 - FRAC of the rest, FRAC at most 0.9 (default 0.6)"),
+    ("--tone", "RATIO", "the object's mean albedo over the wall's, 0.05-5 (0.4: 60%% darker than the wall)"),
+    ("--wall-level", "DN", "the wall's median luminance before the light, 5-235 DN (a leaf's wall: about 78)"),
+    ("--wall-texture", "DEPTH", "paint grain, mottling, stains and, on some walls, mortar lines of this strength "
+                                "(at most 0.5)"),
+    ("--light-angle", "DEG", "cast the shadow by geometry: the light DEG off the camera's axis, at most 75 (default "
+                             "30)"),
+    ("--wall-distance", "M", "the object's gap to the wall where it comes closest, m, at most 1 (default 0.1)"),
+    ("--light-size", "DEG", "the light's angular diameter, at most 30 deg: the penumbra (default 2)"),
+)
 
 
 def add_options(p: Parser) -> None:
@@ -52,21 +62,8 @@ def add_options(p: Parser) -> None:
                              "truth)")
     g.add_argument("--texture", choices=list(TEXTURES),
                    help="the object's pattern: veins (leaf: the scan's own, strengthened), stripes or blotches")
-    g.add_argument("--texture-contrast", type=float, metavar="FRAC",
-                   help="the pattern's dark parts are 1 - FRAC of the rest, FRAC at most 0.9 (default 0.6)")
-    g.add_argument("--tone", type=float, metavar="RATIO",
-                   help="the object's mean albedo over the wall's, 0.05-5 (0.4: 60%% darker than the wall)")
-    g.add_argument("--wall-level", type=float, metavar="DN",
-                   help="the wall's median luminance before the light, 5-235 DN (a leaf's wall: about 78)")
-    g.add_argument("--wall-texture", type=float, metavar="DEPTH",
-                   help="paint grain, mottling, stains and, on some walls, mortar lines of this strength (at most "
-                        "0.5)")
-    g.add_argument("--light-angle", type=float, metavar="DEG",
-                   help="cast the shadow by geometry: the light DEG off the camera's axis, at most 75 (default 30)")
-    g.add_argument("--wall-distance", type=float, metavar="M",
-                   help="the object's gap to the wall where it comes closest, m, at most 1 (default 0.1)")
-    g.add_argument("--light-size", type=float, metavar="DEG",
-                   help="the light's angular diameter, at most 30 deg: the penumbra (default 2)")
+    for flag, metavar, helptext in APPEARANCE:
+        g.add_argument(flag, type=float, metavar=metavar, help=helptext)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import TYPE_CHECKING
 
 from .options import add_allow_outside, add_json
-
-if TYPE_CHECKING:
-    from . import Parser
+from .parser import Parser
 
 HELP = ("Validate an export folder: USD and glTF validation, renders of every format against each other, and "
         "against reference renders.")
