@@ -64,7 +64,7 @@ def _spent(*names):
 
 
 #: The command's wall time in parts that add up to it. The first is what the timed functions leave out: the
-#: interpreter's start, the imports (leafusd.cli's and those cmd_learn makes) and building the parser.
+#: interpreter's start, the imports (leafusd.cli's and those leafusd.cli.learn.run makes) and building the parser.
 READ, LEARN, WRITE = "leafusd.exchange.jsonio:read", "leafusd.learn:learn", "leafusd.exchange.jsonio:write"
 START, KERNEL = "leafusd.jit:start", "leafusd.som:_train_kernel"
 BREAKDOWN = (
