@@ -48,7 +48,7 @@ class Parser(argparse.ArgumentParser):
         self.actions: list[argparse.Action] = [a for p in parents for a in p.actions]
         self.commands: dict[str, Parser] = {}
         self.keywords: dict[str, list[str]] = {}
-        self._command_adder: Any = None  # what add_subparsers returns, once a command is added
+        self._subcommands: Any = None  # what add_subparsers returns, once a command is added
         super().__init__(*args, parents=list(parents), **kwargs)
 
     def add_argument(self, *args, **kwargs) -> argparse.Action:
@@ -67,9 +67,9 @@ class Parser(argparse.ArgumentParser):
 
     def add_command(self, name: str, helptext: str, example: str, *, parents: Sequence[Parser]) -> Parser:
         """A subcommand's parser, with ``helptext`` as its help and description and ``example`` as its epilog."""
-        if self._command_adder is None:
-            self._command_adder = self.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
-        p = self._command_adder.add_parser(name, parents=parents, help=helptext, description=helptext,
+        if self._subcommands is None:
+            self._subcommands = self.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+        p = self._subcommands.add_parser(name, parents=parents, help=helptext, description=helptext,
                                            allow_abbrev=False, epilog=f"example:\n  {example}",
                                            formatter_class=argparse.RawDescriptionHelpFormatter)
         p.set_defaults(parser=p)
