@@ -9,7 +9,7 @@ import numpy as np
 from .errors import InputError
 from .exchange import jsonio
 from .features import PATTERN_FEATURES, check_patterns, recentre_theta
-from .scene import Tracks
+from .scene.model import Tracks
 
 #: What a plot can be written as, by the output's suffix.
 OUTPUT_SUFFIXES = (".png", ".pdf", ".svg")

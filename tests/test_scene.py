@@ -10,6 +10,7 @@ import pytest
 from leafusd import scene
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio, scenefile
+from leafusd.scene import chains
 
 SAMPLES = jsonio.SCHEMA_DIR.parent / "samples"
 
@@ -543,10 +544,38 @@ def test_the_scene_does_not_load_the_learning_stage():
     import subprocess
     import sys
 
-    code = "import sys, leafusd.scene; print('numba' in sys.modules, 'leafusd.learn' in sys.modules)"
+    code = ("import sys, leafusd.scene; leafusd.scene.build_tracks\n"
+            "print('numba' in sys.modules, 'leafusd.learn' in sys.modules, 'leafusd.scene.chains' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["False", "False"]
+    assert r.stdout.split() == ["False", "False", "True"]
+
+
+def test_the_model_loads_alone():
+    """What the writers and the scene file's reader import, the config, the tracks and the card, loads neither
+    the join search, nor the steps of build_tracks, nor the features."""
+    import subprocess
+    import sys
+
+    code = ("import sys, leafusd.scene.model\n"
+            "print(*sorted(m for m in sys.modules if m.startswith('leafusd.')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["leafusd.scene", "leafusd.scene.model"]
+
+
+def test_every_public_name_of_the_scene_modules_is_importable_from_the_package():
+    from leafusd.scene import build, chains, model
+
+    for module in (model, chains, build):
+        public = {n for n, v in vars(module).items() if not n.startswith("_") and n.isupper()
+                  or getattr(v, "__module__", None) == module.__name__ and not n.startswith("_")}
+        assert {n for n, home in scene._HOME.items() if home == module.__name__.rpartition(".")[2]} == public
+        for name in public:
+            assert getattr(scene, name) is getattr(module, name), name
+    assert set(dir(scene)) >= set(scene.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        scene.nothing  # noqa: B018
 
 
 def test_the_join_search_in_blocks_finds_the_same_joins(patterns, monkeypatch):
@@ -554,6 +583,6 @@ def test_the_join_search_in_blocks_finds_the_same_joins(patterns, monkeypatch):
     joins, bit for bit (each distance reads only its own tail and window)."""
     whole = scene.prepare_patterns(patterns)
     for size in (1, 5_000, 200_000):  # one tail a block, a few, most of them
-        monkeypatch.setattr(scene, "JOIN_SEARCH_BYTES", size)
+        monkeypatch.setattr(chains, "JOIN_SEARCH_BYTES", size)
         blocks = scene.prepare_patterns(patterns)
         assert np.array_equal(blocks.candidates, whole.candidates) and np.array_equal(blocks.entry, whole.entry)

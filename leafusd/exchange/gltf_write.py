@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..scene import card_geometry
+from ..scene.model import card_geometry
 from .jsonio import atomic_path, atomic_write_bytes
 from .layout import ExportLayout
 

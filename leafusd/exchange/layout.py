@@ -17,7 +17,7 @@ import numpy as np
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING
 from ..errors import InputError, check_choice
-from ..scene import SceneConfig, Tracks, card_geometry
+from ..scene.model import SceneConfig, Tracks, card_geometry
 
 #: The alpha at and above which a leaf's texel is drawn (glTF MASK ``alphaCutoff``, USD ``opacityThreshold``).
 ALPHA_CUTOFF = 0.5

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InputError
-from ..scene import LayerSpacing, SceneConfig, Species
+from ..scene.model import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 from .image import read_rgba
 from .jsonio import first_error
