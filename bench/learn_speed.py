@@ -175,12 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     # The identical training for MiniSom: the schedules from the public schedule(), the initial weights and
     # the per-step sample rows from the same seeded draws train_networks makes (its private _prepare).
     alpha = som.schedule(ALPHA0, ALPHA_END, steps)
-    sigma = som.schedule(SIGMA0, SIGMA0 * SIGMA_RATIO, steps)
     t0 = time.perf_counter()
     prepared = som._prepare(samples, sets, n, steps, ALPHA0, ALPHA_END, SIGMA0, SIGMA_RATIO, SEED)
     t_prep = time.perf_counter() - t0
-    _, init, rows, alpha_p, sig_u, group = prepared
-    assert np.array_equal(alpha, alpha_p) and np.array_equal(sigma, sig_u[0]) and np.all(group == 0)
+    _, init, rows, alpha_p, radii, group = prepared
+    sigma = radii.table()[0]  # the radius leafusd trains with, each step: the exponential, above the floor here
+    assert np.array_equal(alpha, alpha_p) and np.all(group == 0)
+    assert np.allclose(sigma, som.schedule(SIGMA0, SIGMA0 * SIGMA_RATIO, steps), rtol=1e-12)
     print(f"  of which validation and random draws (numpy): {t_prep:.3f} s")
     per_net, w_mini = [], []
     t_all = time.perf_counter()
@@ -200,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        w_np = som.train_networks_numpy(samples, sets, **kw, seed=SEED)
+        w_np = som.train_networks(samples, sets, **kw, seed=SEED, backend="numpy")
         times.append(time.perf_counter() - t0)
     t_np = statistics.median(times)
     print(f"leafusd numpy reference (vectorised over networks): {t_np:.2f} s (median of {len(times)})")

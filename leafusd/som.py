@@ -45,8 +45,8 @@ The neighbourhood covers the whole line. The compiled kernel only takes values o
 
 All randomness comes from ``np.random.default_rng(seed)``: the initial weights (first) and the ``(K, T)``
 sample indices (second) are drawn in numpy and handed to the kernel, which draws nothing, so one seed gives
-bit-identical weights. :func:`train_networks_numpy` is the plain numpy reference (vectorised across the ``K``
-networks per step) that the tests hold the kernel to; it is also the fallback when numba is missing.
+bit-identical weights. ``train_networks(..., backend="numpy")`` is the plain numpy reference (vectorised across
+the ``K`` networks per step) that the tests hold the kernel to; it is also the fallback when numba is missing.
 
 A large ``sigma0`` pulls every map towards the average of its data, so patterns from different subsets look
 alike; a small one lets each map follow its own training vectors closely, so patterns differ more.
@@ -71,7 +71,6 @@ __all__ = [
     "schedule",
     "sigma_schedule",
     "train_networks",
-    "train_networks_numpy",
 ]
 
 #: The least share of the winner's update that a neuron one place from it gets, ``h(1)``: at 1/2 the gap between
@@ -163,7 +162,7 @@ def sigma_schedule(
 ) -> np.ndarray:
     """The neighbourhood radius at every step: ``max(sigma0 * sigma_ratio ** (t / (T - 1)), sigma_floor)``.
 
-    The schedule that :func:`train_networks` and :func:`train_networks_numpy` train with; the floor keeps a
+    The schedule that :func:`train_networks` trains with, on either backend; the floor keeps a
     neuron's neighbours pulled along with it at every start radius (see the module docstring).
 
     Parameters
@@ -310,8 +309,9 @@ def _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_rat
 # --------------------------------------------------------------------------------------------- kernels
 
 
-def _train_numpy(samples, weights, rows, alpha, radii, group):
-    """Reference trainer, vectorised over the K networks at each step; updates ``weights`` in place."""
+def _train_numpy(samples, weights, rows, alpha, radii, group, threads=None):
+    """Reference trainer, vectorised over the K networks at each step, on one thread whatever ``threads``;
+    updates ``weights`` in place."""
     n = weights.shape[1]
     line = np.arange(n, dtype=np.float64)
     inv = 1.0 / (2.0 * radii.table()[group] ** 2)  # (K, T), the same expression as the kernel's
@@ -467,11 +467,11 @@ if njit is not None:
                     acc[i] += diff * diff
 
     @njit(cache=True)
-    def _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, k0, k1
+    def _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, block
                      ):  # pragma: no cover - compiled
-        """Networks ``k0 .. k1 - 1`` in lockstep (for t: for k: winner, update), in place on ``w_t`` (K, d, N),
-        float64; sigma group ``u``'s radius at step t is ``max(sig0[u] * decay[decay_of[u], t], floor)``
-        (:class:`Radii`).
+        """Networks ``k0 .. k1 - 1`` of ``block = (k0, k1)`` in lockstep (for t: for k: winner, update), in place
+        on ``w_t`` (K, d, N), float64; sigma group ``u``'s radius at step t is
+        ``max(sig0[u] * decay[decay_of[u], t], floor)`` (:class:`Radii`).
 
         ``table[N - 1 + o] = alpha(t) * exp(-o**2 / (2 sigma_u(t)**2))`` for o = -(N-1) .. N-1, built once per
         step for each sigma group ``u`` the block's networks follow, and used at once by the networks of that
@@ -486,6 +486,7 @@ if njit is not None:
         A network's arithmetic reads nothing of another network's, and a table's values depend only on the step
         and the radius, so how the networks are cut into blocks changes no bit of the result.
         """
+        k0, k1 = block
         _, d, n = w_t.shape
         steps = rows.shape[0]
         # the block's networks in order of their sigma group: order[first[g]:first[g + 1]] follow group groups[g]
@@ -526,7 +527,7 @@ if njit is not None:
         """:func:`_train_block` on each block of networks ``bounds[b] .. bounds[b + 1] - 1``, the blocks on
         numba's threads (as many as :func:`numba.get_num_threads` when called); in place on ``w_t``."""
         for b in prange(bounds.shape[0] - 1):
-            _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, bounds[b], bounds[b + 1])
+            _train_block(samples, w_t, rows, alpha, sig0, decay, decay_of, floor, group, (bounds[b], bounds[b + 1]))
         return w_t
 
     @njit(cache=True)
@@ -554,6 +555,10 @@ else:  # pragma: no cover
     _train_block = None
     _train_kernel = None
     _best_matching_kernel = None
+
+
+#: The trainers :func:`train_networks` runs, by its ``backend``; each takes what :func:`_prepare` returns.
+BACKENDS = {"numba": _train_compiled, "numpy": _train_numpy}
 
 
 def _warn_no_numba() -> None:
@@ -584,8 +589,9 @@ def train_networks(
     sigma_floor: float = SIGMA_FLOOR,
     seed: int,
     threads: int | None = None,
+    backend: str = "numba",
 ) -> np.ndarray:
-    """Train K 1-D SOMs with the compiled (numba) kernel, the networks spread over threads.
+    """Train K 1-D SOMs, with the compiled (numba) kernel, the networks spread over threads, or the numpy reference.
 
     Parameters
     ----------
@@ -612,7 +618,11 @@ def train_networks(
     threads : int, optional
         Threads to train on, >= 1 (default: :func:`numba.get_num_threads`, all CPUs unless set otherwise). Each
         thread trains a block of consecutive networks; never more than numba's ``NUMBA_NUM_THREADS`` nor the
-        networks. The numpy fallback trains on one.
+        networks. The numpy backend trains on one.
+    backend : {"numba", "numpy"}
+        The trainer (:data:`BACKENDS`): numba's compiled kernel, or the plain numpy reference, vectorised across
+        the K networks, about 15x slower, whose weights agree with the kernel's to rounding (about 1e-15). Both
+        make the same random draws and train the same algorithm. Without numba, ``"numba"`` falls back to numpy.
 
     Returns
     -------
@@ -622,60 +632,24 @@ def train_networks(
     Raises
     ------
     ValueError
-        On a bad option (the message names it), an empty or out-of-range set, or non-finite samples.
+        On a bad option (the message names it, and for ``backend`` the choices), an empty or out-of-range set,
+        or non-finite samples.
 
     Warns
     -----
     RuntimeWarning
         Once per process when numba is missing and the numpy implementation is used instead.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}; got {backend!r}")
     prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed,
                         sigma_floor=sigma_floor)
     if threads is not None:
         threads = _check_int("threads", threads, 1)
-    if _train_kernel is None:
+    if backend == "numba" and _train_kernel is None:
         _warn_no_numba()
-        return _train_numpy(*prepared)
-    return _train_compiled(*prepared, threads=threads)
-
-
-def train_networks_numpy(
-    samples: np.ndarray,
-    sets: list[np.ndarray],
-    *,
-    neurons: int,
-    steps: int,
-    alpha0: float = 0.5,
-    alpha_end: float = 0.01,
-    sigma0: float | np.ndarray,
-    sigma_ratio: float = 0.25,
-    sigma_floor: float = SIGMA_FLOOR,
-    seed: int,
-) -> np.ndarray:
-    """Reference implementation of :func:`train_networks` in plain numpy, vectorised across the K networks.
-
-    Same parameters, same random draws and the same algorithm as :func:`train_networks`; the weights agree
-    with the compiled kernel's to rounding (about 1e-15). About 15x slower; also the fallback without numba.
-
-    Parameters
-    ----------
-    samples : ndarray, shape (n, d), float64
-    sets : list of ndarray of int
-    neurons, steps : int
-    alpha0, alpha_end : float
-    sigma0 : float or ndarray, shape (K,), float64
-    sigma_ratio, sigma_floor : float
-    seed : int
-        As for :func:`train_networks`.
-
-    Returns
-    -------
-    ndarray, shape (K, N, d), float64
-        The trained weights.
-    """
-    prepared = _prepare(samples, sets, neurons, steps, alpha0, alpha_end, sigma0, sigma_ratio, seed,
-                        sigma_floor=sigma_floor)
-    return _train_numpy(*prepared)
+        backend = "numpy"
+    return BACKENDS[backend](*prepared, threads=threads)
 
 
 def best_matching(weights: np.ndarray, samples: np.ndarray, rows: np.ndarray | None = None

@@ -105,7 +105,7 @@ def test_kernel_matches_numpy_reference(small, sigma0, floor):
     x, sets = small
     kw = dict(KW, sigma0=sigma0, sigma_floor=floor)
     fast = som.train_networks(x, sets, **kw, seed=3)
-    ref = som.train_networks_numpy(x, sets, **kw, seed=3)
+    ref = som.train_networks(x, sets, **kw, seed=3, backend="numpy")
     assert np.max(np.abs(fast - ref)) < 1e-9
 
 
@@ -123,7 +123,7 @@ def test_any_thread_count_gives_the_same_bits(small, sigma0):
     one = som.train_networks(x, sets, **kw, threads=1)
     for threads in (2, 3, 7, 64):  # 64: more than numba has threads, and than there are networks
         assert som.train_networks(x, sets, **kw, threads=threads).tobytes() == one.tobytes(), threads
-    assert np.max(np.abs(one - som.train_networks_numpy(x, sets, **kw))) < 1e-9
+    assert np.max(np.abs(one - som.train_networks(x, sets, **kw, backend="numpy"))) < 1e-9
 
 
 def test_the_kernel_gets_one_block_of_networks_a_thread(small, monkeypatch):
@@ -245,7 +245,7 @@ def test_numpy_fallback_warns_once_and_gives_the_same_weights(small, monkeypatch
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         som.train_networks(x, sets, **KW, seed=3)
-    assert np.array_equal(a, som.train_networks_numpy(x, sets, **KW, seed=3))
+    assert np.array_equal(a, som.train_networks(x, sets, **KW, seed=3, backend="numpy"))
 
 
 def test_schedule_is_exponential_between_its_end_points():
@@ -275,14 +275,14 @@ def test_sigma_floor_is_where_a_neighbour_gets_half_the_winner_update():
     assert bound(0.25) > 2900
 
 
-@pytest.mark.parametrize("train", [som.train_networks, som.train_networks_numpy], ids=["kernel", "numpy"])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("sigma0", [0.1, 0.5, som.SIGMA_FLOOR])
-def test_a_start_below_the_floor_trains_at_the_floor(train, sigma0):
+def test_a_start_below_the_floor_trains_at_the_floor(backend, sigma0):
     """One step from known weights: the winner moves by alpha0, its neighbours by half of that, at any start."""
     rng = np.random.default_rng(3)
     x, sets = rng.normal(size=(50, D)), [np.arange(50)]
     kw = dict(neurons=9, steps=1, alpha0=0.5, sigma0=sigma0, seed=8)
-    w1 = train(x, sets, **kw)[0]
+    w1 = som.train_networks(x, sets, **kw, backend=backend)[0]
     _, w0, rows, *_ = som._prepare(x, sets, 9, 1, 0.5, 0.01, sigma0, 0.25, 8)
     pull = x[rows[0, 0]] - w0[0]  # (N, d): x - m_i before the step
     share = ((w1 - w0[0]) / pull).mean(axis=1) / 0.5  # h_ci, the same in every dimension
@@ -396,6 +396,13 @@ def test_bad_options_raise_value_error_naming_the_option(small, change, name):
     kw = dict(KW, seed=1) | change
     with pytest.raises(ValueError, match=name):
         som.train_networks(x, sets, **kw)
+
+
+def test_a_backend_it_does_not_have_is_refused_with_the_choices(small):
+    x, sets = small
+    assert list(som.BACKENDS) == ["numba", "numpy"]
+    with pytest.raises(ValueError, match=r"backend must be one of 'numba', 'numpy'; got 'cuda'"):
+        som.train_networks(x, sets, **KW, seed=1, backend="cuda")
 
 
 def test_bad_sets_and_samples_raise_value_error(small):
