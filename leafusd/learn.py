@@ -227,6 +227,10 @@ def learn(
     ``jobs`` is the threads that train the networks (default: every CPU this process may use; at most that
     many). The document is byte for byte the same whatever it is.
 
+    The steps: the options and the features checked, the samples normalised (:func:`_normalised`), each network's
+    sequences and start radius drawn (:func:`_draw_networks`), the maps trained (:func:`leafusd.som.train_networks`)
+    and pointed forward in time (:func:`_oriented`), and the patterns written out (:func:`_pattern_records`).
+
     Raises
     ------
     InputError
@@ -234,16 +238,8 @@ def learn(
     """
     threads = cpus() if jobs is None else check_jobs(jobs)
     columns, lengths = _columns(features, source)
-    for name, value, low in (("networks", networks, 1), ("neurons", neurons, 2), ("steps", steps, 1),
-                             ("subset", subset, 1)):
-        if not isinstance(value, int | np.integer) or value < low:
-            raise InputError(f"{name} must be an integer >= {low}; got {value!r}", parameter=name)
-    for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
-        if not (np.isfinite(value) and value > 0):
-            raise InputError(f"{name} must be > 0; got {value!r}", parameter=name)
-    sigma = check_sigma(sigma)
-    if seed < 0:
-        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    sigma = _check_options(networks=networks, neurons=neurons, steps=steps, subset=subset, alpha0=alpha0,
+                           alpha_end=alpha_end, sigma_ratio=sigma_ratio, sigma=sigma, seed=seed)
     count = len(features["sequences"])
     if subset > count:
         raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
@@ -252,45 +248,16 @@ def learn(
                  reduce="use fewer networks, neurons or steps")
     samples, seq, _, rest = _training_matrix(columns, lengths)
     del columns
-    with np.errstate(over="ignore", invalid="ignore"):
-        mean, std = samples.mean(axis=0), samples.std(axis=0)
-    for k in np.flatnonzero(~np.isfinite(mean) | ~np.isfinite(std)):  # beyond what float64 can square and sum
-        row = int(np.argmax(np.abs(samples[:, k])))
-        s = features["sequences"][seq[row]]
-        first = int(np.cumsum(lengths)[seq[row]] - lengths[seq[row]])
-        raise InputError(f"{source}: sequence {s['id']!r}: {PATTERN_FEATURES[k]} holds {samples[row, k]:g} at frame "
-                         f"{s['frames'][row - first]}, too large to learn from (the values' spread overflows a float)")
-    std[std == 0] = 1.0  # a constant feature stays constant
-    norm = (samples - mean) / std
+    norm, mean, std = _normalised(samples, features, seq, lengths, source)
     del samples
     rng = np.random.default_rng([seed, 1])  # the SOM kernel draws from its own stream, seeded below
-    chosen = [np.sort(rng.choice(count, size=subset, replace=False)) for _ in range(networks)]
-    starts = np.cumsum(lengths) - lengths
-    # each network's rows: its sequences' frames, in file order
-    sets = [np.concatenate([np.arange(starts[i], starts[i] + lengths[i]) for i in c]) for c in chosen]
-    sigmas = (np.full(networks, sigma) if isinstance(sigma, float)
-              else rng.uniform(sigma[0], sigma[1], networks))
+    chosen, sets, sigmas = _draw_networks(rng, lengths, networks=networks, subset=subset, sigma=sigma)
     weights = som.train_networks(norm, sets, neurons=neurons, steps=steps, alpha0=alpha0, alpha_end=alpha_end,
                                  sigma0=sigmas, sigma_ratio=sigma_ratio, seed=seed, threads=threads)
-    ids = [s["id"] for s in features["sequences"]]
-    oriented = np.empty_like(weights)
-    measures = []
-    for k in range(networks):
-        bmu, dist2 = som.best_matching(weights[k], norm, sets[k])  # once, for the error and the direction
-        qe = np.sqrt(dist2).sum() / len(dist2)  # som.quantization_error
-        oriented[k], direction, per_neuron = _orient(weights[k], _steps(bmu, seq[sets[k]]))
-        measures.append((qe, direction, per_neuron))
+    oriented, measures = _oriented(weights, norm, sets, seq)
     # every pattern's columns, (K, d, N) in document order, rounded in one call
     values = rounded((oriented * std + mean).transpose(0, 2, 1), 4)
-    patterns = []
-    for k, (qe, direction, per_neuron) in enumerate(measures):
-        rec = {"id": f"pattern_{k:04d}", "sigma": round(float(sigmas[k]), 6), "neurons": neurons,
-               "sources": [ids[i] for i in chosen[k]], "quantization_error": round(float(qe), 6),
-               "direction": round(direction, 6), "frames_per_neuron": round(per_neuron, 6)}
-        for j, name in enumerate(DIMS):
-            start = (k * len(DIMS) + j) * neurons
-            rec[name] = values[start : start + neurons]
-        patterns.append(rec)
+    ids = [s["id"] for s in features["sequences"]]
     first = features["sequences"][0]
     doc = {
         "format": "leafusd.patterns", "version": 1, "fps": features["fps"], "frame_size": first["frame_size"],
@@ -301,11 +268,88 @@ def learn(
                      "sigma_floor": round(float(som.SIGMA_FLOOR), 6), "alpha0": alpha0, "alpha_end": alpha_end,
                      "steps": steps, "subset": subset, "seed": seed,
                      "mean": rounded(mean, 6), "std": rounded(std, 6)},
-        "patterns": patterns,
+        "patterns": _pattern_records(values, measures, neurons=neurons, sigmas=sigmas,
+                                     sources=[[ids[i] for i in c] for c in chosen]),
     }
     if "pixel_size" in features:
         doc["pixel_size"] = features["pixel_size"]
     return doc
+
+
+def _check_options(*, networks: int, neurons: int, steps: int, subset: int, alpha0: float, alpha_end: float,
+                   sigma_ratio: float, sigma: float | tuple[float, float], seed: int) -> float | tuple[float, float]:
+    """:func:`learn`'s options known to make sense (an InputError names the first that does not); ``sigma`` as
+    :func:`check_sigma` returns it."""
+    for name, value, low in (("networks", networks, 1), ("neurons", neurons, 2), ("steps", steps, 1),
+                             ("subset", subset, 1)):
+        if not isinstance(value, int | np.integer) or value < low:
+            raise InputError(f"{name} must be an integer >= {low}; got {value!r}", parameter=name)
+    for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
+        if not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be > 0; got {value!r}", parameter=name)
+    sigma = check_sigma(sigma)
+    if seed < 0:
+        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    return sigma
+
+
+def _normalised(samples: np.ndarray, features: dict, seq: np.ndarray, lengths: np.ndarray, source: str
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The samples (n, 5) float64 by their mean and standard deviation over all frames (each (5,) float64,
+    returned after them; a constant feature keeps a standard deviation of 1). An InputError names the sequence
+    and frame of a value too large for its feature's spread to be summed in float64."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean, std = samples.mean(axis=0), samples.std(axis=0)
+    for k in np.flatnonzero(~np.isfinite(mean) | ~np.isfinite(std)):  # beyond what float64 can square and sum
+        row = int(np.argmax(np.abs(samples[:, k])))
+        s = features["sequences"][seq[row]]
+        first = int(np.cumsum(lengths)[seq[row]] - lengths[seq[row]])
+        raise InputError(f"{source}: sequence {s['id']!r}: {PATTERN_FEATURES[k]} holds {samples[row, k]:g} at frame "
+                         f"{s['frames'][row - first]}, too large to learn from (the values' spread overflows a float)")
+    std[std == 0] = 1.0  # a constant feature stays constant
+    return (samples - mean) / std, mean, std
+
+
+def _draw_networks(rng: np.random.Generator, lengths: np.ndarray, *, networks: int, subset: int,
+                   sigma: float | tuple[float, float]) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """Each network's ``subset`` sequences (sorted indices), its training rows (their frames, in file order) and
+    its start radius (``sigma``, or drawn between its ends), drawn from ``rng`` in that order."""
+    chosen = [np.sort(rng.choice(len(lengths), size=subset, replace=False)) for _ in range(networks)]
+    starts = np.cumsum(lengths) - lengths
+    sets = [np.concatenate([np.arange(starts[i], starts[i] + lengths[i]) for i in c]) for c in chosen]
+    sigmas = (np.full(networks, sigma) if isinstance(sigma, float)
+              else rng.uniform(sigma[0], sigma[1], networks))
+    return chosen, sets, sigmas
+
+
+def _oriented(weights: np.ndarray, norm: np.ndarray, sets: list[np.ndarray], seq: np.ndarray
+              ) -> tuple[np.ndarray, list[tuple[float, float, float]]]:
+    """Every map (K, N, d) pointed forward in time (:func:`orient`), and for each its quantization error, its
+    direction vote and its pace (frames per neuron), from one best-matching pass over its training rows."""
+    oriented = np.empty_like(weights)
+    measures = []
+    for k in range(len(weights)):
+        bmu, dist2 = som.best_matching(weights[k], norm, sets[k])  # once, for the error and the direction
+        qe = np.sqrt(dist2).sum() / len(dist2)  # som.quantization_error
+        oriented[k], direction, per_neuron = _orient(weights[k], _steps(bmu, seq[sets[k]]))
+        measures.append((qe, direction, per_neuron))
+    return oriented, measures
+
+
+def _pattern_records(values: list[float], measures: list[tuple[float, float, float]], *, neurons: int,
+                     sigmas: np.ndarray, sources: list[list[str]]) -> list[dict]:
+    """The documents' ``patterns[]``: each map's columns, cut from ``values`` (its K x d x N values, rounded, in
+    document order), with its radius, training sequences and :func:`_oriented` measures."""
+    patterns = []
+    for k, (qe, direction, per_neuron) in enumerate(measures):
+        rec = {"id": f"pattern_{k:04d}", "sigma": round(float(sigmas[k]), 6), "neurons": neurons,
+               "sources": sources[k], "quantization_error": round(float(qe), 6),
+               "direction": round(direction, 6), "frames_per_neuron": round(per_neuron, 6)}
+        for j, name in enumerate(DIMS):
+            start = (k * len(DIMS) + j) * neurons
+            rec[name] = values[start : start + neurons]
+        patterns.append(rec)
+    return patterns
 
 
 
