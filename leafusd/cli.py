@@ -287,7 +287,7 @@ def cmd_extract(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from .evaluate import summary
     from .exchange import jsonio
-    from .features import check_sequences
+    from .records import check_sequences
 
     got = check_sequences(jsonio.read(args.features, "leafusd.features"), args.features)
     want = check_sequences(jsonio.read(args.truth, "leafusd.features"), args.truth)

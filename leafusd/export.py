@@ -23,7 +23,7 @@ from .choices import PACKAGES
 from .errors import InputError, check_choice
 from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
-from .features import check_patterns
+from .records import check_patterns
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
 

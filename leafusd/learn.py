@@ -42,10 +42,11 @@ import numpy as np
 from . import __version__, som
 from .errors import InputError
 from .exchange.jsonio import rounded
-from .features import FEATURES, PATTERN_FEATURES, check_sequences, recentre_theta
-from .features import pattern_array as pattern_array  # learn.pattern_array, as before
+from .features import FEATURES, PATTERN_FEATURES, recentre_theta
 from .memory import check_memory
 from .parallel import check_jobs, cpus
+from .records import check_sequences
+from .records import pattern_array as pattern_array  # learn.pattern_array, as before
 
 DIMS = PATTERN_FEATURES
 
@@ -70,7 +71,7 @@ def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, floa
 
 
 def check_features(doc: dict, source: str = "features") -> None:
-    """Checks a features document beyond its schema: :func:`~leafusd.features.check_sequences` (unique ids,
+    """Checks a features document beyond its schema: :func:`~leafusd.records.check_sequences` (unique ids,
     consecutive frames, equal lengths, finite values), and something to learn from: sizes (l1, l2) above 0 and
     sequences of two frames or more.
 

@@ -8,7 +8,8 @@ import numpy as np
 
 from .errors import InputError
 from .exchange import jsonio
-from .features import PATTERN_FEATURES, check_patterns, recentre_theta
+from .features import PATTERN_FEATURES, recentre_theta
+from .records import check_patterns
 from .scene.model import Tracks
 
 #: What a plot can be written as, by the output's suffix.

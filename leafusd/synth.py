@@ -36,9 +36,10 @@ from . import __version__, memory, physics
 from . import synth_objects as objects
 from .errors import InputError, check_choice
 from .exchange import jsonio, video
-from .features import MEASURED, polygon_features, polygon_moments, sequence_record
+from .features import MEASURED, polygon_features, polygon_moments
 from .memory import Need, fits, largest
 from .parallel import check_jobs, ordered_map
+from .records import sequence_record
 
 SPRITE_DIR = Path(__file__).resolve().parent / "data" / "sprites"
 

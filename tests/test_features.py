@@ -167,3 +167,14 @@ def test_edge_width_does_not_depend_on_the_outlines_direction(deg):
     assert F.edge_width(blurred) == pytest.approx(np.hypot(2.0, 0.29), rel=0.06)
     got, want = F.alpha_features(blurred), F.polygon_features(poly)
     assert abs(got["l1"] - want["l1"]) <= 0.5 and abs(got["l2"] - want["l2"]) <= 0.5
+
+
+def test_the_features_load_no_other_part_of_leafusd():
+    """Per-frame maths only: the documents' checks and records (leafusd.records) and file I/O stay out of it."""
+    import subprocess
+    import sys
+
+    code = "import sys, leafusd.features\nprint(*sorted(m for m in sys.modules if m.startswith('leafusd')))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["leafusd", "leafusd.features"]

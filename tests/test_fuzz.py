@@ -51,7 +51,7 @@ from leafusd import evaluate, learn, render, scene
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio, scenefile
 from leafusd.export import load_input
-from leafusd.features import check_sequences
+from leafusd.records import check_sequences
 from leafusd.resources import resource_dir
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,7 +16,7 @@ import pytest
 from leafusd import export, render, scene, synth
 from leafusd.errors import InputError
 from leafusd.exchange import image, jsonio, scenefile
-from leafusd.features import check_patterns
+from leafusd.records import check_patterns
 from leafusd.renderscene import MAX_FRAMES
 
 from .conftest import run_cli

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..choices import SHADOW_CHROMA
 from ..exchange import video
-from ..features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
+from ..features import MEASURED, alpha_features
+from ..records import MIN_SEQUENCE, sequence_record
 from . import blur as motion_blur
 from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices
 from .camera import FrameBackground, camera_shifts, frame_gain, is_grey, shift_image

@@ -313,7 +313,7 @@ def spread_turn_overs(tilt: np.ndarray, flips: np.ndarray) -> np.ndarray:
     return tilt - total + np.cumsum((total - delayed) / FLIP_FRAMES, axis=1)
 
 
-#: How the card shows the pattern's angle and size, by ``SceneConfig.mode`` (see "Sides" above).
+#: How the card shows the pattern's angle and size, by ``SceneConfig.mode`` (see "Sides" in :mod:`leafusd.scene`).
 MODES = {"sprite": orient_sprite, "tilt": orient_tilt}
 #: What ``SceneConfig.landing`` can say.
 LANDINGS = ("rest", "remove")

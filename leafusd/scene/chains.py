@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..features import check_patterns, paced
+from ..records import check_patterns, paced
 
 CANDIDATES = 3  # next patterns drawn among the nearest this many
 BLEND = 12  # capture frames cross-faded at a join (fewer for very short patterns)
