@@ -10,6 +10,21 @@ is part of the product: about 1 s of a 2 s command before this module, when the 
 - :func:`first_call`: around each kernel call: :func:`start`, and the collector paused for a kernel's first
   call, which loads it from numba's cache.
 - :data:`kernel_lock`: one parallel kernel at a time.
+
+**Numba's private API.** :func:`start` wraps a private method of numba's (the CPU target's ``refresh``) and tells
+its caller by the caller's code object (``sys._getframe(1).f_code is Cache.load_overload.__code__``). Measured on
+``leafusd learn samples/features/maple_small.json`` from process start to exit, with it and without it in turn
+(2 cores under a load of 16, so every figure is slow): with numba's cache filled, which is every run but the first,
+4.28 s against 6.07 s (medians of 7; the quiet-machine figure is 0.2-0.3 s of a 0.8 s command, see the README's
+bench/learn_command.py section); with an empty cache, the first run after an install, 44-87 s either way
+(numba compiles, and a compile gets numba's refresh in full with or without the patch). Its saving is a quarter
+or more of every warm command, so the patch stays, held to the numba releases it is tested on: ``pyproject.toml``
+pins numba to :data:`TESTED_NUMBA` (tests/test_jit.py keeps the two equal), and outside them :func:`start` leaves
+numba's refresh as it is (slower to start, never wrong). tests/test_som.py and tests/test_jit.py exercise the
+patch in fresh processes (a cached load sets no compiler up, the kernels train bit for bit, a cache miss and another
+module's cached ``@vectorize`` get numba's refresh in full, and so does an untested release); they passed on numba
+0.60.0 (numpy 2.0.2), 0.64.0 and 0.68.1 (numpy 2.4.6), where ``Cache.load_overload`` is the same code. CI runs
+them on the one numba the environment has; widening the pin means running them on the new release first.
 """
 
 from __future__ import annotations
@@ -49,6 +64,14 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
 #: aborts the process on a second).
 kernel_lock = threading.Lock()
 _started = False
+#: The numba releases ``start`` patches, as (least, first not) ``major.minor``: the ones the patch is tested on.
+TESTED_NUMBA = ((0, 60), (0, 69))
+
+
+def patches(version: str) -> bool:
+    """Whether :func:`start` patches numba ``version`` (within :data:`TESTED_NUMBA`)."""
+    major_minor = tuple(int(part) for part in version.split(".")[:2])
+    return TESTED_NUMBA[0] <= major_minor < TESTED_NUMBA[1]
 
 
 def start() -> None:
@@ -69,7 +92,7 @@ def start() -> None:
     ``@njit`` kernels, it initialises the runtime; called by anything else, such as the compiler on a cache miss,
     or the loader for another module's function (a cached ``@vectorize`` builds its wrapper with the compiler's
     registries), it is numba's own, in full. tests/test_som.py and tests/test_jit.py hold both paths to their
-    results in fresh processes.
+    results in fresh processes. Only on the numba releases it is tested on (:func:`patches`).
     """
     global _started
     if _started or numba is None:
@@ -77,6 +100,8 @@ def start() -> None:
     _started = True
     if numba.config.THREADING_LAYER == "default":
         numba.config.THREADING_LAYER = "forksafe"
+    if not patches(numba.__version__):
+        return
     from numba.core.caching import Cache
     from numba.core.registry import cpu_target
     from numba.core.runtime import rtsys
