@@ -22,7 +22,7 @@ def add_options(p: Parser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..evaluate import summary
     from ..exchange import jsonio
-    from ..features import check_sequences
+    from ..records import check_sequences
 
     got = check_sequences(jsonio.read(args.features, "leafusd.features"), args.features)
     want = check_sequences(jsonio.read(args.truth, "leafusd.features"), args.truth)
