@@ -95,7 +95,10 @@ def main() -> None:
         for n, (name, (options, targets, tracked)) in enumerate(CONDITIONS.items()):
             folder = root / f"c{n}"
             t0 = time.perf_counter()
-            truth = synth.synthesize(folder, clips=args.clips, seed=args.seed, jobs=args.jobs, **options)
+            looks = {k: v for k, v in options.items() if k not in ("fps", "conditions")}
+            truth = synth.synthesize(folder, clips=args.clips, seed=args.seed, jobs=args.jobs,
+                                     fps=options.get("fps", 125.0),
+                                     conditions=synth.make_conditions(options.get("conditions", "clean"), **looks))
             t1 = time.perf_counter()
             doc = extract.extract([folder], jobs=args.jobs)
             t2 = time.perf_counter()

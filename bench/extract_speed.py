@@ -107,7 +107,8 @@ def main() -> None:
             synth.synthesize(folder, clips=args.clips, seed=args.seed, codec=codec, jobs=2)
             tripod = bench(folder, args.repeat)
             shaken = Path(tmp) / f"{codec}-shaken"
-            synth.synthesize(shaken, clips=args.clips, seed=args.seed, codec=codec, shake=1.5, jobs=2)
+            synth.synthesize(shaken, clips=args.clips, seed=args.seed, codec=codec, jobs=2,
+                             conditions=synth.make_conditions(shake=1.5))
             bench_shaken(shaken, args.repeat, tripod)
 
 

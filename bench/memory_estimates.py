@@ -64,7 +64,7 @@ from leafusd import synth
 cam = synth.Camera(synth.FOCAL_PX_480 * {w} / 480, {w}, {h}, 0.0)
 c = synth.make_conditions({conditions!r}, intruder={conditions!r} == "real")
 reset(); base = rss("VmRSS")
-for _ in synth._drawing(0, 3, "leaf", cam, 125.0, c, ".mp4")[0]: pass
+for _ in synth.clip_drawing(0, 3, "leaf", cam, 125.0, c, ".mp4")[0]: pass
 print(rss("VmHWM") - base)
 """
 

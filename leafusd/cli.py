@@ -228,7 +228,7 @@ def add_json(p: argparse.ArgumentParser, helptext: str = "print the summary as J
 
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_synth(args: argparse.Namespace) -> int:
-    from .synth import synthesize
+    from .synth import make_conditions, synthesize
 
     if args.out_dir and args.output and Path(args.out_dir).resolve() != Path(args.output).resolve():
         raise InputError(f"two output folders: {args.out_dir} and -o {args.output}; give one")
@@ -236,14 +236,14 @@ def cmd_synth(args: argparse.Namespace) -> int:
     if out is None:
         raise InputError("give the output folder: -o OUT_DIR (or OUT_DIR)")
     with progress_bar("synth", not args.quiet) as bar:
-        truth = synthesize(out, clips=args.clips, seed=args.seed, fps=args.fps,
-                           size=args.size, kind=args.kind, codec=args.codec,
-                           jobs=args.jobs, progress=bar, conditions=args.conditions, color=args.color,
-                           shadow=args.shadow, flicker=args.flicker, shake=args.shake, exposure=args.exposure,
-                           intruder=args.intruder, force=args.force, texture=args.texture,
-                           texture_contrast=args.texture_contrast, tone=args.tone, wall_level=args.wall_level,
-                           wall_texture=args.wall_texture, light_angle=args.light_angle,
-                           wall_distance=args.wall_distance, light_size=args.light_size)
+        conditions = make_conditions(
+            args.conditions, color=args.color, shadow=args.shadow, flicker=args.flicker, shake=args.shake,
+            exposure=args.exposure, intruder=args.intruder, texture=args.texture,
+            texture_contrast=args.texture_contrast, tone=args.tone, wall_level=args.wall_level,
+            wall_texture=args.wall_texture, light_angle=args.light_angle, wall_distance=args.wall_distance,
+            light_size=args.light_size)
+        truth = synthesize(out, clips=args.clips, seed=args.seed, fps=args.fps, size=args.size, kind=args.kind,
+                           codec=args.codec, jobs=args.jobs, progress=bar, conditions=conditions, force=args.force)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
                   "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},

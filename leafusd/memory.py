@@ -2,8 +2,8 @@
 
 A command whose options can ask for more than a machine holds (a 16384x9216 render, a GIF of a million frames, a
 synth of many jobs at a large size) adds up what it will hold, from the sizes it was given, as a list of
-:class:`Need`, and :func:`check` refuses it with the figure and the option that would bring it down, before
-anything is allocated, drawn or started.
+:class:`Need`, and :func:`refuse_over_limit` refuses it with the figure and the option that would bring it down
+(:func:`advice_to_fit` finds that option), before anything is allocated, drawn or started.
 """
 
 from __future__ import annotations
@@ -17,8 +17,7 @@ from .errors import InputError
 #: starts, not the interpreter and its libraries. The issue that set it asks for "about 2 GB": above the real uses
 #: (the demo's 960x540 render takes about 0.2 GB, a 1920x1080 MP4 0.6 GB, a 3840x2160 one on one process just
 #: under 2 GB, most of it x264's look-ahead), and low enough that a mistyped option is refused with its figure on a
-#: 4 GB machine instead of swapping it to a halt. Scenes, learning and the files the readers take
-#: use it too (:func:`check_memory`).
+#: 4 GB machine instead of swapping it to a halt. Scenes, learning and the files the readers take use it too.
 MEMORY_LIMIT = 2 * 2**30
 
 
@@ -32,14 +31,6 @@ class Need:
     grows_with: str | None = None
 
 
-def check_memory(need: float, what: str, *, reduce: str, parameter: str | None = None) -> None:
-    """Refuse ``need`` bytes over :data:`MEMORY_LIMIT`: "``what`` would take about X GB, more than the 2 GB
-    leafusd allows; ``reduce``" (for a job whose need is one figure, not a list of :class:`Need`)."""
-    if need > MEMORY_LIMIT:
-        raise InputError(f"{what} would take about {need / 2**30:.1f} GB, more than the {MEMORY_LIMIT / 2**30:g} GB "
-                         f"leafusd allows; {reduce}", parameter=parameter)
-
-
 def gb(n: float) -> str:
     """Bytes as the messages give them: GB of 2**30 bytes, one decimal."""
     return f"{n / 2**30:.1f} GB"
@@ -49,30 +40,72 @@ def total(needs: Sequence[Need]) -> int:
     return int(sum(n.bytes for n in needs))
 
 
-def check(needs: Sequence[Need], *, what: str, remedy: Callable[[Sequence[Need]], tuple[str, str | None]]) -> int:
+#: What a remedy gives: the advice that ends the message, and the parameter it names (None when no option helps).
+Advice = tuple[str, str | None]
+
+
+def refuse_over_limit(needs: Sequence[Need], *, what: str,
+                      remedy: Advice | Callable[[Sequence[Need]], Advice]) -> int:
     """The total of ``needs`` in bytes, or an InputError when it is over ``MEMORY_LIMIT``.
 
     Parameters
     ----------
-    needs : what the job will hold at its peak
+    needs : what the job will hold at its peak (one Need for a job whose need is one figure)
     what : the job, as the message names it (e.g. ``"x.mp4 at 16384x9216"``)
-    remedy : called only when the job is refused: ``remedy(needs) -> (text, parameter)``, the advice that ends
-        the message (e.g. ``"use a smaller size=WxH (at most 3840x2160 fits)"``) and the parameter it names.
+    remedy : the advice that ends the message and the parameter it names (e.g. ``("use a smaller size=WxH (at
+        most 3840x2160 fits)", "size")``), or a function of ``needs`` that gives them, called only when the job is
+        refused (:func:`advice_to_fit` makes one)
 
     Raises
     ------
     InputError
         "WHAT would take about 3.3 GB (frames being drawn 3.1 GB, ...), more than the 2 GB leafusd allows;
-        REMEDY", with ``parameter`` set to the one the remedy names.
+        REMEDY", with ``parameter`` set to the one the remedy names; the parts in brackets are the needs of 0.05 GB
+        or more, when there are several.
     """
     need = total(needs)
     if need <= MEMORY_LIMIT:
         return need
-    shown = sorted((n for n in needs if n.bytes >= 0.05 * 2**30), key=lambda n: -n.bytes)
+    shown = sorted((n for n in needs if n.bytes >= 0.05 * 2**30), key=lambda n: -n.bytes) if len(needs) > 1 else []
     parts = ", ".join(f"{n.what} {gb(n.bytes)}" for n in shown)
-    advice, parameter = remedy(needs)
+    advice, parameter = remedy(needs) if callable(remedy) else remedy
     raise InputError(f"{what} would take about {gb(need)}{f' ({parts})' if parts else ''}, more than the "
                      f"{MEMORY_LIMIT / 2**30:g} GB leafusd allows; {advice}", parameter=parameter)
+
+
+def check_memory(need: float, what: str, *, reduce: str, parameter: str | None = None) -> None:
+    """:func:`refuse_over_limit` of a need of one figure, by its old name: scene.py and learn.py still call it
+    (other branches of issue 24 are splitting them); remove it once they call refuse_over_limit."""
+    refuse_over_limit([Need(what, need)], what=what, remedy=(reduce, parameter))
+
+
+def advice_to_fit(needs: Callable[[int, int, tuple[int, int]], Sequence[Need]], *, jobs: int,
+                  size: tuple[int, int], frames: int = 0, min_side: int = 2,
+                  otherwise: Advice) -> Callable[[Sequence[Need]], Advice]:
+    """The remedy :func:`refuse_over_limit` gives a job of ``jobs`` processes, ``frames`` frames (0: a job
+    without a frame count) and frames of ``size`` (width, height), when ``needs(jobs, frames, size)`` is what it
+    holds: fewer jobs when that is enough; else fewer frames, when they hold at least as much as the size does;
+    else a smaller size of the same aspect (even sides, a height of ``min_side`` at least), at the jobs given;
+    else ``otherwise``. Each names the most of its option that fits.
+    """
+    width, height = size
+
+    def at(h: int) -> tuple[int, int]:  # an even size of this aspect, h px high at most
+        h = max(2, h // 2 * 2)
+        return max(2, round(h * width / height / 2) * 2), h
+
+    def remedy(got: Sequence[Need]) -> Advice:
+        if jobs > 1 and (j := largest(lambda j: fits(needs(j, frames, size)), 1, jobs - 1)):
+            return f"use fewer jobs=N (at most {j})", "jobs"
+        by = {g: sum(n.bytes for n in got if n.grows_with == g) for g in ("frames", "size")}
+        if frames and by["frames"] >= by["size"] and (c := largest(lambda c: fits(needs(jobs, c, size)), 1,
+                                                                   frames - 1)):
+            return f"render fewer frames=A:B (at most {c} at {width}x{height})", "frames"
+        if h := largest(lambda h: fits(needs(jobs, frames, at(h))), min_side, height - 1):
+            return "use a smaller size=WxH (at most about {}x{} at this aspect)".format(*at(h)), "size"
+        return otherwise
+
+    return remedy
 
 
 def largest(fits: Callable[[int], bool], lo: int, hi: int) -> int | None:

@@ -18,7 +18,7 @@ from .compositor import Compositor, drawing_memory, scene_memory
 from .errors import InputError
 from .exchange import image, jsonio
 from .exchange.jsonio import remove_stale
-from .memory import Need, fits, largest
+from .memory import Need
 from .parallel import check_jobs, ordered_map
 from .renderscene import RenderScene
 
@@ -149,8 +149,8 @@ def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int
     before anything is drawn when the frames would pass the memory limit."""
     jobs = check_jobs(jobs)
     numbers = list(frames)
-    check_memory(scene, len(numbers), size, kind="array", jobs=jobs, background=background,
-                 what=f"{len(numbers)} frames of {size[0]}x{size[1]} in memory")
+    refuse_oversized_render(scene, len(numbers), size, kind="array", jobs=jobs, background=background,
+                             what=f"{len(numbers)} frames of {size[0]}x{size[1]} in memory")
     comp = Compositor(scene, size, background=background)
     step, workers, _ = _plan(len(numbers), size, jobs, ring=False)
     if workers <= 1:
@@ -261,34 +261,20 @@ def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind
     return needs
 
 
-def check_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind: str, jobs: int = 1,
-                 background: np.ndarray | None = None, what: str) -> int:
+def refuse_oversized_render(scene: RenderScene, count: int, size: tuple[int, int], *, kind: str, jobs: int = 1,
+                            background: np.ndarray | None = None, what: str) -> int:
     """Bytes :func:`render_memory` adds up to, or an InputError naming the figure and the option that brings it
-    under the limit: fewer ``jobs`` when that is enough, else fewer ``frames`` when they are most of it, else a
-    smaller ``size`` (with the largest of each that fits)."""
-    def needs(c: int = count, wh: tuple[int, int] = size, j: int = jobs) -> list[Need]:
+    under the limit (:func:`leafusd.memory.advice_to_fit`: fewer ``jobs``, else fewer ``frames`` when they are
+    most of it, else a smaller ``size``)."""
+    jobs = check_jobs(jobs)
+
+    def needs(j: int, c: int, wh: tuple[int, int]) -> list[Need]:
         return render_memory(scene, c, wh, kind=kind, jobs=j, background=background)
 
-    def remedy(got: list[Need]) -> tuple[str, str | None]:
-        if check_jobs(jobs) > 1 and (j := largest(lambda j: fits(needs(j=j)), 1, check_jobs(jobs) - 1)):
-            return f"use fewer jobs=N (at most {j})", "jobs"
-        by = {g: sum(n.bytes for n in got if n.grows_with == g) for g in ("frames", "size", "jobs")}
-        if by["frames"] >= by["size"] and (c := largest(lambda c: fits(needs(c=c)), 1, count - 1)):
-            return f"render fewer frames=A:B (at most {c} at {size[0]}x{size[1]})", "frames"
-        aspect = size[0] / size[1]
-        h = largest(lambda h: fits(needs(wh=_even(h, aspect))), 2, size[1] - 1)
-        if h:
-            w, h = _even(h, aspect)
-            return f"use a smaller size=WxH (at most about {w}x{h} at this aspect)", "size"
-        return (f"no smaller size, frames or jobs bring it under: the file's {len(scene.cards)} cards over "
-                f"{scene.frames} frames take most of it"), None
-
-    return memory.check(needs(), what=what, remedy=remedy)
-
-
-def _even(height: int, aspect: float) -> tuple[int, int]:
-    h = max(2, height // 2 * 2)
-    return max(2, round(h * aspect / 2) * 2), h
+    cards = (f"no smaller size, frames or jobs bring it under: the file's {len(scene.cards)} cards over "
+             f"{scene.frames} frames take most of it")
+    return memory.refuse_over_limit(needs(jobs, count, size), what=what, remedy=memory.advice_to_fit(
+        needs, jobs=jobs, size=size, frames=count, otherwise=(cards, None)))
 
 
 def reference_frames(frames: range, count: int = 4) -> list[int]:
@@ -338,11 +324,11 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: ra
     plate = image.read_rgb(background) if background else None
     # before anything is drawn: what the output and the reference set will hold
     if kind is not None:
-        check_memory(scene, len(chosen), wh, kind=kind, jobs=jobs, background=plate,
-                     what=f"{out}: {len(chosen)} frames at {wh[0]}x{wh[1]}")
+        refuse_oversized_render(scene, len(chosen), wh, kind=kind, jobs=jobs, background=plate,
+                                 what=f"{out}: {len(chosen)} frames at {wh[0]}x{wh[1]}")
     if reference_out is not None:
-        check_memory(scene, len(reference_frames(chosen)), wh, kind="folder", background=plate,
-                     what=f"{reference_out}: reference frames at {wh[0]}x{wh[1]}")
+        refuse_oversized_render(scene, len(reference_frames(chosen)), wh, kind="folder", background=plate,
+                                 what=f"{reference_out}: reference frames at {wh[0]}x{wh[1]}")
     summary = {"file": str(path), "name": scene.name, "frames": [chosen.start, chosen.stop - 1], "size": list(wh),
                "cards": len(scene.cards), "default_camera": scene.camera.default, "outputs": []}
     if kind == "folder":

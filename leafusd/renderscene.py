@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .memory import check_memory
+from .memory import Need, refuse_over_limit
 
 #: The view used for a file without a camera: this vertical field of view, looking along -Z at the cards' bounds.
 DEFAULT_FOV = 40.0
@@ -142,10 +142,15 @@ class SceneBuilder:
             raise InputError(f"{self.path}: the {self.kind} claims {frames} frames; leafusd reads 1 to {MAX_FRAMES}")
         return frames
 
-    def check_memory(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME) -> None:
-        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass the memory budget."""
-        check_memory(frames * cards * per_card, f"{self.path}: {cards} cards over {frames} frames",
-                     reduce="the file asks for more than leafusd reads")
+    def refuse_oversized_matrices(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME) -> None:
+        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass the memory limit."""
+        what = f"{self.path}: {cards} cards over {frames} frames"
+        refuse_over_limit([Need(what, frames * cards * per_card)], what=what,
+                          remedy=("the file asks for more than leafusd reads", None))
+
+    #: The old name, which the readers (usd_read, gltf_read: other branches of issue 24 change them) still call;
+    #: remove it once they call refuse_oversized_matrices.
+    check_memory = refuse_oversized_matrices
 
     def texture(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
         """The texture known by ``key`` (a resolved path, an image index), loaded on first use."""

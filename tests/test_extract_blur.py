@@ -78,7 +78,8 @@ def fast_footage(tmp_path_factory):
     out = {}
     for e in (0.3, 0.9):
         folder = root / f"e{e}"
-        truth = synth.synthesize(folder, clips=1, seed=2024, fps=60.0, exposure=e, codec="ffv1")
+        truth = synth.synthesize(folder, clips=1, seed=2024, fps=60.0, conditions=synth.make_conditions(exposure=e),
+                                 codec="ffv1")
         (folder / "capture.json").unlink()
         out[e] = (folder, truth)
     return out

@@ -16,8 +16,9 @@ from .test_extract import H, W, ellipse, falling, make_frames, write
 REAL = {"theta": 1.0, "l1": 1.5, "l2": 1.5, "cx": 1.0, "cy": 1.0, "dx": 0.4, "dy": 0.4}
 
 
-def _accuracy(tmp_path, **options):
-    truth = synth.synthesize(tmp_path, clips=2, seed=TEST_SEED, jobs=2, **options)
+def _accuracy(tmp_path, *, fps=125.0, conditions="clean", **overrides):
+    truth = synth.synthesize(tmp_path, clips=2, seed=TEST_SEED, jobs=2, fps=fps,
+                             conditions=synth.make_conditions(conditions, **overrides))
     doc = extract.extract([tmp_path], jobs=2)
     return evaluate.summary(doc, truth), doc
 
@@ -70,7 +71,7 @@ def test_a_tripod_clip_is_not_registered(footage):
 
 
 def test_shaken_clip_is_registered_to_the_median_camera_position(tmp_path):
-    truth = synth.synthesize(tmp_path, clips=1, seed=TEST_SEED, shake=1.5)
+    truth = synth.synthesize(tmp_path, clips=1, seed=TEST_SEED, conditions=synth.make_conditions(shake=1.5))
     capture = __import__("json").loads((tmp_path / "capture.json").read_text())
     want = np.array(capture["clips"][0]["conditions"]["shake"]["shifts_px"])
     clip = video.read_clip(tmp_path / truth["sequences"][0]["source"])
@@ -156,7 +157,7 @@ def test_a_second_object_crossing_costs_only_the_frames_where_they_meet(tmp_path
 
 
 def test_a_hand_that_releases_the_leaf_is_not_tracked(tmp_path):
-    truth = synth.synthesize(tmp_path, clips=2, seed=TEST_SEED, intruder=True)
+    truth = synth.synthesize(tmp_path, clips=2, seed=TEST_SEED, conditions=synth.make_conditions(intruder=True))
     doc = extract.extract([tmp_path])
     table = evaluate.summary(doc, truth)
     assert table["tracked"]["fraction"] >= 0.9

@@ -301,10 +301,10 @@ def test_the_advice_names_the_option_and_the_most_that_fits(street, monkeypatch,
     scene = render.read_scene(street)
     count = 1200 if kind == "array" else 90
     if option is None:  # under the limit: the figure, no refusal
-        assert render.check_memory(scene, count, size, kind=kind, jobs=jobs, what="x") < memory.MEMORY_LIMIT
+        assert render.refuse_oversized_render(scene, count, size, kind=kind, jobs=jobs, what="x") < memory.MEMORY_LIMIT
         return
     with pytest.raises(InputError, match=r"^x would take about [\d.]+ GB") as e:
-        render.check_memory(scene, count, size, kind=kind, jobs=jobs, what="x")
+        render.refuse_oversized_render(scene, count, size, kind=kind, jobs=jobs, what="x")
     assert e.value.parameter == option
     most = re.search(r"at most (?:about )?(\d+)(?:x(\d+))?", str(e.value))
     if option == "jobs":
@@ -413,7 +413,7 @@ def test_the_estimates_hold_for_a_real_run(street, tmp_path):
     clip = measured("from leafusd import synth\nc = synth.make_conditions('real', intruder=True)\n"
                     "cam = synth.Camera(synth.FOCAL_PX_480 * 960 / 480, 960, 840, 0.0)\n"
                     "reset(); base = rss('VmRSS')\n"
-                    "for _ in synth._drawing(0, 3, 'leaf', cam, 125.0, c, '.mp4')[0]: pass\n"
+                    "for _ in synth.clip_drawing(0, 3, 'leaf', cam, 125.0, c, '.mp4')[0]: pass\n"
                     "print(rss('VmHWM') - base)", tmp_path)
     want = synth.DRAW_BASE_BYTES + synth.DRAW_BYTES_PER_PIXEL * 960 * 840
     assert 0.5 * want < clip <= want, (clip, want)

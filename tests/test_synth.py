@@ -324,7 +324,8 @@ def test_intruder_releases_and_leaves_without_covering_the_leaf(clean_clip):
 
 def test_conditions_are_deterministic(tmp_path):
     for run in ("a", "b"):
-        synth.synthesize(tmp_path / run, clips=1, seed=5, size=SMALL, conditions="real", intruder=True)
+        synth.synthesize(tmp_path / run, clips=1, seed=5, size=SMALL,
+                         conditions=synth.make_conditions("real", intruder=True))
     for f in ("clip_000.mp4", "capture.json", "truth.json"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
     capture = jsonio.read(tmp_path / "a" / "capture.json", "leafusd.capture")
@@ -345,12 +346,20 @@ def test_presets_are_overridden_by_explicit_values():
     ({"flicker": 0.6}, "^flicker must be a fraction from 0 to 0.5"),
     ({"exposure": 0}, r"^exposure must be in \(0, 1\]"),
     ({"exposure": 1.5}, r"^exposure must be in \(0, 1\]"),
-    ({"conditions": "dusk"}, "^conditions must be one of clean, hard, real"),
 ])
 def test_bad_condition_values_are_clear(options, message, tmp_path):
-    with pytest.raises(InputError, match=message):
-        synth.synthesize(tmp_path / "x", clips=1, **options)
+    with pytest.raises(InputError, match=message) as e:
+        synth.synthesize(tmp_path / "x", clips=1, conditions=synth.make_conditions(**options))
+    assert e.value.parameter == next(iter(options))
+    with pytest.raises(InputError, match=message):  # conditions made without make_conditions are checked too
+        synth.synthesize(tmp_path / "x", clips=1, conditions=synth.Conditions(**options))
     assert not (tmp_path / "x").exists()
+
+
+def test_an_unknown_preset_is_refused(tmp_path):
+    with pytest.raises(InputError, match="^conditions must be one of clean, hard, real") as e:
+        synth.synthesize(tmp_path / "x", clips=1, conditions="dusk")
+    assert e.value.parameter == "conditions" and not (tmp_path / "x").exists()
 
 
 def test_cli_takes_the_condition_flags(tmp_path):

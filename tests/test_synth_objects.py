@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from leafusd import physics, synth
-from leafusd import synth_objects as objects
 from leafusd.errors import InputError
 from leafusd.exchange import jsonio
 from leafusd.features import polygon_moments
+from leafusd.synth import appearance as objects
 
 from .conftest import run_cli
 
@@ -122,7 +122,7 @@ def _shade(params, size, fps=125.0):
     p = synth.ClipParams.from_capture(params)
     cam = synth.Camera(synth.FOCAL_PX_480 * size[0] / 480, *size, np.radians(p.elevation_deg))
     fall = physics.simulate(inertia=p.inertia, t_end=synth.T_SETTLE[1] + 60.0, theta0=p.theta0_rad)
-    offsets = synth._exposure_offsets(fps)
+    offsets = synth.exposure_offsets(fps)
     times = (np.arange(p.frames)[:, None] / fps + offsets[None]).ravel()
     _, facing = synth.plate_homographies(fall, p, cam, times)
     return 0.82 + 0.18 * facing.reshape(p.frames, -1).mean(axis=1)
@@ -305,8 +305,10 @@ def test_default_conditions_record_nothing_new():
     ({"kind": "paper", "texture": "veins"}, "^texture veins strengthens the leaf scans' own veins; a paper"),
 ])
 def test_bad_appearance_values_are_clear(options, message, tmp_path):
+    looks = {k: v for k, v in options.items() if k != "kind"}
     with pytest.raises(InputError, match=message) as e:
-        synth.synthesize(tmp_path / "x", clips=1, **options)
+        synth.synthesize(tmp_path / "x", clips=1, kind=options.get("kind", "leaf"),
+                         conditions=synth.make_conditions(**looks))
     assert e.value.parameter == message[1:].split(" ")[0]  # the option the message leads with
     assert not (tmp_path / "x").exists()
 

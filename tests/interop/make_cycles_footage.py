@@ -329,7 +329,7 @@ def write_footage(out: Path, folders: list[Path], records: list[dict], digest: s
         sequences.append(seq)
     cam = synth.Camera(FOCAL, WIDTH, HEIGHT, 0.0)
     generator = f"tests/interop/make_cycles_footage.py (Blender Cycles), leafusd {__version__}"
-    truth = synth._truth_document(sequences, FPS, "leaf", cam, generator)
+    truth = synth.truth_document(sequences, FPS, "leaf", cam, generator)
     jsonio.write(out / "truth.json", truth, "leafusd.features")
     capture = {"format": "leafusd.capture", "version": 1, "fps": FPS, "frame_size": [WIDTH, HEIGHT],
                "pixel_size": truth["pixel_size"], "kind": "leaf", "seed": SEED, "codec": "h264",

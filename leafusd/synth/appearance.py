@@ -2,8 +2,8 @@
 
 Real leaves carry their own texture (veins, stripes, blotches), can be darker than their wall or lighter, walls
 carry paint grain, stains and mortar lines, and a lamp far off the camera's axis throws the shadow of a leaf far
-from the wall a few centimetres off it. Everything here works on plain arrays (no import of :mod:`leafusd.synth`);
-every random step takes its own generator.
+from the wall a few centimetres off it. Everything here works on plain arrays (no import of the rest of
+:mod:`leafusd.synth`); every random step takes its own generator.
 
 Conventions: textures are (h, w, 3) float32 RGB 0-255; ``inside`` is an (h, w) bool mask of the texels inside the
 outline; plate coordinates are the object's unit coordinates (max radius 1).
@@ -17,8 +17,8 @@ import math
 import cv2
 import numpy as np
 
-from .choices import TEXTURES
-from .errors import InputError, check_choice
+from ..choices import TEXTURES
+from ..errors import InputError, check_choice
 
 REC601 = np.array((0.299, 0.587, 0.114), np.float32)
 #: The texture contrast ``texture`` gets when none is given: the pattern's dark parts 60% below the rest.

@@ -1,0 +1,210 @@
+"""The command: ``synthesize`` writes clips, truth.json and capture.json, each clip drawn and encoded in a worker
+process; and what a clip of a size holds while it is drawn, refused over the memory limit before anything starts."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, memory
+from ..errors import InputError, check_choice
+from ..exchange import jsonio, video
+from ..memory import Need
+from ..parallel import check_jobs, ordered_map
+from . import appearance
+from .camera import Camera, frame_camera
+from .conditions import CLEAN, Conditions, condition_rng, make_conditions
+from .design import design_clip
+from .draw import draw_clip
+from .models import object_model
+from .params import KINDS, MIN_FPS
+from .truth import truth_document, truth_sequence
+
+#: The smallest frame side: a clip's margins and a leaf of the smallest size must fit.
+MIN_SIDE = 64
+#: The largest: 4096 px (4K) a side; a clip of such frames already holds about 4 GB while it is drawn.
+MAX_SIDE = 4096
+
+
+#: What drawing a clip holds at its peak, bytes a frame pixel (the plate, the light, the frame being drawn in
+#: float32, the noise) over ``DRAW_BASE_BYTES`` (the clip's design, its polygons), besides its encoder: peak RSS
+#: measured at 480x420 to 2048x1792, 96 a pixel with no condition and 134-144 with every one, and 9 MiB over that
+#: at 480x420 (`bench/memory_estimates.py` measures it again).
+DRAW_BYTES_PER_PIXEL = 160
+DRAW_BASE_BYTES = 16 * 2**20
+
+
+def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> list[Need]:
+    """What ``jobs`` processes drawing and encoding clips of ``size`` (width, height) with ``codec`` hold at their
+    peak: each draws one clip, a frame at a time, into its own encoder."""
+    pixels = int(size[0]) * int(size[1])
+    grows = "jobs" if jobs > 1 else "size"
+    return [Need(f"drawing on {jobs} process{'es' if jobs > 1 else ''}",
+                 jobs * (DRAW_BASE_BYTES + DRAW_BYTES_PER_PIXEL * pixels), grows),
+            Need(f"{jobs} {codec} encoder{'s' if jobs > 1 else ''}", jobs * video.encoder_memory(size, codec), grows)]
+
+
+def _refuse_oversized(size: tuple[int, int], *, codec: str, jobs: int, where: str | Path) -> int:
+    """Bytes :func:`synth_memory` adds up to, or an InputError naming ``where`` with the figure and the option that
+    brings it under the limit (:func:`leafusd.memory.advice_to_fit`: fewer ``jobs``, else a smaller ``size``)."""
+    def needs(j: int, _frames: int, wh: tuple[int, int]) -> list[Need]:
+        return synth_memory(wh, codec=codec, jobs=j)
+
+    return memory.refuse_over_limit(
+        needs(jobs, 0, size), what=f"{where}: clips of {size[0]}x{size[1]}, {jobs} at a time,",
+        remedy=memory.advice_to_fit(needs, jobs=jobs, size=size, min_side=MIN_SIDE,
+                                    otherwise=("use a smaller size=WxH", "size")))
+
+
+def clip_frames(
+    i: int, *, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420), kind: str = "leaf",
+    conditions: Conditions = CLEAN,
+) -> tuple[np.ndarray, np.ndarray, dict, dict]:
+    """Design and render clip ``i`` of ``seed`` without writing it.
+
+    Returns
+    -------
+    frames : (n, h, w, 3) uint8 RGB; outlines : (n, k, 2) truth outlines, px; params : the clip's capture.json
+    entry (with its ``conditions``); the truth sequence (a features ``sequences[]`` entry)
+    """
+    check_choice("kind", kind, KINDS)
+    appearance.check_texture(conditions.texture, kind)
+    drawing, outlines, params, seq = clip_drawing(i, seed, kind, frame_camera(size), fps, conditions,
+                                                  video.CODECS["h264"][1])
+    frames = np.empty((len(outlines), size[1], size[0], 3), np.uint8)
+    for f, frame in enumerate(drawing):
+        frames[f] = frame
+    return frames, outlines, params(), seq
+
+
+def clip_drawing(i: int, seed: int, kind: str, cam: Camera, fps: float, cond: Conditions,
+                 suffix: str) -> tuple[Iterator[np.ndarray], np.ndarray, Callable[[], dict], dict]:
+    """Clip ``i`` of ``seed`` designed, its frames still to draw: (frames iterator, outlines, params(), truth
+    sequence), where ``params()`` gives the capture.json entry once the frames have all been drawn and ``suffix``
+    is its video file's."""
+    rng = np.random.default_rng([seed, i])
+    name = f"clip_{i:03d}"
+    model = object_model(kind, rng)
+    p, fall = design_clip(name, kind, model, cam, fps, rng)
+    frames, outlines, drawn = draw_clip(p, fall, model, kind, cam, fps, rng, cond,
+                                        lambda key: condition_rng(seed, i, key))
+
+    def params() -> dict:
+        return {**asdict(p), "offset_m": list(p.offset_m), "conditions": drawn}
+
+    return frames, outlines, params, truth_sequence(name, name + suffix, outlines, (cam.width, cam.height))
+
+
+@dataclass(frozen=True)
+class ClipJob:
+    """One worker's clip: clip ``index`` of ``seed``, drawn by ``cam`` at ``fps`` and encoded with ``codec``
+    into the folder ``out``."""
+
+    out: Path
+    index: int
+    seed: int
+    kind: str
+    cam: Camera
+    fps: float
+    codec: str
+    conditions: Conditions
+
+
+def _make_clip(job: ClipJob) -> tuple[dict, dict]:
+    """Design and render a job's clip, each frame encoded as it is drawn; returns its truth sequence and its
+    parameters."""
+    suffix = video.CODECS[job.codec][1]
+    frames, _, params, seq = clip_drawing(job.index, job.seed, job.kind, job.cam, job.fps, job.conditions, suffix)
+    video.write_video(job.out / seq["source"], frames, job.fps, codec=job.codec)
+    return seq, params()
+
+
+def _prepare_folder(out: Path, *, force: bool) -> Path:
+    """Refuse a folder that holds footage unless ``force`` (then remove that footage), create it, and remove what a
+    killed run left."""
+    old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
+                                                              ("truth.json", "capture.json"))) if out.is_dir() else []
+    if old and not force:
+        shown = ", ".join(p.name for p in old[:4]) + (f" and {len(old) - 4} more" if len(old) > 4 else "")
+        raise InputError(f"{out}: already holds footage ({shown}); pass force=True to overwrite it",
+                         parameter="force")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for p in old:
+            p.unlink()
+    except OSError as e:
+        raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
+    # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
+    stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
+    for suffix in {s for _, s in video.CODECS.values()}:
+        jsonio.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
+    jsonio.remove_stale([out / "truth.json", out / "capture.json"])
+    return out
+
+
+def synthesize(
+    out_dir: str | Path, *, clips: int = 70, seed: int = 0, fps: float = 125.0, size: tuple[int, int] = (480, 420),
+    kind: str = "leaf", codec: str = "h264", jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+    conditions: Conditions | str = "clean", force: bool = False,
+) -> dict:
+    """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
+
+    A folder that already holds footage (``clip_*`` files, truth.json, capture.json) is refused unless ``force``,
+    which removes that footage first, so no stale clip is left beside a new truth.json.
+
+    Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
+
+    ``conditions`` are the run's :class:`Conditions`: :func:`make_conditions` gives a preset with any condition
+    overridden, and a preset's name stands for the preset itself ("clean": none; "real": colour, shadow, flicker
+    0.06, shake 1 px, exposure 0.5; "hard": real's shadow, flicker, shake and exposure, and every clip draws its own
+    camera (colour or grey), texture, tone, wall and light, see :func:`appearance.mix_draw`). No condition changes
+    the motion or the truth: each draws from its own generator.
+
+    Returns
+    -------
+    The truth document (leafusd.features).
+    """
+    check_choice("kind", kind, KINDS)
+    check_choice("codec", codec, video.CODECS)
+    cond = make_conditions(conditions) if isinstance(conditions, str) else conditions
+    appearance.check_texture(cond.texture, kind)
+    if clips < 1:
+        raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
+    jobs = check_jobs(jobs)
+    _check_frames(fps, size, codec)
+    if seed < 0:
+        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    _refuse_oversized(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
+    out = _prepare_folder(Path(out_dir), force=force)
+    cam = frame_camera(size)
+    work = [ClipJob(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
+    results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
+    sequences = [r[0] for r in results]
+    params = [r[1] for r in results]
+    truth = truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")
+    jsonio.write(out / "truth.json", truth, "leafusd.features")
+    capture = {"format": "leafusd.capture", "version": 1, "fps": fps, "frame_size": [cam.width, cam.height],
+               "pixel_size": truth["pixel_size"], "kind": kind, "seed": seed, "codec": codec,
+               "generator": f"leafusd synth {__version__}", "exposure": cond.exposure,
+               "conditions": cond.record(), "clips": params}
+    jsonio.write(out / "capture.json", capture, "leafusd.capture")
+    return truth
+
+
+def _check_frames(fps: float, size: tuple[int, int], codec: str) -> None:
+    """Refuse a frame rate no clip can have and a frame size out of bounds or odd for H.264."""
+    if not (np.isfinite(fps) and fps >= MIN_FPS):
+        raise InputError(f"fps must be a number of at least {MIN_FPS:g} (the shortest clip then gets the two frames "
+                         f"its truth needs); got {fps}", parameter="fps")
+    width, height = size
+    if width < MIN_SIDE or height < MIN_SIDE:
+        raise InputError(f"size must be at least {MIN_SIDE}x{MIN_SIDE} px; got {width}x{height}", parameter="size")
+    if width > MAX_SIDE or height > MAX_SIDE:
+        raise InputError(f"size must be at most {MAX_SIDE}x{MAX_SIDE} px; got {width}x{height}", parameter="size")
+    if codec == "h264" and (width % 2 or height % 2):
+        raise InputError(f"size {width}x{height}: H.264 (4:2:0) needs an even width and height; use an even size or "
+                         "the lossless ffv1 codec", parameter="size")
