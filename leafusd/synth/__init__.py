@@ -41,60 +41,27 @@ from .command import (
 )
 from .conditions import (
     CLEAN,
-    MAX_FLICKER,
-    MAX_SHAKE,
     PRESETS,
-    REC601,
-    RNG_COLOR,
-    RNG_FLICKER,
-    RNG_INTRUDER,
-    RNG_LIGHT,
     RNG_MIX,
-    RNG_OBJECT,
-    RNG_SHADOW,
-    RNG_SHAKE,
-    RNG_WALL,
-    SHAKE_LIMIT,
-    SKIN_RGB,
     Conditions,
     clip_conditions,
     condition_rng,
     flicker_gains,
-    hand_design,
-    hand_polygon,
     make_conditions,
-    shadow_params,
-    shake_path,
-    wall_colour,
 )
 from .design import design_clip, exposure_offsets
-from .draw import background_plate, draw_clip, lighting, render_clip
+from .draw import draw_clip, render_clip
 from .models import SPRITE_DIR, ObjectModel, apply_h, leaf_model, object_model, paper_model, petal_model
-from .params import (
-    CLIP_FRAMES,
-    EXPOSURE,
-    EXPOSURE_SAMPLES,
-    KINDS,
-    MARGIN_PX,
-    MIN_FACING,
-    MIN_FPS,
-    MIN_TRAVEL,
-    T_SETTLE,
-    ClipParams,
-    Kind,
-)
-from .raster import SUPERSAMPLE, coverage, polygon_coverage
+from .params import KINDS, MARGIN_PX, MIN_FACING, MIN_FPS, MIN_TRAVEL, T_SETTLE, ClipParams, Kind
+from .raster import coverage, polygon_coverage
 from .truth import truth_document, truth_features, truth_sequence
 
 __all__ = [
-    "CLEAN", "CLIP_FRAMES", "DRAW_BASE_BYTES", "DRAW_BYTES_PER_PIXEL", "EXPOSURE", "EXPOSURE_SAMPLES", "FOCAL_PX_480",
-    "KINDS", "MARGIN_PX", "MAX_FLICKER", "MAX_SHAKE", "MAX_SIDE", "MIN_FACING", "MIN_FPS", "MIN_SIDE", "MIN_TRAVEL",
-    "PRESETS", "REC601", "RNG_COLOR", "RNG_FLICKER", "RNG_INTRUDER", "RNG_LIGHT", "RNG_MIX", "RNG_OBJECT", "RNG_SHADOW",
-    "RNG_SHAKE", "RNG_WALL", "SHAKE_LIMIT", "SKIN_RGB", "SPRITE_DIR", "SUPERSAMPLE", "T_SETTLE", "apply_h",
-    "background_plate", "Camera", "clip_conditions", "clip_drawing", "clip_frames", "ClipParams", "condition_rng",
-    "Conditions", "coverage", "design_clip", "draw_clip", "exposure_offsets", "flicker_gains", "frame_camera",
-    "hand_design", "hand_polygon", "Kind", "leaf_model", "lighting", "make_conditions", "object_model", "ObjectModel",
-    "paper_model", "petal_model", "plate_homographies", "polygon_coverage", "polygon_features", "project",
-    "render_clip", "shadow_params", "shake_path", "synth_memory", "synthesize", "truth_document", "truth_features",
-    "truth_sequence", "wall_colour",
+    "CLEAN", "DRAW_BASE_BYTES", "DRAW_BYTES_PER_PIXEL", "FOCAL_PX_480", "KINDS", "MARGIN_PX", "MAX_SIDE", "MIN_FACING",
+    "MIN_FPS", "MIN_SIDE", "MIN_TRAVEL", "PRESETS", "RNG_MIX", "SPRITE_DIR", "T_SETTLE", "apply_h", "Camera",
+    "clip_conditions", "clip_drawing", "clip_frames", "ClipParams", "condition_rng", "Conditions", "coverage",
+    "design_clip", "draw_clip", "exposure_offsets", "flicker_gains", "frame_camera", "Kind", "leaf_model",
+    "make_conditions", "object_model", "ObjectModel", "paper_model", "petal_model", "plate_homographies",
+    "polygon_coverage", "polygon_features", "project", "render_clip", "synth_memory", "synthesize", "truth_document",
+    "truth_features", "truth_sequence",
 ]
