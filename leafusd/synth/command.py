@@ -159,10 +159,10 @@ def synthesize(
     Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
 
     ``conditions`` are the run's :class:`Conditions` (which says what each does): :func:`make_conditions` gives a
-    preset with any condition overridden, and a preset's name stands for the preset itself ("clean": none; "real": colour, shadow, flicker
-    0.06, shake 1 px, exposure 0.5; "hard": real's shadow, flicker, shake and exposure, and every clip draws its own
-    camera (colour or grey), texture, tone, wall and light, see :func:`appearance.mix_draw`). No condition changes
-    the motion or the truth: each draws from its own generator.
+    preset with any condition overridden, and a preset's name stands for the preset itself ("clean": none; "real":
+    colour, shadow, flicker 0.06, shake 1 px, exposure 0.5; "hard": real's shadow, flicker, shake and exposure, and
+    every clip draws its own camera (colour or grey), texture, tone, wall and light, see
+    :func:`appearance.mix_draw`). No condition changes the motion or the truth: each draws from its own generator.
 
     Returns
     -------
