@@ -243,4 +243,3 @@ def hand_polygon(cx: float, radius: float, tip: float) -> np.ndarray:
     arc = np.c_[cx + radius * np.cos(a), tip - radius + radius * np.sin(a)]
     top = min(tip - radius, 0.0) - 20.0
     return np.concatenate([arc, [[cx - radius, top], [cx + radius, top]]])
-
