@@ -43,7 +43,7 @@ from . import __version__, som
 from .errors import InputError
 from .exchange.jsonio import rounded
 from .features import FEATURES, PATTERN_FEATURES, recentre_theta
-from .memory import check_memory
+from .memory import Need, refuse_over_limit
 from .parallel import check_jobs, cpus
 from .records import check_sequences
 from .records import pattern_array as pattern_array  # learn.pattern_array, as before
@@ -244,9 +244,9 @@ def learn(
     count = len(features["sequences"])
     if subset > count:
         raise InputError(f"subset {subset} is larger than the {count} sequences in {source}", parameter="subset")
-    check_memory(training_bytes(networks, neurons, steps, subset * int(lengths.max())),
-                 f"{networks} networks of {neurons} neurons over {steps} steps", parameter="networks",
-                 reduce="use fewer networks, neurons or steps")
+    what = f"{networks} networks of {neurons} neurons over {steps} steps"
+    refuse_over_limit([Need(what, training_bytes(networks, neurons, steps, subset * int(lengths.max())))],
+                      what=what, remedy=("use fewer networks, neurons or steps", "networks"))
     samples, seq, _, rest = _training_matrix(columns, lengths)
     del columns
     norm, mean, std = _normalised(samples, features, seq, lengths, source)

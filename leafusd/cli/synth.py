@@ -42,7 +42,8 @@ def add_options(p: Parser) -> None:
     add_jobs(core, "clips rendered in parallel processes")
     core.add_argument("--force", action="store_true", help="replace the footage already in OUT_DIR")
     add_json(p)
-    g = p.core_options(title="real-camera conditions (all off by default; none changes the motion or the truth)")
+    g = p.core_options(call="conditions",
+                       title="real-camera conditions (all off by default; none changes the motion or the truth)")
     g.add_argument("--conditions", default="clean", choices=list(CONDITION_PRESETS),
                    help="preset: clean (default, none), real (--color --shadow --flicker 0.06 --shake 1 "
                         "--exposure 0.5) or hard (real's shadow, flicker, shake and exposure; each clip draws its "
@@ -58,8 +59,8 @@ def add_options(p: Parser) -> None:
                    help="shutter time as a fraction of the frame interval, in (0, 1] (default 0.2)")
     g.add_argument("--intruder", action=argparse.BooleanOptionalAction, default=None,
                    help="a hand releases the object and leaves the frame in the first frames")
-    g = p.core_options(title="object and wall appearance (all off by default; none changes the motion or the "
-                             "truth)")
+    g = p.core_options(call="conditions", title="object and wall appearance (all off by default; none changes the "
+                                                "motion or the truth)")
     g.add_argument("--texture", choices=list(TEXTURES),
                    help="the object's pattern: veins (leaf: the scan's own, strengthened), stripes or blotches")
     for flag, metavar, helptext in APPEARANCE:
@@ -67,7 +68,7 @@ def add_options(p: Parser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..synth import synthesize
+    from ..synth import make_conditions, synthesize
 
     if args.out_dir and args.output and Path(args.out_dir).resolve() != Path(args.output).resolve():
         raise InputError(f"two output folders: {args.out_dir} and -o {args.output}; give one")
@@ -75,7 +76,9 @@ def run(args: argparse.Namespace) -> int:
     if out is None:
         raise InputError("give the output folder: -o OUT_DIR (or OUT_DIR)")
     with progress_bar("synth", not args.quiet) as bar:
-        truth = synthesize(out, progress=bar, **args.parser.core_keywords(args))
+        looks = args.parser.core_keywords(args, "conditions")
+        conditions = make_conditions(looks.pop("conditions"), **looks)
+        truth = synthesize(out, progress=bar, conditions=conditions, **args.parser.core_keywords(args))
     frames = sum(len(s["frames"]) for s in truth["sequences"])
     report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
                   "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},

@@ -214,7 +214,7 @@ def _add_meshes(stage: Usd.Stage, scene: SceneBuilder, times: list[Usd.TimeCode]
             continue
         tex, threshold = _material(scene, prim)
         img = UsdGeom.Imageable(prim)
-        scene.check_memory(len(times), cards=len(scene.cards) + 1)
+        scene.refuse_oversized_matrices(len(times), cards=len(scene.cards) + 1)
         world = _world_matrices(caches, prim)
         visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
         scene.cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex,
@@ -265,7 +265,8 @@ def _add_instances(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointIns
     proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
     count = proto_index.shape[1] if frames else 0
     shown = _instances_shown(inst, times, count)
-    scene.check_memory(frames, cards=len(scene.cards) + count * max(1, max(len(p) for p in protos) if protos else 1))
+    per_instance = max(1, max(len(p) for p in protos) if protos else 1)
+    scene.refuse_oversized_matrices(frames, cards=len(scene.cards) + count * per_instance)
     for i in range(count):
         for pidx in np.unique(proto_index[:, i]).tolist():
             visible = (proto_index[:, i] == pidx) & shown[:, i]

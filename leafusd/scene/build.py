@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..memory import check_memory
+from ..memory import Need, refuse_over_limit
 from .chains import draw_chains, play_chains, played_patterns, prepare_patterns
 from .model import SceneConfig, Species, Tracks
 
@@ -346,9 +346,9 @@ def camera_of(cfg: SceneConfig) -> dict:
 
 def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
     """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
-    check_memory(cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME,
-                 f"leaves: {cfg.leaves} leaves over {cfg.frames} frames", parameter="leaves",
-                 reduce="use fewer leaves, a shorter duration or a lower fps")
+    what = f"leaves: {cfg.leaves} leaves over {cfg.frames} frames"
+    refuse_over_limit([Need(what, cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME)], what=what,
+                      remedy=("use fewer leaves, a shorter duration or a lower fps", "leaves"))
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
         raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "
