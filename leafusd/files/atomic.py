@@ -1,0 +1,158 @@
+"""Files that appear whole or not at all: a temporary name beside the target, renamed into place; the temporaries
+of a killed run cleaned up; write errors (a full device among them) as errors naming the user's path."""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from ..errors import InputError
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def finish_temp(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Give a temporary file the permissions of a normally created one and rename it into place."""
+    os.chmod(tmp, _umask_mode())
+    os.replace(tmp, path)
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, *, suffix: str | None = None, hold: bool = False) -> Iterator[Path]:
+    """A free temporary name beside ``path`` for a writer to create; renamed onto ``path`` if the block succeeds,
+    removed if it fails, so a crash never leaves a half-written file. ``suffix`` defaults to the path's own
+    (writers such as USD and OpenCV choose the format by it).
+
+    With ``hold`` the temporary file is left in place for the writer to open (and overwrite), and this process
+    holds a lock on it (``flock``) until it is renamed or removed: a run that was killed leaves a file that
+    nobody holds, which :func:`remove_stale` tells from one that a live process is still writing. (Without
+    ``hold`` the name is free when the block starts: some writers, such as USD's, refuse an existing file.)
+    """
+    path = Path(path)
+    try:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder; give a file name to write")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=_temp_prefix(path), suffix=path.suffix if suffix is None else suffix,
+                                    dir=path.parent)
+    except OSError as e:
+        raise write_error(path, e) from None
+    tmp = Path(name)
+    try:
+        if hold:
+            fcntl.flock(fd, fcntl.LOCK_EX)  # a new file: nobody else has it, so this does not wait
+        else:
+            os.close(fd)
+            tmp.unlink()  # some writers refuse to open an existing file
+        try:
+            yield tmp
+            finish_temp(tmp, path)
+        except OSError as e:  # the user's path is named, not the temporary one
+            tmp.unlink(missing_ok=True)
+            raise write_error(path, e) from None
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+    finally:
+        if hold:
+            os.close(fd)  # after the rename or the removal: the lock is never off a file that is still temporary
+
+
+def _temp_prefix(path: Path) -> str:
+    # the stem is cut so that a legal long name (up to 255 bytes) still has room for the temporary one's
+    return f".{path.stem[:100]}."
+
+
+#: What :func:`tempfile.mkstemp` puts between a temporary name's prefix and its suffix.
+_RANDOM = re.compile(r"[a-z0-9_]{8}")
+
+
+def remove_stale(paths: Iterable[str | os.PathLike], *, suffix: str | None = None) -> list[Path]:
+    """Remove the temporary files that :func:`atomic_path` (``hold=True``) gave ``paths`` in a run that was killed:
+    each ``.<stem>.XXXXXXXX<suffix>`` beside a path that no live process holds locked. A file that is being
+    written (its lock is held) is left alone, and so is anything else (other names, folders, symlinks). One listing
+    of each folder, however many paths it holds. Returns the files removed.
+    """
+    wanted: dict[Path, dict[str, set[str]]] = {}  # folder -> suffix -> prefixes
+    for p in map(Path, paths):
+        wanted.setdefault(p.parent, {}).setdefault(p.suffix if suffix is None else suffix, set()).add(_temp_prefix(p))
+    removed = []
+    for folder, by_suffix in wanted.items():
+        try:
+            entries = list(os.scandir(folder))
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        for entry in entries:
+            name = entry.name
+            if not name.startswith(".") or not entry.is_file(follow_symlinks=False):
+                continue
+            for end, prefixes in by_suffix.items():
+                core = name[: len(name) - len(end)] if name.endswith(end) else None
+                if core and _RANDOM.fullmatch(core[-8:]) and core[:-8] in prefixes and _unheld_unlink(entry.path):
+                    removed.append(Path(entry.path))
+                    break
+    return removed
+
+
+def _unheld_unlink(path: str) -> bool:
+    """Remove ``path`` if no process holds a lock on it; True if it was removed."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:  # a live writer holds it
+        os.close(fd)
+        return False
+    try:
+        os.unlink(path)  # while locked: no writer can be starting on it
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
+def mount_point(path: str | os.PathLike) -> Path:
+    """The mount point of the file system that holds ``path`` (or would hold it): its highest ancestor on the same
+    device."""
+    here = Path(os.path.abspath(path))
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    device = here.stat().st_dev
+    while here != here.parent and here.parent.stat().st_dev == device:
+        here = here.parent
+    return here
+
+
+def no_space(path: str | os.PathLike) -> InputError:
+    """The error for a device that filled up while ``path`` was written, naming both."""
+    try:
+        where = str(mount_point(path))
+    except OSError:
+        where = "the device"
+    return InputError(f"no space left on {where} while writing {path}")
+
+
+def write_error(path: Path, error: OSError) -> InputError:
+    """An OSError met while writing ``path``, as an InputError naming ``path`` (not a temporary name)."""
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return no_space(path)
+    return InputError(f"{path}: cannot write it ({error.strerror or error})")
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
+    with atomic_path(path, hold=True) as tmp:
+        tmp.write_bytes(data)
