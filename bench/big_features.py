@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import timing  # noqa: E402
 
-from leafusd.exchange import jsonio  # noqa: E402
 from leafusd.features import backward_difference  # noqa: E402
+from leafusd.files import schema  # noqa: E402
 
 SAMPLE = timing.ROOT / "samples" / "features" / "maple_small.json"
 SEED = 20261216
@@ -102,7 +102,7 @@ def build(folder: Path, frames: int, layout: str) -> tuple[Path, Path, int, int]
     paths = []
     for name, seqs in (("features.json", features), ("truth.json", truth)):
         doc = dict(copy.deepcopy(head), generator="bench/big_features.py", sequences=seqs)
-        jsonio.validate(doc, "leafusd.features", source=name)
+        schema.validate(doc, "leafusd.features", source=name)
         path = folder / name
         path.write_text(json.dumps(doc, allow_nan=False))
         paths.append(path)

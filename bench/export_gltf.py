@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from leafusd import export
-from leafusd.exchange import gltf_write, image, jsonio, scenefile
+from leafusd.exchange import gltf_write, scenefile
 from leafusd.exchange.layout import AssetNames, ExportLayout
+from leafusd.files import image, jsonio
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,7 +21,8 @@ import json, os, resource, statistics, sys, tempfile, time
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from leafusd import scene
-from leafusd.exchange import jsonio, scenefile, usd_write
+from leafusd.exchange import scenefile, usd_write
+from leafusd.files import jsonio
 from leafusd.exchange.layout import AssetNames, ExportLayout
 
 root, form, leaves, repeat = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])

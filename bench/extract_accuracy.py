@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from leafusd import evaluate, extract, synth
-from leafusd.exchange import jsonio
+from leafusd.files import jsonio
 
 CYCLES = Path(__file__).resolve().parent.parent / "tests" / "data" / "cycles"
 

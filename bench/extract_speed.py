@@ -23,7 +23,7 @@ import numpy as np
 import timing  # bench/timing.py, beside this script
 
 from leafusd import extract, synth
-from leafusd.exchange import video
+from leafusd.files import video
 
 
 def decode_only(paths: list[Path]) -> int:

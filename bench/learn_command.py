@@ -51,7 +51,7 @@ import timing  # noqa: E402
 from learn_speed import train_minisom  # noqa: E402
 
 from leafusd import learn, som  # noqa: E402
-from leafusd.exchange import jsonio  # noqa: E402
+from leafusd.files import jsonio  # noqa: E402
 from leafusd.parallel import cpus  # noqa: E402
 
 FEATURES = timing.ROOT / "samples" / "features" / "maple_small.json"
@@ -65,7 +65,7 @@ def _spent(*names):
 
 #: The command's wall time in parts that add up to it. The first is what the timed functions leave out: the
 #: interpreter's start, the imports (leafusd.cli's and those cmd_learn makes) and building the parser.
-READ, LEARN, WRITE = "leafusd.exchange.jsonio:read", "leafusd.learn:learn", "leafusd.exchange.jsonio:write"
+READ, LEARN, WRITE = "leafusd.files.jsonio:read", "leafusd.learn:learn", "leafusd.files.jsonio:write"
 START, KERNEL = "leafusd.jit:start", "leafusd.som:_train_kernel"
 BREAKDOWN = (
     ("interpreter, imports, parsing", lambda r: r.wall - _spent(READ, LEARN, WRITE)(r)),

@@ -30,7 +30,7 @@ def reset():
 """
 
 ENCODER = """
-from leafusd.exchange import video
+from leafusd.files import video
 frame = np.random.default_rng(0).integers(0, 255, ({h}, {w}, 3), np.uint8)
 with video.VideoWriter("x.mp4", ({w}, {h}), 30, crf=18) as out:
     for i in range(60):
@@ -48,7 +48,7 @@ print(rss("VmHWM") - base)
 
 PREVIEW = """
 from leafusd import render
-from leafusd.exchange import gif
+from leafusd.files import gif
 scene = render.read_scene({scene!r})
 frames = list(render.iter_frames(scene, range(90), ({w}, {h})))
 noise = np.random.default_rng(1).integers(0, 255, frames[0].shape, np.uint8)
@@ -86,7 +86,7 @@ def main() -> None:
     import regenerate
 
     from leafusd import compositor, memory, render, synth
-    from leafusd.exchange import gif, video
+    from leafusd.files import gif, video
 
     tmp = Path(tempfile.mkdtemp())
     regenerate.export_sample("autumn_street", tmp)

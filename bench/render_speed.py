@@ -21,7 +21,8 @@ import numpy as np
 
 from leafusd import export, render
 from leafusd.compositor import Compositor
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import jsonio
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZE = (1280, 720)

@@ -19,7 +19,8 @@ CHILD = r"""
 import json, os, resource, statistics, sys, time
 os.sched_setaffinity(0, {0})
 from leafusd import scene
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import jsonio
 patterns = jsonio.read(sys.argv[1], "leafusd.patterns")
 cfg = scenefile.load_scene(sys.argv[2], leaves=int(sys.argv[3]), duration=10.0, fps=30)
 scene.build_tracks(patterns, scenefile.load_scene(sys.argv[2], leaves=10, duration=1.0))  # warm caches

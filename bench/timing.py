@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 #: What counts as validation: the schema checks of every leafusd JSON document read or written, of the scene
-#: TOML and of other tools' formats (jsonio.validate holds the NaN check's fast path too).
-VALIDATION = ("leafusd.exchange.jsonio:validate", "leafusd.exchange.jsonio:check_schema",
+#: TOML and of other tools' formats (schema.validate holds the NaN check's fast path too).
+VALIDATION = ("leafusd.files.schema:validate", "leafusd.files.schema:check_schema",
               "leafusd.exchange.scenefile:validate_scene")
 
 DRIVER = textwrap.dedent(

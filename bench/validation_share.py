@@ -1,8 +1,8 @@
 """How much of each command that reads or writes leafusd JSON goes to schema validation.
 
 Each command runs as a user runs it, in a fresh process (bench/timing.py), with the schema checks timed:
-jsonio.validate (every leafusd JSON document read or written, with the compiled verdict and, for a document it
-refuses, jsonschema's message), jsonio.check_schema and the scene TOML's validate_scene. The share is their
+schema.validate (every leafusd JSON document read or written, with the compiled verdict and, for a document it
+refuses, jsonschema's message), schema.check_schema and the scene TOML's validate_scene. The share is their
 seconds over the process's wall time. Medians of --repeats. Target: at most 10% of each command.
 
 The commands, in one temporary folder:
@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import timing  # noqa: E402
 
-from leafusd.exchange import jsonio  # noqa: E402
+from leafusd.files import schema  # noqa: E402
 
 PATTERNS = timing.ROOT / "samples" / "patterns" / "maple.json"
 SCENE = timing.ROOT / "samples" / "scenes" / "autumn_street.toml"
@@ -82,11 +82,11 @@ def main(argv: list[str] | None = None) -> int:
         for path in sorted(Path(tmp).rglob("*.json")):
             doc = json.loads(path.read_text())
             fmt = doc.get("format")
-            if fmt not in jsonio.FORMATS:
+            if fmt not in schema.FORMATS:
                 continue
-            schema = jsonio.load_schema(jsonio.FORMATS[fmt][0])
-            plain = jsonschema.Draft202012Validator(schema)
-            ours = timing.median_seconds(lambda doc=doc, fmt=fmt: jsonio.validate(doc, fmt))
+            schema_doc = schema.load_schema(schema.FORMATS[fmt][0])
+            plain = jsonschema.Draft202012Validator(schema_doc)
+            ours = timing.median_seconds(lambda doc=doc, fmt=fmt: schema.validate(doc, fmt))
             theirs = timing.median_seconds(
                 lambda doc=doc, plain=plain: jsonschema.exceptions.best_match(plain.iter_errors(doc)))
             print(f"  {path.name:16} {path.stat().st_size / 1e3:8.0f} kB   leafusd {ours * 1e3:7.2f} ms   "

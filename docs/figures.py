@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from leafusd import extract, synth
-from leafusd.exchange import video
+from leafusd.files import video
 
 HERE = Path(__file__).resolve().parent
 
@@ -63,7 +63,7 @@ def overlay_figure(out: Path, *, seed: int = 8) -> None:
 def patterns_figure(out: Path, *, seed: int = 5) -> None:
     """Patterns learned from 30 synthesized falls, over their samples (the README's Fig. 5/6 picture)."""
     from leafusd import learn
-    from leafusd.exchange import jsonio
+    from leafusd.files import jsonio
     from leafusd.plot import plot_file
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -75,7 +75,8 @@ def patterns_figure(out: Path, *, seed: int = 5) -> None:
 
 def tracks_figure(out: Path) -> None:
     """The sample autumn scene's leaf paths in the image plane, coloured by layer."""
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
     from leafusd.plot import plot_tracks
     from leafusd.scene import build_tracks
 
@@ -89,7 +90,8 @@ def compositor_figures(png: Path, gif: Path) -> None:
     """The sample autumn scene exported as .glb and drawn by the reference compositor: frame 120 at 960x540, and a
     preview GIF of the first 4 s (`leafusd render`, which keeps every other frame at 480 px wide)."""
     from leafusd import export, render
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
 
     samples = HERE.parent / "samples"
     cfg = scenefile.load_scene(samples / "scenes" / "autumn_street.toml")
@@ -110,7 +112,8 @@ def layer_mode_figure(out: Path, layer_mode: str, *, frame: int = 120) -> None:
 
     from leafusd import export, render
     from leafusd.compositor import Compositor
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
     from leafusd.renderscene import Camera
 
     samples = HERE.parent / "samples"

@@ -2,7 +2,7 @@
 
 The CLI builds its parser (choices, defaults, help texts) from these, so that starting any command, or asking
 for ``--help``, loads neither OpenCV, numba, USD nor NumPy: each command imports what it uses when it runs. The
-modules that act on a choice import it from here (``leafusd.exchange.video.CODECS`` is this ``CODECS``), or,
+modules that act on a choice import it from here (``leafusd.files.video.CODECS`` is this ``CODECS``), or,
 where their own table holds code (``leafusd.synth.KINDS``, ``leafusd.extract.BACKGROUNDS``), have keys that
 ``tests/test_cli.py`` holds equal to the names here.
 """

@@ -252,9 +252,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_extract(args: argparse.Namespace) -> int:
-    from .exchange import jsonio
     from .extract import extract, read_mask
     from .extraction.command import report_line
+    from .files import jsonio
 
     mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:
@@ -286,8 +286,8 @@ def cmd_extract(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from .evaluate import summary
-    from .exchange import jsonio
     from .features import check_sequences
+    from .files import jsonio
 
     got = check_sequences(jsonio.read(args.features, "leafusd.features"), args.features)
     want = check_sequences(jsonio.read(args.truth, "leafusd.features"), args.truth)
@@ -308,7 +308,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
-    from .exchange import jsonio
+    from .files import jsonio
     from .learn import learn
 
     features = jsonio.read(args.features, "leafusd.features")

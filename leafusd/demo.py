@@ -35,8 +35,9 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
          progress: ProgressFactory | None = None) -> dict:
     """Run the pipeline into ``out_dir``; return a summary (files, counts, validation, seconds per stage)."""
     from . import exchange, export, learn, render, synth, validate
-    from .exchange import jsonio, scenefile
+    from .exchange import scenefile
     from .extract import extract
+    from .files import jsonio
 
     if clips < 1:
         raise InputError(f"clips must be at least 1, got {clips}", parameter="clips")

@@ -20,9 +20,9 @@ from . import exchange
 from . import viewer as _viewer
 from .choices import PACKAGES
 from .errors import InputError, check_choice
-from .exchange import image, jsonio
 from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .features import check_patterns
+from .files import atomic, image, jsonio
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
 
@@ -174,7 +174,7 @@ def export(
         except OSError as e:
             if e.errno in (errno.ENOSPC, errno.EDQUOT):
                 name = Path(e.filename) if e.filename else staging
-                raise jsonio.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
+                raise atomic.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
                                       ) from None
             raise
         finally:

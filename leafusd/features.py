@@ -16,7 +16,7 @@ from collections import Counter
 import numpy as np
 
 from .errors import InputError
-from .exchange.jsonio import rounded
+from .numeric import rounded
 
 #: The paper's features of a frame: what a pattern is made of, in this order.
 PATTERN_FEATURES = ("theta", "l1", "l2", "dx", "dy")

@@ -41,10 +41,10 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
-from .exchange.jsonio import rounded
 from .features import FEATURES, PATTERN_FEATURES, check_sequences, recentre_theta
 from .features import pattern_array as pattern_array  # learn.pattern_array, as before
 from .memory import check_memory
+from .numeric import rounded
 from .parallel import check_jobs, cpus
 
 DIMS = PATTERN_FEATURES

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .exchange import jsonio
 from .features import PATTERN_FEATURES, check_patterns, recentre_theta
+from .files import atomic, jsonio
 from .scene import Tracks
 
 #: What a plot can be written as, by the output's suffix.
@@ -171,7 +171,7 @@ def _save(fig, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     try:
-        with jsonio.atomic_path(out) as tmp:
+        with atomic.atomic_path(out) as tmp:
             fig.savefig(tmp)
     finally:
         plt.close(fig)

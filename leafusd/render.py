@@ -16,8 +16,8 @@ import numpy as np
 from . import exchange, memory
 from .compositor import Compositor, drawing_memory, scene_memory
 from .errors import InputError
-from .exchange import image, jsonio
-from .exchange.jsonio import remove_stale
+from .files import image, jsonio
+from .files.atomic import remove_stale
 from .memory import Need, fits, largest
 from .parallel import check_jobs, ordered_map
 from .renderscene import RenderScene
@@ -203,7 +203,7 @@ def check_output(out: str | os.PathLike, size: tuple[int, int], fps: float) -> s
     ``size`` at ``fps``."""
     kind = output_kind(out)
     if kind == ".mp4":
-        from .exchange import video
+        from .files import video
 
         if size[0] % 2 or size[1] % 2:
             raise InputError(f"{out}: H.264 needs an even width and height, not {size[0]}x{size[1]}; use an even "
@@ -214,16 +214,16 @@ def check_output(out: str | os.PathLike, size: tuple[int, int], fps: float) -> s
 
 def write_frames(out: str | os.PathLike, frames: np.ndarray | Iterable[np.ndarray], fps: float) -> list[str]:
     """Rendered frames (an array, or an iterable of frames as :func:`iter_frames` gives them, each encoded as it
-    comes) as an .mp4 (H.264) or a .gif preview (see :func:`leafusd.exchange.gif.write_gif`)."""
+    comes) as an .mp4 (H.264) or a .gif preview (see :func:`leafusd.files.gif.write_gif`)."""
     out = Path(out)
     suffix = output_kind(out)
     if suffix == ".mp4":
-        from .exchange import video
+        from .files import video
 
         video.write_video(out, frames, fps, codec="h264", crf=18)
         return [str(out)]
     if suffix == ".gif":
-        from .exchange import gif
+        from .files import gif
 
         gif.write_gif(out, frames, fps)
         return [str(out)]
@@ -236,7 +236,7 @@ def render_memory(scene: RenderScene, count: int, size: tuple[int, int], *, kind
     """What rendering ``count`` frames of ``scene`` at ``size`` (width, height) to an output of ``kind``
     ("folder", ".mp4", ".gif", or "array" for :func:`render_frames`) on ``jobs`` processes holds at its peak,
     besides the scene the reader built."""
-    from .exchange import gif, video
+    from .files import gif, video
 
     pixels = int(size[0]) * int(size[1])
     streamed = kind in (".mp4", ".gif")  # through the ring; an array is drawn into in place, a folder by its workers

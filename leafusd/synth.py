@@ -35,8 +35,8 @@ import numpy as np
 from . import __version__, memory, physics
 from . import synth_objects as objects
 from .errors import InputError, check_choice
-from .exchange import jsonio, video
 from .features import MEASURED, polygon_features, polygon_moments, sequence_record
+from .files import atomic, jsonio, video
 from .memory import Need, fits, largest
 from .parallel import check_jobs, ordered_map
 
@@ -1029,8 +1029,8 @@ def _prepare_folder(out: Path, *, force: bool) -> Path:
     # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
     stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
     for suffix in {s for _, s in video.CODECS.values()}:
-        jsonio.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
-    jsonio.remove_stale([out / "truth.json", out / "capture.json"])
+        atomic.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
+    atomic.remove_stale([out / "truth.json", out / "capture.json"])
     return out
 
 

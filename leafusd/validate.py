@@ -29,7 +29,7 @@ import numpy as np
 from . import exchange
 from .compositor import psnr
 from .errors import InputError
-from .exchange import confine, image, jsonio
+from .files import confine, image, jsonio
 
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0

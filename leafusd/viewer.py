@@ -13,7 +13,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from .errors import InputError
-from .exchange.jsonio import atomic_write_bytes
+from .files.atomic import atomic_write_bytes
 
 DATA = Path(__file__).resolve().parent / "data" / "viewer"
 #: The page's name in an export folder, and the folder of its assets (URLs ``viewer/<asset>``).

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from leafusd import learn, sprites, synth
-from leafusd.exchange import image, jsonio
+from leafusd.files import image, jsonio
 
 HERE = Path(__file__).resolve().parent
 

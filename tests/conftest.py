@@ -37,7 +37,8 @@ def small_export(tmp_path_factory) -> Path:
     """A small export of the autumn street sample (3 leaves, 0.3 s) as .glb and .gltf (+ .bin, textures/), made
     with the package's own exporter: valid files to start from."""
     from leafusd import export
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
 
     out = tmp_path_factory.mktemp("small_export") / "export"
     patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")

@@ -9,7 +9,7 @@ import jsonschema
 import pytest
 
 from leafusd import cli
-from leafusd.exchange import jsonio
+from leafusd.files import jsonio, schema
 
 from .conftest import ROOT, run_cli
 
@@ -76,10 +76,10 @@ def test_bad_features_files_are_named_and_explained(tmp_path, content, message):
 
 
 def test_every_schema_is_a_valid_json_schema():
-    names = sorted(p.name for p in jsonio.SCHEMA_DIR.glob("*.schema.json"))
+    names = sorted(p.name for p in schema.SCHEMA_DIR.glob("*.schema.json"))
     assert {"features.schema.json", "capture.schema.json"} <= set(names)
     for name in names:
-        jsonschema.Draft202012Validator.check_schema(jsonio.load_schema(name))
+        jsonschema.Draft202012Validator.check_schema(schema.load_schema(name))
 
 
 def test_synth_reports_what_it_wrote(tmp_path):
@@ -180,7 +180,8 @@ def test_the_parser_offers_what_the_core_takes():
     """The parser's choices come from leafusd.choices; the core's tables must hold the same names."""
     from leafusd import choices, export, extract, synth
     from leafusd.cli import build_parser
-    from leafusd.exchange import layout, video
+    from leafusd.exchange import layout
+    from leafusd.files import video
 
     assert set(synth.KINDS) == set(choices.KINDS)
     assert set(extract.BACKGROUNDS) == set(choices.BACKGROUNDS)

@@ -13,7 +13,8 @@ import pytest
 
 from leafusd import render, validate
 from leafusd.errors import InputError
-from leafusd.exchange import confine, gltf_read, usd_read
+from leafusd.exchange import gltf_read, usd_read
+from leafusd.files import confine
 
 from .conftest import run_cli
 
@@ -160,7 +161,7 @@ def test_an_export_is_self_contained(export_dir):
 
 # ---------------------------------------------------------------------------------------------- leftovers as input
 def test_input_listings_skip_hidden_and_temporary_files(tmp_path):
-    from leafusd.exchange import video
+    from leafusd.files import video
 
     good = tmp_path / "clips"
     good.mkdir()

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from leafusd import synth
-from leafusd.exchange import jsonio, video
 from leafusd.features import FEATURES
+from leafusd.files import jsonio, video
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data" / "cycles"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from leafusd.exchange import jsonio
+from leafusd.files import jsonio
 
 from .conftest import run_cli
 

@@ -17,7 +17,8 @@ import pytest
 
 from leafusd import export, render
 from leafusd.compositor import Compositor
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import jsonio
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "samples" / "scenes" / "autumn_street.toml"

@@ -291,7 +291,7 @@ def with_token(doc: dict, place, token: str) -> str:
     ("-2.5e308", "the number -2.5e308 is too large for a 64-bit float"),
 ])
 def test_a_number_that_no_64_bit_type_holds_is_refused(tmp_path, token, message):
-    from leafusd.exchange import jsonio
+    from leafusd.files import jsonio
 
     bad = tmp_path / "f.json"
     bad.write_text(with_token(features_doc(), lambda d, v: d["sequences"][1]["l2"].__setitem__(1, v), token))
@@ -303,7 +303,7 @@ def test_a_number_that_no_64_bit_type_holds_is_refused(tmp_path, token, message)
 
 
 def test_the_64_bit_ends_still_read():
-    from leafusd.exchange import jsonio
+    from leafusd.files import jsonio
 
     doc = jsonio.parse('{"a": 9223372036854775807, "b": -9223372036854775808, "c": 1.7976931348623157e308, '
                        '"d": 5e-324, "e": 1e-400}', source="x")

@@ -14,7 +14,8 @@ import pytest
 
 from leafusd import export
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, scenefile, usd_write
+from leafusd.exchange import scenefile, usd_write
+from leafusd.files import jsonio
 
 from .conftest import run_cli
 

@@ -9,7 +9,7 @@ import pytest
 
 from leafusd import evaluate, extract
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, video
+from leafusd.files import jsonio, video
 from leafusd.synth import polygon_coverage, truth_sequence
 from leafusd.synth import polygon_features as synth_features
 

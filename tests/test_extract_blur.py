@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from leafusd import extract, synth
-from leafusd.exchange import jsonio, video
 from leafusd.extraction import blur
+from leafusd.files import jsonio, video
 
 from .conftest import run_cli
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from leafusd import evaluate, extract, synth
-from leafusd.exchange import video
+from leafusd.files import video
 
 from .conftest import TEST_SEED, run_cli
 from .test_extract import H, W, ellipse, falling, make_frames, write

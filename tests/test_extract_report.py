@@ -9,11 +9,11 @@ import pytest
 
 from leafusd import extract
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, video
 from leafusd.extraction import clip as clipmod
 from leafusd.extraction import overlay
 from leafusd.extraction.command import report_line
 from leafusd.extraction.segment import Segmenter
+from leafusd.files import jsonio, schema, video
 from leafusd.synth import polygon_coverage, polygon_features
 
 from .conftest import run_cli
@@ -171,7 +171,7 @@ def test_rejected_clips_carry_their_report(tmp_path):
     _only(_check_counts(doc, doc["rejected"][0]), missing=40)
     _only(_check_counts(doc, doc["rejected"][1]), ambiguous=50)
     assert doc["rejected"][1]["report"]["in_view"] == 50 and doc["rejected"][1]["report"]["tracked"] == 0
-    jsonio.validate({**doc, "fps": 125.0}, "leafusd.features")  # the schema takes a rejected clip's report
+    schema.validate({**doc, "fps": 125.0}, "leafusd.features")  # the schema takes a rejected clip's report
 
 
 def test_a_clip_refused_before_segmenting_has_no_report(tmp_path):
@@ -219,25 +219,25 @@ def test_schema_accepts_the_report_and_older_files_without_it():
     rep = {"frames": 10, "in_view": 8, "tracked": 5,
            "dropped": {**dict.fromkeys(extract.GAP_REASONS, 0), "outside": 2, "shadow-only": 3}}
     gaps = [{"start": 0, "end": 1, "reason": "outside"}, {"start": 5, "end": 7, "reason": "shadow-only"}]
-    jsonio.validate(_doc_with(rep, gaps), "leafusd.features")
+    schema.validate(_doc_with(rep, gaps), "leafusd.features")
     old = _doc_with(rep, [{"start": 0, "end": 1, "reason": "several"}])
     del old["clips"][0]["report"]
-    jsonio.validate(old, "leafusd.features")
+    schema.validate(old, "leafusd.features")
     with pytest.raises(InputError, match="'bogus' is not one of"):
-        jsonio.validate(_doc_with(rep, [{"start": 0, "end": 1, "reason": "bogus"}]), "leafusd.features")
+        schema.validate(_doc_with(rep, [{"start": 0, "end": 1, "reason": "bogus"}]), "leafusd.features")
     missing_reason = {**rep, "dropped": {k: v for k, v in rep["dropped"].items() if k != "short"}}
     with pytest.raises(InputError, match="clips/0/report/dropped: 'short' is a required property"):
-        jsonio.validate(_doc_with(missing_reason), "leafusd.features")
+        schema.validate(_doc_with(missing_reason), "leafusd.features")
     with pytest.raises(InputError, match="report/dropped: Additional properties are not allowed"):
-        jsonio.validate(_doc_with({**rep, "dropped": {**rep["dropped"], "blurred": 1}}), "leafusd.features")
+        schema.validate(_doc_with({**rep, "dropped": {**rep["dropped"], "blurred": 1}}), "leafusd.features")
     with pytest.raises(InputError, match="report/in_view: -1 is less than the minimum of 0"):
-        jsonio.validate(_doc_with({**rep, "in_view": -1}), "leafusd.features")
+        schema.validate(_doc_with({**rep, "in_view": -1}), "leafusd.features")
 
 
 def test_schema_lists_every_reason_the_table_defines():
-    schema = jsonio.load_schema("features.schema.json")["$defs"]
-    assert set(schema["reason"]["enum"]) == set(extract.GAP_REASONS) | {"several"}
-    assert set(schema["report"]["properties"]["dropped"]["required"]) == set(extract.GAP_REASONS)
+    defs = schema.load_schema("features.schema.json")["$defs"]
+    assert set(defs["reason"]["enum"]) == set(extract.GAP_REASONS) | {"several"}
+    assert set(defs["report"]["properties"]["dropped"]["required"]) == set(extract.GAP_REASONS)
 
 
 # ------------------------------------------------------------------------------------------- the overlay

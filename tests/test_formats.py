@@ -13,9 +13,10 @@ import pytest
 from leafusd import cli, exchange, export, render, validate
 from leafusd.compositor import psnr
 from leafusd.errors import InputError
-from leafusd.exchange import image, jsonio, scenefile
+from leafusd.exchange import scenefile
 from leafusd.exchange.gltf_read import trs_matrices
 from leafusd.exchange.layout import ExportLayout
+from leafusd.files import image, jsonio
 from leafusd.renderscene import Camera, Card, RenderScene
 from leafusd.scene import card_geometry
 

@@ -49,9 +49,10 @@ from hypothesis import strategies as st
 import leafusd
 from leafusd import evaluate, learn, render, scene
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
 from leafusd.export import load_input
 from leafusd.features import check_sequences
+from leafusd.files import jsonio
 from leafusd.resources import resource_dir
 
 ROOT = Path(__file__).resolve().parents[1]

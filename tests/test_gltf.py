@@ -15,8 +15,9 @@ from modelref import assert_close, model_matrix
 
 from leafusd import export
 from leafusd.errors import InputError
-from leafusd.exchange import gltf_validate, gltf_write, jsonio, scenefile, usd_read
+from leafusd.exchange import gltf_validate, gltf_write, scenefile, usd_read
 from leafusd.exchange.layout import ALPHA_CUTOFF, ExportLayout
+from leafusd.files import jsonio
 
 from .conftest import run_cli, sample_tinygltf
 

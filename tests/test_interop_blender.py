@@ -15,7 +15,8 @@ import pytest
 from modelref import C, assert_close, model_matrix
 
 from leafusd import export
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import jsonio
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
@@ -123,7 +124,7 @@ def test_cycles_silhouette_matches_the_compositor(blender, tmp_path, mode, layer
     scene, frame = "autumn_street", 80
     from leafusd import render
     from leafusd.compositor import Compositor
-    from leafusd.exchange import image
+    from leafusd.files import image
 
     patterns = jsonio.read(SAMPLES / "patterns" / "maple.json", "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / f"{scene}.toml", leaves=200, duration=3.0)

@@ -14,8 +14,9 @@ import pytest
 from modelref import model_matrix
 
 from leafusd import export
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
 from leafusd.exchange.layout import ALPHA_CUTOFF
+from leafusd.files import jsonio
 
 from . import engines
 

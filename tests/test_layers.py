@@ -18,9 +18,9 @@ PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
 LAYERS = [
     ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources", "leafusd.choices", "leafusd.memory",
                     "leafusd.children", "leafusd.jit"]),
-    ("file io", ["leafusd.exchange.jsonio", "leafusd.exchange.image", "leafusd.exchange.video",
+    ("file io", ["leafusd.files.jsonio", "leafusd.files.image", "leafusd.files.video",
                  "leafusd.exchange.usd_diagnostics",
-                 "leafusd.exchange.gif", "leafusd.exchange.usdtext", "leafusd.exchange.confine"]),
+                 "leafusd.files.gif", "leafusd.exchange.usdtext", "leafusd.files.confine"]),
     ("core", ["leafusd.physics", "leafusd.features", "leafusd.sprites", "leafusd.som", "leafusd.evaluate",
               "leafusd.parallel", "leafusd.renderscene"]),
     ("pipeline", ["leafusd.synth", "leafusd.synth_objects", "leafusd.extract", "leafusd.extraction",
@@ -107,4 +107,4 @@ def test_the_registry_names_only_format_modules():
 def test_the_layer_test_sees_lazy_imports(tmp_path):
     """The reader must see an import inside a function, or the test above could not fail."""
     path = PACKAGE / "render.py"
-    assert "leafusd.exchange.gif" in imports("leafusd.render", path)  # imported inside write_frames
+    assert "leafusd.files.gif" in imports("leafusd.render", path)  # imported inside write_frames

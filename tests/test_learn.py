@@ -9,8 +9,8 @@ import pytest
 
 from leafusd import learn, som, synth
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio
 from leafusd.features import recentre_theta
+from leafusd.files import jsonio, schema
 
 from .conftest import ROOT, run_cli
 
@@ -32,7 +32,7 @@ def features_file(samples, tmp_path_factory):
 
 def test_patterns_validate_and_keep_what_later_stages_need(samples):
     doc = learn.learn(samples, networks=12, neurons=40, steps=3000, subset=3, sigma=(2.0, 8.0), seed=1)
-    jsonio.validate(doc, "leafusd.patterns")
+    schema.validate(doc, "leafusd.patterns")
     assert doc["fps"] == 125.0 and doc["frame_size"] == [480, 420]
     assert doc["pixel_size"] == samples["pixel_size"]
     ids = {s["id"] for s in samples["sequences"]}

@@ -15,8 +15,9 @@ import pytest
 
 from leafusd import export, render, scene, synth
 from leafusd.errors import InputError
-from leafusd.exchange import image, jsonio, scenefile
+from leafusd.exchange import scenefile
 from leafusd.features import check_patterns
+from leafusd.files import image, jsonio
 from leafusd.renderscene import MAX_FRAMES
 
 from .conftest import run_cli

@@ -10,7 +10,8 @@ import pytest
 
 from leafusd import export
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, scenefile, upm
+from leafusd.exchange import scenefile, upm
+from leafusd.files import jsonio, schema
 
 from .conftest import run_cli
 
@@ -41,7 +42,7 @@ def test_manifest_follows_unitys_rules(package):
     assert doc["displayName"] and len(doc["displayName"]) <= 50 and doc["description"]
     assert all(NAME.match(k) and SEMVER.match(v) for k, v in doc["dependencies"].items())
     assert upm.GLTFAST[0] in doc["dependencies"]  # the glTF importer that the README names
-    jsonio.check_schema(doc, "upm-package.schema.json")
+    schema.check_schema(doc, "upm-package.schema.json")
 
 
 def test_layout_is_unitys(package):
@@ -64,7 +65,7 @@ def test_schema_rejects_a_bad_manifest():
     doc = upm.manifest("x", leaves=1, frames=1, fps=30)
     doc["name"] = "Leafusd.X"
     with pytest.raises(InputError, match="name"):
-        jsonio.check_schema(doc, "upm-package.schema.json", source="package.json")
+        schema.check_schema(doc, "upm-package.schema.json", source="package.json")
 
 
 def test_package_needs_the_glb_and_force(tmp_path, package):

@@ -29,7 +29,8 @@ import pytest
 from leafusd import export, preview, render, viewer
 from leafusd.compositor import Compositor
 from leafusd.errors import InputError
-from leafusd.exchange import image, jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import image, jsonio
 from leafusd.renderscene import Card, RenderScene
 
 from .conftest import run_cli

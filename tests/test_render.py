@@ -15,7 +15,7 @@ import pytest
 from leafusd import render, validate
 from leafusd.compositor import Compositor, psnr
 from leafusd.errors import InputError
-from leafusd.exchange import image, jsonio
+from leafusd.files import image, jsonio
 
 from .conftest import run_cli, sample_tinygltf
 

@@ -9,9 +9,10 @@ import pytest
 
 from leafusd import scene
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import jsonio, schema
 
-SAMPLES = jsonio.SCHEMA_DIR.parent / "samples"
+SAMPLES = schema.SCHEMA_DIR.parent / "samples"
 
 
 @pytest.fixture(scope="module")
@@ -319,7 +320,7 @@ def schema_properties(schema: dict, path: tuple = ()):
 
 
 def test_the_schema_states_the_dataclass_defaults():
-    stated = {path: prop["default"] for path, prop in schema_properties(jsonio.load_schema("scene.schema.json"))
+    stated = {path: prop["default"] for path, prop in schema_properties(schema.load_schema("scene.schema.json"))
               if "default" in prop}
     config, layers, species = (dataclass_defaults(c) for c in (scene.SceneConfig, scene.LayerSpacing, scene.Species))
     expected = {keys: config[name] for keys, name in scenefile.KEYS.items()}
@@ -331,7 +332,7 @@ def test_the_schema_states_the_dataclass_defaults():
 
 
 def test_the_schema_descriptions_leave_the_numbers_to_the_defaults():
-    for path, prop in schema_properties(jsonio.load_schema("scene.schema.json")):
+    for path, prop in schema_properties(schema.load_schema("scene.schema.json")):
         text = prop.get("description", "")
         assert not re.search(r"\bdefault:? *\[?-?\d", text, re.IGNORECASE), (path, text)
         if "(default)" in text:  # an option named as the default is the stated one
@@ -504,7 +505,7 @@ def test_species_names_must_be_safe_and_unique(tmp_path):
 
 
 def test_modes_and_landings_are_the_schemas_and_others_are_refused(patterns):
-    props = jsonio.load_schema("scene.schema.json")["properties"]
+    props = schema.load_schema("scene.schema.json")["properties"]
     assert list(scene.MODES) == props["mode"]["enum"]
     assert list(scene.LANDINGS) == props["ground"]["properties"]["landing"]["enum"]
     for key, value, message in (("mode", "3d", "mode: '3d' is not one of ['sprite', 'tilt']"),

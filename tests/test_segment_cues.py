@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from leafusd import extract
-from leafusd.exchange import video
 from leafusd.extraction import shadow as shadows
+from leafusd.files import video
 
 W, H = 240, 200
 N = 30  # 4.6 px a frame: any pixel is the object's in fewer than half of the frames, so not the background's

@@ -3,9 +3,9 @@
 import numpy as np
 
 from leafusd import sprites
-from leafusd.exchange import image, jsonio
+from leafusd.files import image, schema
 
-SAMPLES = jsonio.SCHEMA_DIR.parent / "samples"
+SAMPLES = schema.SCHEMA_DIR.parent / "samples"
 
 
 def test_bleed_gives_transparent_texels_the_nearest_leaf_colour():

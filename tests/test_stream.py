@@ -19,7 +19,7 @@ import pytest
 
 from leafusd import memory, parallel, render, synth
 from leafusd.errors import InputError
-from leafusd.exchange import gif, jsonio, video
+from leafusd.files import atomic, gif, video
 
 from .conftest import run_cli
 
@@ -232,9 +232,9 @@ def test_remove_stale_removes_only_what_nobody_holds(tmp_path):
     for p in keep:
         p.write_bytes(b"mine")
     (tmp_path / ".x.zzzz_999.mp4").symlink_to(tmp_path / "x.abcd_123.mp4")
-    with jsonio.atomic_path(target, hold=True) as tmp:
+    with atomic.atomic_path(target, hold=True) as tmp:
         tmp.write_bytes(b"being written")
-        assert jsonio.remove_stale([target]) == [left]  # the file being written is held: it stays
+        assert atomic.remove_stale([target]) == [left]  # the file being written is held: it stays
         assert tmp.exists() and not left.exists()
     assert target.read_bytes() == b"being written"
     assert all(p.exists() for p in keep) and (tmp_path / ".x.zzzz_999.mp4").is_symlink()
@@ -384,7 +384,7 @@ def test_the_estimates_hold_for_a_real_run(street, tmp_path):
     # ffmpeg's own memory, watched while it runs: what it allocates (RssAnon), not its 170 MB binary's pages that
     # are mapped (RssFile: page cache, which a freshly unpacked binary fills in larger pieces) nor, as its rusage
     # would, the pages it shared with this process between fork and exec
-    encoder = measured("import threading, time\nfrom leafusd.exchange import video\n"
+    encoder = measured("import threading, time\nfrom leafusd.files import video\n"
                        "frame = np.random.default_rng(0).integers(0, 255, (360, 640, 3), np.uint8)\n"
                        "peak = [0]\n"
                        "def watch(pid):\n"

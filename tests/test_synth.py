@@ -10,8 +10,8 @@ from scipy.optimize import minimize
 
 from leafusd import physics, synth
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, video
 from leafusd.features import polygon_features
+from leafusd.files import jsonio, video
 
 from .conftest import run_cli
 

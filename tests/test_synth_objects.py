@@ -11,8 +11,8 @@ import pytest
 from leafusd import physics, synth
 from leafusd import synth_objects as objects
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio
 from leafusd.features import polygon_moments
+from leafusd.files import jsonio
 
 from .conftest import run_cli
 

@@ -8,12 +8,13 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from leafusd import export, scene
-from leafusd.exchange import jsonio, layout, scenefile, usd_read, usd_validate, usd_write
+from leafusd.exchange import layout, scenefile, usd_read, usd_validate, usd_write
 from leafusd.exchange.layout import ExportLayout
+from leafusd.files import jsonio, schema
 
 from .conftest import run_cli
 
-SAMPLES = jsonio.SCHEMA_DIR.parent / "samples"
+SAMPLES = schema.SCHEMA_DIR.parent / "samples"
 PATTERNS = SAMPLES / "patterns" / "maple.json"
 SCENE = SAMPLES / "scenes" / "autumn_street.toml"
 

@@ -1,7 +1,7 @@
 """The fast schema validation gives jsonschema's own verdict and errors, on good documents and on broken ones.
 
-``jsonio.validator`` is jsonschema with an ``items`` that checks arrays of plain numbers with numpy;
-``jsonio.accepts`` asks the compiled jsonschema-rs. Both are held to the plain ``jsonschema.Draft202012Validator``
+``schema.validator`` is jsonschema with an ``items`` that checks arrays of plain numbers with numpy;
+``schema.accepts`` asks the compiled jsonschema-rs. Both are held to the plain ``jsonschema.Draft202012Validator``
 (with leafusd's one change: an integer is no float, not even 2.0) on many mutated documents: every error (path,
 message, keyword, schema path, in order) and the error that ``best_match`` picks must be the same, and a document
 the compiled validator accepts must have no error at all.
@@ -19,8 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from leafusd import numeric
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio
+from leafusd.files import jsonio, schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,22 +118,22 @@ STRICT = jsonschema.validators.extend(jsonschema.Draft202012Validator, type_chec
 
 @pytest.mark.parametrize("schema_file, make", CASES, ids=[c[0] for c in CASES])
 def test_fast_validation_gives_the_plain_validators_verdict_and_errors(schema_file, make):
-    plain = STRICT(jsonio.load_schema(schema_file))
-    fast = jsonio.validator(schema_file)
+    plain = STRICT(schema.load_schema(schema_file))
+    fast = schema.validator(schema_file)
     good = make()
-    assert jsonio.accepts(good, schema_file) and jsonio.first_error(good, schema_file) is None
+    assert schema.accepts(good, schema_file) and schema.first_error(good, schema_file) is None
     refused = accepted = 0
     for what, doc in mutants(good):
         plain_errors, fast_errors = list(plain.iter_errors(doc)), list(fast.iter_errors(doc))
         want = described(plain_errors)
         assert described(fast_errors) == want, what
         best_plain = jsonschema.exceptions.best_match(plain_errors)
-        best_fast = jsonschema.exceptions.best_match(fast_errors)  # what jsonio.first_error returns
+        best_fast = jsonschema.exceptions.best_match(fast_errors)  # what schema.first_error returns
         assert (best_fast is None) == (best_plain is None), what
         if best_plain is not None:
             assert (list(best_fast.absolute_path), best_fast.message) == \
                    (list(best_plain.absolute_path), best_plain.message), what
-        if jsonio.accepts(doc, schema_file):
+        if schema.accepts(doc, schema_file):
             assert want == [], f"jsonschema-rs accepted a document that jsonschema refuses: {what}"
         refused += bool(want)
         accepted += not want
@@ -165,19 +166,19 @@ def test_integral_floats_and_huge_integers_are_what_leafusd_says():
     frames = doc["sequences"][0]["frames"]
     for integral in (3.0, -0.0):
         frames[3] = integral
-        assert not jsonio.accepts(doc, "features.schema.json")
-        assert jsonio.first_error(doc, "features.schema.json").message == f"{integral!r} is not of type 'integer'"
+        assert not schema.accepts(doc, "features.schema.json")
+        assert schema.first_error(doc, "features.schema.json").message == f"{integral!r} is not of type 'integer'"
     doc["sequences"][0]["frame_size"][1] = 420.0
     frames[3] = 3
-    assert jsonio.first_error(doc, "features.schema.json").message == "420.0 is not of type 'integer'"
+    assert schema.first_error(doc, "features.schema.json").message == "420.0 is not of type 'integer'"
     doc["sequences"][0]["frame_size"][1] = 420
-    assert jsonio.accepts(doc, "features.schema.json")
+    assert schema.accepts(doc, "features.schema.json")
     frames[3] = 10**400
-    assert jsonio.first_error(doc, "features.schema.json") is None
+    assert schema.first_error(doc, "features.schema.json") is None
     frames[3] = -(10**400)
-    assert jsonio.first_error(doc, "features.schema.json").message.endswith("is less than the minimum of 0")
+    assert schema.first_error(doc, "features.schema.json").message.endswith("is less than the minimum of 0")
     frames[3] = True
-    assert jsonio.first_error(doc, "features.schema.json").message == "True is not of type 'integer'"
+    assert schema.first_error(doc, "features.schema.json").message == "True is not of type 'integer'"
 
 
 def test_a_writer_names_a_nan_with_its_path(tmp_path):
@@ -195,12 +196,12 @@ def test_rounded_is_pythons_round_bit_for_bit():
         x = np.concatenate([rng.normal(0, 1, 20_000) * 10.0 ** rng.integers(-8, 14, 20_000), ties,
                             np.nextafter(ties, np.inf), np.nextafter(ties, -np.inf),
                             [0.0, -0.0, 5e-324, 1e300, -1e300, np.inf, -np.inf, 2.675, 0.03125, -0.00005]])
-        got = np.array(jsonio.rounded(x, ndigits))
+        got = np.array(numeric.rounded(x, ndigits))
         want = np.array([round(float(v), ndigits) for v in x])
         assert np.array_equal(got.view(np.int64), want.view(np.int64))
-    assert np.isnan(jsonio.rounded([np.nan], 4)[0])
+    assert np.isnan(numeric.rounded([np.nan], 4)[0])
     # any shape, flattened; -1.99995 is -1.99994999... in binary
-    assert jsonio.rounded(np.array([[1.23456, 2.0], [3.00015, -1.99995]]), 4) == [1.2346, 2.0, 3.0002, -1.9999]
+    assert numeric.rounded(np.array([[1.23456, 2.0], [3.00015, -1.99995]]), 4) == [1.2346, 2.0, 3.0002, -1.9999]
 
 
 _SCALARS = (st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False, allow_infinity=False)

@@ -32,7 +32,7 @@ HOME = {
                      "fast_validator_class", "SCHEMA_DIR", "FORMATS"), "leafusd.files.schema"),
     "rounded": "leafusd.numeric",
 }
-#: Files already moved: they resolve their relative imports from where they were.
+#: Files already moved: they resolve their relative imports from where they were (so run this once on them).
 MOVED_FROM = {f"leafusd/files/{m}.py": f"leafusd.exchange.{m}" for m in ("image", "video", "gif", "confine")}
 
 
@@ -48,8 +48,8 @@ def package_of(rel: str, name: str) -> str:
 
 
 def resolve(node: ast.ImportFrom, package: str | None) -> str:
-    if not node.level:
-        return node.module or ""
+    if not node.level or package is None:  # outside the package a relative import is left as it is
+        return "." * node.level + (node.module or "")
     anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
     return ".".join(anchor + ([node.module] if node.module else []))
 
@@ -73,7 +73,7 @@ def rewrite(path: Path, root: Path) -> bool:
     old_name = MOVED_FROM.get(rel, name)
     package_old = package_of(rel, old_name) if old_name else None
     moved = rel in MOVED_FROM
-    used = {m.group(1) for m in re.finditer(r"\bjsonio\.(\w+)\b", src)}
+    used = {m.group(1) for m in re.finditer(r"(?<![.\w])jsonio\.(\w+)\b", src)}
     extra = sorted({HOME[u] for u in used if u in HOME})
     lines = src.splitlines(keepends=True)
     edits = []  # (first line, last line, new text)
@@ -110,7 +110,7 @@ def rewrite(path: Path, root: Path) -> bool:
     for first, last, text in sorted(edits, reverse=True):
         lines[first : last + 1] = [text]
     out = "".join(lines)
-    out = re.sub(r"\bjsonio\.(\w+)\b", lambda m: f"{HOME[m.group(1)].rpartition('.')[2]}.{m.group(1)}"
+    out = re.sub(r"(?<![.\w])jsonio\.(\w+)\b", lambda m: f"{HOME[m.group(1)].rpartition('.')[2]}.{m.group(1)}"
                  if m.group(1) in HOME else m.group(0), out)
     out = strings(out)
     if extra:
@@ -131,7 +131,19 @@ def strings(text: str) -> str:
     text = re.sub(r"leafusd\.exchange\.jsonio([.:])(\w+)",
                   lambda m: f"{HOME.get(m.group(2), 'leafusd.files.jsonio')}{m.group(1)}{m.group(2)}", text)
     text = re.sub(r"leafusd\.exchange\.(image|video|gif|confine|jsonio)\b", r"leafusd.files.\1", text)
-    return re.sub(r"leafusd/exchange/(image|video|gif|confine|jsonio)\.py", r"leafusd/files/\1.py", text)
+    text = re.sub(r"leafusd/exchange/(image|video|gif|confine|jsonio)\.py", r"leafusd/files/\1.py", text)
+
+    def split(m: re.Match) -> str:  # an import in code held in a string (a child process's script)
+        names = [n.strip() for n in m.group(2).split(",")]
+        moved = [n for n in names if f"leafusd.exchange.{n}" in MODULES]
+        kept = [n for n in names if n not in moved]
+        parts = [f"from leafusd.exchange import {', '.join(kept)}"] * bool(kept)
+        parts += [f"from leafusd.files import {', '.join(moved)}"] * bool(moved)
+        return m.group(1) + ("\n" + m.group(1)).join(parts)
+
+    text = re.sub(r"(?m)^([ \t]*)from leafusd\.exchange import ([\w, ]+)$", split, text)
+    return re.sub(r"from leafusd\.exchange import (image|video|gif|confine|jsonio)(?=\\n)", r"from leafusd.files import \1",
+                  text)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ so that listing the formats does not load pxr or pygltflib):
 ``reader(path: Path, *, allow_outside: bool = False) -> RenderScene``
     The file as a :class:`~leafusd.renderscene.RenderScene`, at the file's own frame rate. Bad input raises
     :class:`~leafusd.errors.InputError` naming the file. A reader opens no file outside the folder of ``path``
-    (:mod:`leafusd.exchange.confine`) unless ``allow_outside``.
+    (:mod:`leafusd.files.confine`) unless ``allow_outside``.
 ``validator(paths: list[Path]) -> list[Report]``
     One :class:`Report` per path, in order: the format's own validator (``check`` names it in the report).
 ``outside(path: Path) -> list[str]``
@@ -105,6 +105,16 @@ def _resolve(ref: Ref) -> Callable[..., Any]:
 
 
 _REGISTRY: dict[str, Format] = {}
+
+
+def __getattr__(name: str) -> Any:
+    """``from leafusd.exchange import jsonio``, as the README's Python API spells it, gives
+    :mod:`leafusd.files.jsonio` (its home since file I/O left the formats package); loaded on use, as before."""
+    if name == "jsonio":
+        from ..files import jsonio
+
+        return jsonio
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register(fmt: Format, *, replace: bool = False) -> Format:

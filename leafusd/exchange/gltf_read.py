@@ -18,6 +18,8 @@ except ImportError:  # pragma: no cover - pygltflib is a dependency
     raise ImportError("reading glTF needs pygltflib: pip install pygltflib") from None
 
 from ..errors import InputError
+from ..files import image
+from ..files.confine import outside, read_inside
 from ..renderscene import (
     BLEND_CUTOFF,
     DEFAULT_ASPECT,
@@ -28,8 +30,6 @@ from ..renderscene import (
     camera_at,
     flat_texture,
 )
-from . import image
-from .confine import outside, read_inside
 
 log = logging.getLogger("leafusd.gltf")
 
@@ -193,7 +193,7 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
     its world matrix at each output frame (the first animation, sampled in numpy), and the first camera, at the
     file's frame rate (``scenes[0].extras.leafusd.fps``, which leafusd writes), else ``DEFAULT_FPS``, over the frames
     its animation's keys reach (``extras.leafusd.frames`` may say fewer, not more). A buffer or
-    image URI must name a regular file inside the file's folder (:mod:`leafusd.exchange.confine`), unless
+    image URI must name a regular file inside the file's folder (:mod:`leafusd.files.confine`), unless
     ``allow_outside``.
 
     Raises

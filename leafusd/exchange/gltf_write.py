@@ -39,8 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..files.atomic import atomic_path, atomic_write_bytes
 from ..scene import card_geometry
-from .jsonio import atomic_path, atomic_write_bytes
 from .layout import ExportLayout
 
 try:

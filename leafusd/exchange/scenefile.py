@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InputError
+from ..files.image import read_rgba
+from ..files.schema import first_error
 from ..scene import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
-from .image import read_rgba
-from .jsonio import first_error
 
 if TYPE_CHECKING:
     import jsonschema

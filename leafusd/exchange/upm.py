@@ -14,7 +14,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError
-from .jsonio import atomic_write_bytes, check_schema
+from ..files.atomic import atomic_write_bytes
+from ..files.schema import check_schema
 
 #: The glTF importer that the package depends on (Unity's own glTFast) and the Unity version it needs.
 GLTFAST = ("com.unity.cloud.gltfast", "6.10.1")

@@ -17,7 +17,7 @@ from typing import ParamSpec, TypeVar
 from pxr import Tf
 
 from ..errors import InputError
-from .jsonio import no_space
+from ..files.atomic import no_space
 
 log = logging.getLogger("leafusd.usd")
 

@@ -14,9 +14,9 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("reading USD needs usd-core: pip install usd-core") from None
 
 from ..errors import InputError
+from ..files import image
+from ..files.confine import outside
 from ..renderscene import BLEND_CUTOFF, Card, RenderScene, SceneBuilder, camera_at, flat_texture
-from . import image
-from .confine import outside
 from .usd_diagnostics import problem, quiet
 
 #: Suffixes of the files a stage composes as layers.

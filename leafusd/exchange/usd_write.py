@@ -45,8 +45,8 @@ try:
 except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
+from ..files.atomic import atomic_path, no_space
 from . import usdtext
-from .jsonio import atomic_path, no_space
 from .layout import ExportLayout
 from .usd_diagnostics import quiet, write_failed
 

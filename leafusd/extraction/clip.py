@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from ..choices import SHADOW_CHROMA
-from ..exchange import video
 from ..features import MEASURED, MIN_SEQUENCE, alpha_features, sequence_record
+from ..files import video
 from . import blur as motion_blur
 from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices
 from .camera import FrameBackground, camera_shifts, frame_gain, is_grey, shift_image

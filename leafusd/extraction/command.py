@@ -15,7 +15,7 @@ import numpy as np
 from .. import __version__
 from ..choices import SHADOW_CHROMA
 from ..errors import InputError, check_choice, check_positive
-from ..exchange import jsonio, video
+from ..files import jsonio, video
 from ..parallel import check_jobs, ordered_map
 from .background import BACKGROUNDS
 from .clip import OUT_OF_VIEW, ClipResult, extract_clip

@@ -12,7 +12,7 @@ import numpy as np
 from PIL import Image
 
 from ..errors import InputError
-from .jsonio import atomic_path, remove_stale
+from .atomic import atomic_path, remove_stale
 
 #: A preview: frames are scaled down to this width and every other one is kept (see :func:`frame_step`).
 GIF_WIDTH = 480

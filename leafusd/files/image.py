@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from .jsonio import atomic_write_bytes
+from .atomic import atomic_write_bytes
 
 
 def _to_rgba(im: np.ndarray | None, where: str) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 from .. import children
 from ..choices import CODECS
 from ..errors import InputError
-from .jsonio import atomic_path, remove_stale
+from .atomic import atomic_path, remove_stale
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
@@ -246,9 +246,9 @@ class VideoWriter:
 
     Use it as a context manager. The file appears at ``path`` only when the block ends without an error: it is
     written to a hidden temporary file beside it (locked while it is written, see
-    :func:`~leafusd.exchange.jsonio.atomic_path`), which is renamed into place. On an error, on Ctrl-C, or when
+    :func:`~leafusd.files.atomic.atomic_path`), which is renamed into place. On an error, on Ctrl-C, or when
     leafusd is killed, the encoder is stopped and no finished or growing file is left (a killed run's temporary
-    file is removed by the next run that writes ``path``, :func:`~leafusd.exchange.jsonio.remove_stale`).
+    file is removed by the next run that writes ``path``, :func:`~leafusd.files.atomic.remove_stale`).
 
     H.264 is encoded by ffmpeg (imageio-ffmpeg's binary) in a child process that dies with this one; its own
     messages are logged to the ``leafusd.ffmpeg`` logger at DEBUG (``--debug`` shows them), and when it fails the

@@ -46,8 +46,8 @@ import cv2
 import numpy as np
 
 from leafusd import __version__, synth
-from leafusd.exchange import jsonio
 from leafusd.features import polygon_features
+from leafusd.files import jsonio
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling below, also when imported by path
 from cycles_scene import (  # noqa: E402

@@ -35,7 +35,8 @@ def digest(path: Path) -> str:
 
 def digests() -> dict[str, str]:
     from leafusd import export
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
 
     out = {}
     with tempfile.TemporaryDirectory() as tmp:

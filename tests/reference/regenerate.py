@@ -29,7 +29,8 @@ SIZE = (320, 180)
 def export_sample(reference: str, out: Path) -> dict:
     """The fixed export that a reference shows: <scene>.usdc, .glb and .gltf in ``out``."""
     from leafusd import export
-    from leafusd.exchange import jsonio, scenefile
+    from leafusd.exchange import scenefile
+    from leafusd.files import jsonio
 
     scene, mode, layer_mode = REFERENCES[reference]
     patterns = jsonio.read(ROOT / "samples" / "patterns" / "maple.json", "leafusd.patterns")
