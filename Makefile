@@ -19,8 +19,10 @@ venv: $(STAMP)
 engines:
 	bash tests/interop/setup_engines.sh
 
+# ruff, and the layer map as import-linter contracts (pyproject.toml, [tool.importlinter])
 lint: $(STAMP)
 	$(PY) -m ruff check leafusd tests bench docs samples
+	$(VENV)/bin/lint-imports
 
 test: $(STAMP) lint engines
 	$(PY) -m pytest -q

@@ -1,96 +1,40 @@
-"""The module map of the README's layout section, kept true: no module imports a layer above its own.
+"""The module map of the README's layout section, kept true.
 
-Imports are read from the source with ``ast``, function-level ones included (most of leafusd's heavy imports
-are deferred), so a lazy import cannot hide a dependency. The format registry's ``"module:name"`` references
-are how the registry loads its formats on use, and are checked apart: each names a module of the formats layer.
+The layers themselves, and pxr held to the USD modules, are import-linter contracts in ``pyproject.toml``, checked
+by ``make lint``. Here: that their reader sees imports inside functions (most of leafusd's heavy imports are
+deferred), the format registry's ``"module:name"`` references, which no import statement shows, and the one
+import that used to run up the layers.
 """
 
 from __future__ import annotations
 
-import ast
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
-import pytest
-
-PACKAGE = Path(__file__).resolve().parents[1] / "leafusd"
-
-#: Lowest first. A module may import its own layer and the layers below it.
-LAYERS = [
-    ("foundation", ["leafusd", "leafusd.errors", "leafusd.resources", "leafusd.choices", "leafusd.memory",
-                    "leafusd.children", "leafusd.jit"]),
-    ("file io", ["leafusd.files.jsonio", "leafusd.files.image", "leafusd.files.video",
-                 "leafusd.exchange.usd_diagnostics",
-                 "leafusd.files.gif", "leafusd.exchange.usdtext", "leafusd.files.confine"]),
-    ("core", ["leafusd.physics", "leafusd.features", "leafusd.sprites", "leafusd.som", "leafusd.evaluate",
-              "leafusd.parallel", "leafusd.renderscene"]),
-    ("pipeline", ["leafusd.synth", "leafusd.synth_objects", "leafusd.extract", "leafusd.extraction",
-                  "leafusd.extraction.background", "leafusd.extraction.camera", "leafusd.extraction.shadow",
-                  "leafusd.extraction.segment", "leafusd.extraction.track", "leafusd.extraction.blur",
-                  "leafusd.extraction.overlay", "leafusd.extraction.clip", "leafusd.extraction.command",
-                  "leafusd.learn", "leafusd.scene"]),
-    ("formats", ["leafusd.exchange", "leafusd.exchange.scenefile", "leafusd.exchange.layout",
-                 "leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate",
-                 "leafusd.exchange.gltf_write", "leafusd.exchange.gltf_read", "leafusd.exchange.gltf_validate",
-                 "leafusd.exchange.upm"]),
-    ("drawing and writing", ["leafusd.compositor", "leafusd.export", "leafusd.plot", "leafusd.viewer"]),
-    ("commands", ["leafusd.render", "leafusd.validate", "leafusd.demo", "leafusd.preview"]),
-    ("cli", ["leafusd.cli"]),
-]
-LAYER = {module: n for n, (_, modules) in enumerate(LAYERS) for module in modules}
-#: Third-party packages that only these modules may import: pxr stays in the USD modules.
-ONLY = {"pxr": ("leafusd.exchange.usd_write", "leafusd.exchange.usd_read", "leafusd.exchange.usd_validate",
-                "leafusd.exchange.usd_diagnostics")}
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+def contract(name: str) -> dict:
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    return next(c for c in config["contracts"] if c["name"] == name)
 
 
-def modules() -> dict[str, Path]:
-    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+def layer_of(module: str) -> int:
+    """The index of ``module``'s layer in the layers contract (top first), by its child of ``leafusd``."""
+    child = module.split(".")[1]
+    layers = contract("the layers")["layers"]
+    return next(i for i, layer in enumerate(layers) if child in [m.strip() for m in layer.split(":")])
 
 
-def imports(name: str, path: Path) -> set[str]:
-    """Every module ``name`` imports, anywhere in its source, as absolute names (``from .x import y`` counts
-    as ``pkg.x.y`` when that is a module, else as ``pkg.x``)."""
-    known = modules()
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join(anchor + ([node.module] if node.module else []))
-            for alias in node.names:
-                full = f"{base}.{alias.name}"
-                found.add(full if full in known else base)
-    return found
+def test_the_contracts_see_imports_inside_functions():
+    """grimp, which import-linter reads the imports with, must count a deferred import, or the contracts could not
+    fail on one."""
+    import grimp
 
-
-def test_every_module_has_a_layer():
-    assert sorted(set(modules()) - set(LAYER)) == []
-
-
-@pytest.mark.parametrize("name", sorted(modules()))
-def test_no_module_imports_a_layer_above_its_own(name):
-    path = modules()[name]
-    above = sorted(m for m in imports(name, path) if m in LAYER and LAYER[m] > LAYER[name])
-    assert above == [], f"{name} ({LAYERS[LAYER[name]][0]}) imports {above}"
-    for root, allowed in ONLY.items():
-        used = sorted(m for m in imports(name, path) if m == root or m.startswith(root + "."))
-        assert not used or name in allowed, f"{name} imports {used}: only {allowed} may"
-
-
-def test_the_format_layer_imports_no_renderer_and_no_command():
-    for name, path in modules().items():
-        if name.startswith("leafusd.exchange"):
-            bad = imports(name, path) & {"leafusd.compositor", "leafusd.render", "leafusd.validate", "leafusd.cli",
-                                         "leafusd.export", "leafusd.demo"}
-            assert not bad, f"{name} imports {sorted(bad)}"
+    graph = grimp.build_graph("leafusd")
+    assert graph.direct_import_exists(importer="leafusd.render", imported="leafusd.files.gif")  # inside write_frames
 
 
 def test_the_registry_names_only_format_modules():
@@ -100,11 +44,32 @@ def test_the_registry_names_only_format_modules():
     assert refs
     for ref in refs:
         module, _, attr = ref.partition(":")
-        assert LAYER.get(module) == LAYER["leafusd.exchange"], ref
+        assert module.startswith("leafusd.exchange.") and layer_of(module) == layer_of("leafusd.exchange"), ref
         assert callable(getattr(__import__(module, fromlist=[attr]), attr)), ref
 
 
-def test_the_layer_test_sees_lazy_imports(tmp_path):
-    """The reader must see an import inside a function, or the test above could not fail."""
-    path = PACKAGE / "render.py"
-    assert "leafusd.files.gif" in imports("leafusd.render", path)  # imported inside write_frames
+def test_file_io_sits_below_the_formats_and_the_core():
+    assert layer_of("leafusd.files.jsonio") > layer_of("leafusd.features") > layer_of("leafusd.exchange")
+
+
+def loaded_by(statement: str) -> list[str]:
+    code = f"import sys\n{statement}\nprint(' '.join(sorted(m for m in sys.modules if m.startswith('leafusd'))))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+def test_the_core_loads_no_format():
+    """features and learn take their rounding from the foundation, not from the formats package and its registry."""
+    for module in ("leafusd.features", "leafusd.learn"):
+        loaded = loaded_by(f"import {module}")
+        assert module in loaded and "leafusd.numeric" in loaded
+        assert [m for m in loaded if m.startswith("leafusd.exchange")] == [], module
+
+
+def test_the_python_api_keeps_jsonio_where_the_readme_documents_it():
+    from leafusd.exchange import jsonio
+    from leafusd.files import jsonio as files_jsonio
+
+    assert jsonio is files_jsonio
+    assert "from leafusd.exchange import jsonio" in (ROOT / "README.md").read_text()
+    assert "leafusd.files.jsonio" not in loaded_by("import leafusd.exchange")  # on use only, as before
