@@ -1,5 +1,14 @@
 """JSON documents of leafusd: parsed strictly, validated against ``schemas/`` on read and on write (:mod:`.schema`),
-written atomically (:mod:`.atomic`)."""
+written atomically (:mod:`.atomic`).
+
+Reading is two-tier, as validation is. :func:`parse` (the standard library's parser with leafusd's checks) is the
+judge: what it refuses, leafusd refuses, with its message. orjson parses four times faster (a 200 MB features file:
+3 s against 13 s), and reads every JSON document as :func:`parse` does except in three ways, which
+:func:`loads` screens for in the bytes and leaves to :func:`parse`: integers past the int64 range (orjson gives
+them as an unsigned integer or a float), nesting deeper than :func:`parse` follows (orjson goes to 1024 levels),
+and whatever orjson refuses (NaN, Infinity, numbers past float64, lone surrogates, invalid JSON: the messages are
+:func:`parse`'s). Duplicate keys read the same in both: the last one wins.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +17,9 @@ import math
 import os
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import orjson
 
 from ..errors import InputError
 from . import schema
@@ -30,20 +42,73 @@ def read(path: str | os.PathLike, fmt: str) -> dict:
     """Read and validate a leafusd JSON file. Errors name the file and the problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a folder, expected a {fmt} JSON file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file (expected {fmt} JSON)") from None
-    if not text.strip():
-        raise InputError(f"{path}: the file is empty")
-
-    doc = parse(text, source=path, what=f"a {fmt} file")
-    del text  # as large as the document's numbers: not kept while they are checked and used
+    try:
+        doc = loads(data, source=path, what=f"a {fmt} file", expected=f"{fmt} JSON")
+    finally:
+        del data  # as large as the document's numbers: not kept while they are checked and used
     schema.validate(doc, fmt, source=str(path))
     return doc
+
+
+#: Deeper than this, :func:`parse` decides: far below where it stops (Python's recursion limit, 1000 frames, less
+#: its caller's) and far above a leafusd document's nesting (5).
+FAST_DEPTH = 100
+#: An integer of fewer digits is inside int64 (2**63 has 19); a run this long may not be, and :func:`parse` decides.
+_LONG_DIGITS = b"1" * 19
+_DIGITS = bytes(ord("1") if ord("0") <= i <= ord("9") else ord(" ") for i in range(256))
+_NOT_STRUCTURE = bytes(set(range(256)) - set(b'"[]{}'))
+_BLOCK = 1 << 24  # bytes screened at once: the screen's copies stay small beside the document
+
+
+def loads(data: bytes, *, source: str | os.PathLike, what: str = "a leafusd file", expected: str = "JSON") -> dict:
+    """JSON bytes (UTF-8) as a dict, exactly as :func:`parse` reads their text (which it is given whenever orjson
+    might read them otherwise, see the module's docstring), refused with :func:`parse`'s errors. ``expected`` names
+    what a file that is not UTF-8 text should have been."""
+    doc = _fast(data)
+    if doc is not None:
+        return doc
+    try:  # as Path.read_text gives it: universal newlines, which the line of an error counts
+        text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
+    except UnicodeDecodeError:
+        raise InputError(f"{source}: not a text file (expected {expected})") from None
+    if not text.strip():
+        raise InputError(f"{source}: the file is empty")
+    return parse(text, source=source, what=what)
+
+
+def _fast(data: bytes) -> dict | None:
+    """orjson's reading of ``data``, or None when :func:`parse` must decide: a long digit run, an escaped quote
+    (which the depth screen cannot place), deep nesting, anything orjson refuses, or JSON that is not an object."""
+    if b'\\"' in data or _long_digit_run(data) or _depth(data) > FAST_DEPTH:
+        return None
+    try:
+        doc = orjson.loads(data)
+    except orjson.JSONDecodeError:
+        return None
+    return doc if type(doc) is dict else None
+
+
+def _long_digit_run(data: bytes) -> bool:
+    """Whether ``data`` holds a run of 19 or more digits anywhere (in a string too: a false alarm costs time only)."""
+    overlap = len(_LONG_DIGITS) - 1
+    return any(_LONG_DIGITS in data[start : start + _BLOCK + overlap].translate(_DIGITS)
+               for start in range(0, len(data), _BLOCK))
+
+
+def _depth(data: bytes) -> int:
+    """How deep the arrays and objects of ``data`` nest, brackets inside strings not counted. Exact for JSON without
+    an escaped quote (``\\"``), where every quote opens or closes a string."""
+    marks = np.frombuffer(data.translate(None, _NOT_STRUCTURE), dtype=np.uint8)
+    quote = marks == ord('"')
+    outside = (np.cumsum(quote) & 1) == 0
+    step = (np.isin(marks, (ord("["), ord("{"))) & outside).astype(np.int64)
+    step -= np.isin(marks, (ord("]"), ord("}"))) & outside
+    return int(np.cumsum(step).max(initial=0))
 
 
 def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file") -> dict:
