@@ -16,6 +16,10 @@ Each command runs as a user runs it, in a fresh process (`bench/timing.py`), wit
 of 70 neurons, 10,000 steps). Printed, medians of --repeats: wall time, peak resident memory, and the seconds
 and share of schema validation. Targets: learn within 60 s and 4 GB; validation at most 10% of each command.
 
+Then the reader alone, in one run, taking turns in fresh processes: `jsonio.read` (orjson, the strict parser
+judging what orjson might read otherwise) against the strict parser alone (the reader before orjson), with the
+ratio of their medians. Target: `jsonio.read` faster.
+
     python bench/big_features.py                   # both layouts, 3 runs each (about 5 minutes)
     python bench/big_features.py --layout short --repeats 1
 """
@@ -29,6 +33,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import timing  # noqa: E402
 
 from leafusd.features import backward_difference  # noqa: E402
-from leafusd.files import schema  # noqa: E402
+from leafusd.files import jsonio, schema  # noqa: E402
 
 SAMPLE = timing.ROOT / "samples" / "features" / "maple_small.json"
 SEED = 20261216
@@ -119,15 +124,46 @@ def report(what: str, runs: list[timing.Run]) -> tuple[float, float, float]:
     return wall, peak, share
 
 
+def read_seconds(reader: str, path: str) -> float:
+    """Seconds to read and validate ``path`` as a features file with ``reader``: ``two-tier`` (jsonio.read) or
+    ``strict`` (the strict parser on the file's text, then the same validation: the reader before orjson)."""
+    t = time.perf_counter()
+    if reader == "two-tier":
+        jsonio.read(path, "leafusd.features")
+    else:
+        doc = jsonio.parse(Path(path).read_text(encoding="utf-8"), source=path)
+        schema.validate(doc, "leafusd.features", source=path)
+    return time.perf_counter() - t
+
+
+def compare_readers(feats: Path, repeats: int) -> bool:
+    """Both readers on ``feats``, taking turns, each in a fresh process; prints their medians and the ratio."""
+    spent: dict[str, list[float]] = {"strict": [], "two-tier": []}
+    for _ in range(repeats):
+        for reader in spent:
+            out = subprocess.run([sys.executable, __file__, "--read", reader, str(feats)], check=True,
+                                 capture_output=True, text=True)
+            spent[reader].append(float(out.stdout))
+    strict, fast = timing.median(spent["strict"]), timing.median(spent["two-tier"])
+    runs = {k: ", ".join(f"{s:.2f}" for s in v) for k, v in spent.items()}
+    print(f"  read and validate features.json: jsonio.read {fast:.2f} s (runs: {runs['two-tier']}), the strict "
+          f"parser alone {strict:.2f} s (runs: {runs['strict']}): {strict / fast:.1f}x faster")
+    return fast < strict
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=2_500_000)
     ap.add_argument("--layout", choices=["short", "long", "both"], default="both")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--build", type=Path, help=argparse.SUPPRESS)  # only build the files in this folder
+    ap.add_argument("--read", nargs=2, help=argparse.SUPPRESS)  # only time one reader (READER FILE)
     args = ap.parse_args(argv)
     if args.build:
         print(json.dumps(build(args.build, args.frames, args.layout)[2:]))
+        return 0
+    if args.read:
+        print(read_seconds(*args.read))
         return 0
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2-core machine)")
     ok = True
@@ -151,7 +187,9 @@ def main(argv: list[str] | None = None) -> int:
             compare_runs = [timing.run(["compare", str(feats), str(truth), "--json"]) for _ in range(args.repeats)]
             _, _, cshare = report("compare", compare_runs)
             ok &= cshare <= 0.10
-    print(f"targets (learn within 60 s and 4 GB; validation at most 10% of each command): "
+            ok &= compare_readers(feats, args.repeats)
+    print(f"targets (learn within 60 s and 4 GB; validation at most 10% of each command; jsonio.read faster than "
+          f"the strict parser): "
           f"{'met' if ok else 'NOT met'}")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     return 0
