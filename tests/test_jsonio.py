@@ -152,3 +152,28 @@ def test_read_gives_the_strict_parsers_document():
     doc = jsonio.read(path, "leafusd.features")
     assert same_bits(doc, strict(path.read_bytes()))
     assert all(math.isfinite(v) for s in doc["sequences"] for v in s["cx"])
+
+
+def depth_by_hand(data: bytes) -> int:
+    deepest = level = 0
+    inside = False
+    for c in data.decode():
+        if c == '"':
+            inside = not inside
+        elif not inside and c in "[{":
+            level += 1
+            deepest = max(deepest, level)
+        elif not inside and c in "]}":
+            level -= 1
+    return deepest
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(alphabet='[]{}"a1', max_size=80), st.integers(1, 9))
+def test_the_screens_see_across_their_blocks(text, block):
+    data = text.encode()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(jsonio, "_MARKS_BLOCK", block)
+        patch.setattr(jsonio, "_BLOCK", block)
+        assert jsonio._depth(data) == depth_by_hand(data)
+        assert jsonio._long_digit_run(data) == ("1" * 19 in text)

@@ -61,8 +61,12 @@ FAST_DEPTH = 100
 #: An integer of fewer digits is inside int64 (2**63 has 19); a run this long may not be, and :func:`parse` decides.
 _LONG_DIGITS = b"1" * 19
 _DIGITS = bytes(ord("1") if ord("0") <= i <= ord("9") else ord(" ") for i in range(256))
-_NOT_STRUCTURE = bytes(set(range(256)) - set(b'"[]{}'))
 _BLOCK = 1 << 24  # bytes screened at once: the screen's copies stay small beside the document
+_NOT_STRUCTURE = bytes(set(range(256)) - set(b'"[]{}'))
+_STEP = np.zeros(256, dtype=np.int8)  # what each bracket does to the depth
+_STEP[[ord("["), ord("{")]] = 1
+_STEP[[ord("]"), ord("}")]] = -1
+_MARKS_BLOCK = 1 << 22  # brackets and quotes counted at once (18 bytes of arrays each)
 
 
 def loads(data: bytes, *, source: str | os.PathLike, what: str = "a leafusd file", expected: str = "JSON") -> dict:
@@ -102,13 +106,17 @@ def _long_digit_run(data: bytes) -> bool:
 
 def _depth(data: bytes) -> int:
     """How deep the arrays and objects of ``data`` nest, brackets inside strings not counted. Exact for JSON without
-    an escaped quote (``\\"``), where every quote opens or closes a string."""
-    marks = np.frombuffer(data.translate(None, _NOT_STRUCTURE), dtype=np.uint8)
-    quote = marks == ord('"')
-    outside = (np.cumsum(quote) & 1) == 0
-    step = (np.isin(marks, (ord("["), ord("{"))) & outside).astype(np.int64)
-    step -= np.isin(marks, (ord("]"), ord("}"))) & outside
-    return int(np.cumsum(step).max(initial=0))
+    an escaped quote (``\\"``), where every quote opens or closes a string. The brackets and quotes are taken in
+    blocks, so that a file of nothing else costs no more than a few copies of a block."""
+    marks = data.translate(None, _NOT_STRUCTURE)
+    deepest = level = quotes = 0
+    for start in range(0, len(marks), _MARKS_BLOCK):
+        block = np.frombuffer(marks, dtype=np.uint8, count=min(_MARKS_BLOCK, len(marks) - start), offset=start)
+        quote = block == ord('"')
+        step = np.where((np.cumsum(quote) + quotes) & 1, 0, _STEP[block])  # 0 inside a string
+        depth = np.cumsum(step, dtype=np.int64) + level
+        deepest, level, quotes = max(deepest, int(depth.max())), int(depth[-1]), quotes + int(quote.sum())
+    return deepest
 
 
 def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file") -> dict:
