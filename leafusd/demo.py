@@ -35,8 +35,9 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
          progress: ProgressFactory | None = None) -> dict:
     """Run the pipeline into ``out_dir``; return a summary (files, counts, validation, seconds per stage)."""
     from . import exchange, export, learn, render, synth, validate
-    from .exchange import jsonio, scenefile
+    from .exchange import scenefile
     from .extract import extract
+    from .files import jsonio
 
     # the seed too: synth and learn refuse a negative one, but only after the folder is made
     for name, value, least in (("clips", clips, 1), ("networks", networks, 1), ("seed", seed, 0)):

@@ -41,9 +41,9 @@ import numpy as np
 
 from . import __version__, som
 from .errors import InputError
-from .exchange.jsonio import rounded
 from .features import FEATURES, PATTERN_FEATURES, recentre_theta
 from .memory import Need, refuse_over_limit
+from .numeric import rounded
 from .parallel import check_jobs, cpus
 from .records import check_sequences
 from .records import pattern_array as pattern_array  # learn.pattern_array, as before

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .exchange import jsonio
 from .features import PATTERN_FEATURES, recentre_theta
+from .files import atomic, jsonio
 from .records import check_patterns
 from .scene.model import Tracks
 
@@ -172,7 +172,7 @@ def _save(fig, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     try:
-        with jsonio.atomic_path(out) as tmp:
+        with atomic.atomic_path(out) as tmp:
             fig.savefig(tmp)
     finally:
         plt.close(fig)

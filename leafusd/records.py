@@ -12,8 +12,8 @@ from collections import Counter
 import numpy as np
 
 from .errors import InputError
-from .exchange.jsonio import rounded
 from .features import FEATURES, PATTERN_FEATURES, backward_difference, recentre_theta, unwrap_theta
+from .numeric import rounded
 
 #: Frames per sequence below which a run of tracked frames is not kept (dx needs two).
 MIN_SEQUENCE = 2

@@ -49,8 +49,9 @@ from hypothesis import strategies as st
 import leafusd
 from leafusd import evaluate, learn, render, scene
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio, scenefile
+from leafusd.exchange import scenefile
 from leafusd.export import load_input
+from leafusd.files import jsonio
 from leafusd.records import check_sequences
 from leafusd.resources import resource_dir
 

@@ -15,7 +15,8 @@ import pytest
 
 from leafusd import export, render, scene, synth
 from leafusd.errors import InputError
-from leafusd.exchange import image, jsonio, scenefile
+from leafusd.exchange import scenefile
+from leafusd.files import image, jsonio
 from leafusd.records import check_patterns
 from leafusd.renderscene import MAX_FRAMES
 

@@ -10,8 +10,8 @@ import pytest
 
 from leafusd import physics, synth
 from leafusd.errors import InputError
-from leafusd.exchange import jsonio
 from leafusd.features import polygon_moments
+from leafusd.files import jsonio
 from leafusd.synth import appearance as objects
 
 from .conftest import run_cli

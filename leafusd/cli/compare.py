@@ -21,7 +21,7 @@ def add_options(p: Parser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..evaluate import summary
-    from ..exchange import jsonio
+    from ..files import jsonio
     from ..records import check_sequences
 
     got = check_sequences(jsonio.read(args.features, "leafusd.features"), args.features)

@@ -42,9 +42,9 @@ def add_options(p: Parser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..exchange import jsonio
     from ..extract import extract, read_mask
     from ..extraction.command import report_line
+    from ..files import jsonio
 
     mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:

@@ -31,7 +31,7 @@ def add_options(p: Parser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..exchange import jsonio
+    from ..files import jsonio
     from ..learn import learn
 
     features = jsonio.read(args.features, "leafusd.features")

@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from ..choices import SHADOW_CHROMA
-from ..exchange import video
 from ..features import MEASURED, alpha_features
+from ..files import video
 from ..records import MIN_SEQUENCE, sequence_record
 from . import blur as motion_blur
 from .background import BACKGROUNDS, GREY_CONVERSION, sample_indices

@@ -7,8 +7,8 @@ import numpy as np
 
 from .. import __version__
 from ..errors import check_choice
-from ..exchange import video
 from ..features import MEASURED, polygon_features
+from ..files import video
 from ..records import sequence_record
 from .camera import Camera, frame_camera, plate_homographies, project
 from .design import design_clip
