@@ -59,17 +59,19 @@ def loaded_by(statement: str) -> list[str]:
 
 
 def test_the_core_loads_no_format():
-    """features and learn take their rounding from the foundation, not from the formats package and its registry."""
-    for module in ("leafusd.features", "leafusd.learn"):
+    """The core and learn take their rounding from the foundation, not from the formats package and its registry."""
+    assert loaded_by("import leafusd.features") == ["leafusd", "leafusd.features"]
+    for module in ("leafusd.records", "leafusd.learn"):
         loaded = loaded_by(f"import {module}")
         assert module in loaded and "leafusd.numeric" in loaded
         assert [m for m in loaded if m.startswith("leafusd.exchange")] == [], module
 
 
-def test_the_python_api_keeps_jsonio_where_the_readme_documents_it():
+def test_the_python_api_keeps_jsonio_where_it_was_documented():
+    from leafusd.exchange import jsonio as exchange_jsonio
     from leafusd.files import jsonio
-    from leafusd.files import jsonio as files_jsonio
 
-    assert jsonio is files_jsonio
-    assert "from leafusd.exchange import jsonio" in (ROOT / "README.md").read_text()
+    assert exchange_jsonio is jsonio
+    api = (ROOT / "docs" / "python-api.md").read_text()
+    assert "from leafusd.files import jsonio" in api and "from leafusd.exchange import jsonio" in api
     assert "leafusd.files.jsonio" not in loaded_by("import leafusd.exchange")  # on use only, as before

@@ -108,7 +108,7 @@ _REGISTRY: dict[str, Format] = {}
 
 
 def __getattr__(name: str) -> Any:
-    """``from leafusd.exchange import jsonio``, as the README's Python API spells it, gives
+    """``from leafusd.exchange import jsonio``, as the Python API was documented before, gives
     :mod:`leafusd.files.jsonio` (its home since file I/O left the formats package); loaded on use, as before."""
     if name == "jsonio":
         from ..files import jsonio
