@@ -235,10 +235,10 @@ def _estimate_exposure(view: _View, seg: Segmenter, backgrounds: list[FrameBackg
         m = 8 + int(np.ceil(np.hypot(*velocity[j])))  # room for a smear as long as a frame's whole motion
         x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, seg.w), min(y + h + m, seg.h)
         img = view.frames[k][y0:y1, x0:x1].astype(np.float32)
-        d = seg._grey(cv2.absdiff(img, backgrounds[k][y0:y1, x0:x1].astype(np.float32))) - seg.d0
+        d = seg.excess(img, backgrounds[k][y0:y1, x0:x1].astype(np.float32))
         inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.drawContours(inside, [r.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
-        shadow = None if r.shadow is None else seg._crop(r, (x0, y0, x1, y1))
+        shadow = None if r.shadow is None else r.shadow_over((x0, y0, x1, y1))
         obj = motion_blur.object_difference(d, inside, sigma=seg.sigma, shadow=shadow)
         widths[j] = motion_blur.frame_width(obj, velocity=tuple(velocity[j]), sigma=seg.sigma)
     e, n = motion_blur.clip_exposure(widths, np.hypot(velocity[:, 0], velocity[:, 1]))

@@ -41,6 +41,19 @@ class Region:
     shadow_box: tuple[int, int, int, int] = (0, 0, 0, 0)  # x0, y0, x1, y1
     shadow_like: bool = False  # all of it passed the shadow's ratio test, and nothing else told (grey footage)
 
+    def shadow_over(self, box: tuple[int, int, int, int]) -> np.ndarray:
+        """The region's shadow, (y1 - y0, x1 - x0) bool over ``box`` = (x0, y0, x1, y1) (False outside the box it
+        was found in, and all False when it has none)."""
+        x0, y0, x1, y1 = box
+        out = np.zeros((y1 - y0, x1 - x0), bool)
+        if self.shadow is None:
+            return out
+        sx0, sy0, sx1, sy1 = self.shadow_box
+        ax0, ay0, ax1, ay1 = max(x0, sx0), max(y0, sy0), min(x1, sx1), min(y1, sy1)
+        if ax1 > ax0 and ay1 > ay0:
+            out[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0] = self.shadow[ay0 - sy0:ay1 - sy0, ax0 - sx0:ax1 - sx0]
+        return out
+
 
 class Segmenter:
     """Per-frame segmentation against a background.
@@ -80,7 +93,7 @@ class Segmenter:
 
     def noise(self, frame: np.ndarray, background: np.ndarray) -> tuple[float, float]:
         """Floor and sigma of ``frame``'s difference from ``background`` (:func:`noise_floor`)."""
-        signed = self._grey(frame.astype(np.float32) - background.astype(np.float32))
+        signed = self.grey_of(frame.astype(np.float32) - background.astype(np.float32))
         return noise_floor(self.difference(frame, background), signed, self.valid)
 
     def _texture(self, image: np.ndarray, background: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -92,11 +105,16 @@ class Segmenter:
                              texture=self._texture(image, background) if texture is None else texture,
                              weights=self._weights)
 
-    def _grey(self, image: np.ndarray) -> np.ndarray:
-        """Grey of a float image, its channels summed in R, G, B order whatever their layout, so that both
-        layouts give the same bits."""
+    def grey_of(self, image: np.ndarray) -> np.ndarray:
+        """Grey of a float image ((..., 3) float32 -> (...) float32), its channels summed in R, G, B order
+        whatever their layout, so that both layouts give the same bits."""
         r, b = (0, 2) if self._gray == cv2.COLOR_RGB2GRAY else (2, 0)
         return 0.299 * image[..., r] + 0.587 * image[..., 1] + 0.114 * image[..., b]
+
+    def excess(self, image: np.ndarray, background: np.ndarray) -> np.ndarray:
+        """``gray(|image - background|)`` less the noise floor ``d0``, of float crops ((h, w, 3) float32 each):
+        (h, w) float32, the object's contrast at each pixel (below 0 in the noise)."""
+        return self.grey_of(cv2.absdiff(image, background)) - self.d0
 
     def difference(self, frame: np.ndarray, background: np.ndarray) -> np.ndarray:
         """``gray(|frame - background|)``, (h, w) uint8: linear in the object's coverage of each pixel."""
@@ -128,11 +146,11 @@ class Segmenter:
             inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
             cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
             moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
-            changed = (inside > 0) & (self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
+            changed = (inside > 0) & (self.grey_of(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
             texture = self._texture(img, bg)
             shadow = self._shadow(img, bg, changed, texture) & moving
             judged = moving & texture[0] & ~texture[1]
-            ratio = self._grey(img) / (self._grey(bg) + 0.5)
+            ratio = self.grey_of(img) / (self.grey_of(bg) + 0.5)
             shadow = unjudged_pieces(shadow, judged, ratio)
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
@@ -207,13 +225,13 @@ class Segmenter:
         img = frame[y0:y1, x0:x1].astype(np.float32)
         bg = background[y0:y1, x0:x1].astype(np.float32)
         shadow = None
-        own = None if region.shadow is None else self._crop(region, (x0, y0, x1, y1))
+        own = None if region.shadow is None else region.shadow_over((x0, y0, x1, y1))
         if own is not None and own.any():
             # every shadowed pixel around the object, its soft rim too, not only the region's own
-            changed = self._grey(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
+            changed = self.grey_of(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma
             shadow = self._shadow(img, bg, changed) & (filled == 0) | own
             bg = bg * _shadow_gain(img, bg, shadow, wall=(band == 0))
-        d = self._grey(cv2.absdiff(img, bg)) - self.d0
+        d = self.excess(img, bg)
         if shadow is not None:
             # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
             # the object: only the outline of what still differs is
@@ -251,17 +269,6 @@ class Segmenter:
         if self._invalid is not None:
             alpha[self._invalid[y0:y1, x0:x1]] = 0.0
         return alpha, (x0, y0)
-
-    @staticmethod
-    def _crop(region: Region, box: tuple[int, int, int, int]) -> np.ndarray:
-        """The region's shadow mask over ``box`` (False outside the box it was found in)."""
-        x0, y0, x1, y1 = box
-        sx0, sy0, sx1, sy1 = region.shadow_box
-        out = np.zeros((y1 - y0, x1 - x0), bool)
-        ax0, ay0, ax1, ay1 = max(x0, sx0), max(y0, sy0), min(x1, sx1), min(y1, sy1)
-        if ax1 > ax0 and ay1 > ay0:
-            out[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0] = region.shadow[ay0 - sy0:ay1 - sy0, ax0 - sx0:ax1 - sx0]
-        return out
 
 
 def _pixel_area(contour: np.ndarray) -> float:
