@@ -204,6 +204,10 @@ class Segmenter:
             touches = bool(np.any(self._invalid[y0:y1, x0:x1] & near))
         if shadow is not None:
             shadow = shadow & (filled == 0)
+            if np.count_nonzero(shadow) < self.min_area:
+                # what is left outside the object is as small as noise (the rims of its own dark stripes): no
+                # shadow, so that coverage does not measure the object against a wall darkened to their level
+                shadow = None
         return Region(contour, _pixel_area(contour), centre, contrast, touches, shadow, box)
 
     def coverage(self, frame: np.ndarray, background: np.ndarray, region: Region, *, smear: float = 0.0
