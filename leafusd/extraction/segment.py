@@ -89,7 +89,7 @@ class Segmenter:
         self._weights = LUMA if order == "rgb" else LUMA[::-1]
         self.d0, self.sigma = self.noise(sample_frame, background)
         self.threshold = self.d0 + NOISE_SIGMAS * self.sigma + 3.0
-        self._grow = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+        self._square3 = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 
     def noise(self, frame: np.ndarray, background: np.ndarray) -> tuple[float, float]:
         """Floor and sigma of ``frame``'s difference from ``background`` (:func:`noise_floor`)."""
@@ -131,7 +131,7 @@ class Segmenter:
         all cast shadow and so are not among those returned: a frame where they are all that moves shows the
         object's shadow without the object."""
         binary = cv2.threshold(self.difference(frame, background), self.threshold, 255, cv2.THRESH_BINARY)[1]
-        grown = cv2.dilate(binary, self._grow)  # joins fragments a pixel or two apart
+        grown = cv2.dilate(binary, self._square3)  # joins fragments a pixel or two apart
         # External contours are the regions with their holes filled; on a sparse mask they are ~30x cheaper to
         # find than labelled connected components.
         contours = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
@@ -156,7 +156,7 @@ class Segmenter:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
             # what is left of the region without its shadow, less the shadow's thin rims
-            rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
+            rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._square3)
             confirmed = shadow & texture[1]  # what a cue says is the wall under a shadow
             if rest.any() and self.grey:
                 # a piece as sharp against the wall as the object is the object; one softer is a shadow (in grey,
@@ -165,8 +165,8 @@ class Segmenter:
                 confirmed |= soft
                 if sharp.any():
                     shadow &= ~sharp
-                    rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._grow)
-            rest = cv2.dilate(rest, self._grow)
+                    rest = cv2.morphologyEx((moving & ~shadow).astype(np.uint8), cv2.MORPH_OPEN, self._square3)
+            rest = cv2.dilate(rest, self._square3)
             pieces = cv2.findContours(rest, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             parts = [p for p in pieces if _pixel_area(p) >= self.min_area]
             # in grey, shadow-like pixels that no cue judged and that outnumber the rest: the ratio alone says no
@@ -200,7 +200,7 @@ class Segmenter:
         x, y, w, h = cv2.boundingRect(contour)
         touches = x <= 0 or y <= 0 or x + w >= self.w or y + h >= self.h
         if not touches and self._invalid is not None:
-            near = cv2.dilate(filled, self._grow) > 0
+            near = cv2.dilate(filled, self._square3) > 0
             touches = bool(np.any(self._invalid[y0:y1, x0:x1] & near))
         if shadow is not None:
             shadow = shadow & (filled == 0)
@@ -225,7 +225,7 @@ class Segmenter:
         x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, self.w), min(y + h + m, self.h)
         filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.drawContours(filled, [region.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
-        band = cv2.dilate(filled, self._grow, iterations=2)
+        band = cv2.dilate(filled, self._square3, iterations=2)
         img = frame[y0:y1, x0:x1].astype(np.float32)
         bg = background[y0:y1, x0:x1].astype(np.float32)
         shadow = None
@@ -240,7 +240,7 @@ class Segmenter:
             # against the shadowed wall, the region's shadowed pixels that the ratio test missed are no longer
             # the object: only the outline of what still differs is
             still = ((d > self.threshold - self.d0) & (filled > 0)).astype(np.uint8)
-            parts = cv2.findContours(cv2.dilate(still, self._grow), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
+            parts = cv2.findContours(cv2.dilate(still, self._square3), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
             filled = np.zeros_like(filled)
             if parts:
                 cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
@@ -263,8 +263,8 @@ class Segmenter:
             support = joined[labels].astype(np.uint8)
         else:
             support = faint
-        band = cv2.dilate(support, self._grow, iterations=2)
-        core = cv2.erode(filled, self._grow, iterations=3)
+        band = cv2.dilate(support, self._square3, iterations=2)
+        core = cv2.erode(filled, self._square3, iterations=3)
         alpha = coverage.astype(np.float64)
         alpha[core > 0] = 1.0
         alpha[band == 0] = 0.0
