@@ -4,10 +4,10 @@ lock on the output folder; a failure or a kill leaves the target as it was, and 
 from __future__ import annotations
 
 import hashlib
+import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -72,45 +72,93 @@ def test_force_never_writes_through_a_symlink_out_of_the_folder(tmp_path):
     assert (out / "textures").is_dir() and not (out / "textures").is_symlink()
 
 
+#: ``leafusd export ARGS`` in a process that stops before the first ``os.replace`` onto a path that PATTERN (a
+#: regular expression) finds: it prints "paused DESTINATION" and waits for a line on stdin (or to be killed). Every
+#: file an export writes reaches its place by an ``os.replace``: first into the hidden staging folder, whole, then
+#: from there into the target.
+PAUSED_EXPORT = """
+import os, re, sys
+from leafusd import cli
+where, replace = re.compile(sys.argv[1]), os.replace
+def pause_then_replace(src, dst, *args, **kwargs):
+    global where
+    if where is not None and where.search(os.fspath(dst)):
+        where = None
+        print("paused", os.fspath(dst), flush=True)
+        sys.stdin.readline()
+    return replace(src, dst, *args, **kwargs)
+os.replace = pause_then_replace
+cli.run(sys.argv[2:])
+"""
+#: Where a paused export stops: a regular expression on the destination of its renames.
+STAGED = rf"/{re.escape(export.STAGING_PREFIX)}[^/]+/"
+PAUSES = {
+    "the first texture": STAGED + r"textures/[^/.][^/]*$",  # the lock is held, the staging folder holds nothing yet
+    "the .usdc": STAGED + r"[^/.][^/]*\.usdc$",  # the textures and the .usda are written, the other formats not
+    "the first rename into place": None,  # everything is written into the staging folder; nothing is in place
+}
+
+
 def command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "leafusd.cli", "export", str(PATTERNS), "-o", str(out), "--scene", str(SCENE),
-            "--leaves", "400", "--duration", "10", "--quiet", *extra]
+    """A small export of the street scene (6 leaves, 0.5 s): all six files and textures/, in a few seconds."""
+    return ["export", str(PATTERNS), "-o", str(out), "--scene", str(SCENE), "--leaves", "6", "--duration", "0.5",
+            "--quiet", *extra]
 
 
-def start(out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen(command(out, *extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def start_paused(out: Path, pause: str, *extra: str) -> subprocess.Popen:
+    """The export of :func:`command` in its own process, stopped before the rename that PAUSES[pause] names."""
+    where = PAUSES[pause] or re.escape(str(out)) + r"/[^/.][^/]*$"
+    run = subprocess.Popen([sys.executable, "-c", PAUSED_EXPORT, where, *command(out, *extra)], stdin=subprocess.PIPE,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = run.stdout.readline()
+    if not line.startswith("paused "):
+        run.kill()
+        _, err = run.communicate()
+        pytest.fail(f"the export did not reach {pause} (exit {run.returncode}): {line}{err}")
+    return run
+
+
+def visible(out: Path) -> dict[str, str]:
+    """What a user sees in ``out``: the digest of every file outside hidden names."""
+    return {k: v for k, v in digest(out).items() if not any(part.startswith(".") for part in Path(k).parts)}
 
 
 def test_a_second_export_into_the_same_folder_refuses_while_the_first_runs(tmp_path):
     out = tmp_path / "out"
-    first = start(out)
+    first = start_paused(out, "the first texture")  # it holds the lock
     try:
-        deadline = time.monotonic() + 30
-        while not any(p.name.startswith(".leafusd-export-") for p in out.glob(".*")):  # the first holds the lock
-            assert first.poll() is None and time.monotonic() < deadline, first.stderr.read() if first.stderr else ""
-            time.sleep(0.05)
         r = run_cli("export", str(PATTERNS), "-o", str(out), "--leaves", "20", "--duration", "0.5", "--force")
         assert r.returncode == 2 and "another leafusd export is writing into this folder" in r.stderr
     finally:
+        first.stdin.write("go on\n")
+        first.stdin.flush()
         assert first.wait(timeout=300) == 0, first.stderr.read()
     assert sorted(p.name for p in out.iterdir()) == EXPECTED  # one set, the first's
 
 
-@pytest.mark.parametrize("after", [0.5, 2.0, 4.0])
-def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, after):
+@pytest.mark.parametrize(("pause", "old"), [("the first texture", False), ("the .usdc", True),
+                                            ("the first rename into place", False),
+                                            ("the first rename into place", True)])
+def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, pause, old):
+    """Killed while it writes: the target holds nothing (``old``: the previous export, byte for byte), and the next
+    export cleans up what the killed one left."""
     out = tmp_path / "out"
-    run = start(out)
-    time.sleep(after)
+    if old:
+        r = run_cli(*command(out))
+        assert r.returncode == 0, r.stderr
+    before = visible(out) if old else {}
+    run = start_paused(out, pause, "--force", "--seed", "7")  # another seed: another set, had any of it landed
     run.send_signal(signal.SIGKILL)
-    run.wait()
-    visible = sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) if out.exists() else []
-    assert visible in ([], EXPECTED)  # nothing, or (if it finished first) the whole set
-    r = subprocess.run(command(out, "--force"), capture_output=True, text=True)
+    run.communicate()
+    assert run.returncode == -signal.SIGKILL
+    assert list(out.glob(f"{export.STAGING_PREFIX}*")), "no staging folder: the kill did not land while it wrote"
+    assert visible(out) == before  # nothing, or the previous export as it was
+    r = run_cli(*command(out, "--force"))
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == EXPECTED  # exactly an export: no hidden file is left
     assert not [p for p in out.rglob(".*")]
     v = run_cli("validate", str(out))
-    assert "FAIL" not in v.stdout, v.stdout
+    assert v.returncode == 0 and "FAIL" not in v.stdout, v.stdout
 
 
 @pytest.fixture
