@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import io
 import json
+import logging
+import os
 import subprocess
 import sys
+import tempfile
+import traceback
 from pathlib import Path
 
 import pytest
@@ -47,9 +52,58 @@ def small_export(tmp_path_factory) -> Path:
     return out
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    """Run the installed CLI as a user would (a separate process, so exit codes are real)."""
-    return subprocess.run([sys.executable, "-m", "leafusd.cli", *args], capture_output=True, text=True)
+def run_cli(*args: str, process: bool = False) -> subprocess.CompletedProcess:
+    """Run ``leafusd ARGS`` and return its exit code, stdout and stderr.
+
+    By default in this process, through :func:`leafusd.cli.main` (what the entry point runs): a fresh interpreter
+    costs 1-3 s of imports a call. Its file descriptors 1 and 2 are redirected too, so what a library or a child
+    process (ffmpeg, node) prints there is in the result, as from a process. ``process=True`` runs the real entry
+    point in its own interpreter, for tests about the process itself: the exit code that reaches the shell,
+    tracebacks, signals, what gets imported.
+    """
+    if process:
+        return subprocess.run([sys.executable, "-m", "leafusd.cli", *args], capture_output=True, text=True)
+    from leafusd import cli
+
+    log = logging.getLogger("leafusd")  # main() gives it a handler on the sys.stderr of the moment
+    log_state = (log.handlers[:], log.level, log.propagate)
+    environ = dict(os.environ)  # main() sets the libraries' log levels there
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        streams, fds = (sys.stdout, sys.stderr), (os.dup(1), os.dup(2))
+        os.dup2(out.fileno(), 1)
+        os.dup2(err.fileno(), 2)
+        # unbuffered text on the same files: Python's and the libraries' writes stay in order
+        sys.stdout, sys.stderr = (io.TextIOWrapper(io.FileIO(os.dup(fd), "w"), encoding="utf-8", write_through=True)
+                                  for fd in (1, 2))
+        try:
+            try:
+                code = cli.main(list(args))
+            except SystemExit as e:  # argparse: usage errors, --help, --version
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+                if isinstance(e.code, str):
+                    print(e.code, file=sys.stderr)
+            except Exception:  # --debug lets a bug through: the interpreter would print it and exit 1
+                traceback.print_exc()
+                code = 1
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                stream.close()
+            sys.stdout, sys.stderr = streams
+            for fd, saved in zip((1, 2), fds, strict=True):
+                os.dup2(saved, fd)
+                os.close(saved)
+            log.handlers[:] = log_state[0]
+            log.setLevel(log_state[1])
+            log.propagate = log_state[2]
+            os.environ.clear()
+            os.environ.update(environ)
+        texts = []
+        for f in (out, err):
+            f.seek(0)
+            texts.append(f.read().decode("utf-8", errors="replace"))
+    return subprocess.CompletedProcess(["leafusd", *args], code, *texts)
 
 
 @pytest.fixture(scope="session")

@@ -46,8 +46,8 @@ def test_no_command_prints_help_and_exits_2():
 
 
 def test_debug_shows_the_traceback_and_plain_errors_do_not(tmp_path):
-    plain = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
-    debug = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), "--debug")
+    plain = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), process=True)
+    debug = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), "--debug", process=True)
     assert plain.returncode == debug.returncode == 2
     assert "Traceback" not in plain.stderr and "Traceback" in debug.stderr
 
@@ -106,9 +106,9 @@ def test_an_internal_error_has_its_own_exit_code_and_asks_for_a_report(monkeypat
 
 def test_debug_works_before_and_after_the_command(tmp_path):
     for args in (["--debug", "extract"], ["extract", "--debug"]):
-        r = run_cli(*args, str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
+        r = run_cli(*args, str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), process=True)
         assert r.returncode == 2 and "Traceback" in r.stderr, args
-    r = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"))
+    r = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), process=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 

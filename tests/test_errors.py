@@ -258,11 +258,12 @@ def test_opencv_complaints_are_kept_for_debug(tmp_path):
     for k in range(12):
         cv2.imwrite(str(frames / f"f_{k:04d}.png"), np.full((64, 64, 3), 200, np.uint8))
     (frames / "f_0005.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
-    r = run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25")
+    # a process: OpenCV reads its log level when it is loaded, and prints on file descriptor 2
+    r = run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25", process=True)
     refused(r, f"{frames}: f_0005.png: not a readable image")
     assert "grfmt_png" not in r.stderr and "[ERROR" not in r.stderr and "[ WARN" not in r.stderr, r.stderr
     assert "grfmt_png" in run_cli("extract", str(frames), "-o", str(tmp_path / "f.json"), "--fps", "25",
-                                  "--debug").stderr
+                                  "--debug", process=True).stderr
 
 
 @pytest.mark.parametrize(("options", "message"), [

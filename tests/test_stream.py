@@ -468,10 +468,11 @@ def test_opencvs_ffmpeg_is_quiet_about_a_broken_clip_unless_debug(footage, tmp_p
     monkeypatch.delenv("OPENCV_FFMPEG_LOGLEVEL", raising=False)
     clip = footage / "clip_000.mp4"
     (tmp_path / "cut.mp4").write_bytes(clip.read_bytes()[: clip.stat().st_size // 2])  # no index ("moov atom")
-    r = run_cli("extract", str(tmp_path / "cut.mp4"), "-o", str(tmp_path / "f.json"))
+    # a process: OpenCV reads its FFmpeg's log level when it is loaded
+    r = run_cli("extract", str(tmp_path / "cut.mp4"), "-o", str(tmp_path / "f.json"), process=True)
     assert r.returncode == 2 and "cut.mp4: not a readable video" in r.stderr
     assert "moov atom" not in r.stderr and "@ 0x" not in r.stderr, r.stderr
-    r = run_cli("--debug", "extract", str(tmp_path / "cut.mp4"), "-o", str(tmp_path / "f.json"))
+    r = run_cli("--debug", "extract", str(tmp_path / "cut.mp4"), "-o", str(tmp_path / "f.json"), process=True)
     assert "moov atom not found" in r.stderr, r.stderr
 
 
