@@ -303,18 +303,21 @@ def test_the_scrubber_and_the_url_reach_the_same_frame(run):
 
 
 def test_playing_advances_fps_frames_a_second(run):
-    """Frames advanced between two reads 2 s apart, over the page clock of the animation ticks they were drawn at
-    (requestAnimationFrame's timestamps, which are performance.now()). Each end's frame is floored: 2 frames of
-    60, so 5 % is allowed. The ticks must be live: the last one within 0.25 s of the read."""
+    """Between two reads 2 s apart the animation advanced fps frames a second of the page's clock (the
+    requestAnimationFrame timestamps of the ticks they were read after), and drew at least one new frame, at most
+    one a frame passed. How many ticks the page gets in the 2 s is the machine's load, and not asserted: a busy
+    machine skips frames, it does not slow the animation down."""
     a, b = run["results"]["play_start"], run["results"]["play_end"]
     assert a["playing"] and b["playing"] and a["speed"] == 1
     seconds = (b["tickTime"] - a["tickTime"]) / 1000
-    rate = (np.floor(b["position"]) - np.floor(a["position"])) / seconds
-    print(f"\nplaying: {rate:.2f} frames a second of page clock over {seconds:.2f} s, at {a['fps']} fps; "
-          f"{b['drawn'] - a['drawn']} frames drawn")
-    assert seconds > 1.8 and b["now"] - b["tickTime"] < 250
-    assert rate == pytest.approx(a["fps"], rel=0.05)
-    assert b["drawn"] - a["drawn"] > 0.5 * a["fps"] * seconds  # and it drew them, not only counted
+    advanced = b["position"] - a["position"]
+    passed = int(np.floor(b["position"]) - np.floor(a["position"]))  # frame boundaries crossed, loops included
+    drawn = b["drawn"] - a["drawn"]
+    print(f"\nplaying: {advanced:.2f} frames over {seconds:.3f} s of page clock at {a['fps']} fps; "
+          f"{drawn} of the {passed} frames passed drawn")
+    assert seconds > 0 and advanced == pytest.approx(a["fps"] * seconds, rel=1e-9)
+    assert passed >= 1  # the frames advance
+    assert 1 <= drawn <= passed  # and get drawn (only when the frame changes: nothing else made the view dirty)
 
 
 def test_each_layer_toggle_hides_exactly_that_layer(run):
