@@ -67,6 +67,7 @@ def run_cli(*args: str, process: bool = False) -> subprocess.CompletedProcess:
 
     log = logging.getLogger("leafusd")  # main() gives it a handler on the sys.stderr of the moment
     log_state = (log.handlers[:], log.level, log.propagate)
+    log.handlers.clear()  # as in a fresh process: not a handler on the stream of an earlier main()
     environ = dict(os.environ)  # main() sets the libraries' log levels there
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         sys.stdout.flush()
