@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: venv engines test lint docs demo bench clean
+.PHONY: venv engines test test-fast lint docs demo bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -30,6 +30,10 @@ docs: $(STAMP)
 
 test: $(STAMP) lint engines docs
 	$(PY) -m pytest -q
+
+# The tests that are neither slow nor interop (pytest markers): under 3 minutes on 2 busy cores, and no engines.
+test-fast: $(STAMP) lint
+	$(PY) -m pytest -q -m "not slow and not interop"
 
 # The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores. The glTF
 # validator it runs at the end comes from npm.

@@ -45,6 +45,7 @@ def test_no_command_prints_help_and_exits_2():
     assert r.returncode == 2 and "COMMAND" in r.stdout
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback_and_plain_errors_do_not(tmp_path):
     plain = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), process=True)
     debug = run_cli("extract", str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), "--debug", process=True)
@@ -52,6 +53,7 @@ def test_debug_shows_the_traceback_and_plain_errors_do_not(tmp_path):
     assert "Traceback" not in plain.stderr and "Traceback" in debug.stderr
 
 
+@pytest.mark.slow
 def test_compare_reports_errors(footage, extracted):
     r = run_cli("compare", str(extracted), str(footage / "truth.json"), "--json")
     assert r.returncode == 0
@@ -82,6 +84,7 @@ def test_every_schema_is_a_valid_json_schema():
         jsonschema.Draft202012Validator.check_schema(schema.load_schema(name))
 
 
+@pytest.mark.slow
 def test_synth_reports_what_it_wrote(tmp_path):
     r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--seed", "3")
     assert r.returncode == 0 and "wrote 1 clips" in r.stdout
@@ -104,6 +107,7 @@ def test_an_internal_error_has_its_own_exit_code_and_asks_for_a_report(monkeypat
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_debug_works_before_and_after_the_command(tmp_path):
     for args in (["--debug", "extract"], ["extract", "--debug"]):
         r = run_cli(*args, str(tmp_path / "missing.avi"), "-o", str(tmp_path / "f.json"), process=True)
@@ -143,6 +147,7 @@ def test_as_option_rewrites_only_the_parameter_it_is_told(tmp_path):
     assert cli.as_option(patterns, plot) == "patterns/x.toml: names no patterns file; pass --patterns"
 
 
+@pytest.mark.slow
 def test_synth_takes_o_like_every_command_and_prints_json(tmp_path):
     r = run_cli("synth", "-o", str(tmp_path / "a"), "--clips", "1", "--seed", "3", "--json")
     assert r.returncode == 0, r.stderr

@@ -136,6 +136,7 @@ def test_a_layer_inside_that_names_a_file_outside_is_found(folder):
     assert len(found) == 1 and "inner.usda: /etc/passwd (it is an absolute path)" in found[0]
 
 
+@pytest.mark.slow
 def test_validate_names_every_outside_reference(folder, tmp_path):
     with_uri(folder, "buffers", "../secret.bin").rename(folder / "outside.gltf")
     stage = (folder / "leaffall.usda").read_text().replace("@textures/maple_front.png@",
@@ -152,6 +153,7 @@ def test_validate_names_every_outside_reference(folder, tmp_path):
     assert r.returncode == 1 and "FAIL  self-contained  outside.gltf" in r.stdout
 
 
+@pytest.mark.slow
 def test_an_export_is_self_contained(export_dir):
     for asset in ("leaffall.usda", "leaffall.gltf"):
         assert [f for f in validate.validate(export_dir) if f.check == "self-contained" and f.asset == asset][0] \
@@ -172,6 +174,7 @@ def test_input_listings_skip_hidden_and_temporary_files(tmp_path):
     assert video.list_inputs([good]) == [good / "clip_000.mp4"]
 
 
+@pytest.mark.slow
 def test_synth_refuses_a_folder_with_footage_unless_forced(tmp_path):
     out = tmp_path / "f"
     assert run_cli("synth", "-o", str(out), "--clips", "2", "--size", "160x140", "--quiet").returncode == 0
@@ -184,6 +187,7 @@ def test_synth_refuses_a_folder_with_footage_unless_forced(tmp_path):
 
 
 @pytest.mark.parametrize("entry", ["../secret.png", "/etc/passwd", "%2e%2e/secret.png"])
+@pytest.mark.slow
 def test_a_reference_manifest_is_confined_to_its_folder(export_dir, tmp_path, entry):
     ref = tmp_path / "ref"
     r = run_cli("render", str(export_dir / "leaffall.usda"), "--reference-out", str(ref), "--size", "64x36")

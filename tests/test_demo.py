@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from leafusd.files import jsonio
 
 from .conftest import run_cli
+
+pytestmark = pytest.mark.slow  # the whole pipeline
 
 
 def test_demo_runs_the_whole_pipeline(tmp_path):

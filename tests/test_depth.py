@@ -76,6 +76,7 @@ def measures(path: Path, tracks) -> dict[int, dict[str, float]]:
 
 
 @pytest.mark.parametrize("suffix", ["usdc", "glb"])
+@pytest.mark.slow
 def test_layers_in_world_and_screen_space(exported, suffix):
     mode, out, tracks = exported
     m = measures(out / f"autumn_street.{suffix}", tracks)
@@ -89,6 +90,7 @@ def test_layers_in_world_and_screen_space(exported, suffix):
         assert far[key] / near[key] == pytest.approx(c_far, rel=TOLERANCE), (mode, key, far[key] / near[key])
 
 
+@pytest.mark.slow
 def test_the_camera_and_planes_of_each_mode(exported):
     mode, out, tracks = exported
     for suffix in ("usdc", "glb"):

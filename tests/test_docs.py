@@ -101,12 +101,14 @@ def undocumented_options(parser: argparse.ArgumentParser, page: Path) -> list[st
     return missing
 
 
+@pytest.mark.slow
 def test_the_cli_reference_lists_every_option_of_every_command(site):
     parser = build_parser()
     assert len(_subcommands(parser)) >= 10
     assert undocumented_options(parser, site / "cli.html") == []
 
 
+@pytest.mark.slow
 def test_an_option_missing_from_the_reference_is_caught(site):
     parser = build_parser()
     _subcommands(parser)["render"].add_argument("--not-in-the-docs", help="an option the built site never saw")
@@ -136,6 +138,7 @@ def undocumented_keys(schema: dict, page: Path) -> list[str]:
             not in text and f"<span class=\"pre\">{html.escape(k)}</span>" not in text]
 
 
+@pytest.mark.slow
 def test_the_scenes_page_lists_every_key_of_the_schema(site):
     schema = json.loads((ROOT / "schemas" / "scene.schema.json").read_text())
     keys = schema_keys(schema)
@@ -145,6 +148,7 @@ def test_the_scenes_page_lists_every_key_of_the_schema(site):
     assert undocumented_keys(schema, site / "scenes.html") == []
 
 
+@pytest.mark.slow
 def test_a_key_missing_from_the_scenes_page_is_caught(site):
     schema = json.loads((ROOT / "schemas" / "scene.schema.json").read_text())
     schema["properties"]["wind"]["properties"]["swirl"] = {"type": "number"}
@@ -180,6 +184,7 @@ def scene_block(text: str) -> str:
 
 @pytest.mark.parametrize(("page", "leaves", "frames"), [("README.md", 150, 180), ("docs/scenes.md", 150, 180),
                                                      ("docs/tutorial.md", 300, 240)])
+@pytest.mark.slow
 def test_the_example_scene_exports(page, leaves, frames, tmp_path):
     """The page's scene, saved beside the samples (and the tutorial's patterns.json) as the page says, is one that
     export accepts as it is."""

@@ -147,6 +147,7 @@ def test_write_errors_name_the_users_path_not_a_temporary_one(tmp_path, target):
     assert ".p." not in r.stderr  # the temporary name is not what the user sees
 
 
+@pytest.mark.slow
 def test_a_missing_input_does_not_lose_the_batch(footage, tmp_path):
     clip = sorted(footage.glob("clip_*"))[0]
     out = tmp_path / "f.json"
@@ -179,6 +180,7 @@ def test_patterns_that_cannot_make_a_fall_name_their_file(tmp_path, change, mess
 
 @pytest.mark.parametrize(("option", "value"), [("--fps", "-5"), ("--fps", "0"), ("--fps", "nan"), ("--fps", "inf"),
                                                ("--pixel-size", "-1"), ("--pixel-size", "nan")])
+@pytest.mark.slow
 def test_extract_options_are_refused_before_any_work(footage, tmp_path, option, value):
     clip = sorted(footage.glob("clip_*"))[0]
     out, overlay = tmp_path / "f.json", tmp_path / "overlay"
@@ -249,6 +251,7 @@ def test_a_corrupt_crate_is_named_with_usds_reason_only(tmp_path, damage):
     assert "pxrInternal" not in r.stderr and "Error in" not in r.stderr and ".cpp" not in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_opencv_complaints_are_kept_for_debug(tmp_path):
     import cv2
     import numpy as np

@@ -19,6 +19,8 @@ from leafusd.files import jsonio
 
 from .conftest import run_cli
 
+pytestmark = pytest.mark.slow  # exports, and killed processes
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "samples" / "scenes" / "autumn_street.toml"
 PATTERNS = ROOT / "samples" / "patterns" / "maple.json"

@@ -52,6 +52,7 @@ def write(path, frames):
 
 
 # ------------------------------------------------------------------------------------------- accuracy
+@pytest.mark.slow
 def test_accuracy_on_synthesized_footage_meets_the_targets(footage, extracted):
     table = evaluate.summary(jsonio.read(extracted, "leafusd.features"),
                              jsonio.read(footage / "truth.json", "leafusd.features"))
@@ -63,6 +64,7 @@ def test_accuracy_on_synthesized_footage_meets_the_targets(footage, extracted):
     assert table["tracked"]["fraction"] >= 0.99
 
 
+@pytest.mark.slow
 def test_output_is_consistent(extracted, footage):
     doc = jsonio.read(extracted, "leafusd.features")
     assert doc["fps"] == 125.0
@@ -77,12 +79,14 @@ def test_output_is_consistent(extracted, footage):
         assert s["dx"][0] == s["dx"][1] and s["dy"][0] == s["dy"][1]
 
 
+@pytest.mark.slow
 def test_same_input_same_bytes_and_threads_do_not_change_it(footage, extracted, tmp_path):
     out = tmp_path / "again.json"
     assert run_cli("extract", str(footage), "-o", str(out), "--jobs", "2", "--quiet").returncode == 0
     assert out.read_bytes() == extracted.read_bytes()
 
 
+@pytest.mark.slow
 def test_frame_folder_gives_the_same_features_as_the_video(footage, tmp_path):
     clip = video.read_clip(footage / "clip_001.mp4")
     folder = tmp_path / "clip_001"
@@ -116,6 +120,7 @@ def test_frame_folder_with_a_missing_frame_is_refused(tmp_path):
     assert "frames [5] are missing" in doc["rejected"][0]["reason"]
 
 
+@pytest.mark.slow
 def test_static_marks_are_ignored(tmp_path):
     doc = extract.extract([write(tmp_path / "marks.avi", make_frames(50, falling, marks=True))])
     assert len(doc["sequences"]) == 1 and doc["clips"][0]["gaps"] == []
@@ -130,6 +135,7 @@ CENTROID_BOUND = {"median": 0.3, "cnt": 0.3, "mog2": 18.0, "gsoc": 18.0}
 
 
 @pytest.mark.parametrize("background", sorted(extract.BACKGROUNDS))
+@pytest.mark.slow
 def test_every_background_model_measures_the_object(tmp_path, background):
     doc = extract.extract([write(tmp_path / "b.avi", make_frames(50, falling))], background=background)
     outlines = np.stack([falling(k)[0] for k in range(50)])
@@ -152,6 +158,7 @@ def test_median_background_is_the_exact_median(t):
 
 
 # ------------------------------------------------------------------------------------------- splits
+@pytest.mark.slow
 def test_object_leaving_the_frame_splits_at_the_border(tmp_path):
     frames = make_frames(80, lambda k: falling(k, speed=3.0))  # reaches the bottom edge around frame 55
     doc = extract.extract([write(tmp_path / "exit.avi", frames)])
@@ -164,6 +171,7 @@ def test_object_leaving_the_frame_splits_at_the_border(tmp_path):
     assert clip["gaps"][-1]["end"] == 79
 
 
+@pytest.mark.slow
 def test_hidden_object_splits_the_clip_without_inventing_values(tmp_path):
     frames = make_frames(60, lambda k: [] if 25 <= k < 30 else falling(k))
     doc = extract.extract([write(tmp_path / "gap.avi", frames)])
@@ -178,6 +186,7 @@ def _turning(k, n=60):
     return [ellipse(120 + 15 * np.sin(k / 6), 30 + 2.5 * k, 18, 5 + 9 * (k / (n - 1)) ** 2, 20 + 2 * k)]
 
 
+@pytest.mark.slow
 def test_an_object_whose_area_grows_as_it_turns_is_not_merged(tmp_path):
     doc = extract.extract([write(tmp_path / "turn.avi", make_frames(60, _turning))])
     (clip,) = doc["clips"]
@@ -186,6 +195,7 @@ def test_an_object_whose_area_grows_as_it_turns_is_not_merged(tmp_path):
     np.testing.assert_allclose(doc["sequences"][0]["l2"], [w["l2"] for w in want], atol=0.7)
 
 
+@pytest.mark.slow
 def test_an_object_that_joins_a_turning_card_is_merged(tmp_path):
     def shapes(k):
         s = _turning(k)
@@ -214,6 +224,7 @@ def test_not_a_video(tmp_path):
     assert not (tmp_path / "f.json").exists()
 
 
+@pytest.mark.slow
 def test_truncated_video(tmp_path):
     good = write(tmp_path / "full.avi", make_frames(60, falling))
     cut = tmp_path / "cut.avi"
@@ -237,6 +248,7 @@ def test_clip_with_no_moving_object(tmp_path):
     assert doc["rejected"][0]["reason"].startswith("no moving object found in 40 of 40 frames")
 
 
+@pytest.mark.slow
 def test_clip_with_two_objects_all_along_is_ambiguous(tmp_path):
     # nothing tells two leaves apart that fall side by side in every frame: no track to follow
     frames = make_frames(50, lambda k: falling(k, x0=60.0) + falling(k, x0=180.0))
@@ -244,6 +256,7 @@ def test_clip_with_two_objects_all_along_is_ambiguous(tmp_path):
     assert doc["rejected"][0]["reason"].startswith("more than one moving object fits the track in 50 of 50 frames")
 
 
+@pytest.mark.slow
 def test_batch_with_one_bad_clip_keeps_the_good_ones(tmp_path, footage):
     folder = tmp_path / "batch"
     folder.mkdir()

@@ -85,6 +85,7 @@ def fast_footage(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_estimate_on_clips_of_known_exposure(fast_footage):
     # bench/extract_blur.py measures the estimate 0.1-0.3 above the true exposure at 0.2-0.5 (the noise
     # widens the edges: see test_width_along_the_motion_is_the_smear) and within 0.25 at 0.9, over 60 and 125 fps,
@@ -96,6 +97,7 @@ def test_estimate_on_clips_of_known_exposure(fast_footage):
         assert abs(clip["exposure"]["value"] - e) < 0.3, (e, clip["exposure"])
 
 
+@pytest.mark.slow
 def test_given_exposure_overrides_the_estimate(fast_footage):
     folder, _ = fast_footage[0.9]
     path = next(folder.glob("clip_*"))
@@ -107,6 +109,7 @@ def test_given_exposure_overrides_the_estimate(fast_footage):
     assert given.sequences[0]["l1"] != estimated.sequences[0]["l1"]
 
 
+@pytest.mark.slow
 def test_report_in_the_document_and_json(fast_footage, tmp_path):
     folder, _ = fast_footage[0.3]
     out = tmp_path / "f.json"

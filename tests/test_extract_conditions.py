@@ -31,6 +31,7 @@ def _accuracy(tmp_path, *, fps=125.0, conditions="clean", **overrides):
     {"fps": 60.0, "exposure": 0.3},
     {"conditions": "real"},
 ], ids=["shadow-colour", "shadow-grey", "flicker", "shake", "motion-blur-60fps", "real"])
+@pytest.mark.slow
 def test_real_conditions_meet_the_targets(tmp_path, options):
     table, doc = _accuracy(tmp_path, **options)
     assert not doc["rejected"]
@@ -63,6 +64,7 @@ def test_registration_finds_subpixel_shifts_despite_gain_and_the_object():
         np.testing.assert_allclose(got, true, atol=0.05)
 
 
+@pytest.mark.slow
 def test_a_tripod_clip_is_not_registered(footage):
     clip = video.read_clip(footage / "clip_000.mp4")
     bg = extract.median_background(clip.frames)
@@ -70,6 +72,7 @@ def test_a_tripod_clip_is_not_registered(footage):
     assert shifts is None and same is bg
 
 
+@pytest.mark.slow
 def test_shaken_clip_is_registered_to_the_median_camera_position(tmp_path):
     truth = synth.synthesize(tmp_path, clips=1, seed=TEST_SEED, conditions=synth.make_conditions(shake=1.5))
     capture = __import__("json").loads((tmp_path / "capture.json").read_text())
@@ -91,6 +94,7 @@ def test_frame_gain_is_the_walls_not_the_objects():
     np.testing.assert_allclose(gain, [1.08, 1.05, 0.97], atol=0.004)
 
 
+@pytest.mark.slow
 def test_flicker_counts_as_no_motion(tmp_path):
     # 10% frame-to-frame flicker: without the gain, every frame would be one large moving region
     rng = np.random.default_rng(5)
@@ -121,6 +125,7 @@ def test_shadow_pixels_keep_the_walls_hue_and_the_object_does_not():
     assert shadow[12:48, 7:33].all()
 
 
+@pytest.mark.slow
 def test_a_cast_shadow_touching_the_leaf_is_not_measured(tmp_path):
     rng = np.random.default_rng(7)
 
@@ -142,6 +147,7 @@ def test_a_cast_shadow_touching_the_leaf_is_not_measured(tmp_path):
         assert np.median(err) <= tol / 2 and err.max() <= tol * 2, key
 
 
+@pytest.mark.slow
 def test_a_second_object_crossing_costs_only_the_frames_where_they_meet(tmp_path):
     def shapes(k):  # a second leaf comes in from the right, crosses the first and leaves on the left
         return [falling(k)[0], ellipse(290 - 7.0 * k, 30 + 2.5 * k + 10, 14, 7, -30)]
@@ -156,6 +162,7 @@ def test_a_second_object_crossing_costs_only_the_frames_where_they_meet(tmp_path
         np.testing.assert_allclose(seq["cx"], want, atol=0.3)
 
 
+@pytest.mark.slow
 def test_a_hand_that_releases_the_leaf_is_not_tracked(tmp_path):
     truth = synth.synthesize(tmp_path, clips=2, seed=TEST_SEED, conditions=synth.make_conditions(intruder=True))
     doc = extract.extract([tmp_path])
@@ -171,6 +178,7 @@ def _distracted(n=50):
     return frames
 
 
+@pytest.mark.slow
 def test_roi_leaves_out_what_moves_outside_it(tmp_path):
     path = write(tmp_path / "door.avi", _distracted())
     clean = extract.extract([write(tmp_path / "clean.avi", make_frames(50, falling))])["sequences"][0]
@@ -181,6 +189,7 @@ def test_roi_leaves_out_what_moves_outside_it(tmp_path):
         np.testing.assert_allclose(seq[k], clean[k], atol=0.05)
 
 
+@pytest.mark.slow
 def test_mask_leaves_out_what_moves_outside_it(tmp_path):
     path = write(tmp_path / "door.avi", _distracted())
     mask = np.full((H, W), 255, np.uint8)
@@ -193,6 +202,7 @@ def test_mask_leaves_out_what_moves_outside_it(tmp_path):
         np.testing.assert_allclose(seq[k], clean[k], atol=0.05)
 
 
+@pytest.mark.slow
 def test_an_object_touching_the_mask_is_left_out(tmp_path):
     mask = np.full((H, W), 255, np.uint8)
     mask[120:, :] = 0  # the floor: the leaf reaches it around frame 30
@@ -220,6 +230,7 @@ def test_bad_roi_and_mask_are_clear(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------- the overlay
+@pytest.mark.slow
 def test_overlay_draws_the_outline_where_the_features_say(tmp_path):
     path = write(tmp_path / "leaf.avi", make_frames(40, falling))
     r = run_cli("extract", str(path), "-o", str(tmp_path / "f.json"), "--overlay", str(tmp_path / "ov"),
@@ -300,6 +311,7 @@ def test_masks_from_paint_programs(tmp_path):
     (extract.SHADOW_CHROMA, [0.6, 0.6, 0.6], 0.3),  # lamp and room of one colour
     (0.3, [0.58, 0.62, 0.7], 0.3),  # the sky fills a shadow with bluer light: --shadow-chroma 0.3
 ])
+@pytest.mark.slow
 def test_shadow_chroma_tolerance(tmp_path, chroma, ratio, tol):
     rng = np.random.default_rng(8)
     wall = np.array([150.0, 140.0, 120.0])

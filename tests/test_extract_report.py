@@ -58,6 +58,7 @@ def _frames_touching(shapes, n):
 
 
 @pytest.mark.parametrize("shapes, first_out", [(_leaving, False), (_entering, True)], ids=["leaving", "entering"])
+@pytest.mark.slow
 def test_an_object_out_of_the_picture_is_out_of_view(tmp_path, shapes, first_out):
     n = 80 if shapes is _leaving else 70
     doc = extract.extract([write(tmp_path / "view.avi", make_frames(n, shapes))])
@@ -75,6 +76,7 @@ def test_an_object_out_of_the_picture_is_out_of_view(tmp_path, shapes, first_out
     assert rep["tracked"] == n - rep["dropped"]["border"] - rep["dropped"]["outside"]
 
 
+@pytest.mark.slow
 def test_an_object_hidden_mid_clip_is_missing(tmp_path):
     doc = extract.extract([write(tmp_path / "gap.avi", make_frames(60, lambda k: [] if 25 <= k < 30 else falling(k)))])
     rep = _check_counts(doc, doc["clips"][0])
@@ -82,6 +84,7 @@ def test_an_object_hidden_mid_clip_is_missing(tmp_path):
     assert rep["in_view"] == 60 and rep["tracked"] == 55
 
 
+@pytest.mark.slow
 def test_two_objects_side_by_side_are_ambiguous(tmp_path):
     def shapes(k):  # for six frames the object is two alike, one either side of where it was going
         y = 30 + 2.5 * k
@@ -95,6 +98,7 @@ def test_two_objects_side_by_side_are_ambiguous(tmp_path):
     assert entry["gaps"] == [{"start": 20, "end": 25, "reason": "ambiguous"}]
 
 
+@pytest.mark.slow
 def test_two_objects_merging_are_merged(tmp_path):
     def shapes(k):
         s = falling(k)
@@ -108,6 +112,7 @@ def test_two_objects_merging_are_merged(tmp_path):
     assert {"start": 30, "end": 35, "reason": "merged"} in doc["clips"][0]["gaps"]
 
 
+@pytest.mark.slow
 def test_a_region_that_does_not_continue_the_track_is_lost(tmp_path):
     def shapes(k):  # the object hides while something small moves in the far corner, out of the track's reach
         s = [] if 25 <= k < 30 else falling(k, x0=185.0)
@@ -117,6 +122,7 @@ def test_a_region_that_does_not_continue_the_track_is_lost(tmp_path):
     _only(_check_counts(doc, doc["clips"][0]), lost=5)
 
 
+@pytest.mark.slow
 def test_a_single_tracked_frame_between_gaps_is_short(tmp_path):
     frames = make_frames(50, lambda k: [] if (20 <= k < 25 or 26 <= k < 31) else falling(k))
     doc = extract.extract([write(tmp_path / "short.avi", frames)])
@@ -126,6 +132,7 @@ def test_a_single_tracked_frame_between_gaps_is_short(tmp_path):
     assert all(25 not in s["frames"] for s in doc["sequences"])
 
 
+@pytest.mark.slow
 def test_a_region_that_is_all_shadow_is_shadow_only(tmp_path, monkeypatch):
     # When all of a tracked region is its own cast shadow, the coverage left is zero (Segmenter.coverage takes
     # the shadow out). Which footage does that depends on the shadow test's thresholds (a uniform darkening of
@@ -163,6 +170,7 @@ def test_clip_report_refuses_a_reason_it_does_not_define():
 
 
 # ------------------------------------------------------------------------------------------- rejected clips
+@pytest.mark.slow
 def test_rejected_clips_carry_their_report(tmp_path):
     still = write(tmp_path / "still.avi", make_frames(40, lambda k: []))
     two = write(tmp_path / "two.avi", make_frames(50, lambda k: falling(k, x0=60.0) + falling(k, x0=180.0)))
@@ -189,6 +197,7 @@ def test_report_line_lists_the_frames_in_view_dropped_by_reason():
     assert report_line("a.mp4", clean) == "a.mp4: 5 of 5 frames in view, 5 tracked"
 
 
+@pytest.mark.slow
 def test_cli_prints_a_line_per_clip_and_json_carries_the_reports(tmp_path):
     gap = write(tmp_path / "gap.avi", make_frames(60, lambda k: [] if 25 <= k < 30 else falling(k)))
     still = write(tmp_path / "still.avi", make_frames(40, lambda k: []))
@@ -330,6 +339,7 @@ def _leaving_with_its_shadow(k, rng):
     return np.clip(img + rng.normal(0, 1.2, img.shape) + 0.5, 0, 255).astype(np.uint8)
 
 
+@pytest.mark.slow
 def test_a_shadow_in_view_without_its_object_is_shadow_only(tmp_path):
     n, rng = 85, np.random.default_rng(5)
     doc = extract.extract([write(tmp_path / "shade.avi", np.stack([_leaving_with_its_shadow(k, rng)

@@ -457,6 +457,7 @@ def use_features(doc: dict) -> None:
 
 @fuzz(150)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_features_reader_loads_or_refuses_a_mutated_file(tree, data):
     seed = json.loads((tree / "features" / "maple_small.json").read_text())
     m = Mutator(data)
@@ -470,6 +471,7 @@ def test_the_features_reader_loads_or_refuses_a_mutated_file(tree, data):
 
 @fuzz(150)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_patterns_reader_loads_or_refuses_a_mutated_file(tree, tiny_scene, data):
     seed = json.loads((tree / "patterns" / "maple.json").read_text())
     seed["patterns"] = seed["patterns"][:6]  # still a valid file, read in a third of the time
@@ -522,6 +524,7 @@ def scene_files(path: Path) -> list[str]:
 
 @fuzz(250)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_scene_reader_loads_or_refuses_a_mutated_file(tree, data):
     name = data.draw(st.sampled_from(["autumn_street", "cherry_blossom"]), "scene")
     seed = tomllib.loads((tree / "scenes" / f"{name}.toml").read_text())
@@ -590,6 +593,7 @@ def read_gltf(path: Path):
 @pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
 @fuzz(250)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_gltf_reader_loads_or_refuses_a_mutated_gltf(tree, data):
     folder = tree / "export"
     seed = json.loads((folder / "autumn_street.gltf").read_text())
@@ -617,6 +621,7 @@ def glb(json_chunk: bytes, bin_chunk: bytes) -> bytes:
 @pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
 @fuzz(150)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_gltf_reader_loads_or_refuses_a_glb_with_a_mutated_json_chunk(tree, data):
     folder = tree / "export"
     json_chunk, bin_chunk = glb_parts((folder / "autumn_street.glb").read_bytes())
@@ -629,6 +634,7 @@ def test_the_gltf_reader_loads_or_refuses_a_glb_with_a_mutated_json_chunk(tree, 
 @pytest.mark.filterwarnings("ignore::UserWarning:pygltflib")  # its own words on a damaged file
 @fuzz(200)
 @given(data=st.data())
+@pytest.mark.slow
 def test_the_gltf_reader_loads_or_refuses_a_glb_with_damaged_bytes(tree, data):
     folder = tree / "export"
     blob = bytearray((folder / "autumn_street.glb").read_bytes())
@@ -697,6 +703,7 @@ def test_a_symlink_out_of_the_folder_is_refused_and_not_followed(tree):
         assert isinstance(err, InputError) and f"{uri!r} is refused: it resolves outside" in str(err)
 
 
+@pytest.mark.slow
 def test_the_memory_bound_and_the_hang_guard_can_fail(tree):
     import numpy as np
 

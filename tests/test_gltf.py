@@ -79,6 +79,7 @@ def faces_camera(tracks, world: np.ndarray) -> bool:
 
 # ---------------------------------------------------------------------------------------------- the validator
 @pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.interop
 def test_khronos_validator_finds_no_error_and_no_warning(scenes, scene):
     folder, _ = scenes[scene]
     reports = validate([folder / f"{scene}.glb", folder / f"{scene}.gltf"])
@@ -90,6 +91,7 @@ def test_khronos_validator_finds_no_error_and_no_warning(scenes, scene):
         assert "KHR_materials_unlit" in report["info"]["extensionsUsed"]
 
 
+@pytest.mark.interop
 def test_validator_does_catch_a_broken_asset(scenes, tmp_path):
     """The wrapper reports what the validator finds: a min/max that lies about the data is an error."""
     folder, _ = scenes["autumn_street"]
@@ -104,6 +106,7 @@ def test_validator_does_catch_a_broken_asset(scenes, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- the asset itself
+@pytest.mark.slow
 def test_layout_names_metadata_and_materials(scenes):
     folder, tracks = scenes["autumn_street"]
     doc, blob = read_glb(folder / "autumn_street.glb")
@@ -146,6 +149,7 @@ def test_layout_names_metadata_and_materials(scenes):
         assert data == (folder / "textures" / f"{image['name']}.png").read_bytes()
 
 
+@pytest.mark.slow
 def test_accessors_bounds_alignment_and_unit_quaternions(scenes):
     folder, _ = scenes["cherry_blossom"]
     doc, blob = read_glb(folder / "cherry_blossom.glb")
@@ -172,6 +176,7 @@ def test_accessors_bounds_alignment_and_unit_quaternions(scenes):
             assert (np.einsum("ij,ij->i", q[1:], q[:-1]) >= 0).all()  # each in the hemisphere of the last
 
 
+@pytest.mark.slow
 def test_gltf_names_its_bin_and_textures_by_relative_uri(scenes, tmp_path):
     folder, _ = scenes["autumn_street"]
     doc = json.loads((folder / "autumn_street.gltf").read_text())
@@ -183,6 +188,7 @@ def test_gltf_names_its_bin_and_textures_by_relative_uri(scenes, tmp_path):
     assert validate([moved / "autumn_street.gltf"])[0]["issues"]["numErrors"] == 0
 
 
+@pytest.mark.slow
 def test_same_scene_and_seed_give_identical_bytes(tmp_path):
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "cherry_blossom.toml", leaves=5, duration=0.5)
@@ -192,6 +198,7 @@ def test_same_scene_and_seed_give_identical_bytes(tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_trimesh_reads_the_scene_graph(scenes):
     trimesh = pytest.importorskip("trimesh")
     folder, tracks = scenes["autumn_street"]
@@ -222,6 +229,7 @@ def check_loader(tracks, nodes: dict, times: list[float]) -> int:
 
 @pytest.mark.parametrize("scene", SCENES)
 @pytest.mark.parametrize("suffix", ["glb", "gltf"])
+@pytest.mark.interop
 def test_tinygltf_agrees_with_the_model(scenes, tinygltf, scene, suffix):
     folder, tracks = scenes[scene]
     times = [f / tracks.fps for f in FRAMES]
@@ -231,6 +239,7 @@ def test_tinygltf_agrees_with_the_model(scenes, tinygltf, scene, suffix):
 
 
 @pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.interop
 def test_threejs_agrees_with_the_model(scenes, scene):
     folder, tracks = scenes[scene]
     times = [f / tracks.fps for f in FRAMES]
@@ -254,6 +263,7 @@ def test_threejs_agrees_with_the_model(scenes, scene):
 
 
 @pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.interop
 def test_usd_and_gltf_are_one_scene(scenes, tinygltf, scene):
     """Every leaf at every frame: the .usdc read with pxr equals the .glb read with tinygltf."""
     folder, tracks = scenes[scene]
@@ -265,6 +275,7 @@ def test_usd_and_gltf_are_one_scene(scenes, tinygltf, scene):
 
 
 # ---------------------------------------------------------------------------------------------- bad input
+@pytest.mark.slow
 def test_zero_leaves_is_refused(tmp_path):
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=2, duration=0.2)
@@ -276,6 +287,7 @@ def test_zero_leaves_is_refused(tmp_path):
                                       textures=(("a.png", "b.png"),), background=None))
 
 
+@pytest.mark.slow
 def test_a_missing_texture_names_the_file_and_leaves_nothing(tmp_path):
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     cfg = scenefile.load_scene(SAMPLES / "scenes" / "autumn_street.toml", leaves=2, duration=0.2)
@@ -287,6 +299,7 @@ def test_a_missing_texture_names_the_file_and_leaves_nothing(tmp_path):
     assert list(tmp_path.glob("x*")) == [] and list(tmp_path.glob(".x*")) == []
 
 
+@pytest.mark.slow
 def test_a_wrong_suffix_is_refused(tmp_path, scenes):
     _, tracks = scenes["autumn_street"]
     with pytest.raises(InputError, match="must end in .glb or .gltf"):
@@ -294,6 +307,7 @@ def test_a_wrong_suffix_is_refused(tmp_path, scenes):
                                                                textures=(), background=None))
 
 
+@pytest.mark.slow
 def test_cli_exports_gltf_and_refuses_an_unknown_format(tmp_path):
     small = ("--scene", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "--leaves", "4", "--duration", "0.5")
     r = run_cli("export", str(PATTERNS), "-o", str(tmp_path), *small, "--format", "glb,gltf")
@@ -331,6 +345,7 @@ def test_an_animation_past_godot_3s_node_limit_is_warned_of():
     assert "2049 leaf nodes" in warning and "at most 1024" in warning and "--split 3" in warning
 
 
+@pytest.mark.slow
 def test_the_cli_prints_the_warning_and_takes_split(tmp_path):
     small = ("--scene", str(SAMPLES / "scenes" / "cherry_blossom.toml"), "--leaves", "1030", "--duration", "0.1")
     r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / "a"), *small, "--format", "glb")

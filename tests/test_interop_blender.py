@@ -18,6 +18,8 @@ from leafusd import export
 from leafusd.exchange import scenefile
 from leafusd.files import jsonio
 
+pytestmark = pytest.mark.interop  # Blender, as a Python module in .venv-blender
+
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
 FRAMES = [0.0, 7.5, 20.0, 33.25, 41.0]

@@ -20,6 +20,8 @@ from leafusd.files import jsonio
 
 from . import engines
 
+pytestmark = pytest.mark.interop  # Godot, assimp, Babylon.js and gltf-transform
+
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
 PATTERNS = SAMPLES / "patterns" / "maple.json"

@@ -37,6 +37,7 @@ def test_first_call_pauses_the_collector_until_the_kernel_is_loaded():
         assert gc.isenabled()
 
 
+@pytest.mark.slow
 def test_another_modules_cached_ufunc_still_loads_after_leafusds_kernels(tmp_path):
     """Only leafusd's own kernels load without numba's compiler set up: a user's cached @vectorize, loaded after
     them, gets numba's full refresh (its ufunc wrapper needs the compiler's registries)."""

@@ -30,6 +30,7 @@ def features_file(samples, tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_patterns_validate_and_keep_what_later_stages_need(samples):
     doc = learn.learn(samples, networks=12, neurons=40, steps=3000, subset=3, sigma=(2.0, 8.0), seed=1)
     schema.validate(doc, "leafusd.patterns")
@@ -50,6 +51,7 @@ def test_patterns_validate_and_keep_what_later_stages_need(samples):
     assert np.percentile(all_l1, 90) <= rest[0] <= all_l1.max()
 
 
+@pytest.mark.slow
 def test_more_patterns_than_samples_and_all_different(samples):
     doc = learn.learn(samples, networks=30, neurons=30, steps=2000, seed=2)
     arrays = [learn.pattern_array(p) for p in doc["patterns"]]
@@ -59,6 +61,7 @@ def test_more_patterns_than_samples_and_all_different(samples):
 
 
 @pytest.mark.parametrize("sigma", ["3:15", "0.5"])  # 0.5: every step at the floor
+@pytest.mark.slow
 def test_same_seed_same_bytes_other_seed_other_patterns(features_file, tmp_path, sigma):
     outs = []
     for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
@@ -89,6 +92,7 @@ def test_orientation_runs_forward_in_time():
         assert p["direction"] > 0.5
 
 
+@pytest.mark.slow
 def test_sigma_claim(samples):
     """Large sigma: patterns near the average and alike. Small sigma: patterns follow their own samples.
     The small start decays onto the floor (1.5 x 0.25 < 0.85), so this holds with the floor in force."""
@@ -129,6 +133,7 @@ def test_patterns_step_like_their_samples_at_every_sigma(request, data, sigma):
     assert ratios.max() <= 3.0, (sigma, np.round(ratios, 2))
 
 
+@pytest.mark.slow
 def test_without_the_floor_small_sigma_breaks_the_chain(samples, maple, monkeypatch):
     """The check above can fail: with the unfloored schedule (sigma 0.5 -> 0.125), the maps fall apart."""
     monkeypatch.setattr(som, "train_networks", functools.partial(som.train_networks, sigma_floor=0.0))
@@ -155,6 +160,7 @@ def _pixels_of(img: np.ndarray, rgb: np.ndarray) -> int:
     return int(np.count_nonzero(np.abs(img.astype(np.int16) - rgb.round()).max(axis=2) <= 2))
 
 
+@pytest.mark.slow
 def test_plot_draws_features_and_patterns(features_file, samples, tmp_path):
     import matplotlib
 
@@ -183,6 +189,7 @@ def test_plot_draws_features_and_patterns(features_file, samples, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------- bad input
+@pytest.mark.slow
 def test_the_thread_count_changes_no_byte(features_file, tmp_path):
     """--jobs 1, 2 and more threads than CPUs (capped) write the same file, over uneven blocks of networks."""
     outs = []

@@ -7,6 +7,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 from leafusd.resources import resource_dir
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,6 +19,7 @@ def test_resources_are_found_in_a_checkout():
     assert (resource_dir("samples") / "scenes" / "autumn_street.toml").is_file()
 
 
+@pytest.mark.slow
 def test_the_wheel_holds_schemas_samples_and_the_validator_wrapper(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(ROOT), "-w", str(tmp_path)],
                        capture_output=True, text=True)

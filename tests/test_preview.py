@@ -233,6 +233,7 @@ def shot(run, name: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- in the browser
+@pytest.mark.interop
 def test_the_sample_loads_within_the_target(run, full):
     """The whole sample .glb, first frame drawn, measured from navigation by the page's own clock."""
     result = run["results"]["full"]
@@ -246,12 +247,14 @@ def test_the_sample_loads_within_the_target(run, full):
     assert state["firstDrawMs"] < LOAD_TARGET_MS
 
 
+@pytest.mark.interop
 def test_no_console_errors_or_warnings(run):
     """Nothing but the driver's ReadPixels notice, over every step: loading, playing 2 s and all the controls."""
     bad = [m for m in run["console"] if DRIVER_NOISE not in m["text"]]
     assert bad == []
 
 
+@pytest.mark.interop
 def test_the_page_shows_the_files_facts(run, small):
     folder, summary = small
     facts = run["results"]["play"]["state"]["facts"]
@@ -263,6 +266,7 @@ def test_the_page_shows_the_files_facts(run, small):
 
 
 @pytest.mark.parametrize("which", ["first", "middle", "last"])
+@pytest.mark.interop
 def test_a_paused_frame_matches_the_compositor(run, which):
     frames = run["frames"]
     f = {"first": 0, "middle": frames // 2, "last": frames - 1}[which]
@@ -284,6 +288,7 @@ def test_a_paused_frame_matches_the_compositor(run, which):
     assert colour <= 20
 
 
+@pytest.mark.interop
 def test_flat_layers_are_drawn_through_the_orthographic_camera(run, flat):
     state = run["results"]["flat"]["state"]
     assert state["facts"]["camera"] == "orthographic" and state["frame"] == 30
@@ -295,6 +300,7 @@ def test_flat_layers_are_drawn_through_the_orthographic_camera(run, flat):
     assert want.sum() > 500 and score >= 0.95
 
 
+@pytest.mark.interop
 def test_the_scrubber_and_the_url_reach_the_same_frame(run):
     mid = run["frames"] // 2
     assert run["results"]["scrubbed"]["frame"] == mid and not run["results"]["scrubbed"]["playing"]
@@ -302,6 +308,7 @@ def test_the_scrubber_and_the_url_reach_the_same_frame(run):
     np.testing.assert_array_equal(shot(run, "scrubbed"), shot(run, f"bare_{mid}"))
 
 
+@pytest.mark.interop
 def test_playing_advances_fps_frames_a_second(run):
     """Between two reads 2 s apart the animation advanced fps frames a second of the page's clock (the
     requestAnimationFrame timestamps of the ticks they were read after), and drew at least one new frame, at most
@@ -320,6 +327,7 @@ def test_playing_advances_fps_frames_a_second(run):
     assert 1 <= drawn <= passed  # and get drawn (only when the frame changes: nothing else made the view dirty)
 
 
+@pytest.mark.interop
 def test_each_layer_toggle_hides_exactly_that_layer(run):
     mid = run["frames"] // 2
     glb = run["folder"] / "autumn_street.glb"
@@ -344,6 +352,7 @@ def test_each_layer_toggle_hides_exactly_that_layer(run):
         assert 0 < shown - off["visibleLeaves"] <= in_layer
 
 
+@pytest.mark.interop
 def test_orbit_moves_away_from_the_shot_and_back(run):
     assert run["results"]["orbit"]["camera"] == "orbit" and run["results"]["shot_camera"]["camera"] == "shot"
     away, back = shot(run, "orbit"), shot(run, "back")
@@ -371,6 +380,7 @@ def usd_sides(usdc: Path, leaves: list[str], frames: list[int]) -> dict[tuple[st
     return out
 
 
+@pytest.mark.interop
 def test_the_tint_matches_the_usd_stages_sides(run):
     """At 20 frames, each leaf's tint on the page (its majority colour where the compositor draws it, 1 px in from
     the edge) is the side that USD shows. The leaf's place on screen comes from the .glb; its side from the .usdc."""
@@ -415,6 +425,7 @@ def test_the_tint_matches_the_usd_stages_sides(run):
     assert len(run["tint_frames"]) == TINT_FRAMES and checked > 10 * TINT_FRAMES and seen == {"front", "back"}
 
 
+@pytest.mark.interop
 def test_export_viewer_plays_from_a_plain_static_server(run):
     state = run["results"]["static"]["state"]
     assert state["frame"] == run["frames"] // 2 and state["facts"]["file"] == "autumn_street.glb"
@@ -499,6 +510,7 @@ def test_a_glb_path_serves_that_file_alone(small, tmp_path):
         (folder / "other.txt").unlink()
 
 
+@pytest.mark.slow
 def test_a_gltf_path_serves_its_buffers_and_images(small, tmp_path):
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
     cfg = scenefile.load_scene(SCENE, leaves=4, duration=0.5)
@@ -538,6 +550,7 @@ def test_a_port_in_use_is_named(small):
     assert f"--port {port}: 127.0.0.1:{port} is already in use" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_preview_prints_its_url_and_stops_cleanly_on_ctrl_c(small):
     folder, _ = small
     proc = subprocess.Popen([sys.executable, "-m", "leafusd.cli", "preview", str(folder), "--port", "0", "--no-open"],
@@ -589,6 +602,7 @@ def test_export_viewer_keeps_existing_files_and_the_unity_package_leaves_it_out(
     assert r.returncode == 2 and "add glb to --format" in r.stderr
 
 
+@pytest.mark.interop
 def test_the_vendored_three_is_the_pinned_npm_package():
     """leafusd/data/viewer/three/ holds unmodified copies of three at tests/interop/package.json's pin."""
     sys.path.insert(0, str(INTEROP))

@@ -65,12 +65,14 @@ def renders(path: Path, manifest: dict) -> np.ndarray:
 
 @pytest.mark.parametrize("ref", regenerate.REFERENCES)
 @pytest.mark.parametrize("suffix", ["usdc", "glb", "gltf"])
+@pytest.mark.slow
 def test_renders_match_the_committed_references(samples, ref, suffix):
     manifest, refs = reference(ref)
     for got, want in zip(renders(samples[ref] / f"autumn_street.{suffix}", manifest), refs, strict=True):
         assert psnr(got, want) >= REFERENCE_PSNR
 
 
+@pytest.mark.slow
 def test_a_one_pixel_shift_fails_the_reference(samples):
     manifest, refs = reference("autumn_street")
     got = renders(samples["autumn_street"] / "autumn_street.usdc", manifest)
@@ -79,6 +81,7 @@ def test_a_one_pixel_shift_fails_the_reference(samples):
 
 
 @pytest.mark.parametrize("ref", regenerate.REFERENCES)
+@pytest.mark.slow
 def test_swapped_sides_fail_the_reference(samples, tmp_path, ref):
     """A writer that put the back sprite on the front (and the front on the back) is caught, in both modes."""
     folder = samples[ref]
@@ -100,6 +103,7 @@ def test_swapped_sides_fail_the_reference(samples, tmp_path, ref):
 
 
 @pytest.mark.parametrize("ref", [*regenerate.REFERENCES, "cherry"])
+@pytest.mark.slow
 def test_usd_and_gltf_renders_agree(samples, cherry, ref):
     folder, name = (cherry, "cherry_blossom") if ref == "cherry" else (samples[ref], "autumn_street")
     usd_scene = render.read_scene(folder / f"{name}.usdc")
@@ -110,6 +114,7 @@ def test_usd_and_gltf_renders_agree(samples, cherry, ref):
     assert min(psnr(x, y) for x, y in zip(a, b, strict=True)) >= FORMATS_PSNR
 
 
+@pytest.mark.interop
 def test_numpy_gltf_sampler_agrees_with_tinygltf(samples, tinygltf):
     """The compositor's own glTF animation sampling (LINEAR, slerp, STEP) against tinygltf at every frame."""
     for ref in regenerate.REFERENCES:
@@ -125,6 +130,7 @@ def test_numpy_gltf_sampler_agrees_with_tinygltf(samples, tinygltf):
         assert checked == len(rs.cards)
 
 
+@pytest.mark.slow
 def test_pointinstancer_renders_like_the_xforms(tmp_path):
     from leafusd import export
     from leafusd.exchange import scenefile
@@ -140,6 +146,7 @@ def test_pointinstancer_renders_like_the_xforms(tmp_path):
     assert min(psnr(x, y) for x, y in zip(a, b, strict=True)) >= 35.0
 
 
+@pytest.mark.slow
 def test_parallel_renders_equal_serial_ones(samples):
     scene = render.read_scene(samples["autumn_street"] / "autumn_street.glb")
     serial = render.render_frames(scene, range(0, 40), (160, 90))
@@ -147,6 +154,7 @@ def test_parallel_renders_equal_serial_ones(samples):
     assert np.array_equal(serial, parallel)
 
 
+@pytest.mark.slow
 def test_cli_writes_frames_mp4_and_gif(samples, tmp_path):
     glb = samples["autumn_street"] / "autumn_street.glb"
     r = run_cli("render", str(glb), "-o", str(tmp_path / "frames"), "--frames", "10:13", "--size", "160x90")
@@ -172,6 +180,7 @@ def test_cli_writes_frames_mp4_and_gif(samples, tmp_path):
     assert np.abs(last.astype(int) - want).mean() < 12  # a 255-colour palette of the same frame
 
 
+@pytest.mark.slow
 def test_reference_out_then_validate(samples, tmp_path):
     folder = samples["autumn_street"]
     ref = tmp_path / "ref"
@@ -194,6 +203,7 @@ def test_reference_out_then_validate(samples, tmp_path):
     assert "FAIL  reference" in r.stdout and "failed" in r.stdout.splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_validate_says_when_it_skips_the_gltf_validator(samples, monkeypatch):
     from leafusd.exchange import gltf_validate
 
@@ -262,6 +272,7 @@ def test_a_foreign_file_without_a_camera_renders_from_the_default_view(tmp_path)
     assert (img.sum(axis=2) > 0).any()
 
 
+@pytest.mark.slow
 def test_a_missing_texture_names_the_file(samples, tmp_path):
     folder = tmp_path / "copy"
     shutil.copytree(samples["autumn_street"], folder)
@@ -272,6 +283,7 @@ def test_a_missing_texture_names_the_file(samples, tmp_path):
         assert r.returncode == 2 and victim.name in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_a_frame_range_outside_the_animation_is_refused(samples, tmp_path):
     r = run_cli("render", str(samples["autumn_street"] / "autumn_street.glb"), "-o", str(tmp_path / "o"),
                 "--frames", "80:200")
@@ -282,6 +294,7 @@ def test_a_frame_range_outside_the_animation_is_refused(samples, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_a_corrupt_glb_is_refused(samples, tmp_path):
     data = (samples["autumn_street"] / "autumn_street.glb").read_bytes()
     (tmp_path / "cut.glb").write_bytes(data[: len(data) // 3])
@@ -330,6 +343,7 @@ def _set(path: list, value):
     ("frames", _set(["scenes", 0, "extras", "leafusd", "frames"], "many")),
     ("a cycle", _set(["nodes", 0, "children"], [0])),
 ])
+@pytest.mark.slow
 def test_a_malformed_glb_gets_a_clear_error(samples, tmp_path, what, edit):
     bad = _edit_glb(samples["autumn_street"] / "autumn_street.glb", tmp_path / "bad.glb", edit)
     r = run_cli("render", str(bad), "-o", str(tmp_path / "o"), "--frames", "0", "--size", "32x18")
@@ -337,6 +351,7 @@ def test_a_malformed_glb_gets_a_clear_error(samples, tmp_path, what, edit):
     assert "bad.glb" in r.stderr and "internal error" not in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_a_corrupt_usd_file_gets_a_clear_error(samples, tmp_path):
     data = (samples["autumn_street"] / "autumn_street.usdc").read_bytes()
     (tmp_path / "cut.usdc").write_bytes(data[: len(data) // 2])
@@ -346,6 +361,7 @@ def test_a_corrupt_usd_file_gets_a_clear_error(samples, tmp_path):
         assert r.returncode == 2 and name in r.stderr and "USD cannot open" in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_validate_reports_every_asset_when_some_are_broken(samples, tmp_path):
     folder = tmp_path / "mixed"
     shutil.copytree(samples["autumn_street"], folder)
@@ -362,6 +378,7 @@ def test_validate_reports_every_asset_when_some_are_broken(samples, tmp_path):
     assert by[("formats-agree", "zz.glb")]["status"] == "fail"
 
 
+@pytest.mark.slow
 def test_reference_out_refuses_a_background(samples, tmp_path):
     r = run_cli("render", str(samples["autumn_street"] / "autumn_street.glb"), "--reference-out",
                 str(tmp_path / "ref"), "--background", str(ROOT / "samples" / "backgrounds" / "autumn_forest.png"))

@@ -17,6 +17,8 @@ from leafusd.compositor import Compositor
 from leafusd.exchange import scenefile
 from leafusd.files import jsonio
 
+pytestmark = pytest.mark.slow  # the whole sample scene, rendered
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "samples" / "scenes" / "autumn_street.toml"
 SIZE = (960, 540)

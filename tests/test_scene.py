@@ -433,6 +433,7 @@ def test_patterns_that_do_not_fall_cannot_fill_a_shot(patterns):
         scene.build_tracks(upward, scenefile.load_scene(None))
 
 
+@pytest.mark.slow
 def test_plot_draws_a_scenes_tracks_coloured_by_layer(tmp_path):
     import cv2
     import matplotlib

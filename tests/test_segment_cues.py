@@ -155,6 +155,7 @@ LIMIT = "known limit of this branch (see the report): "
 @pytest.mark.parametrize("textured", [False, pytest.param(True, marks=pytest.mark.xfail(
     strict=True, reason=LIMIT + "some frames lose an edge piece that texture could not judge"))],
     ids=["flat-wall", "textured-wall"])
+@pytest.mark.slow
 def test_a_dark_object_on_a_grey_wall_is_found_in_every_frame(textured):
     err, seq, areas = measured(textured=textured, dark=0.45)
     assert np.median(err) <= 0.3 and err.max() <= 1.0
@@ -166,6 +167,7 @@ def test_a_dark_object_on_a_grey_wall_is_found_in_every_frame(textured):
 @pytest.mark.parametrize("textured, colour", [
     (False, False), (True, False), (False, True), (True, True)],
     ids=["flat-grey", "textured-grey", "flat-colour", "textured-colour"])
+@pytest.mark.slow
 def test_a_striped_object_is_one_region(kind, textured, colour):
     err, seq, _ = measured(kind=kind, pattern="stripes", textured=textured, colour=colour, seed=1)
     assert np.median(err) <= 0.6 and err.max() <= 2.0
@@ -173,12 +175,14 @@ def test_a_striped_object_is_one_region(kind, textured, colour):
 
 @pytest.mark.parametrize("textured, colour", [
     (False, False), (True, False), (True, True)], ids=["flat-grey", "textured-grey", "textured-colour"])
+@pytest.mark.slow
 def test_a_blotched_object_is_one_region(textured, colour):
     err, seq, _ = measured(kind="leaf", pattern="blotches", textured=textured, colour=colour, seed=2)
     assert np.median(err) <= 0.5 and err.max() <= 1.5
 
 
 @pytest.mark.parametrize("colour", [False, True], ids=["grey", "colour"])
+@pytest.mark.slow
 def test_a_touching_shadow_on_a_textured_wall_is_not_the_object(colour):
     # a dark object and its shadow, touching: only the wall's texture tells them apart in grey
     ratio = [0.62, 0.66, 0.74] if colour else [0.65] * 3
@@ -189,6 +193,7 @@ def test_a_touching_shadow_on_a_textured_wall_is_not_the_object(colour):
 
 @pytest.mark.parametrize("colour", [False, pytest.param(True, marks=pytest.mark.xfail(
     strict=True, reason=LIMIT + "frame 0 is left out as merged"))], ids=["grey", "colour"])
+@pytest.mark.slow
 def test_a_detached_shadow_lit_by_the_room_is_not_a_second_object(colour):
     # the shadow's ratio is not the same in every channel (the room's other light fills it)
     ratio = [0.55, 0.62, 0.75] if colour else [0.6] * 3
@@ -199,6 +204,7 @@ def test_a_detached_shadow_lit_by_the_room_is_not_a_second_object(colour):
 
 # ---------------------------------------------------------------------------------------------- the edge cue
 @pytest.mark.parametrize("soft", [1.0, 2.0])
+@pytest.mark.slow
 def test_a_penumbra_tells_a_touching_shadow_from_a_dark_object_on_a_flat_grey_wall(soft):
     # no texture: the shadow's gradual edge (its penumbra, sigma 1-2 px) against the object's sharp one
     err, seq, _ = measured(textured=False, dark=0.3, shadow=(8.0, 6.0, [0.65] * 3, soft), seed=3)
@@ -237,6 +243,7 @@ def test_edge_pieces_judge_a_piece_by_its_edge_against_the_objects(soft, is_shad
         assert np.median(q) >= 0.6
 
 
+@pytest.mark.slow
 def test_a_dark_object_with_darker_blotches_on_a_flat_grey_wall_is_whole():
     # all of it passes the shadow's ratio test but the blotches (below SHADOW_DARKEST): no cue says shadow, and
     # what could be one outnumbers the rest, so the region stays whole

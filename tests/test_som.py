@@ -172,10 +172,12 @@ def _child(code, **env):
     return r.stdout
 
 
+@pytest.mark.slow
 def test_numba_thread_count_of_the_process_changes_no_bit():
     assert _child(CHILD, NUMBA_NUM_THREADS="1") == _child(CHILD, NUMBA_NUM_THREADS="2")
 
 
+@pytest.mark.slow
 def test_a_process_runs_cached_kernels_without_numbas_compiler_and_still_compiles():
     """jit.start: a process that loads the kernels from numba's cache sets up no compiler (numba.np.arraymath,
     scipy.linalg stay unimported) and trains bit for bit as this process does; afterwards numba still compiles a
@@ -197,6 +199,7 @@ print(again.tobytes().hex())
     assert bytes.fromhex(out[2]) == here
 
 
+@pytest.mark.slow
 def test_a_process_with_an_empty_cache_compiles_the_kernels_in_full(tmp_path):
     """The first run after an install: jit.start's cache loads find nothing, and numba's compiler, set up in full
     then, compiles kernels that train bit for bit as the cached ones."""
@@ -219,6 +222,7 @@ print(all(b == w.tobytes() for b in ordered_map(again, range(2), jobs=2)))
     assert r.returncode == 0 and r.stdout.split() == ["True"], r.stderr
 
 
+@pytest.mark.slow
 def test_two_python_threads_may_train_at_once():
     """The fork-safe thread pool takes one caller at a time (numba aborts the process on a second): trainings
     from two Python threads wait for each other. In a child process, since a failure is an abort."""

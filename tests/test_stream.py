@@ -71,6 +71,7 @@ def sha(path: Path) -> str:
 
 # ---------------------------------------------------------------------------------------------- streaming
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+@pytest.mark.slow
 def test_streamed_outputs_are_the_bytes_of_the_frames_in_memory_with_any_jobs(street, tmp_path, suffix,
                                                                               monkeypatch):
     """Streaming changes nothing in the file: frame by frame (one process, or blocks from two workers through the
@@ -86,6 +87,7 @@ def test_streamed_outputs_are_the_bytes_of_the_frames_in_memory_with_any_jobs(st
         assert sha(tmp_path / f"j{jobs}{suffix}") == sha(tmp_path / f"array{suffix}")
 
 
+@pytest.mark.slow
 def test_iter_frames_gives_each_frame_to_keep(street, monkeypatch):
     """The frames from the ring are copies: keeping them all (as a slow consumer might) gives every frame, not the
     last contents of a reused slot."""
@@ -104,6 +106,7 @@ def peak_rss(command: list[str]) -> int:
 
 
 @pytest.mark.parametrize(("jobs", "output"), [(1, "x.mp4"), (2, "x.mp4"), (2, "frames")])
+@pytest.mark.slow
 def test_memory_does_not_grow_with_the_frame_count(long_street, tmp_path, jobs, output):
     """60 frames and 600 frames of 640x360 (the 540 more would be 373 MB in memory) peak within 40 MB of each
     other: the frames go to the encoder, or to their PNG files, as they are drawn."""
@@ -184,6 +187,7 @@ def hidden_sizes(folder: Path) -> dict[str, int]:
 
 
 @pytest.mark.parametrize(("jobs", "after"), [(2, None), (1, 0.0), (2, 0.5), (2, 2.0)])
+@pytest.mark.slow
 def test_a_killed_render_takes_its_encoder_along_and_a_rerun_cleans_up(long_street, tmp_path, jobs, after):
     out = tmp_path / "out"
     seen = kill_while_encoding(cli("render", str(long_street), "-o", str(out / "x.mp4"), "--jobs", str(jobs), *LONG),
@@ -207,6 +211,7 @@ def test_a_killed_render_takes_its_encoder_along_and_a_rerun_cleans_up(long_stre
 
 
 @pytest.mark.parametrize("after", [0.0, 1.5])
+@pytest.mark.slow
 def test_a_killed_synth_takes_its_workers_and_encoders_along_and_a_rerun_cleans_up(tmp_path, after, monkeypatch):
     out = tmp_path / "footage"
     seen = kill_while_encoding(cli("synth", "-o", str(out), "--clips", "40", "--jobs", "2", "--quiet"), after,
@@ -262,6 +267,7 @@ def test_a_render_over_the_limit_is_refused_before_it_starts(street, tmp_path, o
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_gif_of_too_many_frames_is_refused_with_the_frames_that_fit(hour, tmp_path):
     line = refused(run_cli("render", str(hour), "-o", str(tmp_path / "long.gif")), "render fewer --frames (at most ")
     assert "108000 frames at 1280x720" in line and "scaled-down frames" in line
@@ -274,6 +280,7 @@ def test_a_gif_of_too_many_frames_is_refused_with_the_frames_that_fit(hour, tmp_
     assert not (tmp_path / "long.gif").exists()
 
 
+@pytest.mark.slow
 def test_a_gif_of_a_long_still_run_is_written(hour, tmp_path):
     """Pillow gives a run of unchanged frames one picture whose delay is their sum; an hour's blank sky would pass
     the 16 bits a delay has (655 s), so the run is broken, and every frame keeps its time."""
@@ -378,6 +385,7 @@ def reset():
 """
 
 
+@pytest.mark.slow
 def test_the_estimates_hold_for_a_real_run(street, tmp_path):
     """The constants behind the estimates are upper bounds of what a run takes, and not far above it: x264 on
     frames of noise (its most), drawing the sample street, drawing a clip with every condition."""
@@ -424,6 +432,7 @@ def file_size_limit() -> None:
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
 
 
+@pytest.mark.slow
 def test_ffmpegs_own_lines_are_kept_for_debug_and_its_failure_names_the_file(street, tmp_path):
     """A file-size limit stops ffmpeg with its own error: leafusd says it in one line naming the output, with the
     last thing ffmpeg said and none of its log; --debug shows the log."""
@@ -448,6 +457,7 @@ def command_line(pid: int) -> bytes:
         return b""
 
 
+@pytest.mark.slow
 def test_an_encoder_killed_from_outside_is_named_and_leaves_nothing(long_street, tmp_path):
     out = tmp_path / "x.mp4"
     run = subprocess.Popen(cli("render", str(long_street), "-o", str(out), *LONG), stdout=subprocess.PIPE,
@@ -464,6 +474,7 @@ def test_an_encoder_killed_from_outside_is_named_and_leaves_nothing(long_street,
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_opencvs_ffmpeg_is_quiet_about_a_broken_clip_unless_debug(footage, tmp_path, monkeypatch):
     monkeypatch.delenv("OPENCV_FFMPEG_LOGLEVEL", raising=False)
     clip = footage / "clip_000.mp4"

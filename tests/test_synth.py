@@ -32,6 +32,7 @@ def test_apw_model_tumbles_at_high_inertia():
     assert np.all(np.diff(theta) * np.sign(theta[-1] - theta[0]) > -1e-3)
 
 
+@pytest.mark.slow
 def test_truth_documents_validate_and_describe_the_clips(footage):
     truth = jsonio.read(footage / "truth.json", "leafusd.features")
     capture = jsonio.read(footage / "capture.json", "leafusd.capture")
@@ -49,6 +50,7 @@ def test_truth_documents_validate_and_describe_the_clips(footage):
     assert truth["pixel_size"] == pytest.approx(capture["pixel_size"])
 
 
+@pytest.mark.slow
 def test_silhouette_rotates_and_foreshortens(footage):
     truth = json.loads((footage / "truth.json").read_text())
     for seq in truth["sequences"]:
@@ -57,6 +59,7 @@ def test_silhouette_rotates_and_foreshortens(footage):
         assert np.ptp(ratio) > 0.05  # changes shape as the plate tilts
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_and_clips_do_not_depend_on_count(footage, tmp_path):
     synth.synthesize(tmp_path, clips=1, seed=1234)
     assert (tmp_path / "clip_000.mp4").read_bytes() == (footage / "clip_000.mp4").read_bytes()
@@ -65,17 +68,20 @@ def test_same_seed_same_bytes_and_clips_do_not_depend_on_count(footage, tmp_path
     assert t1 == t0
 
 
+@pytest.mark.slow
 def test_parallel_synthesis_gives_the_same_bytes(footage, tmp_path):
     synth.synthesize(tmp_path, clips=2, seed=1234, jobs=2)
     for i in range(2):
         assert (tmp_path / f"clip_{i:03d}.mp4").read_bytes() == (footage / f"clip_{i:03d}.mp4").read_bytes()
 
 
+@pytest.mark.slow
 def test_other_seed_other_footage(tmp_path, footage):
     synth.synthesize(tmp_path, clips=1, seed=99)
     assert (tmp_path / "clip_000.mp4").read_bytes() != (footage / "clip_000.mp4").read_bytes()
 
 
+@pytest.mark.slow
 def test_frames_look_like_a_camera(footage):
     truth = json.loads((footage / "truth.json").read_text())
     seq = truth["sequences"][0]
@@ -95,6 +101,7 @@ def test_frames_look_like_a_camera(footage):
     assert partial > 0.5 * (seq["l1"][k] + seq["l2"][k])
 
 
+@pytest.mark.slow
 def test_lossless_footage_keeps_the_full_sensor_noise(tmp_path):
     synth.synthesize(tmp_path, clips=1, seed=8, codec="ffv1")
     frames = video.read_clip(tmp_path / "clip_000.avi").frames.astype(np.float64)
@@ -112,6 +119,7 @@ def test_motion_blur_widens_edges_along_the_motion():
     assert partial(moving) > 1.5 * partial(still)
 
 
+@pytest.mark.slow
 def test_truth_is_the_outline_of_the_rendered_object(footage):
     # The rendered coverage of the exact outline gives back the truth: nothing is estimated from pixels.
     truth = json.loads((footage / "truth.json").read_text())["sequences"][0]
@@ -129,12 +137,14 @@ def test_truth_is_the_outline_of_the_rendered_object(footage):
 
 
 @pytest.mark.parametrize("kind", ["petal", "paper"])
+@pytest.mark.slow
 def test_other_kinds(kind, tmp_path):
     truth = synth.synthesize(tmp_path, clips=1, seed=5, kind=kind)
     seq = truth["sequences"][0]
     assert 50 <= len(seq["frames"]) <= 90 and np.mean(seq["dy"]) > 0
 
 
+@pytest.mark.slow
 def test_default_h264_clips_are_small_and_complete(footage):
     for f in sorted(footage.glob("clip_*.mp4")):
         clip = video.read_clip(f)
@@ -183,6 +193,7 @@ def clean_clip():
     {"color": True}, {"shadow": True}, {"flicker": 0.1}, {"shake": 2.0}, {"exposure": 1.0}, {"intruder": True},
     {"preset": "real", "intruder": True},
 ])
+@pytest.mark.slow
 def test_conditions_leave_motion_and_truth_alone(conditions, clean_clip):
     frames, outlines, params, seq = small_clip(**conditions)
     assert np.array_equal(outlines, clean_clip[1])
@@ -217,6 +228,7 @@ def test_color_paints_each_wall_its_own_hue():
     assert abs(hues[0] - hues[1]) > 10
 
 
+@pytest.mark.slow
 def test_shadow_darkens_the_wall_by_its_darkness_in_every_channel():
     size = (320, 280)  # a leaf large enough to have pixels wholly in its shadow, clear of the leaf
     plain, outlines, _, _ = small_clip(seed=11, size=size, color=True)
@@ -276,6 +288,7 @@ def _fourier_shift(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> np.ndarr
                     method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-9}).x
 
 
+@pytest.mark.slow
 def test_shake_moves_the_whole_picture_by_the_recorded_shifts():
     frames, outlines, params, _ = small_clip(shake=2.0, color=True)  # three noise planes to average
     shifts = np.array(params["conditions"]["shake"]["shifts_px"])
@@ -307,6 +320,7 @@ def test_longer_exposure_widens_the_edges(clean_clip):
     assert [synth.Conditions(exposure=e).samples for e in (0.2, 0.5, 1.0)] == [5, 13, 25]
 
 
+@pytest.mark.slow
 def test_intruder_releases_and_leaves_without_covering_the_leaf(clean_clip):
     frames, outlines, params, _ = small_clip(intruder=True, color=True)
     hand = params["conditions"]["intruder"]
@@ -322,6 +336,7 @@ def test_intruder_releases_and_leaves_without_covering_the_leaf(clean_clip):
         assert covered.sum() == 0  # never more than the leaf's rim
 
 
+@pytest.mark.slow
 def test_conditions_are_deterministic(tmp_path):
     for run in ("a", "b"):
         synth.synthesize(tmp_path / run, clips=1, seed=5, size=SMALL,
@@ -362,6 +377,7 @@ def test_an_unknown_preset_is_refused(tmp_path):
     assert e.value.parameter == "conditions" and not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_cli_takes_the_condition_flags(tmp_path):
     r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--size", "160x140", "--conditions", "real",
                 "--no-color", "--shake", "0", "--flicker", "0.1", "--exposure", "0.3", "--intruder", "--quiet")
@@ -386,6 +402,7 @@ def test_a_frame_rate_no_clip_can_have_is_refused_up_front(tmp_path, fps):
     assert time.monotonic() - t < 10 and not (tmp_path / "f").exists()
 
 
+@pytest.mark.slow
 def test_a_frame_rate_too_high_for_a_fall_says_so():
     """Above 125 fps a clip keeps its frames and lasts less: at 1e300 fps nothing moves, and the message is about
     the frame rate, not the frame size."""

@@ -76,6 +76,7 @@ def _interior_values(frames, outlines, size, step: int = 4):
 
 @pytest.mark.parametrize(("kind", "texture"), [("leaf", "stripes"), ("leaf", "blotches"), ("petal", "stripes"),
                                                ("petal", "blotches"), ("paper", "stripes"), ("paper", "blotches")])
+@pytest.mark.slow
 def test_stripes_and_blotches_are_as_dark_as_their_contrast(kind, texture):
     # The pattern's parts are 1 - c of the rest: once 5% of the pixels are in each, the 5-95% spread over the
     # median is at least c (the median is at most the light parts). A camera pixel blurs some of it away; plain,
@@ -131,6 +132,7 @@ def _shade(params, size, fps=125.0):
 # the scans' rims are darker than their middles, by up to 3% of the mean (leaf_04); the card is even
 @pytest.mark.parametrize(("kind", "tone", "wall", "rel"), [("leaf", 0.4, 180.0, 0.035), ("paper", 0.4, 110.0, 0.01),
                                                            ("leaf", 2.5, 30.0, 0.035), ("paper", 3.0, 40.0, 0.01)])
+@pytest.mark.slow
 def test_tone_sets_the_object_against_its_wall_on_a_grey_camera(kind, tone, wall, rel):
     frames, outlines, params, _ = clip(size=MID, kind=kind, tone=tone, wall_level=wall)
     assert np.array_equal(frames[..., 0], frames[..., 2])  # the grey camera: one plane of luminance
@@ -188,6 +190,7 @@ def _expected_shadow(params, size, fps=125.0):
     return img[..., :2] / img[..., 2:3], t
 
 
+@pytest.mark.slow
 def test_a_detached_shadow_falls_where_the_geometry_puts_it():
     size = MID
     opts = {"light_angle": 35.0, "wall_distance": 0.15, "light_size": 1.0, "seed": 8}
@@ -222,6 +225,7 @@ def test_a_detached_shadow_falls_where_the_geometry_puts_it():
     assert np.mean(t) * np.tan(np.radians(35)) > 0.1  # a shadow more than 10 cm off the leaf on the wall
 
 
+@pytest.mark.slow
 def test_a_shadow_darkens_a_textured_wall_by_its_ratio_and_keeps_its_texture():
     size = MID
     opts = {"light_angle": 30.0, "wall_distance": 0.1, "light_size": 1.0, "wall_texture": 0.4, "color": True,
@@ -250,6 +254,7 @@ def test_a_shadow_darkens_a_textured_wall_by_its_ratio_and_keeps_its_texture():
 
 
 # ---------------------------------------------------------------------------------------------- the hard preset
+@pytest.mark.slow
 def test_hard_footage_is_deterministic_valid_and_mixed(tmp_path):
     for run in ("a", "b"):
         synth.synthesize(tmp_path / run, clips=1, seed=3, size=SMALL, conditions="hard")
@@ -313,6 +318,7 @@ def test_bad_appearance_values_are_clear(options, message, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_cli_takes_the_appearance_flags(tmp_path):
     r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--size", "160x140", "--conditions", "hard",
                 "--texture", "stripes", "--tone", "0.4", "--wall-level", "150", "--light-angle", "25", "--quiet")

@@ -214,6 +214,7 @@ def test_pointinstancer_form(tmp_path):
         assert_transform(np.array(xf[j]).T, model_matrices(tracks, i, [17])[0], angle=2e-3)  # quath
 
 
+@pytest.mark.slow
 def test_auto_instancing_switches_above_the_documented_count(tmp_path, monkeypatch):
     monkeypatch.setattr(layout, "AUTO_POINTINSTANCER", 10)
     patterns = jsonio.read(PATTERNS, "leafusd.patterns")
@@ -224,6 +225,7 @@ def test_auto_instancing_switches_above_the_documented_count(tmp_path, monkeypat
     assert (small["instancing"], big["instancing"]) == ("xform", "pointinstancer")
 
 
+@pytest.mark.slow
 def test_same_scene_same_bytes(tmp_path):
     for name in ("a", "b"):
         r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / name), "--scene", str(SCENE), "--leaves", "6",
@@ -287,6 +289,7 @@ def test_no_half_written_stage_on_failure(tmp_path, monkeypatch):
     assert list(tmp_path.glob("*.usda")) == [] and list(tmp_path.glob(".*.usda")) == []
 
 
+@pytest.mark.slow
 def test_export_from_features_and_from_videos(tmp_path, footage):
     r = run_cli("export", str(SAMPLES / "features" / "maple_small.json"), "-o", str(tmp_path / "f"),
                 "--leaves", "4", "--duration", "0.5", "--format", "usda", "--quiet")

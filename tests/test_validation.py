@@ -117,6 +117,7 @@ STRICT = jsonschema.validators.extend(jsonschema.Draft202012Validator, type_chec
 
 
 @pytest.mark.parametrize("schema_file, make", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.slow
 def test_fast_validation_gives_the_plain_validators_verdict_and_errors(schema_file, make):
     plain = STRICT(schema.load_schema(schema_file))
     fast = schema.validator(schema_file)
