@@ -77,6 +77,7 @@ def test_the_patch_is_held_to_the_numba_releases_it_is_tested_on():
     assert jit.patches(numba.__version__)  # this environment runs the patch, so its tests test it
 
 
+@pytest.mark.slow
 def test_outside_the_tested_releases_cached_kernels_load_with_numbas_own_refresh(tmp_path):
     """The other path of the version check: numba's refresh left as it is sets the compiler up on a cached load
     (numba.np.arraymath imported), and the kernels train bit for bit as with the patch."""
