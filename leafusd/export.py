@@ -9,7 +9,6 @@ under ``textures/``, so the folder can be moved as a whole. The names and paths 
 from __future__ import annotations
 
 import errno
-import fcntl
 import os
 import shutil
 import tempfile
@@ -248,20 +247,26 @@ def _split_parts(split: int | None, leaves: int) -> list:
 STAGING_PREFIX = ".leafusd-export-"
 
 
+#: The lock file an export holds in its target folder while it writes (removed when it is released).
+EXPORT_LOCK = ".leafusd-export.lock"
+
+
 @contextmanager
 def _locked(out: Path):
-    """Hold an exclusive lock on the output folder (flock on the folder itself: no lock file is left), so that a
-    second export into it refuses instead of mixing two sets."""
-    fd = os.open(out, os.O_RDONLY)
+    """Hold an exclusive lock on the output folder (``filelock`` on :data:`EXPORT_LOCK` in it), so that a second
+    export into it refuses instead of mixing two sets."""
+    from filelock import FileLock, Timeout
+
+    lock = FileLock(out / EXPORT_LOCK)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise InputError(f"{out}: another leafusd export is writing into this folder; wait for it to finish, "
-                             "or export elsewhere") from None
+        lock.acquire(blocking=False)
+    except Timeout:
+        raise InputError(f"{out}: another leafusd export is writing into this folder; wait for it to finish, "
+                         "or export elsewhere") from None
+    try:
         yield
     finally:
-        os.close(fd)  # closing releases the lock
+        atomic.release(lock)
 
 
 def _clean_leftovers(out: Path, stems: list[str]) -> None:

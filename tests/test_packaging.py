@@ -34,3 +34,29 @@ def test_the_wheel_holds_schemas_samples_and_the_validator_wrapper(tmp_path):
 
     for rel in (viewer.PAGE, *viewer.ASSETS, "VENDOR.md"):
         assert f"leafusd/data/viewer/{rel}" in names, rel
+
+
+def test_every_module_imports_where_there_is_no_fcntl():
+    # Windows has no fcntl: with it made unimportable, every module of the package still imports (locks go
+    # through filelock), and the locks an export and a writer take still work.
+    code = (
+        "import importlib, os, pkgutil, sys, tempfile\n"
+        "sys.modules['fcntl'] = None\n"
+        "import leafusd\n"
+        "names = [m.name for m in pkgutil.walk_packages(leafusd.__path__, 'leafusd.')\n"
+        "         if m.name != 'leafusd.cli.__main__']\n"
+        "for name in names:\n"
+        "    importlib.import_module(name)\n"
+        "from leafusd.files import atomic\n"
+        "with tempfile.TemporaryDirectory() as d:\n"
+        "    atomic.atomic_write_bytes(d + '/x.json', b'{}')\n"
+        "    assert atomic.remove_stale([d + '/x.json']) == []\n"
+        "    assert sorted(os.listdir(d)) == ['x.json'], os.listdir(d)\n"
+        "assert sys.modules['fcntl'] is None\n"
+        "print(' '.join(names))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    listed = {p.relative_to(ROOT).with_suffix("").as_posix().replace("/", ".").removesuffix(".__init__")
+              for p in (ROOT / "leafusd").rglob("*.py")}
+    assert set(r.stdout.split()) == listed - {"leafusd", "leafusd.cli.__main__"}  # every module was imported

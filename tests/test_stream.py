@@ -199,8 +199,9 @@ def test_a_killed_render_takes_its_encoder_along_and_a_rerun_cleans_up(long_stre
     time.sleep(1.0)
     assert hidden_sizes(out) == before
     if after is not None:  # the temporary file is there, unfinished: ffmpeg was killed, it did not end the file
-        assert [re.fullmatch(r"\.x\.[a-z0-9_]{8}\.mp4", n) is not None for n in before] == [True]
-        assert b"moov" not in (out / next(iter(before))).read_bytes()  # an MP4's index, written last
+        temps = [n for n in before if re.fullmatch(r"\.x\.[a-z0-9_]{8}\.mp4", n)]
+        assert len(temps) == 1 and sorted(before) == [temps[0], f"{temps[0]}.lock"], before  # and its lock file
+        assert b"moov" not in (out / temps[0]).read_bytes()  # an MP4's index, written last
     r = run_cli("render", str(long_street), "-o", str(out / "x.mp4"), "--frames", "0:20", *LONG)
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["x.mp4"]  # exactly the output, no hidden file
@@ -214,7 +215,7 @@ def test_a_killed_synth_takes_its_workers_and_encoders_along_and_a_rerun_cleans_
     assert sum(name.startswith("ffmpeg") for _, name in seen.values()) >= 2
     assert_all_ended(seen)
     before = hidden_sizes(out)
-    assert before and all(re.fullmatch(r"\.clip_\d{3}\.[a-z0-9_]{8}\.mp4", n) for n in before), before
+    assert before and all(re.fullmatch(r"\.clip_\d{3}\.[a-z0-9_]{8}\.mp4(\.lock)?", n) for n in before), before
     time.sleep(1.0)
     assert hidden_sizes(out) == before  # no orphaned encoder finishes a clip
     assert not [n for n in before if b"moov" in (out / n).read_bytes()]

@@ -3,14 +3,16 @@ of a killed run cleaned up; write errors (a full device among them) as errors na
 
 from __future__ import annotations
 
+import contextlib
 import errno
-import fcntl
 import os
 import re
 import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock, Timeout
 
 from ..errors import InputError
 
@@ -34,9 +36,11 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None, hold: boo
     (writers such as USD and OpenCV choose the format by it).
 
     With ``hold`` the temporary file is left in place for the writer to open (and overwrite), and this process
-    holds a lock on it (``flock``) until it is renamed or removed: a run that was killed leaves a file that
-    nobody holds, which :func:`remove_stale` tells from one that a live process is still writing. (Without
-    ``hold`` the name is free when the block starts: some writers, such as USD's, refuse an existing file.)
+    holds a lock on it (:func:`temp_lock`: ``filelock`` on ``<temporary>.lock``, removed by :func:`release`) until it is
+    renamed or removed: a run that was killed leaves a file that nobody holds, which :func:`remove_stale` tells
+    from one that a live process is still writing. (Without ``hold`` the name is free when the block starts:
+    some writers, such as USD's, refuse an existing file.) The lock is on a file beside the temporary one, not
+    on the temporary one itself, because Windows renames no file that is held open.
     """
     path = Path(path)
     try:
@@ -48,11 +52,12 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None, hold: boo
     except OSError as e:
         raise write_error(path, e) from None
     tmp = Path(name)
+    os.close(fd)
+    lock = temp_lock(tmp)
     try:
         if hold:
-            fcntl.flock(fd, fcntl.LOCK_EX)  # a new file: nobody else has it, so this does not wait
+            lock.acquire()  # a new name: nobody else has it, so this does not wait
         else:
-            os.close(fd)
             tmp.unlink()  # some writers refuse to open an existing file
         try:
             yield tmp
@@ -65,7 +70,22 @@ def atomic_path(path: str | os.PathLike, *, suffix: str | None = None, hold: boo
             raise
     finally:
         if hold:
-            os.close(fd)  # after the rename or the removal: the lock is never off a file that is still temporary
+            release(lock)  # after the rename or the removal: the lock is never off a file that is still temporary
+
+
+def temp_lock(tmp: str | os.PathLike) -> FileLock:
+    """The lock that a writer holds on its temporary file ``tmp`` (:func:`atomic_path` with ``hold``): a
+    ``filelock`` on ``<tmp>.lock``, which :func:`release` removes."""
+    return FileLock(f"{os.fspath(tmp)}.lock")
+
+
+def release(lock: FileLock) -> None:
+    """Release a held ``lock`` and remove its file. The file goes first, while it is held: a process that opened
+    it meanwhile finds, once it gets the lock, that the file was unlinked, and takes a new one (filelock checks),
+    so the lock is never held twice. (Windows removes no open file; there filelock's release removes it.)"""
+    with contextlib.suppress(OSError):
+        os.unlink(lock.lock_file)
+    lock.release()
 
 
 def _temp_prefix(path: Path) -> str:
@@ -92,28 +112,33 @@ def remove_stale(paths: Iterable[str | os.PathLike], *, suffix: str | None = Non
             entries = list(os.scandir(folder))
         except (FileNotFoundError, NotADirectoryError):
             continue
+        names = {entry.name for entry in entries}
         for entry in entries:
             name = entry.name
             if not name.startswith(".") or not entry.is_file(follow_symlinks=False):
                 continue
-            for end, prefixes in by_suffix.items():
-                core = name[: len(name) - len(end)] if name.endswith(end) else None
-                if core and _RANDOM.fullmatch(core[-8:]) and core[:-8] in prefixes and _unheld_unlink(entry.path):
-                    removed.append(Path(entry.path))
-                    break
+            if _is_temp(name, by_suffix) and _unheld_unlink(entry.path):
+                removed.append(Path(entry.path))
+            elif name.endswith(".lock") and name[:-5] not in names and _is_temp(name[:-5], by_suffix):
+                _unheld_unlink(entry.path[:-5])  # a lock that a run killed after its rename left: released, gone
     return removed
+
+
+def _is_temp(name: str, by_suffix: dict[str, set[str]]) -> bool:
+    """Whether ``name`` is one of :func:`atomic_path`'s temporary names for the wanted suffixes and prefixes."""
+    for end, prefixes in by_suffix.items():
+        core = name[: len(name) - len(end)] if name.endswith(end) else None
+        if core and _RANDOM.fullmatch(core[-8:]) and core[:-8] in prefixes:
+            return True
+    return False
 
 
 def _unheld_unlink(path: str) -> bool:
     """Remove ``path`` if no process holds a lock on it; True if it was removed."""
+    lock = temp_lock(path)
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:  # a live writer holds it
-        os.close(fd)
+        lock.acquire(blocking=False)
+    except (Timeout, OSError):  # a live writer holds it (or its folder takes no lock file)
         return False
     try:
         os.unlink(path)  # while locked: no writer can be starting on it
@@ -121,7 +146,7 @@ def _unheld_unlink(path: str) -> bool:
     except OSError:
         return False
     finally:
-        os.close(fd)
+        release(lock)
 
 
 def mount_point(path: str | os.PathLike) -> Path:
