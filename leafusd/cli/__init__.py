@@ -22,15 +22,15 @@ from typing import NoReturn
 
 from .. import __version__
 from ..errors import LeafusdError
-from . import compare, demo, export, extract, learn, plot, preview, render, synth, validate
+from . import compare, demo, export, extract, learn, plot, preview, render, samples, synth, validate
 from .parser import Parser
 from .terminal import quiet_libraries
 
 #: The commands, in the order ``leafusd --help`` lists them; each module has ``HELP``, ``EXAMPLE``,
 #: ``add_options(parser)`` and ``run(args)``.
-COMMANDS = (synth, extract, compare, learn, export, render, validate, demo, preview, plot)
+COMMANDS = (synth, extract, compare, learn, export, render, validate, demo, preview, plot, samples)
 #: The top help's examples follow the pipeline, with plot after the files it draws.
-EXAMPLES = (synth, extract, compare, learn, export, plot, render, validate, demo, preview)
+EXAMPLES = (synth, extract, compare, learn, export, plot, render, validate, demo, preview, samples)
 
 __all__ = ["COMMANDS", "INTERNAL_ERROR", "Parser", "as_option", "build_parser", "main", "run"]
 
