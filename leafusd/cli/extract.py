@@ -60,12 +60,23 @@ def run(args: argparse.Namespace) -> int:
     if not doc["sequences"]:
         raise InputError("no input gave a usable sequence; nothing written")
     jsonio.write(args.output, doc, "leafusd.features")
+    warnings = [] if doc.get("pixel_size") else [_no_pixel_size(args.output)]
+    for warning in warnings:
+        print(f"leafusd extract: warning: {warning}", file=sys.stderr)
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
     report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
                   "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"], "reports": reports,
-                  "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]]},
+                  "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]],
+                  "warnings": warnings},
            f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
               f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
               + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))
     return 2 if doc["rejected"] else 0
+
+
+def _no_pixel_size(output: str) -> str:
+    """The warning for features written without a pixel size, which ``leafusd export`` refuses to build from."""
+    from ..scene.build import PIXEL_SIZE_HOWTO
+
+    return f"{output} has no pixel size, which leafusd export needs to size the scene in metres; {PIXEL_SIZE_HOWTO}"

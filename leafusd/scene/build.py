@@ -344,6 +344,12 @@ def camera_of(cfg: SceneConfig) -> dict:
                    "half_height": float(cfg.depths[0] * np.tan(np.radians(cfg.fov) / 2.0))}
     return camera
 
+#: How to give the pixel size: what ``leafusd extract``'s warning and the refusal to build a scene without one say.
+PIXEL_SIZE_HOWTO = ("give it when extracting, leafusd extract --pixel-size M, or set the scene key pixel_size = M "
+                    "(M metres per capture pixel: film a ruler where the leaves fall and divide its length in metres "
+                    "by its length in pixels in that frame; see Filming, 'The pixel size')")
+
+
 def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
     """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
     what = f"leaves: {cfg.leaves} leaves over {cfg.frames} frames"
@@ -351,8 +357,8 @@ def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.nd
                       remedy=("use fewer leaves, a shorter duration or a lower fps", "leaves"))
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
-        raise InputError("pixel_size: the patterns do not say how large a capture pixel is; set pixel_size "
-                         "in the scene (metres per capture pixel)")
+        raise InputError("pixel_size: the patterns do not say how large a capture pixel is, so the scene cannot be "
+                         f"sized in metres; {PIXEL_SIZE_HOWTO}")
     if not cfg.species:
         raise InputError("species: the scene has no species")
     depths = np.asarray(cfg.depths, dtype=np.float64)
