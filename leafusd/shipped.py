@@ -1,5 +1,6 @@
 """The samples that ship with leafusd (scenes, patterns, features, sprites, backgrounds): listed, and copied into a
-folder of the user's, so that the documentation's ``samples/...`` commands work after ``pip install``.
+folder of the user's as ``samples/``, so that the documentation's ``samples/...`` commands work there after
+``pip install``.
 
 The copy keeps the samples' layout: a scene's paths are relative to its file (``../patterns/maple.json``), so the
 scenes find their patterns, sprites and plate in the copy as they do in a checkout.
@@ -20,7 +21,9 @@ from .resources import resource_dir
 GROUPS = ("scenes", "patterns", "features", "sprites", "backgrounds")
 #: What a copy holds besides the folders: where each file comes from.
 README = "README.md"
-#: The hidden folder a copy is built in, inside its target.
+#: The folder a copy makes in the folder it is given.
+FOLDER = "samples"
+#: The hidden folder a copy is built in, inside the folder it is given.
 STAGING_PREFIX = ".leafusd-samples-"
 
 
@@ -32,42 +35,46 @@ def sample_files() -> dict[str, list[str]]:
 
 
 def copy_samples(folder: str | os.PathLike, *, force: bool = False) -> list[Path]:
-    """Copy the samples into ``folder`` (created if missing) as ``scenes/``, ``patterns/``, ``features/``,
-    ``sprites/``, ``backgrounds/`` and ``README.md``. Returns the files written, sorted.
+    """Copy the samples into ``folder/samples`` (:data:`FOLDER`; ``folder`` is created if missing) as
+    ``scenes/``, ``patterns/``, ``features/``, ``sprites/``, ``backgrounds/`` and ``README.md``, so that the
+    documentation's ``samples/...`` paths work from ``folder``. Returns the files written, sorted.
 
-    A folder that holds anything is refused unless ``force``; with it, the sample files replace those of the same
-    names, and every other file is left alone. The copy is built in a hidden folder inside ``folder`` and renamed
-    into place: a sample folder that was not there appears whole (one rename), and each file that replaces one is
-    renamed over it, so a killed copy leaves no half-written file (only the hidden folder, which the next copy
+    A ``samples`` folder that holds anything is refused unless ``force``; with it, the sample files replace those
+    of the same names, and every other file is left alone. The copy is built in a hidden folder inside ``folder``
+    and renamed into place: a new ``samples`` folder appears whole (one rename), and each file that replaces one
+    is renamed over it, so a killed copy leaves no half-written file (only the hidden folder, which the next copy
     removes). A symlink in the way is replaced, never followed.
     """
-    out = Path(folder)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: is a file; give a folder to copy the samples into")
+    where = Path(folder)
+    out = where / FOLDER
+    for p in (where, out):
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{p}: is a file; give a folder to copy the samples into")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        held = [p.name for p in out.iterdir() if not p.name.startswith(STAGING_PREFIX)]
+        where.mkdir(parents=True, exist_ok=True)
+        held = sorted(p.name for p in out.iterdir()) if out.is_dir() and not out.is_symlink() else []
     except OSError as e:
-        raise write_error(out, e) from None
+        raise write_error(where, e) from None
     if held and not force:
-        shown = ", ".join(sorted(held)[:3]) + (", ..." if len(held) > 3 else "")
-        raise InputError(f"{out}: is not empty (it holds {shown}); copy the samples into an empty or a new folder, "
-                         "or pass force=True to replace the sample files in it", parameter="force")
+        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        raise InputError(f"{out}: already holds files ({shown}); copy the samples into another folder, or pass "
+                         "force=True to replace the sample files in it", parameter="force")
     root = resource_dir("samples")
     try:
-        _remove_leftovers(out)
-        staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
+        _remove_leftovers(where)
+        staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=where))
         try:
+            built = staging / FOLDER
             for group, names in sample_files().items():
-                (staging / group).mkdir()
+                (built / group).mkdir(parents=True)
                 for name in names:
-                    shutil.copyfile(root / group / name, staging / group / name)
-            shutil.copyfile(root / README, staging / README)
-            written = _publish(staging, out)
+                    shutil.copyfile(root / group / name, built / group / name)
+            shutil.copyfile(root / README, built / README)
+            written = _publish(staging, where)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
     except OSError as e:
-        raise write_error(out, e) from None
+        raise write_error(where, e) from None
     return sorted(written)
 
 
@@ -88,7 +95,8 @@ def _publish(staging: Path, out: Path) -> list[Path]:
         if entry.is_dir() and target.is_dir():
             written += _publish(entry, target)
             continue
-        written += sorted(out / p.relative_to(staging) for p in entry.rglob("*")) if entry.is_dir() else [target]
+        written += [out / p.relative_to(staging) for p in entry.rglob("*") if p.is_file()] if entry.is_dir() \
+            else [target]
         os.replace(entry, target)
     return written
 

@@ -4,29 +4,30 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from .options import add_json
 from .parser import Parser
 from .terminal import say
 
 HELP = ("List the samples that ship with leafusd (scenes, patterns, features, sprites, backgrounds), or copy them "
-        "into a folder, where the documentation's samples/... commands then work.")
-EXAMPLE = "leafusd samples copy samples/\n  leafusd samples"
+        "into DIR/samples, so that the documentation's samples/... commands work from DIR.")
+EXAMPLE = "leafusd samples copy .\n  leafusd samples"
 
 
 def add_options(p: Parser) -> None:
     p.add_argument("action", nargs="?", choices=("list", "copy"), default="list",
                    help="list them (the default), or copy them into DIR")
     p.add_argument("folder", nargs="?", metavar="DIR",
-                   help="with copy: the folder to copy them into (created if missing; refused if it holds anything)")
+                   help="with copy: the folder to make samples/ in (created if missing)")
     p.add_argument("--force", action="store_true",
-                   help="copy into a folder that holds other files too: the sample files replace those of their "
+                   help="copy into a DIR/samples that already holds files: the sample files replace those of their "
                         "names, the rest stays")
     add_json(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..shipped import copy_samples, sample_files
+    from ..shipped import FOLDER, copy_samples, sample_files
 
     if args.action == "list":
         if args.folder is not None:
@@ -45,13 +46,10 @@ def run(args: argparse.Namespace) -> int:
     written = copy_samples(args.folder, force=args.force)
     if args.json:
         print(json.dumps({"command": "samples", "inputs": [], "outputs": [str(p) for p in written],
-                          "summary": {"folder": str(args.folder), "files": len(written)}, "warnings": []}, indent=2))
+                          "summary": {"folder": str(Path(args.folder) / FOLDER), "files": len(written)}, "warnings": []}, indent=2))
     else:
-        say(args, f"copied {len(written)} sample files into {args.folder} (scenes/, patterns/, features/, sprites/, "
-                  f"backgrounds/); try: leafusd export {_join(args.folder, 'patterns/maple.json')} -o out --scene "
-                  f"{_join(args.folder, 'scenes/autumn_street.toml')}")
+        there = "" if Path(args.folder).resolve() == Path.cwd() else f"cd {args.folder} && "
+        say(args, f"copied {len(written)} sample files into {Path(args.folder) / FOLDER} (scenes/, patterns/, "
+                  f"features/, sprites/, backgrounds/); try: {there}leafusd export samples/patterns/maple.json "
+                  "-o out --scene samples/scenes/autumn_street.toml")
     return 0
-
-
-def _join(folder: str, rel: str) -> str:
-    return rel if folder in (".", "./") else f"{folder.rstrip('/')}/{rel}"
