@@ -46,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
     written = copy_samples(args.folder, force=args.force)
     if args.json:
         print(json.dumps({"command": "samples", "inputs": [], "outputs": [str(p) for p in written],
-                          "summary": {"folder": str(Path(args.folder) / FOLDER), "files": len(written)}, "warnings": []}, indent=2))
+                          "summary": {"folder": str(Path(args.folder) / FOLDER), "files": len(written)},
+                          "warnings": []}, indent=2))
     else:
         there = "" if Path(args.folder).resolve() == Path.cwd() else f"cd {args.folder} && "
         say(args, f"copied {len(written)} sample files into {Path(args.folder) / FOLDER} (scenes/, patterns/, "
