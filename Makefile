@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: venv engines test lint docs demo bench clean
+.PHONY: venv engines test lint docs wheel-quickstart demo bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -30,6 +30,10 @@ docs: $(STAMP)
 
 test: $(STAMP) lint engines docs
 	$(PY) -m pytest -q
+
+# The wheel in a fresh venv, and the README's quick start run with it outside the checkout (about 2-3 minutes).
+wheel-quickstart: $(STAMP)
+	PYTHON=$(PY) bash .ci/wheel_quickstart.sh
 
 # The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores. The glTF
 # validator it runs at the end comes from npm.

@@ -31,6 +31,9 @@ step "install $(basename "$WHEEL") into a fresh venv"
 "$PYTHON" -m venv "$WORK/venv"
 "$WORK/venv/bin/python" -m pip install -q "$WHEEL"
 LEAFUSD="$WORK/venv/bin/leafusd"
+if [ -d "$ROOT/tests/interop/node_modules/gltf-validator" ]; then  # what `make engines` installed: validate runs it
+    export LEAFUSD_NODE_MODULES="$ROOT/tests/interop/node_modules"
+fi
 
 mkdir "$WORK/user"
 cd "$WORK/user"  # outside the checkout: only the wheel's files are there
