@@ -60,3 +60,25 @@ def test_every_module_imports_where_there_is_no_fcntl():
     listed = {p.relative_to(ROOT).with_suffix("").as_posix().replace("/", ".").removesuffix(".__init__")
               for p in (ROOT / "leafusd").rglob("*.py")}
     assert set(r.stdout.split()) == listed - {"leafusd", "leafusd.cli.__main__"}  # every module was imported
+
+
+def test_every_library_the_package_imports_is_a_declared_dependency():
+    import ast
+    import re
+    import tomllib
+    from importlib.metadata import packages_distributions
+
+    imported = set()
+    for path in (ROOT / "leafusd").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.partition(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.partition(".")[0])
+    third_party = {m for m in imported - sys.stdlib_module_names if m != "leafusd"}
+    declared = {re.match(r"[A-Za-z0-9_.-]+", d)[0].lower().replace("_", "-")
+                for d in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]}
+    distributions = packages_distributions()
+    undeclared = {m: distributions.get(m) for m in third_party
+                  if not {d.lower().replace("_", "-") for d in distributions.get(m, [])} & declared}
+    assert {"PIL", "cv2", "pxr", "filelock"} <= third_party and undeclared == {}
