@@ -28,7 +28,7 @@ def test_the_wheel_holds_schemas_samples_and_the_validator_wrapper(tmp_path):
                 "sprites/maple_00.png", "sprites/maple_00_back.png", "patterns/maple.json", "README.md"):
         assert f"leafusd/samples/{rel}" in names, rel
     assert "leafusd/data/gltf_validate.cjs" in names
-    for init in (ROOT / "leafusd").rglob("__init__.py"):  # every subpackage ships (pyproject lists them by hand)
+    for init in (ROOT / "leafusd").rglob("__init__.py"):  # every subpackage ships
         assert init.relative_to(ROOT).as_posix() in names, init
     from leafusd import viewer  # the viewer page, its script and the vendored three.js: it runs offline
 
