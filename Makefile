@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: venv engines test test-fast lint docs demo bench clean
+.PHONY: venv engines test test-fast lint docs wheel-quickstart demo bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -34,6 +34,10 @@ test: $(STAMP) lint engines docs
 # The tests that are neither slow nor interop (pytest markers): under 3 minutes on 2 busy cores, and no engines.
 test-fast: $(STAMP) lint
 	$(PY) -m pytest -q -m "not slow and not interop"
+
+# The wheel in a fresh venv, and the README's quick start run with it outside the checkout (about 2-3 minutes).
+wheel-quickstart: $(STAMP)
+	PYTHON=$(PY) bash .ci/wheel_quickstart.sh
 
 # The whole pipeline on the built-in sample (`leafusd demo --help`): about 3 minutes on 2 cores. The glTF
 # validator it runs at the end comes from npm.
