@@ -76,7 +76,8 @@ _HOME = {name: module for module, names in (
     ("build", ("FLIP_FRAMES", "SPRITE_TURN_FRAMES", "BYTES_PER_LEAF_FRAME", "FLAT_LAYER_GAP", "wind_field", "quat_z",
                "quat_mul", "frame_extent", "Placement", "Motion", "card_sizes", "place_leaves", "to_world",
                "land_on_ground", "choose_sides", "orient_sprite", "sprite_turns", "orient_tilt", "spread_turn_overs",
-               "MODES", "LANDINGS", "perspective_planes", "flat_planes", "LAYER_MODES", "camera_of", "build_tracks")),
+               "MODES", "LANDINGS", "perspective_planes", "flat_planes", "LAYER_MODES", "camera_of", "build_tracks",
+               "PIXEL_SIZE_HOWTO")),
 ) for name in names}
 __all__ = sorted(_HOME)
 
