@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import jsonschema
 import pytest
@@ -55,7 +56,7 @@ def test_debug_shows_the_traceback_and_plain_errors_do_not(tmp_path):
 def test_compare_reports_errors(footage, extracted):
     r = run_cli("compare", str(extracted), str(footage / "truth.json"), "--json")
     assert r.returncode == 0
-    table = json.loads(r.stdout)
+    table = json.loads(r.stdout)["summary"]
     assert table["tracked"]["fraction"] == 1.0 and table["cx"]["median"] < 0.3
 
 
@@ -84,7 +85,7 @@ def test_every_schema_is_a_valid_json_schema():
 
 def test_synth_reports_what_it_wrote(tmp_path):
     r = run_cli("synth", str(tmp_path / "f"), "--clips", "1", "--seed", "3")
-    assert r.returncode == 0 and "wrote 1 clips" in r.stdout
+    assert r.returncode == 0 and "wrote 1 clip (" in r.stdout
     r = run_cli("synth", str(tmp_path / "g"), "--clips", "1", "--size", "huge")
     assert r.returncode == 2 and "argument --size: want WxH in px, e.g. 480x420" in r.stderr
 
@@ -146,9 +147,10 @@ def test_as_option_rewrites_only_the_parameter_it_is_told(tmp_path):
 def test_synth_takes_o_like_every_command_and_prints_json(tmp_path):
     r = run_cli("synth", "-o", str(tmp_path / "a"), "--clips", "1", "--seed", "3", "--json")
     assert r.returncode == 0, r.stderr
-    summary = json.loads(r.stdout)
+    doc = json.loads(r.stdout)
+    summary = doc["summary"]
     assert summary["clips"] == 1 and summary["folder"] == str(tmp_path / "a")
-    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(summary["files"])
+    assert sorted((tmp_path / "a").iterdir()) == sorted(Path(o) for o in doc["outputs"])
     r = run_cli("synth", str(tmp_path / "b"), "-o", str(tmp_path / "c"), "--clips", "1")
     assert r.returncode == 2 and "two output folders" in r.stderr and not (tmp_path / "c").exists()
     r = run_cli("synth", "--clips", "1")

@@ -14,7 +14,7 @@ def test_demo_runs_the_whole_pipeline(tmp_path):
     r = run_cli("demo", "-o", str(out), "--clips", "3", "--leaves", "12", "--duration", "1", "--networks", "4",
                 "--json")
     assert r.returncode == 0, r.stderr
-    summary = json.loads(r.stdout)
+    summary = json.loads(r.stdout)["summary"]
     assert summary["valid"] and summary["leaves"] == 12 and summary["frames"] == 30
     assert [s["stage"] for s in summary["stages"]] == ["synth", "extract", "learn", "scene", "export", "render",
                                                        "validate"]

@@ -192,7 +192,7 @@ def test_the_example_scene_exports(page, leaves, frames, tmp_path):
     r = run_cli("export", "--scene", str(tmp_path / "my_street.toml"), "-o", str(tmp_path / "out"),
                 "--format", "glb", "--json")
     assert r.returncode == 0, r.stderr
-    summary = json.loads(r.stdout)
+    summary = json.loads(r.stdout)["summary"]
     assert (summary["leaves"], summary["frames"]) == (leaves, frames)  # the scene's leaves, duration x 30 fps
     assert (tmp_path / "out" / "my_street.glb").stat().st_size > 100_000
 

@@ -112,10 +112,10 @@ def test_report_in_the_document_and_json(fast_footage, tmp_path):
     out = tmp_path / "f.json"
     r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
-    summary = json.loads(r.stdout)
+    summary = json.loads(r.stdout)["summary"]
     (rep,) = summary["exposure"]
     assert rep["estimated"] is True and 0.0 < rep["value"] <= 1.0
     doc = jsonio.read(out, "leafusd.features")  # checked against the schema
     assert doc["clips"][0]["exposure"] == {k: v for k, v in rep.items() if k != "source"}
     r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--exposure", "0.25", "--json", "--quiet")
-    assert json.loads(r.stdout)["exposure"][0] == {"source": rep["source"], "value": 0.25, "estimated": False}
+    assert json.loads(r.stdout)["summary"]["exposure"][0] == {"source": rep["source"], "value": 0.25, "estimated": False}

@@ -204,7 +204,7 @@ def test_cli_prints_a_line_per_clip_and_json_carries_the_reports(tmp_path):
     quiet = run_cli("extract", str(gap), "-o", str(tmp_path / "q.json"), "--quiet")
     assert quiet.returncode == 0 and quiet.stdout == ""
     js = run_cli("extract", str(gap), str(still), "-o", str(tmp_path / "j.json"), "--json")
-    summary = json.loads(js.stdout)  # nothing but the JSON on stdout
+    summary = json.loads(js.stdout)["summary"]  # nothing but the JSON on stdout
     assert summary["reports"] == [{"source": "gap.avi", "report": doc["clips"][0]["report"]},
                                   {"source": str(still), "report": doc["rejected"][0]["report"]}]
 

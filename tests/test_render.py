@@ -180,7 +180,7 @@ def test_reference_out_then_validate(samples, tmp_path):
     assert jsonio.read(ref / "manifest.json", "leafusd.reference")["size"] == [160, 90]
     r = run_cli("validate", str(folder), "--reference", str(ref), "--json")
     assert r.returncode == 0, r.stdout + r.stderr
-    report = json.loads(r.stdout)
+    report = json.loads(r.stdout)["summary"]
     assert report["passed"] and {c["check"] for c in report["checks"]} == {
         "usd-validation", "gltf-validator", "self-contained", "formats-agree", "reference"}
     # a reference that no longer matches (another leaf scene) fails the folder
@@ -353,7 +353,7 @@ def test_validate_reports_every_asset_when_some_are_broken(samples, tmp_path):
     (folder / "zz.usda").write_text("#usda 1.0\ndef Xform \"a\" {{{\n")
     r = run_cli("validate", str(folder), "--json")
     assert r.returncode == 1, r.stderr
-    report = json.loads(r.stdout)
+    report = json.loads(r.stdout)["summary"]
     by = {(c["check"], c["asset"]): c for c in report["checks"]}
     assert by[("gltf-validator", "autumn_street.glb")]["status"] == "pass"  # the good files still validate
     assert by[("gltf-validator", "zz.glb")]["status"] == "fail"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import re
 import sys
 import traceback
@@ -79,6 +80,19 @@ def as_option(error: LeafusdError, parser: Parser) -> str:
 INTERNAL_ERROR = 3
 
 
+def closed_pipe() -> int:
+    """The reader of stdout is gone (``leafusd compare --json a b | head -1``): the command ends quietly with 0,
+    as ``cat`` does under ``head``. What stdout still buffers goes nowhere, so that the interpreter's exit flush
+    does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # a stdout without a descriptor (captured in-process): nothing to flush to
+        pass
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -87,7 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     quiet_libraries(debug=args.debug)
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # here, so that a reader gone (a closed pipe) is met below, not at the interpreter's exit
+        return code
+    except BrokenPipeError:
+        return closed_pipe()
     except LeafusdError as e:
         if args.debug:
             traceback.print_exc()

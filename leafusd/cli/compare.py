@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
-
 from ..errors import InputError
 from .options import add_json
 from .parser import Parser
+from .terminal import print_json
 
 HELP = "Compare extracted features with ground truth: median and 95th-percentile errors."
 EXAMPLE = "leafusd compare features.json footage/truth.json"
@@ -31,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.features} and {args.truth} share no frame (matched by clip and frame number); "
                          "nothing to compare")
     if args.json:
-        print(json.dumps(table, indent=1))
+        print_json(args, summary=table, inputs=[args.features, args.truth])
     else:
         print(f"{'feature':8} {'median':>9} {'p95':>9} {'frames':>7}")
         for k, v in table.items():

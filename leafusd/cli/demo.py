@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-
 from .options import add_jobs, add_json, add_seed
 from .parser import Parser
-from .terminal import progress_bar
+from .terminal import print_json, progress_bar
 
 HELP = ("Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the autumn "
         "street in every format, render previews and validate.")
@@ -30,11 +28,11 @@ def run(args: argparse.Namespace) -> int:
     from ..demo import demo, summary_text
 
     def bars(label: str):
-        return progress_bar(label, not args.quiet and not args.json)
+        return progress_bar(label, not args.quiet)
 
     summary = demo(args.output, progress=bars, **args.parser.core_keywords(args))
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print_json(args, summary={k: v for k, v in summary.items() if k != "files"}, outputs=summary["files"])
     elif not args.quiet or not summary["valid"]:
         print(summary_text(summary))
     return 0 if summary["valid"] else 1

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
 from .options import add_json, add_output, add_seed, formats_type, stem_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report, warn
 
 HELP = "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) assets."
 EXAMPLE = ("leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "
@@ -61,9 +60,13 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, progress=bar, **args.parser.core_keywords(args))
     for warning in summary["warnings"]:
-        print(f"leafusd export: warning: {warning}", file=sys.stderr)
-    report(args, {k: v for k, v in summary.items() if k != "tracks"},
-           f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
-              f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
-              f"({summary['instancing']})")
+        warn(args, warning)
+    # the instancing is a USD choice: a glTF-only export has none to tell
+    usd = any(Path(f).suffix.startswith(".usd") for f in summary["files"])
+    report(args, f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
+                 f"{plural(summary['leaves'], 'leaf', 'leaves')}, {plural(summary['frames'], 'frame')} at "
+                 f"{summary['fps']:g} fps" + (f" ({summary['instancing']})" if usd else ""),
+           summary={k: v for k, v in summary.items() if k not in ("tracks", "files", "warnings")}
+                   | {"instancing": summary["instancing"] if usd else None},
+           inputs=[source] + ([args.scene] if args.scene else []), outputs=summary["files"])
     return 0

@@ -9,7 +9,7 @@ from ..choices import BACKGROUNDS, SHADOW_CHROMA
 from ..errors import InputError
 from .options import add_jobs, add_json, add_output, roi_type
 from .parser import Parser
-from .terminal import progress_bar, report, say
+from .terminal import plural, progress_bar, report, say
 
 HELP = "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders."
 EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"
@@ -62,10 +62,12 @@ def run(args: argparse.Namespace) -> int:
     jsonio.write(args.output, doc, "leafusd.features")
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
-    report(args, {"output": str(args.output), "sequences": len(doc["sequences"]), "frames": frames,
-                  "clips": len(doc["clips"]), "split": split, "rejected": doc["rejected"], "reports": reports,
-                  "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]]},
-           f"wrote {len(doc['sequences'])} sequences ({frames} frames) from {len(doc['clips'])} clips "
-              f"to {args.output}" + (f"; {split} clips split at gaps" if split else "")
-              + (f"; {len(doc['rejected'])} inputs rejected" if doc["rejected"] else ""))
+    report(args, f"wrote {plural(len(doc['sequences']), 'sequence')} ({plural(frames, 'frame')}) from "
+                 f"{plural(len(doc['clips']), 'clip')} to {args.output}"
+                 + (f"; {plural(split, 'clip')} split at gaps" if split else "")
+                 + (f"; {plural(len(doc['rejected']), 'input')} rejected" if doc["rejected"] else ""),
+           summary={"sequences": len(doc["sequences"]), "frames": frames, "clips": len(doc["clips"]), "split": split,
+                    "rejected": doc["rejected"], "reports": reports,
+                    "exposure": [{"source": c["source"], **c["exposure"]} for c in doc["clips"]]},
+           inputs=args.inputs, outputs=[args.output])
     return 2 if doc["rejected"] else 0

@@ -6,7 +6,7 @@ import argparse
 
 from .options import add_jobs, add_json, add_output, add_seed, sigma_type
 from .parser import Parser
-from .terminal import report
+from .terminal import plural, report
 
 HELP = "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns."
 EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1"
@@ -37,8 +37,9 @@ def run(args: argparse.Namespace) -> int:
     features = jsonio.read(args.features, "leafusd.features")
     doc = learn(features, source=str(args.features), **args.parser.core_keywords(args))
     jsonio.write(args.output, doc, "leafusd.patterns")
-    report(args, {"output": str(args.output), "patterns": len(doc["patterns"]), "neurons": args.neurons,
-                  "sequences": len(features["sequences"])},
-           f"wrote {len(doc['patterns'])} patterns of {args.neurons} neurons, learned from "
-              f"{len(features['sequences'])} sequences, to {args.output}")
+    report(args, f"wrote {plural(len(doc['patterns']), 'pattern')} of {plural(args.neurons, 'neuron')}, learned "
+                 f"from {plural(len(features['sequences']), 'sequence')}, to {args.output}",
+           summary={"patterns": len(doc["patterns"]), "neurons": args.neurons,
+                    "sequences": len(features["sequences"])},
+           inputs=[args.features], outputs=[args.output])
     return 0

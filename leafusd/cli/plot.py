@@ -30,5 +30,6 @@ def run(args: argparse.Namespace) -> int:
         plot_scene_file(args.file, args.output, patterns=args.patterns, limit=300 if args.limit is None else args.limit)
     else:
         plot_file(args.file, args.output, samples=args.samples, limit=8 if args.limit is None else args.limit)
-    report(args, {"output": str(args.output)}, f"wrote {args.output}")
+    inputs = [args.file] + [f for f in (args.patterns, args.samples) if f]
+    report(args, f"wrote {args.output}", summary={}, inputs=inputs, outputs=[args.output])
     return 0

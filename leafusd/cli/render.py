@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..errors import InputError
 from .options import add_allow_outside, add_jobs, add_json, add_output, frames_type, size_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report
 
 HELP = "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF."
 EXAMPLE = ("leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"
@@ -45,9 +46,22 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
               file=sys.stderr if args.json else sys.stdout)
     first, last = summary["frames"]
-    where = [args.output] if args.output else []
+    size = f"{summary['size'][0]}x{summary['size'][1]}"
+    where = []
+    if args.output and str(args.output).lower().endswith(".gif"):  # a preview: scaled down as it is written
+        from ..files.gif import preview_size
+
+        summary["gif_size"] = list(preview_size(tuple(summary["size"])))
+        where.append(f"{args.output} (a {summary['gif_size'][0]}x{summary['gif_size'][1]} preview)")
+    elif args.output:
+        where.append(str(args.output))
     if args.reference_out:
         where.append(f"reference frames {summary['reference']['frames']} to {args.reference_out}")
-    report(args, summary, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
-                          f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
+    outputs = summary.pop("outputs")
+    if args.reference_out:
+        ref = Path(args.reference_out)
+        outputs += [ref / f"frame_{f:05d}.png" for f in summary["reference"]["frames"]] + [ref / "manifest.json"]
+    report(args, f"rendered frames {first} to {last} of {summary['name']} ({plural(summary['cards'], 'card')}) at "
+                 f"{size}: {'; '.join(where)}",
+           summary=summary, inputs=[args.file], outputs=outputs)
     return 0

@@ -9,7 +9,7 @@ from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
 from .options import add_jobs, add_json, add_output, add_seed, size_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report
 
 HELP = "Synthesize test footage of falling flat objects, with ground truth (truth.json)."
 EXAMPLE = "leafusd synth -o footage/ --clips 70 --seed 1"
@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
         conditions = make_conditions(looks.pop("conditions"), **looks)
         truth = synthesize(out, progress=bar, conditions=conditions, **args.parser.core_keywords(args))
     frames = sum(len(s["frames"]) for s in truth["sequences"])
-    report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
-                  "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},
-           f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {out}")
+    files = [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]
+    report(args, f"wrote {plural(len(truth['sequences']), 'clip')} ({plural(frames, 'frame')}) and truth.json to {out}",
+           summary={"folder": str(out), "clips": len(truth["sequences"]), "frames": frames},
+           outputs=[Path(out) / f for f in files])
     return 0

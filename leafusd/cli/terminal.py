@@ -8,20 +8,58 @@ import json
 import logging
 import os
 import sys
-from collections.abc import Callable, Iterator
+import time
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+
+#: Work shorter than this shows no progress: a line on a pipe is noise for a command that is done at once.
+QUIET_SECONDS = 1.0
+#: On a pipe or a file, a progress line at most this often.
+LINE_SECONDS = 5.0
+#: How many spaces the JSON of ``--json`` is indented by, every command alike.
+JSON_INDENT = 2
+
+
+def plural(count: int, word: str, many: str | None = None) -> str:
+    """``1 clip``, ``2 clips``: a count with its noun (``many``: the plural, when it is not ``word + "s"``)."""
+    return f"{count} {word if count == 1 else many or word + 's'}"
+
+
+class ProgressLines:
+    """Progress as plain lines on a stream that is no terminal (a pipe, a file, a CI log): ``leafusd synth: 3/70``,
+    the first once the work has run :data:`QUIET_SECONDS`, then at most every :data:`LINE_SECONDS`, and the last
+    when the work is done (when any line was printed)."""
+
+    def __init__(self, label: str, stream, *, clock: Callable[[], float] = time.monotonic) -> None:
+        self.label, self.stream, self.clock = label, stream, clock
+        self.started = clock()
+        self.last: float | None = None
+
+    def __call__(self, done: int, total: int) -> None:
+        now = self.clock()
+        finished = total and done >= total
+        due = (now - self.started >= QUIET_SECONDS if self.last is None else now - self.last >= LINE_SECONDS)
+        if due or (finished and self.last is not None):
+            print(f"leafusd {self.label}: {done}/{total}", file=self.stream, flush=True)
+            self.last = now
 
 
 @contextmanager
 def progress_bar(label: str, enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
-    """A rich progress bar on stderr when it is a terminal and not --quiet; otherwise nothing."""
-    if not enabled or not sys.stderr.isatty():
+    """Progress on stderr unless --quiet: a rich progress bar when stderr is a terminal (whatever stdout is), and
+    otherwise a line now and then (:class:`ProgressLines`) for work longer than a second."""
+    if not enabled:
         yield None
         return
+    if not sys.stderr.isatty():
+        yield ProgressLines(label, sys.stderr)
+        return
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
+    # rich's default console is stdout's: on a pipe it would draw nothing, and on a terminal it mixes with the JSON
     with Progress("[bold]" + label, BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  transient=True) as bar:
+                  console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(label, total=None)
 
         def update(done: int, total: int) -> None:
@@ -35,10 +73,28 @@ def say(args: argparse.Namespace, text: str) -> None:
         print(text)
 
 
-def report(args: argparse.Namespace, summary: dict, text: str) -> None:
-    """A command's summary: as JSON with --json, else as a sentence (unless --quiet)."""
+def warn(args: argparse.Namespace, text: str) -> None:
+    """A warning on stderr (also with --quiet and --json), kept for the ``warnings`` of --json's document."""
+    print(f"leafusd {args.command}: warning: {text}", file=sys.stderr)
+    args.warnings = [*getattr(args, "warnings", []), text]
+
+
+def json_document(args: argparse.Namespace, *, summary: dict, inputs: Iterable = (), outputs: Iterable = ()) -> dict:
+    """What --json prints, the same keys for every command: ``command``; ``inputs`` and ``outputs``, the paths it
+    read and wrote; ``summary``, the command's own counts and results; ``warnings``, what it warned of on stderr."""
+    return {"command": args.command, "inputs": [str(p) for p in inputs], "outputs": [str(p) for p in outputs],
+            "summary": summary, "warnings": list(getattr(args, "warnings", []))}
+
+
+def print_json(args: argparse.Namespace, *, summary: dict, inputs: Iterable = (), outputs: Iterable = ()) -> None:
+    print(json.dumps(json_document(args, summary=summary, inputs=inputs, outputs=outputs), indent=JSON_INDENT))
+
+
+def report(args: argparse.Namespace, text: str, *, summary: dict, inputs: Iterable = (),
+           outputs: Iterable = ()) -> None:
+    """A command's summary: as JSON with --json (:func:`json_document`), else as a sentence (unless --quiet)."""
     if getattr(args, "json", False):
-        print(json.dumps(summary, indent=2))
+        print_json(args, summary=summary, inputs=inputs, outputs=outputs)
     else:
         say(args, text)
 

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-
 from .options import add_allow_outside, add_json
 from .parser import Parser
+from .terminal import print_json
 
 HELP = ("Validate an export folder: USD and glTF validation, renders of every format against each other, and "
         "against reference renders.")
@@ -32,8 +31,8 @@ def run(args: argparse.Namespace) -> int:
     failed = any(f.status == "fail" for f in findings)
     if args.json:
         rules = [{"check": c.name, "rule": c.describe()} for c in checks(**options)]
-        print(json.dumps({"folder": str(args.folder), "passed": not failed, "rules": rules,
-                          "checks": [f.__dict__ for f in findings]}, indent=2))
+        print_json(args, summary={"passed": not failed, "rules": rules, "checks": [f.__dict__ for f in findings]},
+                   inputs=[args.folder] + ([args.reference] if args.reference else []))
     elif not args.quiet or failed:
         print(report_text(findings))
     return 1 if failed else 0
