@@ -132,3 +132,18 @@ def first_call(kernel: object) -> contextlib.AbstractContextManager:
     not a numba dispatcher."""
     start()
     return contextlib.nullcontext() if getattr(kernel, "overloads", True) else collector_paused()
+
+
+def cache_is_cold(kernel: object) -> bool:
+    """Whether numba's cache holds nothing loadable for ``kernel`` (an ``@njit(cache=True)`` dispatcher), so that
+    its first call compiles: the first run after an install, or after leafusd's source changed. False where numba
+    is missing, for what is no cached dispatcher, or where numba's cache cannot be read (numba's private API: its
+    ``Cache`` object's index file, which numba itself reads before a load)."""
+    cache = getattr(kernel, "_cache", None)
+    index = getattr(cache, "_cache_file", None)
+    if index is None or getattr(kernel, "overloads", None):  # not cached, or already compiled or loaded here
+        return False
+    try:
+        return not index._load_index()  # {} when missing, or written for another source or numba
+    except Exception:  # noqa: BLE001 - a cache that cannot be read: no claim either way
+        return False

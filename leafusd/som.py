@@ -325,6 +325,11 @@ def _train_numpy(samples, weights, rows, alpha, radii, group, threads=None):
     return weights
 
 
+def kernel_needs_compile() -> bool:
+    """Whether training will first compile the SOM kernel (numba's cache is cold: about 20 s, once)."""
+    return njit is not None and jit.cache_is_cold(_train_kernel)
+
+
 def _train_compiled(samples, weights, rows, alpha, radii, group, threads=None):
     """Run the numba kernel on the neuron-minor layout (K, d, N), so its inner loops run along the line: the K
     networks in ``threads`` blocks of consecutive networks, one block a thread."""

@@ -118,4 +118,5 @@ def test_report_in_the_document_and_json(fast_footage, tmp_path):
     doc = jsonio.read(out, "leafusd.features")  # checked against the schema
     assert doc["clips"][0]["exposure"] == {k: v for k, v in rep.items() if k != "source"}
     r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--exposure", "0.25", "--json", "--quiet")
-    assert json.loads(r.stdout)["summary"]["exposure"][0] == {"source": rep["source"], "value": 0.25, "estimated": False}
+    (rep_given,) = json.loads(r.stdout)["summary"]["exposure"]
+    assert rep_given == {"source": rep["source"], "value": 0.25, "estimated": False}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+
 from ..errors import InputError
 from .options import add_json
 from .parser import Parser

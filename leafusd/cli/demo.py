@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from .options import add_jobs, add_json, add_seed
+from pathlib import Path
+
+from ..errors import InputError
+from .options import add_force, add_jobs, add_json, add_seed
 from .parser import Parser
 from .terminal import print_json, progress_bar
 
@@ -19,14 +22,18 @@ def add_options(p: Parser) -> None:
     core.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's)")
     core.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
     core.add_argument("--networks", type=int, default=50, help="SOMs to train (default 50)")
-    add_seed(core, 1, "random seed of footage and learning")
-    add_jobs(core, "processes for synthesis, extraction and rendering, and threads for learning", default=2)
+    add_seed(core, "random seed of footage and learning")
+    add_jobs(core, "processes for synthesis, extraction and rendering, and threads for learning")
+    add_force(p, "anything")
     add_json(p)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..demo import demo, summary_text
 
+    if Path(args.output).is_dir() and any(Path(args.output).iterdir()) and not args.force:
+        raise InputError(f"-o {args.output}: already holds files (an earlier demo's?); pass --force to replace "
+                         "what the demo writes there")
     def bars(label: str):
         return progress_bar(label, not args.quiet)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
-from .options import add_json, add_output, add_seed, formats_type, stem_type
+from .options import add_force, add_json, add_output, add_scene, add_seed, formats_type, scene_or_input, stem_type
 from .parser import Parser
 from .terminal import plural, progress_bar, report, warn
 
@@ -22,9 +22,10 @@ def add_options(p: Parser) -> None:
     core = p.core_options()  # export's keyword arguments
     scene = p.core_options(call="scene")  # load_scene's overrides
     p.add_argument("input", metavar="INPUT", nargs="?",
-                   help="patterns JSON, features JSON or videos (default: the scene's patterns file)")
+                   help="patterns JSON, features JSON or videos (default: the scene's patterns file); or the scene "
+                        "TOML, as plot takes it")
     add_output(p, "output folder")
-    p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
+    add_scene(p, "scene TOML (default: the built-in defaults)")
     formats = exchange.writable()
     core.add_argument("--format", dest="formats", metavar="FORMAT", type=formats_type, default=formats,
                       help=f"comma-separated: {', '.join(formats)} (default all)")
@@ -36,8 +37,8 @@ def add_options(p: Parser) -> None:
     scene.add_argument("--layers", type=int, help="override the scene's layer count")
     scene.add_argument("--fps", type=float, help="override the output frame rate")
     scene.add_argument("--duration", type=float, help="override the shot length, seconds")
-    add_seed(scene, None, "override the scene's seed")
-    core.add_argument("--force", action="store_true", help="overwrite existing files")
+    add_seed(scene, override="scene")
+    add_force(core, "an export")
     core.add_argument("--package", choices=sorted(PACKAGES), help="also write a Unity package (com.leafusd.<name>/)")
     core.add_argument("--viewer", action="store_true",
                       help="also write viewer.html and viewer/ (three.js), which play the .glb from any static "
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from ..exchange import scenefile
     from ..export import export, load_input
 
+    scene_or_input(args)
     cfg = scenefile.load_scene(args.scene, **args.parser.core_keywords(args, "scene"))
     source = args.input or cfg.patterns_file
     if source is None:

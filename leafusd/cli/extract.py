@@ -7,7 +7,7 @@ import sys
 
 from ..choices import BACKGROUNDS, SHADOW_CHROMA
 from ..errors import InputError
-from .options import add_jobs, add_json, add_output, roi_type
+from .options import add_deprecated, add_force, add_jobs, add_json, add_output, output_file, refuse_filled, roi_type
 from .parser import Parser
 from .terminal import plural, progress_bar, report, say
 
@@ -19,11 +19,16 @@ def add_options(p: Parser) -> None:
     core = p.core_options()  # extract's keyword arguments
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="video files, folders of videos, frame folders")
     add_output(p, "features JSON to write")
-    core.add_argument("--fps", type=float, help="frame rate, for frame folders (videos carry theirs)")
+    fps = core.add_argument("--input-fps", dest="fps", type=float,
+                            help="the footage's frame rate, for frame folders (videos carry theirs)")
+    add_deprecated(core, "--fps", fps)
     core.add_argument("--pixel-size", type=float, help="metres per pixel, kept in the output for later stages")
-    core.add_argument("--background", default="median", choices=sorted(BACKGROUNDS),
-                      help="background model (default median: the most accurate measured)")
-    core.add_argument("--samples", type=int, default=15, help="frames in the median background (default 15)")
+    model = core.add_argument("--background-model", dest="background", default="median", choices=sorted(BACKGROUNDS),
+                              help="background model (default median: the most accurate measured)")
+    add_deprecated(core, "--background", model, choices=sorted(BACKGROUNDS))
+    count = core.add_argument("--background-frames", dest="samples", type=int, default=15, metavar="N",
+                              help="frames in the median background (default 15)")
+    add_deprecated(core, "--samples", count)
     core.add_argument("--min-area", type=int, default=40, help="smallest object region in px (default 40)")
     core.add_argument("--exposure", type=float,
                       help="shutter time as a share of the frame interval (0-1), for the motion blur; default: "
@@ -38,6 +43,7 @@ def add_options(p: Parser) -> None:
     core.add_argument("--overlay", metavar="DIR",
                       help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
     add_jobs(core, "parallel processes: one clip decodes while another is segmented")
+    add_force(p, "overlay videos")
     add_json(p)
 
 
@@ -46,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
     from ..extraction.command import report_line
     from ..files import jsonio
 
+    output_file(args.output, "features.json")
+    if args.overlay:
+        refuse_filled(args.overlay, "*.mp4", "overlay videos", force=args.force, option="--overlay")
     mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:
         doc = extract(args.inputs, mask=mask, progress=bar, **args.parser.core_keywords(args))

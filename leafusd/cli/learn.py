@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from .options import add_jobs, add_json, add_output, add_seed, sigma_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, sigma_type
 from .parser import Parser
 from .terminal import plural, report
 
@@ -25,16 +26,22 @@ def add_options(p: Parser) -> None:
                       help="start learning rate, decays to 0.01 (default 0.5)")
     core.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
     core.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
-    add_seed(core, 0)
-    add_jobs(core, "threads training the networks; the patterns are the same for any count", default=None)
+    add_seed(core)
+    add_jobs(core, "threads training the networks; the patterns are the same for any count")
+    add_force(p)
     add_json(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import som
     from ..files import jsonio
     from ..learn import learn
 
+    output_file(args.output, "patterns.json")
     features = jsonio.read(args.features, "leafusd.features")
+    if not args.quiet and som.kernel_needs_compile():  # else 20 s of silence on the first run after an install
+        print("leafusd learn: compiling the SOM kernel once, ~20 s (numba keeps it for the next runs)",
+              file=sys.stderr, flush=True)
     doc = learn(features, source=str(args.features), **args.parser.core_keywords(args))
     jsonio.write(args.output, doc, "leafusd.patterns")
     report(args, f"wrote {plural(len(doc['patterns']), 'pattern')} of {plural(args.neurons, 'neuron')}, learned "

@@ -6,9 +6,50 @@ run that could not be one."""
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+from pathlib import Path
 
 from ..errors import InputError
 from .parser import AddsArguments
+
+#: ``--jobs``'s default is every CPU the process may use, at most this many: past it, a command's workers mostly
+#: wait on each other and hold memory.
+MAX_DEFAULT_JOBS = 8
+#: ``--seed``'s default, every command alike.
+DEFAULT_SEED = 0
+
+
+def default_jobs() -> int:
+    """Every CPU this process may use (its affinity, where the OS tells it), at most :data:`MAX_DEFAULT_JOBS`."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows: no affinity to read
+        usable = os.cpu_count() or 1
+    return max(1, min(usable, MAX_DEFAULT_JOBS))
+
+
+class DeprecatedAlias(argparse.Action):
+    """An option's old spelling, kept for one release: it sets the new option's dest and warns on stderr (and in
+    --json's ``warnings``). Hidden from ``--help``; ``replacement`` is the new spelling."""
+
+    def __init__(self, option_strings, dest, *, replacement: str, **kwargs) -> None:
+        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
+        self.replacement = replacement
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        text = (f"{option_string} is deprecated and goes in the next release; it is {self.replacement} now (the "
+                f"same value)")
+        print(f"{parser.prog}: warning: {text}", file=sys.stderr)
+        namespace.warnings = [*getattr(namespace, "warnings", []), text]
+        setattr(namespace, self.dest, values)
+
+
+def add_deprecated(p: AddsArguments, old: str, new: argparse.Action, **kwargs) -> None:
+    """``old`` as a deprecated spelling of the option ``new`` (same dest and type)."""
+    p.add_argument(old, dest=new.dest, type=new.type, metavar=new.metavar, action=DeprecatedAlias,
+                   replacement=new.option_strings[-1], default=argparse.SUPPRESS, **kwargs)
+    new.help = f"{new.help}; {old}, its old spelling, still works this release, with a warning"
 
 
 def roi_type(text: str) -> tuple[int, int, int, int]:
@@ -91,23 +132,69 @@ def add_output(p: AddsArguments, helptext: str, *, required: bool = True) -> Non
     p.add_argument("-o", "--output", required=required, help=helptext)
 
 
-def add_jobs(p: AddsArguments, helptext: str, *, default: int | None = 1) -> None:
-    """``--jobs``; a default of None is every CPU the process may use (the core resolves it)."""
-    p.add_argument("--jobs", type=int, default=default,
-                   help=f"{helptext} (default {default})" if default is not None
-                   else f"{helptext} (default: every CPU this process may use)")
+def add_jobs(p: AddsArguments, helptext: str) -> None:
+    """``--jobs``, every command alike: by default :func:`default_jobs`."""
+    p.add_argument("--jobs", type=int, default=default_jobs(),
+                   help=f"{helptext} (default: every CPU this process may use, at most {MAX_DEFAULT_JOBS})")
 
 
-def add_seed(p: AddsArguments, default: int | None, helptext: str = "random seed") -> None:
-    """``--seed``: an integer; the core refuses a negative one (numpy's seeds are not)."""
-    p.add_argument("--seed", type=int, default=default,
-                   help=f"{helptext} (default {default})" if default is not None else helptext)
+def add_seed(p: AddsArguments, helptext: str = "random seed", *, override: str | None = None) -> None:
+    """``--seed``: an integer (the core refuses a negative one: numpy's seeds are not), by default
+    :data:`DEFAULT_SEED`; or, with ``override``, a value that replaces ``override``'s seed (default: that one)."""
+    if override is not None:
+        p.add_argument("--seed", type=int, default=None, help=f"random seed (default: the {override}'s)")
+    else:
+        p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"{helptext} (default {DEFAULT_SEED})")
+
+
+def add_force(p: AddsArguments, what: str | None = None) -> None:
+    """``--force``, every writer alike: a file is always replaced, whole and at once; a folder that already holds
+    ``what`` is refused without it (a writer of one file takes it too, so that every writer takes the same
+    options)."""
+    p.add_argument("--force", action="store_true",
+                   help=f"replace {what} already in an output folder (a file is always replaced whole)" if what
+                   else "taken by every writer; this one writes a file, which is always replaced whole")
+
+
+def output_file(path: str, example: str, option: str = "-o") -> str:
+    """An output that is a file: refused when it names a folder (``-o dir/`` would write a file named ``dir``);
+    ``example`` is a file name to suggest in it."""
+    if path.endswith(("/", os.sep)) or Path(path).is_dir():
+        raise InputError(f"{option} {path}: is a folder; {option} names the file to write (e.g. "
+                         f"{Path(path) / example})")
+    return path
+
+
+def refuse_filled(folder: str | os.PathLike, pattern: str, what: str, *, force: bool, option: str = "-o") -> None:
+    """The overwrite rule for an output folder: one that holds ``pattern`` files (an earlier run's ``what``) is
+    refused without ``--force``; with it, those files are removed, so that none is left beside the new ones."""
+    old = sorted(Path(folder).glob(pattern)) if Path(folder).is_dir() else []
+    if old and not force:
+        raise InputError(f"{option} {folder}: already holds {len(old)} {what} ({old[0].name}, ...); pass --force "
+                         "to replace them")
+    for f in old:
+        f.unlink()
 
 
 def add_allow_outside(p: AddsArguments) -> None:
     p.add_argument("--allow-outside", action="store_true",
                    help="let the file name files outside its folder (USD sublayers, references, textures; glTF "
                         "buffers and images); by default they are refused")
+
+
+def add_scene(p: AddsArguments, helptext: str) -> None:
+    """``--scene``: a scene TOML. The commands that take one take it as ``--scene`` or as their INPUT alike
+    (:func:`scene_or_input`)."""
+    p.add_argument("--scene", metavar="TOML", help=helptext)
+
+
+def scene_or_input(args: argparse.Namespace) -> None:
+    """A scene TOML given as INPUT becomes ``--scene``: ``export scene.toml`` is ``export --scene scene.toml``, as
+    ``plot scene.toml`` is ``plot --scene scene.toml``."""
+    if args.input and str(args.input).lower().endswith(".toml"):
+        if args.scene:
+            raise InputError(f"two scenes: {args.input} and --scene {args.scene}; give one")
+        args.scene, args.input = args.input, None
 
 
 def add_json(p: AddsArguments, helptext: str = "print the summary as JSON") -> None:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .options import add_allow_outside, add_jobs, add_json, add_output, frames_type, size_type
+from .options import add_allow_outside, add_force, add_jobs, add_json, add_output, frames_type, refuse_filled, size_type
 from .parser import Parser
 from .terminal import plural, progress_bar, report
 
@@ -32,6 +32,7 @@ def add_options(p: Parser) -> None:
     core.add_argument("--reference-out", metavar="REF_DIR",
                       help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
     add_allow_outside(core)
+    add_force(p, "frames")
     add_json(p)
 
 
@@ -40,6 +41,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output is None and args.reference_out is None:
         raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
+    if args.output and not Path(args.output).suffix:  # a folder of frames: none of an earlier render left beside
+        refuse_filled(args.output, "frame_*.png", "frames", force=args.force)
+    if args.reference_out:
+        refuse_filled(args.reference_out, "frame_*.png", "reference frames", force=args.force,
+                      option="--reference-out")
     with progress_bar("render", not args.quiet) as bar:
         summary = render(args.file, args.output, progress=bar, **args.parser.core_keywords(args))
     if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON

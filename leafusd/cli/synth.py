@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
-from .options import add_jobs, add_json, add_output, add_seed, size_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, size_type
 from .parser import Parser
 from .terminal import plural, progress_bar, report
 
@@ -33,14 +33,14 @@ def add_options(p: Parser) -> None:
     p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")
     add_output(p, "output folder for the clips, truth.json and capture.json", required=False)
     core.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
-    add_seed(core, 0)
+    add_seed(core)
     core.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
     core.add_argument("--size", type=size_type, default=(480, 420), help="WIDTHxHEIGHT in px (default 480x420)")
     core.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
     core.add_argument("--codec", default="h264", choices=sorted(CODECS),
                       help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
     add_jobs(core, "clips rendered in parallel processes")
-    core.add_argument("--force", action="store_true", help="replace the footage already in OUT_DIR")
+    add_force(core, "the footage")
     add_json(p)
     g = p.core_options(call="conditions",
                        title="real-camera conditions (all off by default; none changes the motion or the truth)")

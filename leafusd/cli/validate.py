@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+
 from .options import add_allow_outside, add_json
 from .parser import Parser
 from .terminal import print_json
