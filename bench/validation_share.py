@@ -58,7 +58,7 @@ def commands(tmp: Path) -> list[tuple[str, list[str]]]:
                                              "--format", "glb", "--leaves", "300", "--duration", "4", "--force",
                                              "--quiet"]),
         ("render --reference-out", ["render", str(out / "autumn_street.glb"), "--reference-out", str(ref),
-                                    "--size", "320x180", "--quiet"]),
+                                    "--size", "320x180", "--force", "--quiet"]),
         ("validate --reference", ["validate", str(out), "--reference", str(ref), "--quiet"]),
     ]
 
