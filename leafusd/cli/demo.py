@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import InputError
 from .options import add_force, add_jobs, add_json, add_seed
 from .parser import Parser
-from .terminal import print_json, progress_bar
+from .terminal import announce_compile, print_json, progress_bar
 
 HELP = ("Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the autumn "
         "street in every format, render previews and validate.")
@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     def bars(label: str):
         return progress_bar(label, not args.quiet)
 
+    announce_compile(args)
     summary = demo(args.output, progress=bars, **args.parser.core_keywords(args))
     if args.json:
         print_json(args, summary={k: v for k, v in summary.items() if k != "files"}, outputs=summary["files"])

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, sigma_type
 from .parser import Parser
-from .terminal import plural, report
+from .terminal import announce_compile, plural, report
 
 HELP = "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns."
 EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1"
@@ -33,15 +32,12 @@ def add_options(p: Parser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import som
     from ..files import jsonio
     from ..learn import learn
 
     output_file(args.output, "patterns.json")
     features = jsonio.read(args.features, "leafusd.features")
-    if not args.quiet and som.kernel_needs_compile():  # else 20 s of silence on the first run after an install
-        print("leafusd learn: compiling the SOM kernel once, ~20 s (numba keeps it for the next runs)",
-              file=sys.stderr, flush=True)
+    announce_compile(args)
     doc = learn(features, source=str(args.features), **args.parser.core_keywords(args))
     jsonio.write(args.output, doc, "leafusd.patterns")
     report(args, f"wrote {plural(len(doc['patterns']), 'pattern')} of {plural(args.neurons, 'neuron')}, learned "

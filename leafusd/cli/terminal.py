@@ -73,6 +73,16 @@ def say(args: argparse.Namespace, text: str) -> None:
         print(text)
 
 
+def announce_compile(args: argparse.Namespace) -> None:
+    """On stderr, unless --quiet: that training will first compile the SOM kernel (numba's cache is cold, as on the
+    first run after an install), which is some 20 s of silence otherwise."""
+    from .. import som
+
+    if not args.quiet and som.kernel_needs_compile():
+        print(f"leafusd {args.command}: compiling the SOM kernel once, ~20 s (numba keeps it for the next runs)",
+              file=sys.stderr, flush=True)
+
+
 def warn(args: argparse.Namespace, text: str) -> None:
     """A warning on stderr (also with --quiet and --json), kept for the ``warnings`` of --json's document."""
     print(f"leafusd {args.command}: warning: {text}", file=sys.stderr)
