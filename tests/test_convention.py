@@ -12,6 +12,7 @@ from PIL import Image
 
 from leafusd import cli, jit, som
 from leafusd.cli import options, terminal
+from leafusd.errors import InputError
 
 from .conftest import ROOT, run_cli
 
@@ -110,6 +111,10 @@ def test_a_deprecated_spelling_still_works_and_warns(capsys):
     assert len(args.warnings) == 3
     new = cli.build_parser().parse_args(["extract", "a.mp4", "-o", "f.json", "--background-frames", "9"])
     assert new.samples == 9 and not hasattr(new, "warnings") and capsys.readouterr().err == ""
+    # an error about the value names the option as it was typed
+    error = InputError("fps must be above 0", parameter="fps")
+    assert cli.as_option(error, commands()["extract"]) == "--input-fps must be above 0"
+    assert cli.as_option(error, commands()["extract"], args.spelled) == "--fps must be above 0"
 
 
 # ------------------------------------------------------------------------------------------ --json and pipes

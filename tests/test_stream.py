@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from leafusd import memory, parallel, render, synth
+from leafusd.cli.options import default_jobs
 from leafusd.errors import InputError
 from leafusd.files import atomic, gif, video
 
@@ -268,9 +269,9 @@ def test_a_gif_of_too_many_frames_is_refused_with_the_frames_that_fit(hour, tmp_
     line = refused(run_cli("render", str(hour), "-o", str(tmp_path / "long.gif"), "--frames", "0:100000",
                            "--size", "320x180"), "render fewer --frames (at most ")
     most = int(re.search(r"at most (\d+) at 320x180", line).group(1))
-    scene = render.read_scene(hour)
-    assert memory.fits(render.render_memory(scene, most, (320, 180), kind=".gif"))
-    assert not memory.fits(render.render_memory(scene, most + 1, (320, 180), kind=".gif"))
+    scene, jobs = render.read_scene(hour), default_jobs()  # what the command ran with
+    assert memory.fits(render.render_memory(scene, most, (320, 180), kind=".gif", jobs=jobs))
+    assert not memory.fits(render.render_memory(scene, most + 1, (320, 180), kind=".gif", jobs=jobs))
     assert not (tmp_path / "long.gif").exists()
 
 
@@ -431,8 +432,10 @@ def test_ffmpegs_own_lines_are_kept_for_debug_and_its_failure_names_the_file(str
     r = subprocess.run(cli("render", str(street), "-o", str(out), "--size", "640x360"), capture_output=True, text=True,
                        preexec_fn=file_size_limit)
     assert r.returncode == 2
+    *progress, last = r.stderr.splitlines(keepends=True)  # progress lines (on a pipe too) before the error
+    assert all(re.fullmatch(r"leafusd render: \d+/\d+\n", line) for line in progress), r.stderr
     assert re.fullmatch(rf"leafusd render: error: {re.escape(str(out))}: the encoder \(ffmpeg\) failed while writing "
-                        r"it: [^\[\n]*File too large\n", r.stderr), r.stderr
+                        r"it: [^\[\n]*File too large\n", last), r.stderr
     assert list(tmp_path.iterdir()) == []  # no output, no temporary file
     r = subprocess.run(cli("--debug", "render", str(street), "-o", str(out), "--size", "640x360"), capture_output=True,
                        text=True, preexec_fn=file_size_limit)

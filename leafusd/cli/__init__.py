@@ -60,14 +60,17 @@ def build_parser() -> Parser:
     return top
 
 
-def as_option(error: LeafusdError, parser: Parser) -> str:
+def as_option(error: LeafusdError, parser: Parser, spelled: dict[str, str] | None = None) -> str:
     """An error's message with the parameter it names spelled as the command's option: ``min_area must be``
     becomes ``--min-area must be``, and ``pass force=True`` becomes ``pass --force``. An option's dest is the
-    name of the core's parameter it sets."""
+    name of the core's parameter it sets; ``spelled`` is the option as typed, by dest, where it was typed in a
+    deprecated spelling (the message names what the user wrote)."""
     text, parameter = str(error), error.parameter
     if not parameter:
         return text
     flags = [a.option_strings[-1] for a in parser.actions if a.dest == parameter and a.option_strings]
+    if spelled and parameter in spelled:
+        flags = [spelled[parameter]]
     if not flags:
         return text
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
@@ -109,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     except LeafusdError as e:
         if args.debug:
             traceback.print_exc()
-        print(f"leafusd {args.command}: error: {as_option(e, args.parser)}", file=sys.stderr)
+        print(f"leafusd {args.command}: error: {as_option(e, args.parser, getattr(args, 'spelled', None))}",
+              file=sys.stderr)
         return e.exit_code
     except OSError as e:  # e.g. an output folder that cannot be written
         if args.debug:

@@ -42,6 +42,7 @@ class DeprecatedAlias(argparse.Action):
                 f"same value)")
         print(f"{parser.prog}: warning: {text}", file=sys.stderr)
         namespace.warnings = [*getattr(namespace, "warnings", []), text]
+        namespace.spelled = {**getattr(namespace, "spelled", {}), self.dest: option_string}  # for the errors
         setattr(namespace, self.dest, values)
 
 
