@@ -103,7 +103,7 @@ def test_frame_folder_without_a_frame_rate_is_refused(tmp_path):
     with pytest.raises(InputError, match="frame rate is unknown.*pass fps=RATE"):
         extract.extract([folder])
     r = run_cli("extract", str(folder), "-o", str(tmp_path / "f.json"))
-    assert r.returncode == 2 and "frame rate is unknown (frame folders carry none); pass --fps" in r.stderr
+    assert r.returncode == 2 and "frame rate is unknown (frame folders carry none); pass --input-fps" in r.stderr
 
 
 def test_frame_folder_with_a_missing_frame_is_refused(tmp_path):
