@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import re
 import sys
 import traceback
@@ -59,14 +60,17 @@ def build_parser() -> Parser:
     return top
 
 
-def as_option(error: LeafusdError, parser: Parser) -> str:
+def as_option(error: LeafusdError, parser: Parser, spelled: dict[str, str] | None = None) -> str:
     """An error's message with the parameter it names spelled as the command's option: ``min_area must be``
     becomes ``--min-area must be``, and ``pass force=True`` becomes ``pass --force``. An option's dest is the
-    name of the core's parameter it sets."""
+    name of the core's parameter it sets; ``spelled`` is the option as typed, by dest, where it was typed in a
+    deprecated spelling (the message names what the user wrote)."""
     text, parameter = str(error), error.parameter
     if not parameter:
         return text
     flags = [a.option_strings[-1] for a in parser.actions if a.dest == parameter and a.option_strings]
+    if spelled and parameter in spelled:
+        flags = [spelled[parameter]]
     if not flags:
         return text
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
@@ -79,6 +83,19 @@ def as_option(error: LeafusdError, parser: Parser) -> str:
 INTERNAL_ERROR = 3
 
 
+def closed_pipe() -> int:
+    """The reader of stdout is gone (``leafusd compare --json a b | head -1``): the command ends quietly with 0,
+    as ``cat`` does under ``head``. What stdout still buffers goes nowhere, so that the interpreter's exit flush
+    does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # a stdout without a descriptor (captured in-process): nothing to flush to
+        pass
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -87,11 +104,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     quiet_libraries(debug=args.debug)
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # here, so that a reader gone (a closed pipe) is met below, not at the interpreter's exit
+        return code
+    except BrokenPipeError:
+        return closed_pipe()
     except LeafusdError as e:
         if args.debug:
             traceback.print_exc()
-        print(f"leafusd {args.command}: error: {as_option(e, args.parser)}", file=sys.stderr)
+        print(f"leafusd {args.command}: error: {as_option(e, args.parser, getattr(args, 'spelled', None))}",
+              file=sys.stderr)
         return e.exit_code
     except OSError as e:  # e.g. an output folder that cannot be written
         if args.debug:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
-from .options import add_json, add_output, add_seed, formats_type, stem_type
+from .options import add_force, add_json, add_output, add_scene, add_seed, formats_type, scene_or_input, stem_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report, warn
 
 HELP = "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) assets."
 EXAMPLE = ("leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "
@@ -23,9 +22,10 @@ def add_options(p: Parser) -> None:
     core = p.core_options()  # export's keyword arguments
     scene = p.core_options(call="scene")  # load_scene's overrides
     p.add_argument("input", metavar="INPUT", nargs="?",
-                   help="patterns JSON, features JSON or videos (default: the scene's patterns file)")
+                   help="patterns JSON, features JSON or videos (default: the scene's patterns file); or the scene "
+                        "TOML, as plot takes it")
     add_output(p, "output folder")
-    p.add_argument("--scene", help="scene TOML (default: the built-in defaults)")
+    add_scene(p, "scene TOML (default: the built-in defaults)")
     formats = exchange.writable()
     core.add_argument("--format", dest="formats", metavar="FORMAT", type=formats_type, default=formats,
                       help=f"comma-separated: {', '.join(formats)} (default all)")
@@ -37,8 +37,8 @@ def add_options(p: Parser) -> None:
     scene.add_argument("--layers", type=int, help="override the scene's layer count")
     scene.add_argument("--fps", type=float, help="override the output frame rate")
     scene.add_argument("--duration", type=float, help="override the shot length, seconds")
-    add_seed(scene, None, "override the scene's seed")
-    core.add_argument("--force", action="store_true", help="overwrite existing files")
+    add_seed(scene, override="scene")
+    add_force(core, "an export")
     core.add_argument("--package", choices=sorted(PACKAGES), help="also write a Unity package (com.leafusd.<name>/)")
     core.add_argument("--viewer", action="store_true",
                       help="also write viewer.html and viewer/ (three.js), which play the .glb from any static "
@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from ..exchange import scenefile
     from ..export import export, load_input
 
+    scene_or_input(args)
     cfg = scenefile.load_scene(args.scene, **args.parser.core_keywords(args, "scene"))
     source = args.input or cfg.patterns_file
     if source is None:
@@ -61,9 +62,13 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar("export", not args.quiet) as bar:
         summary = export(patterns, cfg, args.output, progress=bar, **args.parser.core_keywords(args))
     for warning in summary["warnings"]:
-        print(f"leafusd export: warning: {warning}", file=sys.stderr)
-    report(args, {k: v for k, v in summary.items() if k != "tracks"},
-           f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
-              f"{summary['leaves']} leaves, {summary['frames']} frames at {summary['fps']:g} fps "
-              f"({summary['instancing']})")
+        warn(args, warning)
+    # the instancing is a USD choice: a glTF-only export has none to tell
+    usd = any(Path(f).suffix.startswith(".usd") for f in summary["files"])
+    report(args, f"wrote {', '.join(Path(f).name for f in summary['files'])} to {summary['folder']}: "
+                 f"{plural(summary['leaves'], 'leaf', 'leaves')}, {plural(summary['frames'], 'frame')} at "
+                 f"{summary['fps']:g} fps" + (f" ({summary['instancing']})" if usd else ""),
+           summary={k: v for k, v in summary.items() if k not in ("tracks", "files", "warnings")}
+                   | {"instancing": summary["instancing"] if usd else None},
+           inputs=[source] + ([args.scene] if args.scene else []), outputs=summary["files"])
     return 0

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_jobs, add_json, add_output, add_seed, sigma_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, sigma_type
 from .parser import Parser
-from .terminal import report
+from .terminal import announce_compile, plural, report
 
 HELP = "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns."
 EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1"
@@ -25,8 +25,9 @@ def add_options(p: Parser) -> None:
                       help="start learning rate, decays to 0.01 (default 0.5)")
     core.add_argument("--steps", type=int, default=10_000, help="training steps per network (default 10000)")
     core.add_argument("--subset", type=int, default=3, help="sequences per network (default 3)")
-    add_seed(core, 0)
-    add_jobs(core, "threads training the networks; the patterns are the same for any count", default=None)
+    add_seed(core)
+    add_jobs(core, "threads training the networks; the patterns are the same for any count")
+    add_force(p)
     add_json(p)
 
 
@@ -34,11 +35,14 @@ def run(args: argparse.Namespace) -> int:
     from ..files import jsonio
     from ..learn import learn
 
+    output_file(args.output, "patterns.json")
     features = jsonio.read(args.features, "leafusd.features")
+    announce_compile(args)
     doc = learn(features, source=str(args.features), **args.parser.core_keywords(args))
     jsonio.write(args.output, doc, "leafusd.patterns")
-    report(args, {"output": str(args.output), "patterns": len(doc["patterns"]), "neurons": args.neurons,
-                  "sequences": len(features["sequences"])},
-           f"wrote {len(doc['patterns'])} patterns of {args.neurons} neurons, learned from "
-              f"{len(features['sequences'])} sequences, to {args.output}")
+    report(args, f"wrote {plural(len(doc['patterns']), 'pattern')} of {plural(args.neurons, 'neuron')}, learned "
+                 f"from {plural(len(features['sequences']), 'sequence')}, to {args.output}",
+           summary={"patterns": len(doc["patterns"]), "neurons": args.neurons,
+                    "sequences": len(features["sequences"])},
+           inputs=[args.features], outputs=[args.output])
     return 0

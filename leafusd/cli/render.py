@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..errors import InputError
-from .options import add_allow_outside, add_jobs, add_json, add_output, frames_type, size_type
+from .options import add_allow_outside, add_force, add_jobs, add_json, add_output, frames_type, refuse_filled, size_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report
 
 HELP = "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF."
 EXAMPLE = ("leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"
@@ -31,6 +32,7 @@ def add_options(p: Parser) -> None:
     core.add_argument("--reference-out", metavar="REF_DIR",
                       help="also write reference renders (a few frames and a manifest) for `leafusd validate`")
     add_allow_outside(core)
+    add_force(p, "frames")
     add_json(p)
 
 
@@ -39,15 +41,33 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output is None and args.reference_out is None:
         raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
+    if args.output and not Path(args.output).suffix:  # a folder of frames: none of an earlier render left beside
+        refuse_filled(args.output, "frame_*.png", "frames", force=args.force)
+    if args.reference_out:
+        refuse_filled(args.reference_out, "frame_*.png", "reference frames", force=args.force,
+                      option="--reference-out")
     with progress_bar("render", not args.quiet) as bar:
         summary = render(args.file, args.output, progress=bar, **args.parser.core_keywords(args))
     if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON
         print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
               file=sys.stderr if args.json else sys.stdout)
     first, last = summary["frames"]
-    where = [args.output] if args.output else []
+    size = f"{summary['size'][0]}x{summary['size'][1]}"
+    where = []
+    if args.output and str(args.output).lower().endswith(".gif"):  # a preview: scaled down as it is written
+        from ..files.gif import preview_size
+
+        summary["gif_size"] = list(preview_size(tuple(summary["size"])))
+        where.append(f"{args.output} (a {summary['gif_size'][0]}x{summary['gif_size'][1]} preview)")
+    elif args.output:
+        where.append(str(args.output))
     if args.reference_out:
         where.append(f"reference frames {summary['reference']['frames']} to {args.reference_out}")
-    report(args, summary, f"rendered frames {first} to {last} of {summary['name']} ({summary['cards']} cards) at "
-                          f"{summary['size'][0]}x{summary['size'][1]}: {'; '.join(str(w) for w in where)}")
+    outputs = summary.pop("outputs")
+    if args.reference_out:
+        ref = Path(args.reference_out)
+        outputs += [ref / f"frame_{f:05d}.png" for f in summary["reference"]["frames"]] + [ref / "manifest.json"]
+    report(args, f"rendered frames {first} to {last} of {summary['name']} ({plural(summary['cards'], 'card')}) at "
+                 f"{size}: {'; '.join(where)}",
+           summary=summary, inputs=[args.file], outputs=outputs)
     return 0

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
-from .options import add_jobs, add_json, add_output, add_seed, size_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, size_type
 from .parser import Parser
-from .terminal import progress_bar, report
+from .terminal import plural, progress_bar, report
 
 HELP = "Synthesize test footage of falling flat objects, with ground truth (truth.json)."
 EXAMPLE = "leafusd synth -o footage/ --clips 70 --seed 1"
@@ -33,14 +33,14 @@ def add_options(p: Parser) -> None:
     p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")
     add_output(p, "output folder for the clips, truth.json and capture.json", required=False)
     core.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
-    add_seed(core, 0)
+    add_seed(core)
     core.add_argument("--fps", type=float, default=125.0, help="frame rate (default 125)")
     core.add_argument("--size", type=size_type, default=(480, 420), help="WIDTHxHEIGHT in px (default 480x420)")
     core.add_argument("--kind", default="leaf", choices=sorted(KINDS), help="object (default leaf)")
     core.add_argument("--codec", default="h264", choices=sorted(CODECS),
                       help="h264 (default: about 1 MB a clip, keeps the grain) or ffv1 (lossless, ~17 MB a clip)")
     add_jobs(core, "clips rendered in parallel processes")
-    core.add_argument("--force", action="store_true", help="replace the footage already in OUT_DIR")
+    add_force(core, "the footage")
     add_json(p)
     g = p.core_options(call="conditions",
                        title="real-camera conditions (all off by default; none changes the motion or the truth)")
@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
         conditions = make_conditions(looks.pop("conditions"), **looks)
         truth = synthesize(out, progress=bar, conditions=conditions, **args.parser.core_keywords(args))
     frames = sum(len(s["frames"]) for s in truth["sequences"])
-    report(args, {"folder": str(out), "clips": len(truth["sequences"]), "frames": frames,
-                  "files": [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]},
-           f"wrote {len(truth['sequences'])} clips ({frames} frames) and truth.json to {out}")
+    files = [s["source"] for s in truth["sequences"]] + ["truth.json", "capture.json"]
+    report(args, f"wrote {plural(len(truth['sequences']), 'clip')} ({plural(frames, 'frame')}) and truth.json to {out}",
+           summary={"folder": str(out), "clips": len(truth["sequences"]), "frames": frames},
+           outputs=[Path(out) / f for f in files])
     return 0
