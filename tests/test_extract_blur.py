@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.special import ndtr
 
 from leafusd import extract, synth
 from leafusd.extraction import blur
@@ -29,24 +30,47 @@ def smeared_disc(length: float, *, angle: float = 0.0, radius: float = 22.0, con
 
 @pytest.mark.parametrize("angle", [0.0, 0.6, 2.0])
 def test_width_along_the_motion_is_the_smear(angle):
-    # a box of length L makes every rise along the motion a ramp of equivalent width L; the disc's own
-    # anti-aliased edge (a pixel) adds under 1 px, and the rows near its top and bottom, shorter than L, count
-    # little (their peak is low). Noise-free: noise inflates the width (its ups and downs along the plateau add
-    # to the line's rise), which is the estimate's known bias, see bench/extract_blur.py
+    # a box of length L makes every rise along the motion a ramp of width L; the disc's own anti-aliased edge
+    # (a pixel) adds little, and the rows near its top and bottom, shorter than L, count little (their peak is
+    # low). A smear longer than most of the disc's chords leaves lines that are all ramp, whose level (the median
+    # of what is above half their peak) is below their top: they read short
+    lengths = (8.0, 16.0, 24.0, 36.0)
     widths = [blur.frame_width(smeared_disc(length, angle=angle), velocity=(np.cos(angle), np.sin(angle)),
-                               sigma=0.0) for length in (8.0, 16.0, 30.0)]
-    assert np.allclose(widths, [8.0, 16.0, 30.0], atol=1.0, rtol=0.0), widths
-    assert all(w > length for w, length in zip(widths, (8.0, 16.0, 30.0), strict=True))
+                               sigma=0.0) for length in lengths]
+    assert np.allclose(widths[:3], lengths[:3], atol=0.6, rtol=0.0), widths
+    assert 24.0 < widths[3] < 36.0, widths
 
 
 def test_clip_exposure_recovers_the_slope():
     rng = np.random.default_rng(3)
     speeds = rng.uniform(0.0, 30.0, 40)
     w0, e = 4.0, 0.45
-    widths = np.sqrt(w0**2 + (e * speeds) ** 2) + rng.normal(0.0, 0.3, 40)
-    widths[5] = 60.0  # an outlier frame (another object merged in) does not move the median slope
+    widths = blur.smeared_width(e * speeds, w0) + rng.normal(0.0, 0.3, 40)
+    widths[5] = 60.0  # an outlier frame (another object merged in) does not move the least-absolute fit
     got, n = blur.clip_exposure(widths, speeds)
     assert abs(got - e) < 0.03 and n == 40
+
+
+def gaussian_edge_line(length: float, own: float, *, plateau: np.ndarray | None = None) -> np.ndarray:
+    """One line along the motion: a 60-px object of level 50 (times ``plateau``, its own shading) whose Gaussian
+    edges of width ``own`` (2·IQR) are smeared by a box of ``length`` px, sampled at pixel centres."""
+    x = np.arange(-40.0, 140.0)
+    sigma = own / (2.0 * blur.NORMAL_IQR)
+    starts = np.linspace(0.0, length, 401)
+    edge = np.mean([ndtr((x - a) / sigma) - ndtr((x - a - 60.0) / sigma) for a in starts], axis=0)
+    return 50.0 * edge * (1.0 if plateau is None else plateau)
+
+
+@pytest.mark.parametrize("length", [0.0, 2.0, 5.0, 12.0])
+def test_line_width_is_the_smeared_gaussian_edge(length):
+    # the width's law that clip_exposure fits: a box on a Gaussian edge (sampled at pixel centres and read
+    # between them linearly: 0.2 px at most), and not widened by the object's own pixel-to-pixel texture along
+    # its plateau (10%: under 1 px, where an equivalent width, the rise over its squared slope, counted it as rise)
+    texture = 1.0 + 0.1 * np.random.default_rng(5).standard_normal(180)
+    expected = float(blur.smeared_width(length, 3.0))
+    for plateau in (None, texture):
+        widths, _ = blur.line_widths(gaussian_edge_line(length, 3.0, plateau=plateau)[None, :], sigma=0.0)
+        assert widths[0] == pytest.approx(expected, abs=0.2 if plateau is None else 1.0), (plateau is None, widths)
 
 
 def test_still_object_gives_no_blur():
@@ -87,14 +111,15 @@ def fast_footage(tmp_path_factory):
 
 @pytest.mark.slow
 def test_estimate_on_clips_of_known_exposure(fast_footage):
-    # bench/extract_blur.py measures the estimate 0.1-0.3 above the true exposure at 0.2-0.5 (the noise
-    # widens the edges: see test_width_along_the_motion_is_the_smear) and within 0.25 at 0.9, over 60 and 125 fps,
-    # grey and colour; 0.3 is that worst case
+    # the estimate reads 0.35 at 0.3 and 0.835 at 0.9 here, and 0.27-0.3 at 0.2, 0.48-0.61 at 0.5 on other seeds
+    # (bench/extract_blur.py); synth's exposure samples span the whole shutter time, so its smear is
+    # sqrt((S + 1) / (S - 1)) times the nominal one for S samples (0.34 at 0.3, 0.25 at 0.2). 0.15 is twice the
+    # worst miss of that
     for e, (folder, _truth) in fast_footage.items():
         doc = extract.extract([folder], fps=60.0)
         (clip,) = doc["clips"]
         assert clip["exposure"]["estimated"] is True and clip["exposure"]["frames"] >= 10
-        assert abs(clip["exposure"]["value"] - e) < 0.3, (e, clip["exposure"])
+        assert abs(clip["exposure"]["value"] - e) < 0.15, (e, clip["exposure"])
 
 
 @pytest.mark.slow
