@@ -216,10 +216,10 @@ def smeared_width(length: np.ndarray | float, own: np.ndarray | float) -> np.nda
 def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
     """The clip's exposure from its frames' edge widths along the motion and their speeds.
 
-    ``W = smeared_width(e·|v|, W0)`` over the frames; e (in steps of 0.005) and W0 (in steps of 1% of the
-    widths' range) are those of least total absolute deviation. The frames are measurable together when the
-    smear that e gives the fastest frame stands out of the width's noise (1.4826 MAD of the fit's residuals);
-    otherwise the blur is not measurable and 0 comes out.
+    ``W = smeared_width(e·|v|, W0)`` over the frames; e and W0 are those of least total absolute deviation, found
+    in steps of 0.05 and 5% of the widest width, then of 0.005 and 0.5% about the best. The frames are measurable
+    together when the smear that e gives the fastest frame stands out of the width's noise (1.4826 MAD of the
+    fit's residuals); otherwise the blur is not measurable and 0 comes out.
 
     Parameters
     ----------
@@ -239,14 +239,16 @@ def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
     w, s = w[ok], s[ok]
     if len(w) < 3 or not np.any(s != s[0]):
         return 0.0, 0
-    exposures = np.linspace(0.0, 1.0, 201)
-    own = np.linspace(0.0, 1.0, 101)[1:] * w.max()
-    model = smeared_width(exposures[:, None, None] * s[None, None, :], own[None, :, None])  # (e, W0, frame)
-    cost = np.abs(model - w).sum(axis=2)
-    i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
-    e, w0 = float(exposures[i]), float(own[j])
-    residual = w - model[i, j]
+    # coarse to fine: steps of 0.05 and 5% of the widest, then 0.005 and 0.5% about the best
+    e, w0, e_step, w_step = 0.5, 0.5 * w.max(), 0.05, 0.05 * w.max()
+    for span in (10, 10):
+        exposures = np.clip(e + e_step * np.arange(-span, span + 1), 0.0, 1.0)
+        own = np.clip(w0 + w_step * np.arange(-span, span + 1), 0.01 * w.max(), w.max())
+        model = smeared_width(exposures[:, None, None] * s[None, None, :], own[None, :, None])  # (e, W0, frame)
+        i, j = np.unravel_index(int(np.argmin(np.abs(model - w).sum(axis=2))), model.shape[:2])
+        e, w0, e_step, w_step = float(exposures[i]), float(own[j]), e_step / 10.0, w_step / 10.0
+    residual = w - smeared_width(e * s, w0)
     noise = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
     if float(smeared_width(e * s.max(), w0)) - w0 <= noise:
         return 0.0, 0
-    return e, int(len(w))
+    return round(e, 3), int(len(w))
