@@ -29,25 +29,27 @@ def smeared_disc(length: float, *, angle: float = 0.0, radius: float = 22.0, con
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.6, 2.0])
-def test_width_along_the_motion_is_the_smear(angle):
-    # a box of length L makes every rise along the motion a ramp of width L; the disc's own anti-aliased edge
-    # (a pixel) adds little, and the rows near its top and bottom, shorter than L, count little (their peak is
-    # low). A smear longer than most of the disc's chords leaves lines that are all ramp, whose level (the median
-    # of what is above half their peak) is below their top: they read short
-    lengths = (8.0, 16.0, 24.0, 36.0)
-    widths = [blur.frame_width(smeared_disc(length, angle=angle), velocity=(np.cos(angle), np.sin(angle)),
-                               sigma=0.0) for length in lengths]
-    assert np.allclose(widths[:3], lengths[:3], atol=0.6, rtol=0.0), widths
-    assert 24.0 < widths[3] < 36.0, widths
+def test_frame_smear_is_the_box_along_the_motion(angle):
+    # a box of length L along the motion (e = 1/2.7 of a frame's motion): the widths along the motion against
+    # across it give L, and the disc's own anti-aliased edge (a pixel) is its own width, whichever way it moves.
+    # A smear longer than most of the disc's chords leaves lines that are all ramp, which read short
+    rng = np.random.default_rng(1)
+    for length in (3.0, 8.0, 16.0, 24.0):
+        disc = smeared_disc(length, angle=angle)
+        disc += (rng.normal(0.0, 0.5, disc.shape) * (disc > 0)).astype(np.float32)
+        speed = 2.7 * length
+        got, own = blur.frame_smear(disc, velocity=(speed * np.cos(angle), speed * np.sin(angle)), sigma=0.5)
+        assert got == pytest.approx(length, abs=0.2 if length < 20 else 0.5), (length, got)
+        assert 0.8 < own < 4.0, own
 
 
 def test_clip_exposure_recovers_the_slope():
     rng = np.random.default_rng(3)
     speeds = rng.uniform(0.0, 30.0, 40)
-    w0, e = 4.0, 0.45
-    widths = blur.smeared_width(e * speeds, w0) + rng.normal(0.0, 0.3, 40)
-    widths[5] = 60.0  # an outlier frame (another object merged in) does not move the least-absolute fit
-    got, n = blur.clip_exposure(widths, speeds)
+    e = 0.45
+    lengths = e * speeds + rng.normal(0.0, 0.3, 40)
+    lengths[5] = 60.0  # an outlier frame (another object merged in) does not move the weighted median
+    got, n = blur.clip_exposure(lengths, speeds)
     assert abs(got - e) < 0.03 and n == 40
 
 
@@ -63,25 +65,25 @@ def gaussian_edge_line(length: float, own: float, *, plateau: np.ndarray | None 
 
 @pytest.mark.parametrize("length", [0.0, 2.0, 5.0, 12.0])
 def test_line_width_is_the_smeared_gaussian_edge(length):
-    # the width's law that clip_exposure fits: a box on a Gaussian edge (sampled at pixel centres and read
+    # the width's law that frame_smear fits: a box on a Gaussian edge (sampled at pixel centres and read
     # between them linearly: 0.2 px at most), and not widened by the object's own pixel-to-pixel texture along
     # its plateau (10%: under 1 px, where an equivalent width, the rise over its squared slope, counted it as rise)
     texture = 1.0 + 0.1 * np.random.default_rng(5).standard_normal(180)
     expected = float(blur.smeared_width(length, 3.0))
     for plateau in (None, texture):
-        widths, _ = blur.line_widths(gaussian_edge_line(length, 3.0, plateau=plateau)[None, :], sigma=0.0)
+        widths, _, _ = blur.line_widths(gaussian_edge_line(length, 3.0, plateau=plateau)[None, :], sigma=0.0)
         assert widths[0] == pytest.approx(expected, abs=0.2 if plateau is None else 1.0), (plateau is None, widths)
 
 
 def test_still_object_gives_no_blur():
     disc = smeared_disc(0.0)
-    assert np.isnan(blur.frame_width(disc, velocity=(0.0, 0.0), sigma=0.5))
+    assert np.isnan(blur.frame_smear(disc, velocity=(0.0, 0.0), sigma=0.5)).all()
     assert blur.clip_exposure(np.full(10, np.nan), np.zeros(10)) == (0.0, 0)
-    # slow frames whose smear stays within the widths' noise: not measurable, 0
+    # slow frames whose smear stays within the smears' noise: not measurable, 0
     rng = np.random.default_rng(4)
     speeds = rng.uniform(0.0, 0.5, 30)
-    assert blur.clip_exposure(3.0 + rng.normal(0.0, 0.3, 30), speeds) == (0.0, 0)
-    assert blur.clip_exposure(np.array([3.0, 3.1]), np.array([1.0, 2.0])) == (0.0, 0)
+    assert blur.clip_exposure(rng.normal(0.0, 0.3, 30), speeds) == (0.0, 0)
+    assert blur.clip_exposure(np.array([0.5, 1.0]), np.array([1.0, 2.0])) == (0.0, 0)
 
 
 def test_object_difference_keeps_the_faint_ramp_and_drops_the_rest():

@@ -5,12 +5,14 @@ During an exposure e the object moves by ``L = e·|v|`` (v: its velocity, px per
 the background, ``D = gray(|frame − B_f|)``, is the object's unsmeared difference convolved with a box of
 length L along v. On each line along v, a box of length L turns every step of the object's profile into a ramp
 of width L (whatever the edge's orientation: the box acts on each such line on its own), convolved with the
-edge's own spread (optics, the pixel, the codec, edges met obliquely: many small blurs, near a Gaussian). A
-rise's width is twice the span between its quartile levels (:func:`line_widths`): the interquartile range of
-its spread, which the object's own shading and texture along its plateau do not widen. For a box of length L
-on a Gaussian edge of width ``W0`` it is :func:`smeared_width`, L plus little once L passes W0. W0 is the
-clip's own and is not known, so e and W0 are fitted together over the clip's frames (slow frames give W0,
-fast ones e), by least absolute deviations: frames whose region merged with something else move it little.
+edge's own spread (optics, the pixel, the codec: many small blurs, near a Gaussian), stretched by how obliquely
+the line meets the edge. A rise's width is twice the span between its quartile levels (:func:`line_widths`):
+the interquartile range of its spread, which the object's own shading and texture along its plateau do not
+widen. For a box of length L on a Gaussian edge of width ``W0`` it is :func:`smeared_width`, L plus little once
+L passes W0. W0 is not known and differs from frame to frame (the lines meet the outline at other angles as the
+motion turns), so each frame measures it itself: across the motion the box only reaches an edge as far as the
+edge is oblique to the line, and the same object's edges in the same frame show their own width there
+(:func:`frame_smear`). The clip's exposure is the median of the frames' L/|v| (:func:`clip_exposure`).
 
 The estimate works on the raw difference normalised by each line's own level, not on the soft coverage
 (:meth:`.segment.Segmenter.coverage` normalises by a local maximum within a few px, which squeezes a long
@@ -106,42 +108,61 @@ def _crossings(lines: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np.nda
     return out[0], out[1]
 
 
-def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each line's edge width along it, and its peak.
+def _slope(position: np.ndarray) -> np.ndarray:
+    """How far an edge's crossing moves from one line to the next (px per line): the centred difference of
+    ``position`` (m,) over the lines beside it, one-sided where a neighbour has none; NaN where neither has."""
+    p = np.asarray(position, np.float64)
+    nxt, prv = np.full_like(p, np.nan), np.full_like(p, np.nan)
+    nxt[:-1], prv[1:] = p[1:] - p[:-1], p[1:] - p[:-1]
+    both = np.isfinite(nxt) & np.isfinite(prv)
+    return np.where(both, 0.5 * (nxt + prv), np.where(np.isfinite(nxt), nxt, prv))
+
+
+def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each line's edge width along it, its peak, and how obliquely it crosses the edges.
 
     A line's rise (its first from the left) and fall (its last) are each as wide as twice the span between
     their quartile levels (:data:`RISE_LEVELS`): exactly W for a ramp of width W, and for a box of length L
     convolved with an edge of its own width, L once L is more than twice that width. The line's width is the
-    mean of its rise's and fall's. Lines whose peak is within 8 σ of the noise (a false peak in 10¹⁵) are left
-    out: their width would be the noise's.
+    mean of its rise's and fall's. A line that meets an edge at an angle φ to its normal sees the edge's own
+    width stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px
+    apart; the smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is
+    the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line meets). Lines whose peak is
+    within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's.
 
     Parameters
     ----------
     lines : (m, n) float
-        Profiles along the motion (rows of :func:`aligned`), zero off the object.
+        Profiles along the motion (rows of :func:`aligned`), zero off the object, 1 px apart.
     sigma : float
         The difference's noise, DN.
 
     Returns
     -------
-    widths, peaks : (k,) float64, for the k lines kept
+    widths, peaks, obliquity : (k,) float64, for the k lines kept
     """
     r = np.asarray(lines, np.float32)
     peak = cv2.blur(r, (3, 1)).max(axis=1)  # a 3-px mean: one noisy pixel is not the peak
     keep = peak > 8.0 * sigma
-    r, peak = r[keep].astype(np.float64), peak[keep].astype(np.float64)
     # the height the edges rise to: the object's typical level along the line, not its peak, which a textured
     # object's brightest patch sets: the median of what is above the upper quartile level of the height, from the
     # peak down to where that holds (a fixed point: the plateau's level, a line all ramp's 4/5 of its top)
-    height = peak
-    for _ in range(HEIGHT_STEPS if len(r) else 0):
-        height = np.nanmedian(np.where(r >= RISE_LEVELS[1] * height[:, None], r, np.nan), axis=1)
+    height = peak.astype(np.float64)
+    if keep.any():
+        rk = r[keep].astype(np.float64)
+        hk = height[keep]
+        for _ in range(HEIGHT_STEPS):
+            hk = np.nanmedian(np.where(rk >= RISE_LEVELS[1] * hk[:, None], rk, np.nan), axis=1)
+        height[keep] = hk
     low, high = RISE_LEVELS
-    rise_lo, fall_lo = _crossings(r, low * height)
-    rise_hi, fall_hi = _crossings(r, high * height)
+    rise_lo, fall_lo = _crossings(r.astype(np.float64), low * height)
+    rise_hi, fall_hi = _crossings(r.astype(np.float64), high * height)
     width = ((rise_hi - rise_lo) + (fall_lo - fall_hi)) / (high - low) / 2.0
-    ok = np.isfinite(width) & (width > 0)
-    return width[ok], peak[ok]
+    ok = keep & np.isfinite(width) & (width > 0)
+    # the edges' shifts from line to line, over the lines kept (a line of noise has no edge to follow)
+    rise_mid, fall_mid = (np.where(ok, 0.5 * (a + b), np.nan) for a, b in ((rise_lo, rise_hi), (fall_lo, fall_hi)))
+    sec = 0.5 * sum(np.nan_to_num(np.sqrt(1.0 + _slope(m) ** 2), nan=1.0) for m in (rise_mid, fall_mid))
+    return width[ok], peak[ok].astype(np.float64), sec[ok]
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
@@ -152,26 +173,6 @@ def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     i = np.argsort(x, kind="stable")
     c = np.cumsum(w[i])
     return float(x[i][np.searchsorted(c, 0.5 * c[-1])])
-
-
-def frame_width(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float) -> float:
-    """The width (px) of a frame's edges along its motion: the median of its lines' widths
-    (:func:`line_widths`) weighted by their peak squared, so that lines that reach the object's full contrast
-    count most; NaN for an object that does not move or shows no line above the noise.
-
-    Parameters
-    ----------
-    diff : (h, w) float
-        The object's difference from the background less its floor, zero away from the object.
-    velocity : (vx, vy)
-        px per frame.
-    sigma : float
-        The difference's noise, DN.
-    """
-    if np.hypot(*velocity) <= 0:
-        return float("nan")
-    widths, peaks = line_widths(aligned(diff, velocity), sigma=sigma)
-    return weighted_median(widths, peaks * peaks)
 
 
 #: Interquartile range of the standard normal: a Gaussian edge of sigma s has the width 2·IQR·s (:func:`line_widths`).
@@ -213,18 +214,77 @@ def smeared_width(length: np.ndarray | float, own: np.ndarray | float) -> np.nda
     return own * np.where(t <= _RATIOS[-1], inside, t)
 
 
-def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
-    """The clip's exposure from its frames' edge widths along the motion and their speeds.
+def _fit(sets: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], length_max: float,
+         width_max: float) -> tuple[float, float]:
+    """The smear L in [0, length_max] and the edges' own width W0 in (0, width_max] of least total absolute
+    deviation of ``widths ≈ smeared_width(L·along, W0·sec)`` over ``sets`` of (widths, weights, along, sec),
+    each set's weights summing to 1; coarse to fine (20ths of the ranges, then 200ths about the best)."""
+    length, own, l_step, w_step = 0.5 * length_max, 0.5 * width_max, 0.05 * length_max, 0.05 * width_max
+    for _ in range(2):
+        lengths = np.clip(length + l_step * np.arange(-10, 11), 0.0, length_max)
+        owns = np.clip(own + w_step * np.arange(-10, 11), 0.01 * width_max, width_max)
+        cost = np.zeros((len(lengths), len(owns)))
+        for widths, weights, along, sec in sets:
+            model = smeared_width(lengths[:, None, None] * along[None, None, :],
+                                  owns[None, :, None] * sec[None, None, :])
+            cost += (np.abs(model - widths) * weights).sum(axis=2)
+        i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        length, own, l_step, w_step = float(lengths[i]), float(owns[j]), l_step / 10.0, w_step / 10.0
+    return length, own
 
-    ``W = smeared_width(e·|v|, W0)`` over the frames; e and W0 are those of least total absolute deviation, found
-    in steps of 0.05 and 5% of the widest width, then of 0.005 and 0.5% about the best. The frames are measurable
-    together when the smear that e gives the fastest frame stands out of the width's noise (1.4826 MAD of the
-    fit's residuals); otherwise the blur is not measurable and 0 comes out.
+
+def frame_smear(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float) -> tuple[float, float]:
+    """A frame's smear along its motion (px) and its edges' own width (px), from its edges' widths along the
+    motion against across it.
+
+    Along the motion every line's edges are the object's own, stretched by how obliquely the line meets them
+    (``sec φ``, :func:`line_widths`), and smeared by the whole box L: ``smeared_width(L, W0·sec φ)``. Across
+    the motion a line meets an edge at ψ to its normal, and the box projects onto that normal as ``L·sin ψ``,
+    which the line sees stretched by ``sec ψ``: ``smeared_width(L·tan ψ, W0·sec ψ)``, the edge's own width where
+    the line meets it square. Both are measured in the same frame on the same object, so the object's own edge
+    profile (optics, codec, shading near its rim) and the lines' obliquity are the same unknown W0 in both; L and
+    W0 are those of least absolute deviation over both sets of lines (weighted by their peak squared, the two
+    sets alike). NaN for an object that does not move or shows no line above the noise either way.
 
     Parameters
     ----------
-    widths : (n,) float
-        :func:`frame_width` of each frame, px (NaN where it has none).
+    diff : (h, w) float
+        The object's difference from the background less its floor, zero away from the object.
+    velocity : (vx, vy)
+        px per frame.
+    sigma : float
+        The difference's noise, DN.
+
+    Returns
+    -------
+    length, own : float, px
+    """
+    speed = float(np.hypot(*velocity))
+    if speed <= 0:
+        return float("nan"), float("nan")
+    sets = []
+    for direction in (velocity, (-velocity[1], velocity[0])):
+        widths, peaks, sec = line_widths(aligned(diff, direction), sigma=sigma)
+        if not len(widths) or not np.any(peaks > 0):
+            return float("nan"), float("nan")
+        along = np.ones_like(sec) if not sets else np.sqrt(np.maximum(sec * sec - 1.0, 0.0))
+        sets.append((widths, peaks * peaks / float((peaks * peaks).sum()), along, sec))
+    # the exposure is at most the frame interval, and no edge's own width is wider than the widest line's
+    return _fit(sets, speed, float(max(sets[0][0].max(), sets[1][0].max())))
+
+
+def clip_exposure(lengths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
+    """The clip's exposure from its frames' smears (:func:`frame_smear`) and their speeds.
+
+    Each frame's smear is ``e·|v|``: e is the median of ``L/|v|`` over the frames weighted by |v| (a faster
+    frame's smear stands farther out of its edges' own width). The frames are measurable together when the smear
+    that e gives the fastest frame stands out of the smears' noise (1.4826 MAD of ``L − e·|v|``); otherwise the
+    blur is not measurable and 0 comes out.
+
+    Parameters
+    ----------
+    lengths : (n,) float
+        :func:`frame_smear`'s smear of each frame, px (NaN where it has none).
     speeds : (n,) float
         |v| of each frame, px per frame.
 
@@ -234,21 +294,14 @@ def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
     frames : int
         How many frames the estimate came from (0 when it is not measurable).
     """
-    w, s = np.asarray(widths, np.float64), np.asarray(speeds, np.float64)
-    ok = np.isfinite(w) & np.isfinite(s)
-    w, s = w[ok], s[ok]
-    if len(w) < 3 or not np.any(s != s[0]):
+    length, s = np.asarray(lengths, np.float64), np.asarray(speeds, np.float64)
+    ok = np.isfinite(length) & np.isfinite(s) & (s > 0)
+    length, s = length[ok], s[ok]
+    if len(length) < 3:
         return 0.0, 0
-    # coarse to fine: steps of 0.05 and 5% of the widest, then 0.005 and 0.5% about the best
-    e, w0, e_step, w_step = 0.5, 0.5 * w.max(), 0.05, 0.05 * w.max()
-    for span in (10, 10):
-        exposures = np.clip(e + e_step * np.arange(-span, span + 1), 0.0, 1.0)
-        own = np.clip(w0 + w_step * np.arange(-span, span + 1), 0.01 * w.max(), w.max())
-        model = smeared_width(exposures[:, None, None] * s[None, None, :], own[None, :, None])  # (e, W0, frame)
-        i, j = np.unravel_index(int(np.argmin(np.abs(model - w).sum(axis=2))), model.shape[:2])
-        e, w0, e_step, w_step = float(exposures[i]), float(own[j]), e_step / 10.0, w_step / 10.0
-    residual = w - smeared_width(e * s, w0)
+    e = min(max(weighted_median(length / s, s), 0.0), 1.0)
+    residual = length - e * s
     noise = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
-    if float(smeared_width(e * s.max(), w0)) - w0 <= noise:
+    if e * s.max() <= noise:
         return 0.0, 0
-    return round(e, 3), int(len(w))
+    return round(e, 3), int(len(length))
