@@ -71,7 +71,7 @@ def test_line_width_is_the_smeared_gaussian_edge(length):
     texture = 1.0 + 0.1 * np.random.default_rng(5).standard_normal(180)
     expected = float(blur.smeared_width(length, 3.0))
     for plateau in (None, texture):
-        widths, _, _ = blur.line_widths(gaussian_edge_line(length, 3.0, plateau=plateau)[None, :], sigma=0.0)
+        widths, _, _, _ = blur.line_widths(gaussian_edge_line(length, 3.0, plateau=plateau)[None, :], sigma=0.0)
         assert widths[0] == pytest.approx(expected, abs=0.2 if plateau is None else 1.0), (plateau is None, widths)
 
 

@@ -118,8 +118,8 @@ def _slope(position: np.ndarray) -> np.ndarray:
     return np.where(both, 0.5 * (nxt + prv), np.where(np.isfinite(nxt), nxt, prv))
 
 
-def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each line's edge width along it, its peak, and how obliquely it crosses the edges.
+def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each line's edge width along it, its peak, how obliquely it crosses the edges, and its span.
 
     A line's rise (its first from the left) and fall (its last) are each as wide as twice the span between
     their quartile levels (:data:`RISE_LEVELS`): exactly W for a ramp of width W, and for a box of length L
@@ -128,7 +128,9 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
     width stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px
     apart; the smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is
     the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line meets). Lines whose peak is
-    within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's.
+    within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's. The span is
+    the distance from the rise's middle to the fall's: an object's chord c smeared by a box L is a trapezoid whose
+    ramps are min(c, L) wide and whose span is max(c, L), so a chord shorter than the smear shows L as its span.
 
     Parameters
     ----------
@@ -139,7 +141,7 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
 
     Returns
     -------
-    widths, peaks, obliquity : (k,) float64, for the k lines kept
+    widths, peaks, obliquity, spans : (k,) float64, for the k lines kept
     """
     r = np.asarray(lines, np.float32)
     peak = cv2.blur(r, (3, 1)).max(axis=1)  # a 3-px mean: one noisy pixel is not the peak
@@ -162,7 +164,7 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
     # the edges' shifts from line to line, over the lines kept (a line of noise has no edge to follow)
     rise_mid, fall_mid = (np.where(ok, 0.5 * (a + b), np.nan) for a, b in ((rise_lo, rise_hi), (fall_lo, fall_hi)))
     sec = 0.5 * sum(np.nan_to_num(np.sqrt(1.0 + _slope(m) ** 2), nan=1.0) for m in (rise_mid, fall_mid))
-    return width[ok], peak[ok].astype(np.float64), sec[ok]
+    return width[ok], peak[ok].astype(np.float64), sec[ok], (fall_mid - rise_mid)[ok]
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
@@ -214,20 +216,26 @@ def smeared_width(length: np.ndarray | float, own: np.ndarray | float) -> np.nda
     return own * np.where(t <= _RATIOS[-1], inside, t)
 
 
-def _fit(sets: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], length_max: float,
-         width_max: float) -> tuple[float, float]:
+def _fit(sets: list[tuple[np.ndarray, ...]], length_max: float, width_max: float) -> tuple[float, float]:
     """The smear L in [0, length_max] and the edges' own width W0 in (0, width_max] of least total absolute
-    deviation of ``widths ≈ smeared_width(L·along, W0·sec)`` over ``sets`` of (widths, weights, along, sec),
-    each set's weights summing to 1; coarse to fine (20ths of the ranges, then 200ths about the best)."""
+    deviation over the lines along the motion, ``smeared_width(L, W0·sec φ)``, and across it,
+    ``smeared_width(L·tan ψ, W0·sec ψ)``. ``sets`` holds each one's (widths, weights, sec, spans), the weights
+    summing to 1 in each. A line along the motion may instead be a chord shorter than L, whose span is L
+    (:func:`line_widths`): its deviation is the smaller of the two. Coarse to fine: 20ths of the ranges, then
+    200ths about the best."""
     length, own, l_step, w_step = 0.5 * length_max, 0.5 * width_max, 0.05 * length_max, 0.05 * width_max
     for _ in range(2):
         lengths = np.clip(length + l_step * np.arange(-10, 11), 0.0, length_max)
         owns = np.clip(own + w_step * np.arange(-10, 11), 0.01 * width_max, width_max)
         cost = np.zeros((len(lengths), len(owns)))
-        for widths, weights, along, sec in sets:
-            model = smeared_width(lengths[:, None, None] * along[None, None, :],
+        for k, (widths, weights, sec, spans) in enumerate(sets):
+            stretch = np.ones_like(sec) if k == 0 else np.sqrt(np.maximum(sec * sec - 1.0, 0.0))
+            model = smeared_width(lengths[:, None, None] * stretch[None, None, :],
                                   owns[None, :, None] * sec[None, None, :])
-            cost += (np.abs(model - widths) * weights).sum(axis=2)
+            deviation = np.abs(model - widths)
+            if k == 0:
+                deviation = np.minimum(deviation, np.abs(spans[None, None, :] - lengths[:, None, None]))
+            cost += (deviation * weights).sum(axis=2)
         i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
         length, own, l_step, w_step = float(lengths[i]), float(owns[j]), l_step / 10.0, w_step / 10.0
     return length, own
@@ -264,11 +272,10 @@ def frame_smear(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float
         return float("nan"), float("nan")
     sets = []
     for direction in (velocity, (-velocity[1], velocity[0])):
-        widths, peaks, sec = line_widths(aligned(diff, direction), sigma=sigma)
+        widths, peaks, sec, spans = line_widths(aligned(diff, direction), sigma=sigma)
         if not len(widths) or not np.any(peaks > 0):
             return float("nan"), float("nan")
-        along = np.ones_like(sec) if not sets else np.sqrt(np.maximum(sec * sec - 1.0, 0.0))
-        sets.append((widths, peaks * peaks / float((peaks * peaks).sum()), along, sec))
+        sets.append((widths, peaks * peaks / float((peaks * peaks).sum()), sec, spans))
     # the exposure is at most the frame interval, and no edge's own width is wider than the widest line's
     return _fit(sets, speed, float(max(sets[0][0].max(), sets[1][0].max())))
 
