@@ -113,10 +113,10 @@ def fast_footage(tmp_path_factory):
 
 @pytest.mark.slow
 def test_estimate_on_clips_of_known_exposure(fast_footage):
-    # the estimate reads 0.35 at 0.3 and 0.835 at 0.9 here, and 0.27-0.3 at 0.2, 0.48-0.61 at 0.5 on other seeds
-    # (bench/extract_blur.py); synth's exposure samples span the whole shutter time, so its smear is
-    # sqrt((S + 1) / (S - 1)) times the nominal one for S samples (0.34 at 0.3, 0.25 at 0.2). 0.15 is twice the
-    # worst miss of that
+    # the estimate reads 0.325 at 0.3 and 0.78 at 0.9 here, and 0.22-0.25 at 0.2, 0.43 at 0.45 (medians over
+    # 8 clips) on other seeds (bench/extract_blur.py); synth's S exposure samples span the whole shutter time, so
+    # its smear reads as a box S/(S - 1) times the nominal one (0.25 at 0.2, 0.34 at 0.3, 0.94 at 0.9). Long
+    # smears read short (a leaf's chords shorter than the smear). 0.15 is the worst miss here and a quarter more
     for e, (folder, _truth) in fast_footage.items():
         doc = extract.extract([folder], fps=60.0)
         (clip,) = doc["clips"]

@@ -108,6 +108,18 @@ def _crossings(lines: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np.nda
     return out[0], out[1]
 
 
+def _row_medians(values: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """The median of each row of ``values`` (m, n) over its ``chosen`` (m, n) entries; NaN for a row with none
+    (as ``np.nanmedian`` of the rest set to NaN, whose masked path is 20 times slower)."""
+    ordered = np.sort(np.where(chosen, values, np.inf), axis=1)
+    count = chosen.sum(axis=1)
+    rows = np.arange(len(values))
+    lo, hi = np.maximum((count - 1) // 2, 0), np.maximum(count // 2, 0)
+    with np.errstate(invalid="ignore"):
+        out = 0.5 * (ordered[rows, lo] + ordered[rows, np.minimum(hi, values.shape[1] - 1)])
+    return np.where(count > 0, out, np.nan)
+
+
 def _slope(position: np.ndarray) -> np.ndarray:
     """How far an edge's crossing moves from one line to the next (px per line): the centred difference of
     ``position`` (m,) over the lines beside it, one-sided where a neighbour has none; NaN where neither has."""
@@ -154,7 +166,7 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
         rk = r[keep].astype(np.float64)
         hk = height[keep]
         for _ in range(HEIGHT_STEPS):
-            hk = np.nanmedian(np.where(rk >= RISE_LEVELS[1] * hk[:, None], rk, np.nan), axis=1)
+            hk = _row_medians(rk, rk >= RISE_LEVELS[1] * hk[:, None])
         height[keep] = hk
     low, high = RISE_LEVELS
     rise_lo, fall_lo = _crossings(r.astype(np.float64), low * height)
@@ -221,12 +233,12 @@ def _fit(sets: list[tuple[np.ndarray, ...]], length_max: float, width_max: float
     deviation over the lines along the motion, ``smeared_width(L, W0·sec φ)``, and across it,
     ``smeared_width(L·tan ψ, W0·sec ψ)``. ``sets`` holds each one's (widths, weights, sec, spans), the weights
     summing to 1 in each. A line along the motion may instead be a chord shorter than L, whose span is L
-    (:func:`line_widths`): its deviation is the smaller of the two. Coarse to fine: 20ths of the ranges, then
-    200ths about the best."""
-    length, own, l_step, w_step = 0.5 * length_max, 0.5 * width_max, 0.05 * length_max, 0.05 * width_max
+    (:func:`line_widths`): its deviation is the smaller of the two. Coarse to fine: 10ths of the ranges, then
+    100ths about the best."""
+    length, own, l_step, w_step = 0.5 * length_max, 0.5 * width_max, 0.1 * length_max, 0.1 * width_max
     for _ in range(2):
-        lengths = np.clip(length + l_step * np.arange(-10, 11), 0.0, length_max)
-        owns = np.clip(own + w_step * np.arange(-10, 11), 0.01 * width_max, width_max)
+        lengths = np.clip(length + l_step * np.arange(-5, 6), 0.0, length_max)
+        owns = np.clip(own + w_step * np.arange(-5, 6), 0.01 * width_max, width_max)
         cost = np.zeros((len(lengths), len(owns)))
         for k, (widths, weights, sec, spans) in enumerate(sets):
             stretch = np.ones_like(sec) if k == 0 else np.sqrt(np.maximum(sec * sec - 1.0, 0.0))
