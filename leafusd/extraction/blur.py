@@ -292,13 +292,15 @@ def frame_smear(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float
     return _fit(sets, speed, float(max(sets[0][0].max(), sets[1][0].max())))
 
 
-def clip_exposure(lengths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
+def clip_exposure(lengths: np.ndarray, speeds: np.ndarray, owns: np.ndarray | None = None) -> tuple[float, int]:
     """The clip's exposure from its frames' smears (:func:`frame_smear`) and their speeds.
 
     Each frame's smear is ``e·|v|``: e is the median of ``L/|v|`` over the frames weighted by |v| (a faster
     frame's smear stands farther out of its edges' own width). The frames are measurable together when the smear
-    that e gives the fastest frame stands out of the smears' noise (1.4826 MAD of ``L − e·|v|``); otherwise the
-    blur is not measurable and 0 comes out.
+    that e gives the fastest frame stands out of the smears' noise (1.4826 MAD of ``L − e·|v|``) and is longer
+    than the edges' own width (the median of ``owns``: a shorter box widens a Gaussian edge by under a third,
+    which the lines' obliquity and the outline's curvature also do, and trades against W0 in the fit);
+    otherwise the blur is not measurable and 0 comes out.
 
     Parameters
     ----------
@@ -306,6 +308,8 @@ def clip_exposure(lengths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
         :func:`frame_smear`'s smear of each frame, px (NaN where it has none).
     speeds : (n,) float
         |v| of each frame, px per frame.
+    owns : (n,) float, optional
+        :func:`frame_smear`'s own edge width of each frame, px; without it only the smears' noise is checked.
 
     Returns
     -------
@@ -314,13 +318,15 @@ def clip_exposure(lengths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
         How many frames the estimate came from (0 when it is not measurable).
     """
     length, s = np.asarray(lengths, np.float64), np.asarray(speeds, np.float64)
-    ok = np.isfinite(length) & np.isfinite(s) & (s > 0)
-    length, s = length[ok], s[ok]
+    own = np.zeros_like(length) if owns is None else np.asarray(owns, np.float64)
+    ok = np.isfinite(length) & np.isfinite(s) & (s > 0) & np.isfinite(own)
+    length, s, own = length[ok], s[ok], own[ok]
     if len(length) < 3:
         return 0.0, 0
     e = min(max(weighted_median(length / s, s), 0.0), 1.0)
     residual = length - e * s
     noise = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
-    if e * s.max() <= noise:
+    w0 = float(np.median(own))
+    if e * s.max() <= max(noise, w0):
         return 0.0, 0
     return round(e, 3), int(len(length))

@@ -229,7 +229,7 @@ def _track(candidates: list[list[Region]], shadows: np.ndarray | None = None
 def _estimate_exposure(view: _View, seg: Segmenter, backgrounds: list[FrameBackground], picks: list[Region | None],
                        kept: np.ndarray, velocity: np.ndarray) -> dict:
     """The clip's exposure from its frames' smear (:mod:`.blur`), on crops of the tracked regions."""
-    lengths = np.full(len(kept), np.nan)
+    lengths, owns = np.full(len(kept), np.nan), np.full(len(kept), np.nan)
     for j, k in enumerate(kept):
         r = picks[k]
         x, y, w, h = cv2.boundingRect(r.contour)
@@ -241,8 +241,8 @@ def _estimate_exposure(view: _View, seg: Segmenter, backgrounds: list[FrameBackg
         cv2.drawContours(inside, [r.contour - [x0, y0]], -1, 1, thickness=cv2.FILLED)
         shadow = None if r.shadow is None else r.shadow_over((x0, y0, x1, y1))
         obj = motion_blur.object_difference(d, inside, sigma=seg.sigma, shadow=shadow)
-        lengths[j], _ = motion_blur.frame_smear(obj, velocity=tuple(velocity[j]), sigma=seg.sigma)
-    e, n = motion_blur.clip_exposure(lengths, np.hypot(velocity[:, 0], velocity[:, 1]))
+        lengths[j], owns[j] = motion_blur.frame_smear(obj, velocity=tuple(velocity[j]), sigma=seg.sigma)
+    e, n = motion_blur.clip_exposure(lengths, np.hypot(velocity[:, 0], velocity[:, 1]), owns)
     return {"value": e, "estimated": True, "frames": n}
 
 
