@@ -84,6 +84,11 @@ def test_still_object_gives_no_blur():
     speeds = rng.uniform(0.0, 0.5, 30)
     assert blur.clip_exposure(rng.normal(0.0, 0.3, 30), speeds) == (0.0, 0)
     assert blur.clip_exposure(np.array([0.5, 1.0]), np.array([1.0, 2.0])) == (0.0, 0)
+    # smears that fit e = 0.3 exactly but stay shorter than the edges' own width (2 px): not measurable; the
+    # same smears on 1-px edges are
+    speeds = np.linspace(3.0, 6.0, 30)
+    assert blur.clip_exposure(0.3 * speeds, speeds, np.full(30, 2.0)) == (0.0, 0)
+    assert blur.clip_exposure(0.3 * speeds, speeds, np.full(30, 1.0)) == (0.3, 30)
 
 
 def test_object_difference_keeps_the_faint_ramp_and_drops_the_rest():
@@ -113,7 +118,7 @@ def fast_footage(tmp_path_factory):
 
 @pytest.mark.slow
 def test_estimate_on_clips_of_known_exposure(fast_footage):
-    # the estimate reads 0.325 at 0.3 and 0.78 at 0.9 here, and 0.22-0.25 at 0.2, 0.43 at 0.45 (medians over
+    # the estimate reads 0.33 at 0.3 and 0.77 at 0.9 here, and 0.22-0.25 at 0.2, 0.43 at 0.45 (medians over
     # 8 clips) on other seeds (bench/extract_blur.py); synth's S exposure samples span the whole shutter time, so
     # its smear reads as a box S/(S - 1) times the nominal one (0.25 at 0.2, 0.34 at 0.3, 0.94 at 0.9). Long
     # smears read short (a leaf's chords shorter than the smear). 0.15 is the worst miss here and a quarter more
