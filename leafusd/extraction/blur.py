@@ -4,14 +4,17 @@ whose camera did not record it.
 During an exposure e the object moves by ``L = e·|v|`` (v: its velocity, px per frame), so the difference from
 the background, ``D = gray(|frame − B_f|)``, is the object's unsmeared difference convolved with a box of
 length L along v. On each line along v, a box of length L turns every step of the object's profile into a ramp
-of width L (whatever the edge's orientation: the box acts on each such line on its own). The ramp's
-equivalent width, ``P² / ∫(dD/ds)² ds`` for a rise of height P, is exactly L for a box, and the edge's own
-width ``W0`` (optics, the pixel, the codec, edges met obliquely) adds to it, roughly in quadrature:
-``W² ≈ W0² + e²·|v|²``. W0 is the clip's own and is not known, so e² is the slope of W² against |v|² over the
-clip's frames (slow frames give W0, fast ones the slope), fitted robustly (Theil-Sen: the weighted median of
-the pairwise slopes).
+of width L (whatever the edge's orientation: the box acts on each such line on its own), convolved with the
+edge's own spread (optics, the pixel, the codec: many small blurs, near a Gaussian), stretched by how obliquely
+the line meets the edge. A rise's width is twice the span between its quartile levels (:func:`line_widths`):
+the interquartile range of its spread, which the object's own shading and texture along its plateau do not
+widen. For a box of length L on a Gaussian edge of width ``W0`` it is :func:`smeared_width`, L plus little once
+L passes W0. W0 is not known and differs from frame to frame (the lines meet the outline at other angles as the
+motion turns), so each frame measures it itself: across the motion the box only reaches an edge as far as the
+edge is oblique to the line, and the same object's edges in the same frame show their own width there
+(:func:`frame_smear`). The clip's exposure is the median of the frames' L/|v| (:func:`clip_exposure`).
 
-The estimate works on the raw difference normalised by each line's own peak, not on the soft coverage
+The estimate works on the raw difference normalised by each line's own level, not on the soft coverage
 (:meth:`.segment.Segmenter.coverage` normalises by a local maximum within a few px, which squeezes a long
 smear ramp to a few px).
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy.special import ndtr
 
 
 def object_difference(diff: np.ndarray, inside: np.ndarray, *, sigma: float,
@@ -78,34 +82,101 @@ def aligned(diff: np.ndarray, direction: tuple[float, float]) -> np.ndarray:
     return cv2.warpAffine(np.asarray(diff, np.float32), m, (n, n), flags=cv2.INTER_LINEAR, borderValue=0.0)
 
 
-def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each line's equivalent edge width along it, and its peak.
+#: The levels of a rise whose span measures its width: the quartiles of its height. For a ramp of width W they are
+#: W/2 apart. Unlike an equivalent width (the rise over its squared slope) the span does not grow with the object's
+#: own ups and downs along its plateau (its shading, texture, veins, the noise), which add to a line's total rise.
+RISE_LEVELS = (0.25, 0.75)
+#: Steps towards a line's level (:func:`line_widths`): each takes a quarter of the way from the peak less.
+HEIGHT_STEPS = 4
 
-    A line's rises and falls have the equivalent width ``P·∫|D'| / ∫D'²`` (``P`` its peak): for a ramp of
-    height P and width W, ``∫|D'| = P`` and ``∫D'² = P²/W``. The noise's share of ``∫D'²`` (``2σ²`` a pixel
-    of the object, the difference of two neighbours) is taken off. Lines whose peak is within 8 σ of the noise
-    (a false peak in 10¹⁵) are left out: their width would be the noise's.
+
+def _crossings(lines: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where each row of ``lines`` (m, n) first rises to ``level`` (m,) from the left and last falls from it on
+    the right, px, linearly interpolated between pixels; NaN where the row starts or ends above it."""
+    above = lines >= level[:, None]
+    n = lines.shape[1]
+    rows = np.arange(len(lines))
+    first = np.argmax(above, axis=1)
+    last = n - 1 - np.argmax(above[:, ::-1], axis=1)
+    out = []
+    for i, j in ((first, first - 1), (last, last + 1)):  # the pixel at or above the level, the one below it
+        ok = (j >= 0) & (j < n)
+        j = np.clip(j, 0, n - 1)
+        lo, hi = lines[rows, j], lines[rows, i]
+        x = j + (level - lo) / np.where(hi > lo, hi - lo, 1.0) * (i - j)
+        out.append(np.where(ok, x, np.nan))
+    return out[0], out[1]
+
+
+def _row_medians(values: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """The median of each row of ``values`` (m, n) over its ``chosen`` (m, n) entries; NaN for a row with none
+    (as ``np.nanmedian`` of the rest set to NaN, whose masked path is 20 times slower)."""
+    ordered = np.sort(np.where(chosen, values, np.inf), axis=1)
+    count = chosen.sum(axis=1)
+    rows = np.arange(len(values))
+    lo, hi = np.maximum((count - 1) // 2, 0), np.maximum(count // 2, 0)
+    with np.errstate(invalid="ignore"):
+        out = 0.5 * (ordered[rows, lo] + ordered[rows, np.minimum(hi, values.shape[1] - 1)])
+    return np.where(count > 0, out, np.nan)
+
+
+def _slope(position: np.ndarray) -> np.ndarray:
+    """How far an edge's crossing moves from one line to the next (px per line): the centred difference of
+    ``position`` (m,) over the lines beside it, one-sided where a neighbour has none; NaN where neither has."""
+    p = np.asarray(position, np.float64)
+    nxt, prv = np.full_like(p, np.nan), np.full_like(p, np.nan)
+    nxt[:-1], prv[1:] = p[1:] - p[:-1], p[1:] - p[:-1]
+    both = np.isfinite(nxt) & np.isfinite(prv)
+    return np.where(both, 0.5 * (nxt + prv), np.where(np.isfinite(nxt), nxt, prv))
+
+
+def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each line's edge width along it, its peak, how obliquely it crosses the edges, and its span.
+
+    A line's rise (its first from the left) and fall (its last) are each as wide as twice the span between
+    their quartile levels (:data:`RISE_LEVELS`): exactly W for a ramp of width W, and for a box of length L
+    convolved with an edge of its own width, L once L is more than twice that width. The line's width is the
+    mean of its rise's and fall's. A line that meets an edge at an angle φ to its normal sees the edge's own
+    width stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px
+    apart; the smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is
+    the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line meets). Lines whose peak is
+    within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's. The span is
+    the distance from the rise's middle to the fall's: an object's chord c smeared by a box L is a trapezoid whose
+    ramps are min(c, L) wide and whose span is max(c, L), so a chord shorter than the smear shows L as its span.
 
     Parameters
     ----------
     lines : (m, n) float
-        Profiles along the motion (rows of :func:`aligned`), zero off the object.
+        Profiles along the motion (rows of :func:`aligned`), zero off the object, 1 px apart.
     sigma : float
         The difference's noise, DN.
 
     Returns
     -------
-    widths, peaks : (k,) float64, for the k lines kept
+    widths, peaks, obliquity, spans : (k,) float64, for the k lines kept
     """
     r = np.asarray(lines, np.float32)
     peak = cv2.blur(r, (3, 1)).max(axis=1)  # a 3-px mean: one noisy pixel is not the peak
     keep = peak > 8.0 * sigma
-    r, peak = r[keep].astype(np.float64), peak[keep].astype(np.float64)
-    g = np.diff(r, axis=1)
-    rise = np.abs(g).sum(axis=1)
-    energy = (g * g).sum(axis=1) - 2.0 * sigma * sigma * np.count_nonzero(r > 0, axis=1)
-    ok = energy > 0
-    return peak[ok] * rise[ok] / energy[ok], peak[ok]
+    # the height the edges rise to: the object's typical level along the line, not its peak, which a textured
+    # object's brightest patch sets: the median of what is above the upper quartile level of the height, from the
+    # peak down to where that holds (a fixed point: the plateau's level, a line all ramp's 4/5 of its top)
+    height = peak.astype(np.float64)
+    if keep.any():
+        rk = r[keep].astype(np.float64)
+        hk = height[keep]
+        for _ in range(HEIGHT_STEPS):
+            hk = _row_medians(rk, rk >= RISE_LEVELS[1] * hk[:, None])
+        height[keep] = hk
+    low, high = RISE_LEVELS
+    rise_lo, fall_lo = _crossings(r.astype(np.float64), low * height)
+    rise_hi, fall_hi = _crossings(r.astype(np.float64), high * height)
+    width = ((rise_hi - rise_lo) + (fall_lo - fall_hi)) / (high - low) / 2.0
+    ok = keep & np.isfinite(width) & (width > 0)
+    # the edges' shifts from line to line, over the lines kept (a line of noise has no edge to follow)
+    rise_mid, fall_mid = (np.where(ok, 0.5 * (a + b), np.nan) for a, b in ((rise_lo, rise_hi), (fall_lo, fall_hi)))
+    sec = 0.5 * sum(np.nan_to_num(np.sqrt(1.0 + _slope(m) ** 2), nan=1.0) for m in (rise_mid, fall_mid))
+    return width[ok], peak[ok].astype(np.float64), sec[ok], (fall_mid - rise_mid)[ok]
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
@@ -118,10 +189,82 @@ def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     return float(x[i][np.searchsorted(c, 0.5 * c[-1])])
 
 
-def frame_width(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float) -> float:
-    """The equivalent width (px) of a frame's edges along its motion: the median of its lines' widths
-    (:func:`line_widths`) weighted by their peak squared, so that lines that reach the object's full contrast
-    count most; NaN for an object that does not move or shows no line above the noise.
+#: Interquartile range of the standard normal: a Gaussian edge of sigma s has the width 2·IQR·s (:func:`line_widths`).
+NORMAL_IQR = 1.3489795003921634
+
+
+def _smear_quartile_span(ratio: np.ndarray) -> np.ndarray:
+    """The interquartile range of U(0, t) + N(0, 1) for each t in ``ratio`` (n,) ≥ 0, by bisection on its CDF
+    ``(G(x) − G(x − t)) / t``, ``G(z) = z·Φ(z) + φ(z)`` (the normal CDF's integral)."""
+    t = np.maximum(np.asarray(ratio, np.float64), 1e-9)[:, None]
+
+    def cdf(x):
+        g = lambda z: z * ndtr(z) + np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)  # noqa: E731
+        return (g(x) - g(x - t)) / t
+
+    spans = []
+    for q in (0.25, 0.75):
+        lo, hi = np.full_like(t, -8.0), t + 8.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = cdf(mid) < q
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        spans.append(0.5 * (lo + hi))
+    return (spans[1] - spans[0])[:, 0]
+
+
+#: :func:`smeared_width`'s table: the width over W0 against L over W0, up to where it is L's alone.
+_RATIOS = np.concatenate([np.linspace(0.0, 4.0, 161), np.linspace(4.05, 40.0, 720)])
+_WIDTHS = 2.0 * _smear_quartile_span(_RATIOS * 2.0 * NORMAL_IQR) / (2.0 * NORMAL_IQR)
+
+
+def smeared_width(length: np.ndarray | float, own: np.ndarray | float) -> np.ndarray:
+    """The width (:func:`line_widths`) of a Gaussian edge of width ``own`` (px) smeared by a box of ``length`` px:
+    ``own`` at rest, ``length`` plus little once the box is longer than twice ``own`` (any shapes, broadcast;
+    float64)."""
+    length, own = np.broadcast_arrays(np.asarray(length, np.float64), np.asarray(own, np.float64))
+    t = length / np.maximum(own, 1e-9)
+    inside = np.interp(t, _RATIOS, _WIDTHS)
+    return own * np.where(t <= _RATIOS[-1], inside, t)
+
+
+def _fit(sets: list[tuple[np.ndarray, ...]], length_max: float, width_max: float) -> tuple[float, float]:
+    """The smear L in [0, length_max] and the edges' own width W0 in (0, width_max] of least total absolute
+    deviation over the lines along the motion, ``smeared_width(L, W0·sec φ)``, and across it,
+    ``smeared_width(L·tan ψ, W0·sec ψ)``. ``sets`` holds each one's (widths, weights, sec, spans), the weights
+    summing to 1 in each. A line along the motion may instead be a chord shorter than L, whose span is L
+    (:func:`line_widths`): its deviation is the smaller of the two. Coarse to fine: 10ths of the ranges, then
+    100ths about the best."""
+    length, own, l_step, w_step = 0.5 * length_max, 0.5 * width_max, 0.1 * length_max, 0.1 * width_max
+    for _ in range(2):
+        lengths = np.clip(length + l_step * np.arange(-5, 6), 0.0, length_max)
+        owns = np.clip(own + w_step * np.arange(-5, 6), 0.01 * width_max, width_max)
+        cost = np.zeros((len(lengths), len(owns)))
+        for k, (widths, weights, sec, spans) in enumerate(sets):
+            stretch = np.ones_like(sec) if k == 0 else np.sqrt(np.maximum(sec * sec - 1.0, 0.0))
+            model = smeared_width(lengths[:, None, None] * stretch[None, None, :],
+                                  owns[None, :, None] * sec[None, None, :])
+            deviation = np.abs(model - widths)
+            if k == 0:
+                deviation = np.minimum(deviation, np.abs(spans[None, None, :] - lengths[:, None, None]))
+            cost += (deviation * weights).sum(axis=2)
+        i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        length, own, l_step, w_step = float(lengths[i]), float(owns[j]), l_step / 10.0, w_step / 10.0
+    return length, own
+
+
+def frame_smear(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float) -> tuple[float, float]:
+    """A frame's smear along its motion (px) and its edges' own width (px), from its edges' widths along the
+    motion against across it.
+
+    Along the motion every line's edges are the object's own, stretched by how obliquely the line meets them
+    (``sec φ``, :func:`line_widths`), and smeared by the whole box L: ``smeared_width(L, W0·sec φ)``. Across
+    the motion a line meets an edge at ψ to its normal, and the box projects onto that normal as ``L·sin ψ``,
+    which the line sees stretched by ``sec ψ``: ``smeared_width(L·tan ψ, W0·sec ψ)``, the edge's own width where
+    the line meets it square. Both are measured in the same frame on the same object, so the object's own edge
+    profile (optics, codec, shading near its rim) and the lines' obliquity are the same unknown W0 in both; L and
+    W0 are those of least absolute deviation over both sets of lines (weighted by their peak squared, the two
+    sets alike). NaN for an object that does not move or shows no line above the noise either way.
 
     Parameters
     ----------
@@ -131,27 +274,42 @@ def frame_width(diff: np.ndarray, *, velocity: tuple[float, float], sigma: float
         px per frame.
     sigma : float
         The difference's noise, DN.
+
+    Returns
+    -------
+    length, own : float, px
     """
-    if np.hypot(*velocity) <= 0:
-        return float("nan")
-    widths, peaks = line_widths(aligned(diff, velocity), sigma=sigma)
-    return weighted_median(widths, peaks * peaks)
+    speed = float(np.hypot(*velocity))
+    if speed <= 0:
+        return float("nan"), float("nan")
+    sets = []
+    for direction in (velocity, (-velocity[1], velocity[0])):
+        widths, peaks, sec, spans = line_widths(aligned(diff, direction), sigma=sigma)
+        if not len(widths) or not np.any(peaks > 0):
+            return float("nan"), float("nan")
+        sets.append((widths, peaks * peaks / float((peaks * peaks).sum()), sec, spans))
+    # the exposure is at most the frame interval, and no edge's own width is wider than the widest line's
+    return _fit(sets, speed, float(max(sets[0][0].max(), sets[1][0].max())))
 
 
-def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
-    """The clip's exposure from its frames' edge widths along the motion and their speeds.
+def clip_exposure(lengths: np.ndarray, speeds: np.ndarray, owns: np.ndarray | None = None) -> tuple[float, int]:
+    """The clip's exposure from its frames' smears (:func:`frame_smear`) and their speeds.
 
-    ``W² = W0² + e²·|v|²`` over the frames; e² is the weighted median of the slopes of every pair of frames
-    (weighted by how far apart their squared speeds are, so near-equal speeds, whose slope is the noise's, count
-    little). The frames are measurable together when the smear that e gives the fastest frame stands out of
-    the width's noise (1.4826 MAD of the fit's residuals); otherwise the blur is not measurable and 0 comes out.
+    Each frame's smear is ``e·|v|``: e is the median of ``L/|v|`` over the frames weighted by |v| (a faster
+    frame's smear stands farther out of its edges' own width). The frames are measurable together when the smear
+    that e gives the fastest frame stands out of the smears' noise (1.4826 MAD of ``L − e·|v|``) and is longer
+    than the edges' own width (the median of ``owns``: a shorter box widens a Gaussian edge by under a third,
+    which the lines' obliquity and the outline's curvature also do, and trades against W0 in the fit);
+    otherwise the blur is not measurable and 0 comes out.
 
     Parameters
     ----------
-    widths : (n,) float
-        :func:`frame_width` of each frame, px (NaN where it has none).
+    lengths : (n,) float
+        :func:`frame_smear`'s smear of each frame, px (NaN where it has none).
     speeds : (n,) float
         |v| of each frame, px per frame.
+    owns : (n,) float, optional
+        :func:`frame_smear`'s own edge width of each frame, px; without it only the smears' noise is checked.
 
     Returns
     -------
@@ -159,21 +317,16 @@ def clip_exposure(widths: np.ndarray, speeds: np.ndarray) -> tuple[float, int]:
     frames : int
         How many frames the estimate came from (0 when it is not measurable).
     """
-    w, s = np.asarray(widths, np.float64), np.asarray(speeds, np.float64)
-    ok = np.isfinite(w) & np.isfinite(s)
-    w, s = w[ok], s[ok]
-    if len(w) < 3:
+    length, s = np.asarray(lengths, np.float64), np.asarray(speeds, np.float64)
+    own = np.zeros_like(length) if owns is None else np.asarray(owns, np.float64)
+    ok = np.isfinite(length) & np.isfinite(s) & (s > 0) & np.isfinite(own)
+    length, s, own = length[ok], s[ok], own[ok]
+    if len(length) < 3:
         return 0.0, 0
-    y, x = w * w, s * s
-    i, j = np.triu_indices(len(x), 1)
-    dx = x[j] - x[i]
-    sel = dx != 0
-    if not sel.any():
+    e = min(max(weighted_median(length / s, s), 0.0), 1.0)
+    residual = length - e * s
+    noise = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+    w0 = float(np.median(own))
+    if e * s.max() <= max(noise, w0):
         return 0.0, 0
-    slope = max(weighted_median((y[j] - y[i])[sel] / dx[sel], np.abs(dx[sel])), 0.0)
-    w0 = np.sqrt(max(float(np.median(y - slope * x)), 0.0))
-    noise = 1.4826 * float(np.median(np.abs(np.sqrt(np.maximum(y - slope * x, 0.0)) - w0)))
-    e = float(np.sqrt(slope))
-    if np.sqrt(w0 * w0 + slope * s.max() ** 2) - w0 <= noise:
-        return 0.0, 0
-    return min(e, 1.0), int(len(w))
+    return round(e, 3), int(len(length))
