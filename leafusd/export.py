@@ -23,6 +23,7 @@ from .choices import PACKAGES
 from .errors import InputError, check_choice
 from .exchange.layout import AssetNames, ExportLayout, check_stem
 from .files import atomic, image, jsonio
+from .files.kind import check_input
 from .records import check_patterns
 from .scene import SceneConfig, Tracks, build_tracks
 from .sprites import bleed, derive_back, lengthwise
@@ -45,6 +46,7 @@ def _load_input(p: Path, *, seed: int) -> tuple[dict, bool]:
     """The patterns, and whether they were learned here."""
     from . import learn
 
+    check_input(p, want="file or folder")
     if p.is_file() and p.suffix.lower() == ".json":
         try:
             text = p.read_text(encoding="utf-8")
@@ -117,7 +119,7 @@ def export(
     _writable(out, [], force)  # the folder exists and can be written; what it holds is checked under the lock
     with _locked(out):
         _writable(out, outputs + [out / t for t in plan.names.texture_files()], force)
-        _clean_leftovers(out, [plan.names.name, *(Path(p).stem for p in _viewer.files())])
+        _clean_leftovers(out, outputs + [out / f for f in _viewer.files()])
         tracks: Tracks = build_tracks(patterns, cfg)
         with _staging(out) as staging:
             layout = ExportLayout.of(tracks, plan.names, folder=staging,
@@ -246,6 +248,8 @@ def _split_parts(split: int | None, leaves: int) -> list:
 
 #: The hidden folder an export is built in, inside its target.
 STAGING_PREFIX = ".leafusd-export-"
+#: The scratch folder of the .usdz writer (:func:`leafusd.exchange.usd_write.write_usdz_asset`).
+USDZ_SCRATCH_PREFIX = ".usdz-"
 
 
 @contextmanager
@@ -264,18 +268,15 @@ def _locked(out: Path):
         os.close(fd)  # closing releases the lock
 
 
-def _clean_leftovers(out: Path, stems: list[str]) -> None:
-    """Remove what a killed export left: its staging folders, .usdz scratch folders, and the hidden temporary files
-    of the writers (``.<stem>.XXXX.<suffix>``) of this export's outputs."""
+def _clean_leftovers(out: Path, outputs: list[Path]) -> None:
+    """Remove what a killed export left: its staging folders and .usdz scratch folders (each its prefix and
+    mkdtemp's random part), and the writers' temporary files of ``outputs`` that no live writer holds
+    (:func:`~leafusd.files.atomic.remove_stale`). Nothing else, however like them a user's file is named."""
     for entry in out.iterdir():
-        name = entry.name
-        if not name.startswith("."):
-            continue
-        ours = name.startswith((STAGING_PREFIX, ".usdz-")) or any(name.startswith(f".{s}.") for s in stems)
-        if ours and entry.is_dir() and not entry.is_symlink():
+        if (any(atomic.made_by_tempfile(entry.name, prefix) for prefix in (STAGING_PREFIX, USDZ_SCRATCH_PREFIX))
+                and entry.is_dir() and not entry.is_symlink()):
             shutil.rmtree(entry, ignore_errors=True)
-        elif ours:
-            entry.unlink(missing_ok=True)
+    atomic.remove_stale(outputs)
 
 
 def _publish(staging: Path, out: Path) -> None:

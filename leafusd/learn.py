@@ -277,6 +277,12 @@ def learn(
     return doc
 
 
+#: The most networks, neurons, steps or sequences a subset that :func:`learn` takes (each far past any use).
+MAX_COUNT = 10_000_000
+#: The least learning rate: below it a step moves a neuron by less than float64 resolves in a unit feature.
+MIN_ALPHA = 1e-12
+
+
 def _check_options(*, networks: int, neurons: int, steps: int, subset: int, alpha0: float, alpha_end: float,
                    sigma_ratio: float, sigma: float | tuple[float, float], seed: int) -> float | tuple[float, float]:
     """:func:`learn`'s options known to make sense (an InputError names the first that does not); ``sigma`` as
@@ -285,9 +291,15 @@ def _check_options(*, networks: int, neurons: int, steps: int, subset: int, alph
                              ("subset", subset, 1)):
         if not isinstance(value, int | np.integer) or value < low:
             raise InputError(f"{name} must be an integer >= {low}; got {value!r}", parameter=name)
+        if value > MAX_COUNT:  # before any size is worked out from it (a 400-digit count overflows a float)
+            shown = str(value) if len(str(value)) <= 24 else f"{str(value)[:12]}... ({len(str(value))} digits)"
+            raise InputError(f"{name} must be an integer from {low} to {MAX_COUNT:,}; got {shown}", parameter=name)
     for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end), ("sigma_ratio", sigma_ratio)):
         if not (np.isfinite(value) and value > 0):
             raise InputError(f"{name} must be > 0; got {value!r}", parameter=name)
+    for name, value in (("alpha0", alpha0), ("alpha_end", alpha_end)):
+        if not MIN_ALPHA <= value <= 1:  # a step past the sample (over 1) diverges; below MIN_ALPHA nothing moves
+            raise InputError(f"{name} is a learning rate from {MIN_ALPHA:g} to 1; got {value!r}", parameter=name)
     sigma = check_sigma(sigma)
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")

@@ -9,6 +9,7 @@ import numpy as np
 from .errors import InputError
 from .features import PATTERN_FEATURES, recentre_theta
 from .files import atomic, jsonio
+from .files.kind import check_input
 from .records import check_patterns
 from .scene.model import Tracks
 
@@ -181,7 +182,7 @@ def _save(fig, out: Path) -> None:
 def _read_any(path: Path) -> dict:
     """A features or patterns file, validated against the schema its format names."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = check_input(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except (UnicodeDecodeError, IsADirectoryError):

@@ -29,6 +29,7 @@ from urllib.parse import unquote, urlsplit
 
 from . import viewer
 from .errors import InputError
+from .files.kind import check_input
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
@@ -52,7 +53,7 @@ class Target:
 
 def target(path: str | Path) -> Target:
     """The export a preview of ``path`` (an export folder, or a .glb or .gltf) serves."""
-    p = Path(path)
+    p = check_input(path, want="file or folder")
     if p.is_dir():
         models = sorted(f for f in p.iterdir() if f.suffix.lower() in viewer.MODEL_SUFFIXES and f.is_file())
         if not models:
@@ -69,6 +70,11 @@ def target(path: str | Path) -> Target:
             doc = json.loads(p.read_text(encoding="utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise InputError(f"{p}: not a glTF JSON file ({e})") from None
+        if not isinstance(doc, dict):
+            raise InputError(f"{p}: not a glTF JSON file (its JSON is {type(doc).__name__}, not an object)")
+        for key in ("buffers", "images"):
+            if not isinstance(doc.get(key, []), list):
+                raise InputError(f"{p}: not a glTF JSON file ({key} is {type(doc[key]).__name__}, not an array)")
         for item in doc.get("buffers", []) + doc.get("images", []):
             uri = item.get("uri") if isinstance(item, dict) else None
             if isinstance(uri, str) and not uri.startswith("data:") and "://" not in uri:

@@ -18,6 +18,7 @@ from .compositor import Compositor, drawing_memory, scene_memory
 from .errors import InputError
 from .files import image, jsonio
 from .files.atomic import remove_stale
+from .files.kind import check_input
 from .memory import Need
 from .parallel import check_jobs, ordered_map
 from .renderscene import RenderScene
@@ -30,7 +31,7 @@ def read_scene(path: str | os.PathLike, *, allow_outside: bool = False) -> Rende
     outside the file's folder unless ``allow_outside``."""
     p = Path(path)
     fmt = exchange.for_path(p)  # an unknown suffix is refused before the file is looked for
-    if not p.is_file():
+    if not check_input(p).is_file():
         raise InputError(f"{p}: no such file")
     return fmt.read(p, allow_outside=allow_outside)
 

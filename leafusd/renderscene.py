@@ -25,6 +25,8 @@ PROJECTIONS = ("perspective", "orthographic")
 #: The longest animation a reader takes: a scene's own longest (an hour at 1000 fps). A file that claims more
 #: (an endTimeCode of 1e9) is refused before anything is sampled.
 MAX_FRAMES = 3600 * 1000
+#: The highest frame (or time-code) rate a reader takes, a scene's own highest (``fps`` in the scene schema).
+MAX_FPS = 1000
 #: Bytes a card holds per frame: its world matrix (16 float64) and its visibility.
 CARD_BYTES_PER_FRAME = 16 * 8 + 1
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.

@@ -30,6 +30,7 @@ from . import exchange
 from .compositor import psnr
 from .errors import InputError
 from .files import confine, image, jsonio
+from .files.kind import check_input
 
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0
@@ -282,16 +283,36 @@ def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None =
     """Every check on every asset of an export folder: the findings, asset by asset."""
     if not (math.isfinite(min_psnr) and min_psnr >= 0):
         raise InputError(f"min_psnr must be a finite number of dB, at least 0; got {min_psnr}", parameter="min_psnr")
-    folder = Path(folder)
+    folder = check_input(folder, want="folder")
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
-    assets = assets_in(folder)
+    assets = [check_input(a) for a in assets_in(folder)]
     if not assets:
         raise InputError(f"{folder}: holds no {', '.join(exchange.asset_suffixes())} asset")
+    _refuse_what_is_no_file(assets)
     findings = [f for check in checks(reference=reference, min_psnr=min_psnr, allow_outside=allow_outside)
                 for f in check.run(folder)]
     order = {a.name: n for n, a in enumerate(assets)}
     return sorted(findings, key=lambda f: order.get(f.asset, len(order)))  # stable: by asset, then by check
+
+
+def _refuse_what_is_no_file(assets: list[Path]) -> None:
+    """A FIFO or a device that a USD asset composes is refused before any check runs (USD would wait on it, or
+    read without end); the checks report every other fault of a stage."""
+    stages = [a for a in assets if a.suffix.lower() in (".usd", ".usda", ".usdc")]
+    if not stages:
+        return
+    from .exchange.usd_read import not_files
+
+    found = []
+    for a in stages:
+        try:
+            found += not_files(a)
+        except InputError:  # a stage USD cannot open: a finding of the checks
+            continue
+    if found:
+        raise InputError(f"{found[0]}; composing it would never end" + (f" (and {len(found) - 1} more)"
+                                                                        if len(found) > 1 else ""))
 
 
 def report_text(findings: list[Finding]) -> str:

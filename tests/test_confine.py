@@ -79,8 +79,8 @@ def test_a_symlink_out_of_the_folder_is_refused(folder):
 def test_a_device_or_folder_inside_is_refused(folder):
     os.mkfifo(folder / "pipe.bin")  # opening it would block for ever
     (folder / "dir.bin").mkdir()
-    for name in ("pipe.bin", "dir.bin"):
-        with pytest.raises(InputError, match="not a regular file"):
+    for name, why in (("pipe.bin", "it is a FIFO, not a file"), ("dir.bin", "not a regular file")):
+        with pytest.raises(InputError, match=why):
             render.read_scene(with_uri(folder, "buffers", name))
 
 
@@ -225,9 +225,9 @@ def test_a_missing_file_inside_is_blamed_on_the_gltf_that_names_it(folder, kind)
     ("a" * 300, "is not a usable file name (File name too long)"),  # is_file() raised OSError (the example)
     ("x/" * 3000, "... (6000 characters) is not a usable file name (File name too long)"),
     ("x\\u0000y.png", "is not a usable file name (embedded null byte)"),
-    ("/dev/zero", "'/dev/zero' is not a regular file (a folder, a device or a FIFO)"),
-    ("pipe.png", "'pipe.png' is not a regular file"),
-    (".", "'.' is not a regular file"),
+    ("/dev/zero", "'/dev/zero' is a character device, not a file"),
+    ("pipe.png", "'pipe.png' is a FIFO, not a file"),
+    (".", "'.' is a folder, not a file"),
 ])
 def test_a_scene_naming_a_sprite_no_file_can_be_is_refused(tmp_path, sprite, message):
     from leafusd.exchange import scenefile

@@ -88,6 +88,9 @@ class _Reader:
         acc = self.doc.accessors[index]
         n = _WIDTH[acc.type]
         dtype = np.dtype(_COMPONENTS[acc.componentType])
+        if not isinstance(acc.count, int) or acc.count < 1:  # glTF's minimum: an empty accessor is not allowed
+            raise InputError(f"{self.path}: accessor {index} holds {acc.count!r} elements; glTF accessors hold at "
+                             "least 1")
         if acc.bufferView is None:  # zeros, which the file does not hold: no more of them than it has bytes
             if acc.count > self.path.stat().st_size:
                 raise InputError(f"{self.path}: accessor {index} claims {acc.count} elements of zeros (it has no "
@@ -304,6 +307,11 @@ def _animated_paths(r: _Reader, anim: gl.Animation | None, times: np.ndarray) ->
     return animated
 
 
+#: The largest entry of a node's world matrix the reader takes (metres, or a scale): a scene spans metres, a
+#: plate kilometres; far past that, projecting it overflows float64.
+MAX_COORDINATE = 1e9
+
+
 def _world_matrices(path: Path, doc: gl.GLTF2, roots: list[int], local: np.ndarray) -> np.ndarray:
     """Every node's world matrix, down the hierarchy from the scene's ``roots``; NaN for a node the scene does
     not reach. (N, F, 4, 4)"""
@@ -316,7 +324,11 @@ def _world_matrices(path: Path, doc: gl.GLTF2, roots: list[int], local: np.ndarr
         if k in seen:  # glTF node trees are trees: a node reached twice is a cycle or a shared child
             raise InputError(f"{path}: node {k} is reached twice in the node hierarchy (a cycle or a shared child)")
         seen.add(k)
-        world[k] = parent @ local[k]
+        with np.errstate(over="ignore", invalid="ignore"):  # refused just below
+            world[k] = parent @ local[k]
+        if not (np.abs(world[k]) <= MAX_COORDINATE).all():
+            raise InputError(f"{path}: node {k}: its world transform holds values past +-{MAX_COORDINATE:g} (or not "
+                             "finite); a renderer's arithmetic on it overflows")
         stack.extend((c, world[k]) for c in doc.nodes[k].children or [])
     return world
 
@@ -334,14 +346,31 @@ def _cards(r: _Reader, builder: SceneBuilder, world: np.ndarray) -> list[Card]:
             points = r.accessor(prim.attributes.POSITION)
             uv = (r.accessor(prim.attributes.TEXCOORD_0) if prim.attributes.TEXCOORD_0 is not None
                   else np.zeros((len(points), 2)))
-            faces = (r.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None
-                     else np.arange(len(points))).reshape(-1, 3)
+            faces = _triangles(r, prim, len(points), len(uv), f"mesh {node.mesh} primitive {p}")
             texture, cutoff = _material(r, builder, prim.material)
             name = node.name or f"node_{k}"
             cards.append(Card(
                 name=name if len(doc.meshes[node.mesh].primitives) == 1 else f"{name}/{p}", points=points, uv=uv,
                 faces=faces, texture=texture, cutoff=cutoff, world=world[k], visible=np.ones(frames, bool)))
     return cards
+
+
+def _triangles(r: _Reader, prim, points: int, uvs: int, what: str) -> np.ndarray:
+    """The (n, 3) int64 vertex indices of a triangle primitive, refused (naming it) unless each indexes one of its
+    ``points`` vertices, they come in threes, and the texture coordinates are one a vertex."""
+    if uvs != points:
+        raise InputError(f"{r.path}: {what}: {uvs} texture coordinates for {points} vertices")
+    if prim.indices is None:
+        flat = np.arange(points)
+    else:
+        flat = r.accessor(prim.indices)[:, 0].astype(np.int64)
+        if flat.min() < 0 or flat.max() >= points:
+            bad = int(flat[(flat < 0) | (flat >= points)][0])
+            raise InputError(f"{r.path}: {what}: index {bad} points past its {points} vertices (accessor "
+                             f"{prim.indices})")
+    if len(flat) % 3:
+        raise InputError(f"{r.path}: {what}: {len(flat)} vertex indices, not a whole number of triangles")
+    return flat.reshape(-1, 3)
 
 
 def _material(r: _Reader, builder: SceneBuilder, index: int | None) -> tuple[np.ndarray, float | None]:

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..files.image import read_rgba
+from ..files.kind import check_input, special_kind
 from ..files.schema import first_error
 from ..scene.model import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
@@ -86,7 +87,7 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
         p = Path(path)
         source = str(p)
         try:
-            doc = tomllib.loads(p.read_text(encoding="utf-8"))
+            doc = tomllib.loads(check_input(p).read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise InputError(f"{p}: no such scene file") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
@@ -140,6 +141,9 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
         given["patterns_file"] = base / doc["patterns"]
     given["species"] = [_species(base, sp, i, source) for i, sp in enumerate(doc.get("species") or DEFAULT_SPECIES)]
     cfg = SceneConfig(**given)
+    if not cfg.ground < cfg.camera_height:  # the shot looks at leaves falling onto the ground, from above it
+        raise InputError(f"{source}: ground.height: {cfg.ground:g} m is not below camera.height "
+                         f"({cfg.camera_height:g} m); the ground must be below the camera")
     names = [sp.name for sp in cfg.species]
     if len(set(names)) != len(names):
         raise InputError(f"{source}: species names must differ; got {names}")
@@ -175,5 +179,5 @@ def _existing(base: Path, value: str, key: str, source: str) -> Path:
     if kind is None:
         raise InputError(f"{source}: {key}: no such file {shown} (looked in {base})")
     if kind == "other":
-        raise InputError(f"{source}: {key}: {shown} is not a regular file (a folder, a device or a FIFO)")
+        raise InputError(f"{source}: {key}: {shown} is {special_kind(p) or 'a folder'}, not a file")
     return p

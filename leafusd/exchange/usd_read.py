@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,11 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
 from ..errors import InputError
 from ..files import image
 from ..files.confine import outside
-from ..renderscene import BLEND_CUTOFF, Camera, Card, RenderScene, SceneBuilder, camera_at, flat_texture
+from ..files.kind import check_input, special_kind
+from ..renderscene import BLEND_CUTOFF, MAX_FPS, Camera, Card, RenderScene, SceneBuilder, camera_at, flat_texture
 from .usd_diagnostics import problem, quiet
+
+_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]{1,}:")  # a URI (not a drive letter): not a file to look at
 
 #: Suffixes of the files a stage composes as layers.
 LAYERS = (".usd", ".usda", ".usdc", ".usdz")
@@ -28,7 +32,24 @@ def outside_references(path: str | os.PathLike) -> list[str]:
     """Every sublayer, reference, payload and asset path of a stage (its root layer and the layers inside its folder
     that it composes) that does not name a file inside the root layer's folder, each as ``"<layer>: <path>
     (<why>)"``. Layers are read one at a time without composing, and none outside the folder is opened."""
-    found, seen, todo = [], set(), [Path(path).resolve()]
+    outside_folder, not_files = _walk(path, enter_outside=False)
+    return not_files + outside_folder
+
+
+@quiet
+def not_files(path: str | os.PathLike, *, enter_outside: bool = False) -> list[str]:
+    """What a stage (or a layer it composes) names that is a FIFO, a socket or a device, each as ``"<layer>:
+    <path> (it is a FIFO, not a file)"``: composing would wait on it for ever, or read without end. Layers outside
+    the root's folder are looked into only with ``enter_outside``."""
+    return _walk(path, enter_outside=enter_outside)[1]
+
+
+def _walk(path: str | os.PathLike, *, enter_outside: bool) -> tuple[list[str], list[str]]:
+    """The references of a stage's layers that lead outside the root's folder, and those that name no file (see
+    :func:`outside_references`, :func:`not_files`). Nothing that is no file is ever opened."""
+    outside_folder, irregular, seen, todo = [], [], set(), [Path(path).resolve()]
+    if (kind := special_kind(path)) is not None:
+        return [], [f"{path} (it is {kind}, not a file)"]
     while todo:
         layer = todo.pop()
         if layer in seen or (seen and not layer.is_file()):  # a missing layer names nothing; composing says so
@@ -46,13 +67,16 @@ def outside_references(path: str | os.PathLike) -> list[str]:
             if packaged:  # inside a .usdz, paths are the package's own files
                 why = None if not (os.path.isabs(ref) or ".." in Path(ref).parts or ":" in ref) else \
                     "it leaves the package"
+            elif not _SCHEME.match(ref) and (kind := special_kind(layer.parent / ref)) is not None:
+                irregular.append(f"{layer}: {ref} (it is {kind}, not a file)")
+                continue
             else:  # only layers inside the folder are visited, so inside this layer's folder is inside the root's
-                why = outside(layer.parent, ref)
+                why = None if enter_outside and not _SCHEME.match(ref) else outside(layer.parent, ref)
             if why is not None:
-                found.append(f"{layer}: {ref} ({why})")
+                outside_folder.append(f"{layer}: {ref} ({why})")
             elif not packaged and (ref in composed or Path(ref).suffix.lower() in LAYERS):
                 todo.append((layer.parent / ref).resolve())
-    return found
+    return outside_folder, irregular
 
 
 @quiet
@@ -61,8 +85,12 @@ def open_stage(path: str | os.PathLike, *, allow_outside: bool = True) -> Usd.St
 
     Without ``allow_outside``, a stage that names any file outside its folder (:func:`outside_references`) is
     refused before USD composes it."""
-    if not allow_outside and (bad := outside_references(path)):
-        shown = "; ".join(bad[:5]) + (f"; and {len(bad) - 5} more" if len(bad) > 5 else "")
+    check_input(path)
+    outside_folder, irregular = _walk(path, enter_outside=allow_outside)
+    if irregular:
+        raise InputError(f"{path}: composes what is not a file, which no reader opens: {_shown(irregular)}")
+    if outside_folder:
+        shown = _shown(outside_folder)
         raise InputError(f"{path}: names files outside its folder, which a reader does not open unless allowed "
                          f"(allow_outside=True): {shown}", parameter="allow_outside")
     try:
@@ -72,6 +100,10 @@ def open_stage(path: str | os.PathLike, *, allow_outside: bool = True) -> Usd.St
     if stage is None:
         raise InputError(f"{path}: USD cannot open the file")
     return stage
+
+
+def _shown(found: list[str]) -> str:
+    return "; ".join(found[:5]) + (f"; and {len(found) - 5} more" if len(found) > 5 else "")
 
 
 @quiet
@@ -124,6 +156,7 @@ def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarra
     points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
     counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
     indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
+    _check_faces(mesh, counts, indices, len(points))
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
     uv = np.zeros((len(points), 2))
     if st and st.HasValue():
@@ -138,6 +171,20 @@ def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarra
         faces += [[indices[start], indices[start + j], indices[start + j + 1]] for j in range(1, c - 1)]
         start += c
     return points, uv, np.array(faces, dtype=np.int64).reshape(-1, 3)
+
+
+def _check_faces(mesh: UsdGeom.Mesh, counts: np.ndarray, indices: np.ndarray, points: int) -> None:
+    """Refuse (naming the prim) faces that point past the mesh's data: every face of 3 or more corners, the
+    corners adding up to the indices, each index one of the points."""
+    where = f"{mesh.GetPrim().GetStage().GetRootLayer().realPath}: {mesh.GetPath()}"
+    if len(counts) and counts.min() < 3:
+        raise InputError(f"{where}: faceVertexCounts holds a face of {int(counts.min())} corners; a face has 3 or more")
+    if int(counts.sum()) != len(indices):
+        raise InputError(f"{where}: faceVertexCounts adds up to {int(counts.sum())} corners, but faceVertexIndices "
+                         f"holds {len(indices)}")
+    if len(indices) and (indices.min() < 0 or indices.max() >= points):
+        bad = int(indices[(indices < 0) | (indices >= points)][0])
+        raise InputError(f"{where}: faceVertexIndices holds {bad}, past its {points} points")
 
 
 def _read_texture(resolved: str) -> np.ndarray:
@@ -178,6 +225,10 @@ def _time_codes(stage: Usd.Stage, scene: SceneBuilder) -> list[Usd.TimeCode]:
     if not (np.isfinite(start) and np.isfinite(end)) or end < start:
         raise InputError(f"{scene.path}: the stage's time codes run from {start} to {end}; the end must not come "
                          "before the start")
+    rate = stage.GetTimeCodesPerSecond()
+    if not (np.isfinite(rate) and 0 < rate <= MAX_FPS):
+        raise InputError(f"{scene.path}: timeCodesPerSecond is {rate:g}; it must be above 0 and at most {MAX_FPS} "
+                         "(a frame rate)")
     frames = scene.check_frames(int(round(end - start)) + 1)
     return [Usd.TimeCode(start + f) for f in range(frames)]
 

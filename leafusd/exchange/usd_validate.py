@@ -28,8 +28,8 @@ def validate(path: str | os.PathLike, *, usdz: bool | None = None) -> list[str]:
     names = [m.name for m in registry.GetAllValidatorMetadata()
              if usdz or "UsdzValidators" not in list(m.GetKeywords())]
     validators = registry.GetOrLoadValidatorsByName(names)
-    try:
-        stage = open_stage(path)
+    try:  # only a stage proven self-contained is composed: validate reads nothing outside the export
+        stage = open_stage(path, allow_outside=False)
     except InputError as e:
         return [str(e)]
     errors = UsdValidation.ValidationContext(list(validators)).Validate(stage)

@@ -140,6 +140,11 @@ def _crop(roi: tuple[int, int, int, int] | None) -> tuple[slice, slice]:
     return slice(oy, oy + rh), slice(ox, ox + rw)
 
 
+#: The least side of a frame (px) that extraction measures: the wall models and the object's outline need a
+#: neighbourhood around each pixel (the least wall a mask may leave is MIN_SIDE x MIN_SIDE as well).
+MIN_SIDE = 16
+
+
 def _check_clip(clip: video.Clip, *, roi: tuple[int, int, int, int] | None, mask: np.ndarray | None) -> str | None:
     """Why the clip cannot be measured at all (truncated, too short, a mask or ROI that does not fit it), or
     None."""
@@ -152,6 +157,8 @@ def _check_clip(clip: video.Clip, *, roi: tuple[int, int, int, int] | None, mask
     if len(frames) < MIN_SEQUENCE:
         return f"only {len(frames)} frame; a sequence needs at least {MIN_SEQUENCE}"
     full_h, full_w = frames.shape[1:3]
+    if min(full_h, full_w) < MIN_SIDE:
+        return f"the frames are {full_w}x{full_h} px; extraction needs at least {MIN_SIDE} px a side"
     if mask is not None and mask.shape != (full_h, full_w):
         return f"the mask is {mask.shape[1]}x{mask.shape[0]}, the video {full_w}x{full_h}"
     if roi is not None:

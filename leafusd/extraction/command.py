@@ -15,7 +15,8 @@ import numpy as np
 from .. import __version__
 from ..choices import SHADOW_CHROMA
 from ..errors import InputError, check_choice, check_positive
-from ..files import jsonio, video
+from ..files import image, jsonio, video
+from ..files.kind import check_input
 from ..parallel import check_jobs, ordered_map
 from .background import BACKGROUNDS
 from .clip import OUT_OF_VIEW, ClipResult, extract_clip
@@ -85,9 +86,10 @@ def read_mask(path: str | Path) -> np.ndarray:
     """A ``--mask`` image: (h, w) uint8, at least 128 where the picture shows the wall (its alpha channel when
     that varies, else its grey level: a JPEG's or an anti-aliased brush's grey edge counts as the half it is
     nearer)."""
-    p = Path(path)
+    p = check_input(path)
     if not p.is_file():
         raise InputError(f"{p}: no such mask image")
+    image.check_image_size(p)
     im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if im is None:
         raise InputError(f"{p}: not a readable mask image")

@@ -77,6 +77,15 @@ def _temp_prefix(path: Path) -> str:
 _RANDOM = re.compile(r"[a-z0-9_]{8}")
 
 
+def made_by_tempfile(name: str, prefix: str, suffix: str = "") -> bool:
+    """Whether ``name`` is one that :func:`tempfile.mkstemp` or :func:`tempfile.mkdtemp` gives for ``prefix`` and
+    ``suffix``: the prefix, its 8 random characters, the suffix, nothing else. Clean-up removes only such names, so
+    a user's own file that merely starts like one (``.small.notes`` beside ``small.glb``) is never touched."""
+    core = len(name) - len(prefix) - len(suffix)
+    return (core == 8 and name.startswith(prefix) and name.endswith(suffix)
+            and _RANDOM.fullmatch(name[len(prefix):len(prefix) + 8]) is not None)
+
+
 def remove_stale(paths: Iterable[str | os.PathLike], *, suffix: str | None = None) -> list[Path]:
     """Remove the temporary files that :func:`atomic_path` (``hold=True``) gave ``paths`` in a run that was killed:
     each ``.<stem>.XXXXXXXX<suffix>`` beside a path that no live process holds locked. A file that is being

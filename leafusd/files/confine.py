@@ -15,6 +15,7 @@ from pathlib import Path
 from urllib.parse import unquote
 
 from ..errors import InputError
+from .kind import special_kind
 
 _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
@@ -33,6 +34,8 @@ def outside(folder: str | os.PathLike, reference: str) -> str | None:
         target = (root / path).resolve()
         if not target.is_relative_to(root):
             return f"it resolves outside {root}"
+        if (kind := special_kind(target)) is not None:
+            return f"it is {kind}, not a file"
         if target.exists() and not target.is_file():
             return "it is not a regular file"
     except (OSError, ValueError) as e:
@@ -69,7 +72,9 @@ def read_inside(folder: str | os.PathLike, reference: str, *, named_by: str | os
         except (OSError, ValueError) as e:
             raise InputError(f"{named_by}: {what} {reference!r} is refused: {_refused_name(e)}") from None
         if irregular:
-            raise InputError(f"{named_by}: {what} {reference!r} is refused: it is not a regular file")
+            kind = special_kind(path)
+            why = f"it is {kind}, not a file" if kind else "it is not a regular file"
+            raise InputError(f"{named_by}: {what} {reference!r} is refused: {why}")
     else:
         path = inside(folder, reference, named_by=named_by, what=what)
     try:

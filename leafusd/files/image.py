@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from .atomic import atomic_write_bytes
+from .kind import check_input
 
 
 def _to_rgba(im: np.ndarray | None, where: str) -> np.ndarray:
@@ -47,6 +48,12 @@ def _check_size(source, where: str) -> None:
                          "(scale it down: no card needs more)")
 
 
+def check_image_size(path: str | os.PathLike) -> None:
+    """Refuse (InputError naming ``path``) an image file whose header claims a side over ``MAX_SIDE`` px, before
+    a decoder allocates for it (OpenCV's own limit is an assertion, not a message)."""
+    _check_size(path, str(path))
+
+
 def read_rgba(path: str | os.PathLike) -> np.ndarray:
     """Read an image as (h, w, 4) uint8 RGBA (opaque alpha when the file has none).
 
@@ -55,7 +62,7 @@ def read_rgba(path: str | os.PathLike) -> np.ndarray:
     InputError
         The file is missing, is not an image OpenCV can decode, or is over ``MAX_SIDE`` px a side.
     """
-    p = Path(path)
+    p = check_input(path)
     if not p.is_file():
         raise InputError(f"{p}: no such image file")
     _check_size(p, str(p))

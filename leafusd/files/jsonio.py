@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from pathlib import Path
+import re
 from typing import Any
 
 import numpy as np
@@ -24,6 +24,7 @@ import orjson
 from ..errors import InputError
 from . import schema
 from .atomic import atomic_write_bytes
+from .kind import check_input
 
 
 def _reject_nonfinite(obj: Any, path: str = "") -> None:
@@ -40,7 +41,7 @@ def _reject_nonfinite(obj: Any, path: str = "") -> None:
 
 def read(path: str | os.PathLike, fmt: str) -> dict:
     """Read and validate a leafusd JSON file. Errors name the file and the problem."""
-    path = Path(path)
+    path = check_input(path)
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -148,7 +149,28 @@ def parse(text: str, *, source: str | os.PathLike, what: str = "a leafusd file")
         raise InputError(f"{source}: its JSON nests arrays or objects too deeply to read") from None
     if not isinstance(doc, dict):
         raise InputError(f"{source}: valid JSON, but a {type(doc).__name__}, not an object: not {what}")
+    if _SURROGATE_ESCAPE.search(text) and (where := _lone_surrogate(doc)) is not None:
+        raise InputError(f"{source}: {where}: a string holds a lone surrogate (\\ud800-\\udfff alone), which is "
+                         "not Unicode text (UTF-8 cannot hold it)")
     return doc
+
+
+#: How a lone surrogate gets into JSON text (escaped: UTF-8 cannot encode one): only then are the strings walked.
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+_SURROGATES = re.compile("[\ud800-\udfff]")
+
+
+def _lone_surrogate(obj: Any, path: str = "") -> str | None:
+    """The place (``/a/0/b``) of the first string (a key or a value) holding a lone surrogate, or None."""
+    if isinstance(obj, str):
+        return (path or "(top level)") if _SURROGATES.search(obj) else None
+    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
+    for k, v in items:
+        if isinstance(k, str) and _SURROGATES.search(k):
+            return f"{path}/{k!a}"
+        if (found := _lone_surrogate(v, f"{path}/{k}")) is not None:
+            return found
+    return None
 
 
 def _short(digits: str) -> str:

@@ -25,6 +25,8 @@ from .. import children
 from ..choices import CODECS
 from ..errors import InputError
 from .atomic import atomic_path, remove_stale
+from .image import check_image_size
+from .kind import check_input
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
@@ -63,7 +65,7 @@ def list_inputs(inputs: list[str | os.PathLike], *, missing: list[Path] | None =
     """
     out: list[Path] = []
     for item in inputs:
-        p = Path(item)
+        p = check_input(item, want="file or folder")
         if not p.exists():
             if missing is None:
                 raise InputError(f"{p}: no such file or folder")
@@ -72,7 +74,7 @@ def list_inputs(inputs: list[str | os.PathLike], *, missing: list[Path] | None =
         if p.is_file():
             out.append(p)
             continue
-        entries = sorted(e for e in p.iterdir() if not e.name.startswith("."))
+        entries = sorted(check_input(e, want="file or folder") for e in p.iterdir() if not e.name.startswith("."))
         images = [e for e in entries if e.suffix.lower() in IMAGE_SUFFIXES]
         videos = [e for e in entries if e.suffix.lower() in VIDEO_SUFFIXES]
         subdirs = [e for e in entries if e.is_dir() and any(
@@ -99,6 +101,7 @@ def _read_frame_folder(folder: Path) -> Clip:
         raise InputError(f"{folder}: the numbered frames are not consecutive ({what}); dx, dy would be wrong")
     frames = []
     for _, f in numbered:
+        check_image_size(check_input(f))
         im = cv2.imread(str(f), cv2.IMREAD_COLOR)
         if im is None:
             raise InputError(f"{f}: not a readable image")
@@ -187,7 +190,7 @@ def read_clip(
     InputError
         The path is missing, or neither OpenCV nor imageio can decode it.
     """
-    p = Path(path)
+    p = check_input(path, want="file or folder")
     if not p.exists():
         raise InputError(f"{p}: no such file or folder")
     if p.is_dir():
