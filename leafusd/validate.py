@@ -290,6 +290,10 @@ def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None =
     if not assets:
         raise InputError(f"{folder}: holds no {', '.join(exchange.asset_suffixes())} asset")
     _refuse_what_is_no_file(assets)
+    root = folder.resolve()
+    if not allow_outside and (away := [a for a in assets if not a.resolve().is_relative_to(root)]):
+        raise InputError(f"{away[0]}: a symlink to {away[0].resolve()}, outside {folder}; validate reads only the "
+                         "export's own files unless allowed (allow_outside=True)", parameter="allow_outside")
     findings = [f for check in checks(reference=reference, min_psnr=min_psnr, allow_outside=allow_outside)
                 for f in check.run(folder)]
     order = {a.name: n for n, a in enumerate(assets)}

@@ -266,8 +266,10 @@ EXTREME_CASES = [  # (name, build(tmp) -> argv, exit code, fragment of the messa
     ("species weight huge", _scene(SPECIES + "weight = 1e308\n"), 2, "species[0].weight: 1e+308 is greater than"),
     ("ground above the camera", _scene("[ground]\nheight = 100\n"), 2,
      "ground.height: 100 m is not below camera.height (1.5 m)"),
-    ("rest size tiny", _patterns(_set("rest_size", [1e-300, 1e-300])), 2, "rest_size/1: 1e-300 is less than the minimum of 0.01"),
-    ("rest size huge", _patterns(_set("rest_size", [1e300, 1e300])), 2, "rest_size/1: 1e+300 is greater than the maximum"),
+    ("rest size tiny", _patterns(_set("rest_size", [1e-300, 1e-300])), 2,
+     "rest_size/1: 1e-300 is less than the minimum of 0.01"),
+    ("rest size huge", _patterns(_set("rest_size", [1e300, 1e300])), 2,
+     "rest_size/1: 1e+300 is greater than the maximum"),
     ("pixel size huge", _patterns(_set("pixel_size", 1e300)), 2, "pixel_size: 1e+300 is greater than"),
     ("pattern id with a lone surrogate", _patterns(lambda d: d["patterns"][0].update(id="a\ud800")), 2,
      "patterns/0/id"),
@@ -303,3 +305,24 @@ def test_an_extreme_value_gets_a_clear_answer(tmp_path, build, code, fragment):
     assert r.returncode == code, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
     assert fragment in r.stderr, (fragment, r.stderr)
+
+
+# --- 4. validate reads nothing outside the export folder ----------------------------------------------------------
+
+def test_validate_does_not_read_a_layer_outside_the_folder(tmp_path):
+    (tmp_path / "secret.usda").write_text("#usda 1.0\nSECRET_TEXT is not USD\n")  # parsed, its text would be quoted
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "a.usda").write_text('#usda 1.0\n(\n    subLayers = [@../secret.usda@]\n)\n\n'
+                                           'def Xform "World" (\n    references = @../secret.usda@\n)\n{\n}\n')
+    r = cli("validate", tmp_path / "x")
+    assert r.returncode == 1, r.stderr
+    assert "SECRET_TEXT" not in r.stdout + r.stderr
+    usd = [line for line in r.stdout.splitlines() if line.startswith("FAIL  usd-validation")]
+    assert usd and "../secret.usda (it resolves outside" in r.stdout, r.stdout
+
+
+def test_validate_refuses_an_asset_that_links_outside_the_folder(tmp_path):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "elsewhere.usda").write_text('#usda 1.0\ndef Xform "World"\n{\n}\n')
+    (tmp_path / "x" / "a.usda").symlink_to(tmp_path / "elsewhere.usda")
+    refused(cli("validate", tmp_path / "x"), "a.usda: a symlink to", "outside")
