@@ -277,8 +277,9 @@ def learn(
     return doc
 
 
-#: The most networks, neurons, steps or sequences a subset that :func:`learn` takes (each far past any use).
-MAX_COUNT = 10_000_000
+#: The most networks, neurons, steps or sequences a subset that :func:`learn` takes: far past what memory holds
+#: (the budget refuses first, with its figure), and low enough that the estimates stay within a float.
+MAX_COUNT = 10**15
 #: The least learning rate: below it a step moves a neuron by less than float64 resolves in a unit feature.
 MIN_ALPHA = 1e-12
 
