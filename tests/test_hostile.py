@@ -326,3 +326,21 @@ def test_validate_refuses_an_asset_that_links_outside_the_folder(tmp_path):
     (tmp_path / "elsewhere.usda").write_text('#usda 1.0\ndef Xform "World"\n{\n}\n')
     (tmp_path / "x" / "a.usda").symlink_to(tmp_path / "elsewhere.usda")
     refused(cli("validate", tmp_path / "x"), "a.usda: a symlink to", "outside")
+
+
+def test_the_limits_page_gives_the_codes_ranges():
+    from leafusd import learn
+    from leafusd.exchange import gltf_read
+    from leafusd.extraction.clip import MIN_SIDE
+    from leafusd.renderscene import MAX_FPS
+
+    page = (ROOT / "docs" / "limits.md").read_text()
+    scene = json.loads((ROOT / "schemas" / "scene.schema.json").read_text())["properties"]
+    assert f"at least {MIN_SIDE} px a side (`extraction.clip.MIN_SIDE`)" in page
+    assert f"entries within ±{gltf_read.MAX_COORDINATE:.0e} (`gltf_read.MAX_COORDINATE`)".replace("e+0", "e") in page
+    assert f"at most {MAX_FPS} (`renderscene.MAX_FPS`)" in page
+    assert f"{learn.MIN_ALPHA:g} to 1 (`learn.MIN_ALPHA`)" in page and learn.MAX_COUNT == 10**15
+    height = scene["camera"]["properties"]["height"]
+    assert f"{height['minimum']:,} to {height['maximum']:,} m, the ground below the camera" in page
+    aspect = scene["camera"]["properties"]["aspect"]
+    assert f"| {aspect['minimum']:g} to {aspect['maximum']:g} |" in page
