@@ -126,7 +126,8 @@ def test_lone_surrogates_and_escaped_quotes_read_as_the_strict_parser_reads_them
     for data in (b'{"a": "\\ud800"}', b'{"a": "say \\"[\\" "}'):
         assert same_bits(two_tier(data), strict(data))
         assert jsonio._fast(data) is None
-    assert two_tier(b'{"a": "\\ud800"}') == {"a": "\ud800"}
+    # refused by both tiers alike (issue 26: a lone surrogate is no text any file can be written with)
+    assert "a string holds a lone surrogate" in two_tier(b'{"a": "\\ud800"}')
 
 
 @pytest.mark.parametrize("data", [b'{\r"a": 1,\r}', b'{\r\n"a": 1,\r\n}', b'{"a": 1} x', b"[1, 2]", b'"text"',
