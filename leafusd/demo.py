@@ -21,6 +21,7 @@ from pathlib import Path
 from .errors import InputError
 from .parallel import check_jobs
 from .resources import resource_dir
+from .text import plural
 
 SCENE = resource_dir("samples") / "scenes" / "autumn_street.toml"
 PREVIEW_SIZE = (960, 540)
@@ -59,7 +60,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     with bars("synth") as bar:
         truth = synth.synthesize(out / "footage", clips=clips, seed=seed, jobs=jobs, progress=bar, force=True)
     frames = sum(len(s["frames"]) for s in truth["sequences"])
-    stage("synth", f"{clips} clips, {frames} frames", t, path=out / "footage")
+    stage("synth", f"{plural(clips, 'clip')}, {plural(frames, 'frame')}", t, path=out / "footage")
 
     t = time.perf_counter()
     with bars("extract") as bar:
@@ -67,7 +68,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     if not features["sequences"]:
         raise InputError(f"{out / 'footage'}: the extractor found no falling object in the synthesized footage")
     jsonio.write(out / "features.json", features, "leafusd.features")
-    stage("extract", f"{len(features['sequences'])} sequences", t, path=out / "features.json")
+    stage("extract", plural(len(features["sequences"]), "sequence"), t, path=out / "features.json")
 
     t = time.perf_counter()
     with bars("learn") as bar:
@@ -105,7 +106,7 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     findings = validate.validate(out / "export")
     failed = [f for f in findings if f.status == "fail"]
     skipped = [f for f in findings if f.status == "skip"]
-    stage("validate", f"{len(findings)} checks: {len(findings) - len(failed) - len(skipped)} passed, "
+    stage("validate", f"{plural(len(findings), 'check')}: {len(findings) - len(failed) - len(skipped)} passed, "
           f"{len(failed)} failed, {len(skipped)} skipped", t)
     return {"folder": str(out), "files": summary["files"], "leaves": summary["leaves"], "frames": summary["frames"],
             "fps": summary["fps"], "valid": not failed, "stages": stages,

@@ -31,6 +31,7 @@ from .compositor import psnr
 from .errors import InputError
 from .files import confine, image, jsonio
 from .files.kind import check_input
+from .text import plural
 
 AGREE_PSNR = 45.0
 MIN_PSNR = 40.0
@@ -326,6 +327,6 @@ def report_text(findings: list[Finding]) -> str:
         lines += [f"        {m}" for m in f.messages[:20]]
     failed = sum(f.status == "fail" for f in findings)
     skipped = sum(f.status == "skip" for f in findings)
-    lines.append(f"{len(findings)} checks: {len(findings) - failed - skipped} passed, {failed} failed, "
+    lines.append(f"{plural(len(findings), 'check')}: {len(findings) - failed - skipped} passed, {failed} failed, "
                  f"{skipped} skipped")
     return "\n".join(lines)

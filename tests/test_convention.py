@@ -270,3 +270,14 @@ def test_a_cold_numba_cache_is_told_from_a_warm_one(tmp_path):
                            cwd=ROOT) for _ in range(2)]
     assert [r.stdout.split() for r in runs] == [["True", "False"], ["False", "False"]], runs[0].stderr
     assert jit.cache_is_cold(object()) is False
+
+
+def test_the_core_summaries_count_in_the_right_number():
+    from leafusd.text import plural
+    from leafusd.validate import Finding, report_text
+
+    assert [plural(1, "clip"), plural(0, "clip"), plural(2, "sequence")] == ["1 clip", "0 clips", "2 sequences"]
+    one = report_text([Finding("usd-validation", "a.usdc", "pass")])
+    assert one.splitlines()[-1].startswith("1 check: 1 passed")
+    two = report_text([Finding("usd-validation", "a.usdc", "pass"), Finding("formats-agree", "a.glb", "skip")])
+    assert two.splitlines()[-1].startswith("2 checks: 1 passed, 0 failed, 1 skipped")

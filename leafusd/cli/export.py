@@ -7,9 +7,10 @@ from pathlib import Path
 
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
+from ..text import plural
 from .options import add_force, add_json, add_output, add_scene, add_seed, formats_type, scene_or_input, stem_type
 from .parser import Parser
-from .terminal import plural, progress_bar, report, warn
+from .terminal import progress_bar, report, warn
 
 HELP = "Export a scene of falling leaves as animated USD (.usda, .usdc, .usdz) and glTF (.glb, .gltf) assets."
 EXAMPLE = ("leafusd export samples/patterns/maple.json -o out --scene samples/scenes/autumn_street.toml "

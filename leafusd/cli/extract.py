@@ -7,9 +7,10 @@ import sys
 
 from ..choices import BACKGROUNDS, SHADOW_CHROMA
 from ..errors import InputError
+from ..text import plural
 from .options import add_deprecated, add_force, add_jobs, add_json, add_output, output_file, refuse_filled, roi_type
 from .parser import Parser
-from .terminal import plural, progress_bar, report, say
+from .terminal import progress_bar, report, say
 
 HELP = "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders."
 EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from ..text import plural
 from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, sigma_type
 from .parser import Parser
-from .terminal import announce_compile, plural, report
+from .terminal import announce_compile, report
 
 HELP = "Learn falling motion: train 1-D self-organizing maps whose weights are new patterns."
 EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:15 --seed 1"

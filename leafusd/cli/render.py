@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..text import plural
 from .options import add_allow_outside, add_force, add_jobs, add_json, add_output, frames_type, refuse_filled, size_type
 from .parser import Parser
-from .terminal import plural, progress_bar, report
+from .terminal import progress_bar, report
 
 HELP = "Render an exported file with the reference compositor: PNG frames, an MP4 or a GIF."
 EXAMPLE = ("leafusd render out/autumn_street.glb -o out/frames --frames 0:90 --size 640x360 --jobs 2\n"

@@ -7,9 +7,10 @@ from pathlib import Path
 
 from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
+from ..text import plural
 from .options import add_force, add_jobs, add_json, add_output, add_seed, size_type
 from .parser import Parser
-from .terminal import plural, progress_bar, report
+from .terminal import progress_bar, report
 
 HELP = "Synthesize test footage of falling flat objects, with ground truth (truth.json)."
 EXAMPLE = "leafusd synth -o footage/ --clips 70 --seed 1"

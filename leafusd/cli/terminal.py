@@ -20,11 +20,6 @@ LINE_SECONDS = 5.0
 JSON_INDENT = 2
 
 
-def plural(count: int, word: str, many: str | None = None) -> str:
-    """``1 clip``, ``2 clips``: a count with its noun (``many``: the plural, when it is not ``word + "s"``)."""
-    return f"{count} {word if count == 1 else many or word + 's'}"
-
-
 class ProgressLines:
     """Progress as plain lines on a stream that is no terminal (a pipe, a file, a CI log): ``leafusd synth: 3/70``,
     the first once the work has run :data:`QUIET_SECONDS`, then at most every :data:`LINE_SECONDS`, and the last
