@@ -23,6 +23,7 @@ from ..files.confine import outside, read_inside
 from ..renderscene import (
     BLEND_CUTOFF,
     DEFAULT_ASPECT,
+    MAX_FPS,
     MAX_FRAMES,
     Camera,
     Card,
@@ -236,8 +237,8 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
 def _frame_rate(path: Path, meta: dict) -> float:
     """The file's frame rate (``extras.leafusd.fps``), else ``DEFAULT_FPS``."""
     fps = float(meta.get("fps") or DEFAULT_FPS)
-    if not (np.isfinite(fps) and 0 < fps <= 1000):
-        raise InputError(f"{path}: scenes[0].extras.leafusd.fps is {fps}; it must be a frame rate from 0 to 1000")
+    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise InputError(f"{path}: scenes[0].extras.leafusd.fps is {fps}; it must be a frame rate from 0 to {MAX_FPS}")
     return fps
 
 
