@@ -135,11 +135,7 @@ def remove_stale(paths: Iterable[str | os.PathLike], *, suffix: str | None = Non
 
 def _is_temp(name: str, by_suffix: dict[str, set[str]]) -> bool:
     """Whether ``name`` is one of :func:`atomic_path`'s temporary names for the wanted suffixes and prefixes."""
-    for end, prefixes in by_suffix.items():
-        core = name[: len(name) - len(end)] if name.endswith(end) else None
-        if core and _RANDOM.fullmatch(core[-8:]) and core[:-8] in prefixes:
-            return True
-    return False
+    return any(made_by_tempfile(name, prefix, end) for end, prefixes in by_suffix.items() for prefix in prefixes)
 
 
 def _unheld_unlink(path: str) -> bool:
