@@ -8,10 +8,8 @@ under ``textures/``, so the folder can be moved as a whole. The names and paths 
 
 from __future__ import annotations
 
-import errno
 import os
 import shutil
-import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +19,7 @@ from . import viewer as _viewer
 from .choices import PACKAGES
 from .errors import InputError, check_choice
 from .exchange.layout import AssetNames, ExportLayout, check_stem
-from .files import atomic, image, jsonio
+from .files import atomic, image, jsonio, publish
 from .files.kind import check_input
 from .records import check_patterns
 from .scene import SceneConfig, Tracks, build_tracks
@@ -75,9 +73,8 @@ def _writable(out: Path, outputs: list[Path], force: bool) -> None:
         raise InputError(f"{out}: cannot create the output folder ({e.strerror})") from None
     if not os.access(out, os.W_OK):
         raise InputError(f"{out}: the output folder is not writable")
-    existing = [str(p.relative_to(out)) for p in outputs if p.exists()]
-    if existing and not force:
-        raise InputError(f"{out}: already holds {', '.join(existing)}; pass force=True to overwrite", parameter="force")
+    publish.refuse_filled(out, [str(p.relative_to(out)) for p in outputs if p.exists()], force=force,
+                          remedy="pass force=True to overwrite")
 
 
 def write_textures(cfg: SceneConfig, names: AssetNames, out: Path) -> float | None:
@@ -120,11 +117,10 @@ def export(
         _writable(out, outputs + [out / t for t in plan.names.texture_files()], force)
         _clean_leftovers(out, outputs + [out / f for f in _viewer.files()])
         tracks: Tracks = build_tracks(patterns, cfg)
-        with _staging(out) as staging:
+        with publish.publishing(out, whole=plan.whole, inner_prefix=STAGING_PREFIX) as staging:
             layout = ExportLayout.of(tracks, plan.names, folder=staging,
                                      plate_aspect=write_textures(cfg, plan.names, staging), instancing=instancing)
             written = _write_outputs(staging, layout, plan, tracks, progress=progress)
-            _publish(staging, out)
     files = [str(out / f.relative_to(staging)) for f in written]
     return {"name": plan.names.name, "folder": str(out), "files": files, "leaves": len(tracks.ids),
             "frames": tracks.frames, "fps": tracks.fps, "instancing": layout.instancing,
@@ -142,6 +138,7 @@ class _Plan:
     package: str | None
     model: str | None  # the file the viewer plays, or None without a viewer
     outputs: list[str]  # every file written but the textures, relative to the output folder
+    whole: list[str]  # the folders that replace the old ones at their place whole, not merged into them
 
 
 def _plan(cfg: SceneConfig, *, formats: list[str], name: str | None, instancing: str, package: str | None,
@@ -166,6 +163,7 @@ def _plan(cfg: SceneConfig, *, formats: list[str], name: str | None, instancing:
         if "glb" not in [f.name for f in steps]:
             raise InputError("a Unity package needs the .glb: add glb to formats=LIST", parameter="formats")
         outputs.append(upm.package_name(names.name))
+    whole = [upm.package_name(names.name)] if package == "upm" else []
     model = None
     if viewer:
         model = next((file for f in steps for file in f.files(names.name)
@@ -174,28 +172,7 @@ def _plan(cfg: SceneConfig, *, formats: list[str], name: str | None, instancing:
             raise InputError("the viewer plays a .glb or a .gltf: add glb to formats=LIST", parameter="formats")
         outputs += _viewer.files()
     return _Plan(names=names, steps=steps, parts=parts, split=bool(split), package=package, model=model,
-                 outputs=outputs)
-
-
-@contextmanager
-def _staging(out: Path):
-    """A hidden staging folder inside ``out`` to write everything into, then rename into place at once: a failure
-    or a kill before that leaves the target as it was (the next run removes the staging folder). Errors name the
-    files' places in ``out``, not in the staging folder."""
-    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
-    try:
-        yield staging
-    except InputError as e:  # the user's file is named, not its place in the staging folder
-        e.args = (str(e).replace(f"{staging}{os.sep}", f"{out}{os.sep}"),)
-        raise
-    except OSError as e:
-        if e.errno in (errno.ENOSPC, errno.EDQUOT):
-            name = Path(e.filename) if e.filename else staging
-            raise atomic.no_space(out / name.relative_to(staging) if name.is_relative_to(staging) else out
-                                  ) from None
-        raise
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+                 outputs=outputs, whole=whole)
 
 
 def _write_outputs(staging: Path, layout: ExportLayout, plan: _Plan, tracks: Tracks, *, progress) -> list[Path]:
@@ -245,7 +222,8 @@ def _split_parts(split: int | None, leaves: int) -> list:
     return np.array_split(np.arange(leaves), split)
 
 
-#: The hidden folder an export is built in, inside its target.
+#: The hidden folder an export is built in inside its target, where it cannot be built beside it (see
+#: :mod:`leafusd.files.publish`).
 STAGING_PREFIX = ".leafusd-export-"
 #: The scratch folder of the .usdz writer (:func:`leafusd.exchange.usd_write.write_usdz_asset`).
 USDZ_SCRATCH_PREFIX = ".usdz-"
@@ -274,30 +252,12 @@ def _locked(out: Path):
 
 
 def _clean_leftovers(out: Path, outputs: list[Path]) -> None:
-    """Remove what a killed export left: its staging folders and .usdz scratch folders (each its prefix and
-    mkdtemp's random part), and the writers' temporary files of ``outputs`` that no live writer holds
-    (:func:`~leafusd.files.atomic.remove_stale`). Nothing else, however like them a user's file is named."""
+    """Remove what a killed export (of this version or an earlier one) left in ``out``: .usdz scratch folders (the
+    prefix and mkdtemp's random part) and the writers' temporary files of ``outputs`` that no live writer holds
+    (:func:`~leafusd.files.atomic.remove_stale`); :func:`~leafusd.files.publish.publishing` removes the staging
+    folders. Nothing else, however like them a user's file is named."""
     for entry in out.iterdir():
-        if (any(atomic.made_by_tempfile(entry.name, prefix) for prefix in (STAGING_PREFIX, USDZ_SCRATCH_PREFIX))
+        if (atomic.made_by_tempfile(entry.name, USDZ_SCRATCH_PREFIX)
                 and entry.is_dir() and not entry.is_symlink()):
             shutil.rmtree(entry, ignore_errors=True)
     atomic.remove_stale(outputs)
-
-
-def _publish(staging: Path, out: Path) -> None:
-    """Rename every file built in ``staging`` onto its place in ``out`` (the same file system, so each rename is
-    atomic); a folder that is replaced whole (the Unity package) loses its stale files first. A symlink already in
-    the target is replaced, never followed."""
-    for entry in sorted(staging.iterdir()):
-        target = out / entry.name
-        if entry.is_dir():
-            if target.is_symlink() or target.is_file():
-                target.unlink()
-            elif target.is_dir() and entry.name.startswith("com.leafusd."):
-                shutil.rmtree(target)
-            target.mkdir(exist_ok=True)
-            _publish(entry, target)
-        else:
-            if target.is_dir() and not target.is_symlink():
-                shutil.rmtree(target)
-            os.replace(entry, target)

@@ -1,5 +1,7 @@
-"""Exports appear whole or not at all (issue 16): built in a hidden staging folder and renamed into place, under a
-lock on the output folder; a failure or a kill leaves the target as it was, and the next run cleans up."""
+"""Exports appear whole or not at all (issues 16 and 26): built in a hidden staging folder beside the target and
+swapped into place in one step (:mod:`leafusd.files.publish`), under a lock on the output folder; a failure or a
+kill leaves the target as it was, and the next run cleans up. (The kill at 20 moments, the swap among them, is
+``test_publish_kill.py``'s.)"""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import pytest
 from leafusd import export
 from leafusd.errors import InputError
 from leafusd.exchange import scenefile, usd_write
-from leafusd.files import jsonio
+from leafusd.files import jsonio, publish
 
 from .conftest import run_cli
 
@@ -76,8 +78,7 @@ def test_force_never_writes_through_a_symlink_out_of_the_folder(tmp_path):
 
 #: ``leafusd export ARGS`` in a process that stops before the first ``os.replace`` onto a path that PATTERN (a
 #: regular expression) finds: it prints "paused DESTINATION" and waits for a line on stdin (or to be killed). Every
-#: file an export writes reaches its place by an ``os.replace``: first into the hidden staging folder, whole, then
-#: from there into the target.
+#: file an export writes reaches its place in the hidden staging folder, whole, by an ``os.replace``.
 PAUSED_EXPORT = """
 import os, re, sys
 from leafusd import cli
@@ -93,11 +94,10 @@ os.replace = pause_then_replace
 cli.run(sys.argv[2:])
 """
 #: Where a paused export stops: a regular expression on the destination of its renames.
-STAGED = rf"/{re.escape(export.STAGING_PREFIX)}[^/]+/"
+STAGED = rf"/[^/]*{re.escape(publish.SWAP_MARK)}[^/]+/"
 PAUSES = {
     "the first texture": STAGED + r"textures/[^/.][^/]*$",  # the lock is held, the staging folder holds nothing yet
     "the .usdc": STAGED + r"[^/.][^/]*\.usdc$",  # the textures and the .usda are written, the other formats not
-    "the first rename into place": None,  # everything is written into the staging folder; nothing is in place
 }
 
 
@@ -109,9 +109,8 @@ def command(out: Path, *extra: str) -> list[str]:
 
 def start_paused(out: Path, pause: str, *extra: str) -> subprocess.Popen:
     """The export of :func:`command` in its own process, stopped before the rename that PAUSES[pause] names."""
-    where = PAUSES[pause] or re.escape(str(out)) + r"/[^/.][^/]*$"
-    run = subprocess.Popen([sys.executable, "-c", PAUSED_EXPORT, where, *command(out, *extra)], stdin=subprocess.PIPE,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen([sys.executable, "-c", PAUSED_EXPORT, PAUSES[pause], *command(out, *extra)],
+                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = run.stdout.readline()
     if not line.startswith("paused "):
         run.kill()
@@ -138,9 +137,7 @@ def test_a_second_export_into_the_same_folder_refuses_while_the_first_runs(tmp_p
     assert sorted(p.name for p in out.iterdir()) == EXPECTED  # one set, the first's
 
 
-@pytest.mark.parametrize(("pause", "old"), [("the first texture", False), ("the .usdc", True),
-                                            ("the first rename into place", False),
-                                            ("the first rename into place", True)])
+@pytest.mark.parametrize(("pause", "old"), [("the first texture", False), ("the .usdc", True)])
 def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, pause, old):
     """Killed while it writes: the target holds nothing (``old``: the previous export, byte for byte), and the next
     export cleans up what the killed one left."""
@@ -153,12 +150,13 @@ def test_a_killed_export_leaves_no_partial_set_and_a_rerun_cleans_up(tmp_path, p
     run.send_signal(signal.SIGKILL)
     run.communicate()
     assert run.returncode == -signal.SIGKILL
-    assert list(out.glob(f"{export.STAGING_PREFIX}*")), "no staging folder: the kill did not land while it wrote"
+    leftovers = [p for p in tmp_path.iterdir() if p.name.startswith(publish.swap_prefix(out))]
+    assert leftovers, "no staging folder: the kill did not land while it wrote"
     assert visible(out) == before  # nothing, or the previous export as it was
     r = run_cli(*command(out, "--force"))
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == EXPECTED  # exactly an export: no hidden file is left
-    assert not [p for p in out.rglob(".*")]
+    assert not [p for p in out.rglob(".*")] and not any(p.exists() for p in leftovers)
     v = run_cli("validate", str(out))
     assert v.returncode == 0 and "FAIL" not in v.stdout, v.stdout
 
