@@ -9,6 +9,7 @@ from __future__ import annotations
 import mmap
 import os
 from collections.abc import Iterable, Iterator
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +17,13 @@ import numpy as np
 from . import exchange, memory
 from .compositor import Compositor, drawing_memory, scene_memory
 from .errors import InputError
-from .files import image, jsonio
+from .files import image, jsonio, publish
 from .files.atomic import remove_stale
 from .files.kind import check_input
 from .memory import Need
 from .parallel import check_jobs, ordered_map
 from .renderscene import RenderScene
+from .text import plural
 
 DEFAULT_HEIGHT = 720
 
@@ -170,23 +172,40 @@ def render_frames(scene: RenderScene, frames: range | list[int], size: tuple[int
 def render_folder(scene: RenderScene, frames: range | list[int], size: tuple[int, int], folder: Path, *,
                   background: np.ndarray | None = None, jobs: int = 1, progress=None) -> list[str]:
     """Frames of ``scene`` as ``folder/frame_NNNNN.png`` (0-based frame numbers); ``jobs`` processes render and
-    encode them. What a killed render of the same frames left in ``folder`` is removed first."""
+    encode them. The frames are drawn into a staging folder and replace every ``frame_*.png`` the folder held in
+    one step (:func:`leafusd.files.publish.publishing`): a failure or a kill leaves it as it was, and the folder's
+    other files stay."""
     global _WORKER
     jobs = check_jobs(jobs)
-    folder.mkdir(parents=True, exist_ok=True)
     numbers = list(frames)
     files = [folder / f"frame_{f:05d}.png" for f in numbers]
-    remove_stale(files)
+    remove_stale(files)  # what a killed render of an earlier version left beside its frames
     step, workers, _ = _plan(len(numbers), size, jobs, ring=False)
     blocks = [(k, a, min(a + step, len(numbers))) for k, a in enumerate(range(0, len(numbers), step))]
-    _WORKER = (Compositor(scene, size, background=background), folder, numbers)
-    try:
-        for _ in ordered_map(_render_block, blocks, jobs=workers, progress=progress,
-                             weights=[b - a for _, a, b in blocks], context="fork"):
-            pass
-    finally:
-        _WORKER = None
+    with publish.publishing(folder, replaces=_is_frame) as staging:
+        _WORKER = (Compositor(scene, size, background=background), staging, numbers)
+        try:
+            for _ in ordered_map(_render_block, blocks, jobs=workers, progress=progress,
+                                 weights=[b - a for _, a, b in blocks], context="fork"):
+                pass
+        finally:
+            _WORKER = None
     return [str(f) for f in files]
+
+
+#: What a folder of frames holds of a render's: the frames, which a new render replaces all of.
+FRAME_FILES = "frame_*.png"
+
+
+def _is_frame(path: str) -> bool:
+    return fnmatchcase(path, FRAME_FILES) and "/" not in path
+
+
+def refuse_filled_frames(folder: str | os.PathLike, *, force: bool, what: str = "frame") -> None:
+    """Refuse a ``folder`` that holds an earlier render's frames (``frame_*.png``) unless ``force``
+    (:func:`leafusd.files.publish.refuse_filled`); with it, the new frames replace them all."""
+    names = publish.held(folder, [FRAME_FILES])
+    publish.refuse_filled(folder, names, force=force, what=plural(len(names), what))
 
 
 def output_kind(out: str | os.PathLike) -> str:
@@ -286,34 +305,44 @@ def reference_frames(frames: range, count: int = 4) -> list[int]:
 
 
 def write_reference(ref_dir: str | os.PathLike, scene: RenderScene, source: Path, frames: list[int],
-                    size: tuple[int, int], *, background: np.ndarray | None = None) -> dict:
+                    size: tuple[int, int], *, background: np.ndarray | None = None, keep_frames: bool = False) -> dict:
     """Reference renders of ``frames`` and their manifest (``leafusd.reference``) in ``ref_dir``; each frame is
-    written as it is drawn."""
+    written as it is drawn, into a staging folder that replaces the folder's earlier reference set (its manifest,
+    and every ``frame_*.png`` unless ``keep_frames``: a render's own frames in the same folder) in one step."""
     ref = Path(ref_dir)
     files = [f"frame_{f:05d}.png" for f in frames]
     remove_stale([ref / f for f in files] + [ref / "manifest.json"])
-    for img, name in zip(iter_frames(scene, frames, size, background=background), files, strict=True):
-        image.write_png(ref / name, img)
     manifest = {"format": "leafusd.reference", "version": 1, "name": scene.name, "source": source.name,
                 "frames": [int(f) for f in frames], "size": [int(size[0]), int(size[1])], "files": files,
                 "generator": "leafusd render"}
-    jsonio.write(ref / "manifest.json", manifest, "leafusd.reference")
+    with publish.publishing(ref, replaces=lambda p: p == "manifest.json" or (_is_frame(p) and not keep_frames)
+                            ) as staging:
+        for img, name in zip(iter_frames(scene, frames, size, background=background), files, strict=True):
+            image.write_png(staging / name, img)
+        jsonio.write(staging / "manifest.json", manifest, "leafusd.reference")
     return manifest
 
 
 def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: range | slice | None = None,
            size: tuple[int, int] | None = None, background: str | os.PathLike | None = None, jobs: int = 1,
-           reference_out: str | os.PathLike | None = None, allow_outside: bool = False, progress=None) -> dict:
+           reference_out: str | os.PathLike | None = None, allow_outside: bool = False, force: bool = False,
+           progress=None) -> dict:
     """Render ``path`` to ``out`` (and, with ``reference_out``, a reference set). Returns a summary.
 
     ``frames`` is a range of 0-based frames, or a slice whose open end is the animation's end (default all);
-    ``size`` is (width, height) in px (default :func:`default_size`).
+    ``size`` is (width, height) in px (default :func:`default_size`). A folder (``out`` or ``reference_out``) that
+    holds an earlier render's frames is refused unless ``force``; with it, the new frames replace them all, in one
+    step (:func:`render_folder`).
     """
     if reference_out is not None and background is not None:
         raise InputError("a reference set renders what the file shows, so that `leafusd validate` can compare; "
                          "it takes no background=IMAGE", parameter="background")
     check_jobs(jobs)
     kind = output_kind(out) if out is not None else None
+    if kind == "folder":
+        refuse_filled_frames(out, force=force)
+    if reference_out is not None:
+        refuse_filled_frames(reference_out, force=force, what="reference frame")
     scene = read_scene(path, allow_outside=allow_outside)
     chosen = frame_range(frames, scene.frames)
     if size is not None and not (isinstance(size, tuple | list) and len(size) == 2
@@ -339,6 +368,8 @@ def render(path: str | os.PathLike, out: str | os.PathLike | None, *, frames: ra
         summary["outputs"] = write_frames(out, iter_frames(scene, chosen, wh, background=plate, jobs=jobs,
                                                            progress=progress), scene.fps)
     if reference_out is not None:
-        manifest = write_reference(reference_out, scene, Path(path), reference_frames(chosen), wh, background=plate)
+        shared = kind == "folder" and Path(reference_out).resolve() == Path(out).resolve()
+        manifest = write_reference(reference_out, scene, Path(path), reference_frames(chosen), wh, background=plate,
+                                   keep_frames=shared)
         summary["reference"] = {"folder": str(reference_out), "frames": manifest["frames"]}
     return summary

@@ -163,7 +163,9 @@ def test_render_to_a_folder_of_frames_refuses_without_force_and_leaves_no_old_fr
     assert r.returncode == 0, r.stderr
     (frames / "notes.txt").write_text("mine")
     r = run_cli("render", str(glb), "-o", str(frames), "--frames", "1", "--size", "32x18")
-    assert r.returncode == 2 and "already holds 3 frames (frame_00000.png, ...); pass --force" in r.stderr
+    assert r.returncode == 2 and r.stderr.endswith(
+        f"{frames}: already holds 3 frames (frame_00000.png, frame_00001.png, frame_00002.png); pass --force to "
+        "replace them\n"), r.stderr  # every name up to four, then how many more (files.publish.refuse_filled)
     assert len(list(frames.glob("frame_*.png"))) == 3
     r = run_cli("render", str(glb), "-o", str(frames), "--frames", "1", "--size", "32x18", "--force", "--quiet")
     assert r.returncode == 0, r.stderr

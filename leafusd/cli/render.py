@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..text import plural
-from .options import add_allow_outside, add_force, add_jobs, add_json, add_output, frames_type, refuse_filled, size_type
+from .options import add_allow_outside, add_force, add_jobs, add_json, add_output, frames_type, size_type
 from .parser import Parser
 from .terminal import progress_bar, report
 
@@ -42,13 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output is None and args.reference_out is None:
         raise InputError("give -o OUT (a folder, .mp4 or .gif), --reference-out REF_DIR, or both")
-    if args.output and not Path(args.output).suffix:  # a folder of frames: none of an earlier render left beside
-        refuse_filled(args.output, "frame_*.png", "frames", force=args.force)
-    if args.reference_out:
-        refuse_filled(args.reference_out, "frame_*.png", "reference frames", force=args.force,
-                      option="--reference-out")
-    with progress_bar("render", not args.quiet) as bar:
-        summary = render(args.file, args.output, progress=bar, **args.parser.core_keywords(args))
+    with progress_bar("render", not args.quiet) as bar:  # a folder's old frames: refused, or replaced whole (--force)
+        summary = render(args.file, args.output, force=args.force, progress=bar, **args.parser.core_keywords(args))
     if summary["default_camera"] and not args.quiet:  # with --json, on stderr: stdout holds the JSON
         print(f"{args.file}: has no camera; drew it from the default view (looking along -Z at its cards)",
               file=sys.stderr if args.json else sys.stdout)

@@ -134,9 +134,10 @@ def publishing(folder: str | os.PathLike, *, replaces: Callable[[str], bool] | N
     """A staging folder to write a run's set into; when the block succeeds the set replaces what ``folder`` held,
     whole and in one step (see the module's text). ``folder`` is created if missing.
 
-    What ``folder`` held is kept beside the new set except the paths the set writes and those ``replaces`` takes
-    (a path relative to ``folder``, ``/``-separated: an earlier run's ``frame_00042.png`` that this run has no
-    more); a folder of the set named in ``whole`` replaces the old one at its path entirely, others are merged.
+    What ``folder`` held is kept beside the new set except the paths the set writes and the files (not folders)
+    that ``replaces`` takes (a path relative to ``folder``, ``/``-separated: an earlier run's ``frame_00042.png``
+    that this run has no more); a folder of the set named in ``whole`` replaces the old one at its path entirely,
+    others are merged.
     ``inner_prefix`` names the staging folder where it has to be inside ``folder``.
 
     When the block fails, ``folder`` is left as it was and the staging folder removed; errors that name a place in
@@ -248,9 +249,9 @@ def _publish(staging: Path, real: Path, replaces: Callable[[str], bool], whole: 
                 os.rmdir(staging)
             return True
     _rename_into(staging, real, "", ours, whole)
-    for name in held(real, ["*"]):
-        if name not in ours and replaces(name) and not made_by_tempfile(name, swap_prefix(real)):
-            _remove(real / name)
+    for name in held(real, ["*"], files_only=True):
+        if name not in ours and replaces(name):
+            (real / name).unlink(missing_ok=True)
     return False
 
 
@@ -273,7 +274,7 @@ def _carry_over(old: Path, new: Path, rel: str, ours: set[str], replaces, whole:
                     and not target.is_symlink():
                 _carry_over(Path(entry.path), target, f"{path}/", ours, replaces, whole)
             continue
-        if replaces(path):
+        if replaces(path) and not entry.is_dir(follow_symlinks=False):
             continue
         _link_tree(Path(entry.path), target)
 
@@ -317,9 +318,8 @@ def _retire(old: Path, new: Path, rel: str, ours: set[str], replaces, whole: set
             now = os.lstat(there)
         except FileNotFoundError:
             now = None
-        replaced = path in ours or replaces(path)
         if entry.is_dir(follow_symlinks=False):
-            if now is None and not replaced:
+            if now is None and path not in ours:
                 os.rename(entry.path, there)
             elif path in whole or not stat.S_ISDIR(now.st_mode if now else 0):
                 shutil.rmtree(entry.path, ignore_errors=True)
@@ -329,7 +329,8 @@ def _retire(old: Path, new: Path, rel: str, ours: set[str], replaces, whole: set
                     os.rmdir(entry.path)
             continue
         mine = entry.stat(follow_symlinks=False)
-        if replaced or (now is not None and (now.st_ino, now.st_dev) == (mine.st_ino, mine.st_dev)):
+        linked = now is not None and (now.st_ino, now.st_dev) == (mine.st_ino, mine.st_dev)
+        if path in ours or replaces(path) or linked:
             os.unlink(entry.path)
         elif now is None or not stat.S_ISDIR(now.st_mode):
             os.replace(entry.path, there)  # newer than its link in ``new``: it wins
@@ -354,10 +355,3 @@ def _rename_into(staging: Path, out: Path, rel: str, ours: set[str], whole: set[
             if target.is_dir() and not target.is_symlink():
                 shutil.rmtree(target)
             os.replace(entry.path, target)
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path)
-    else:
-        path.unlink(missing_ok=True)

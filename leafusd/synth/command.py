@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import __version__, memory
 from ..errors import InputError, check_choice
-from ..files import atomic, jsonio, video
+from ..files import atomic, jsonio, publish, video
 from ..memory import Need
 from ..parallel import check_jobs, ordered_map
 from . import appearance
@@ -123,27 +123,22 @@ def _make_clip(job: ClipJob) -> tuple[dict, dict]:
     return seq, params()
 
 
-def _prepare_folder(out: Path, *, force: bool) -> Path:
-    """Refuse a folder that holds footage unless ``force`` (then remove that footage), create it, and remove what a
-    killed run left."""
-    old = sorted(p for p in out.glob("*") if p.is_file() and (p.name.startswith("clip_") or p.name in
-                                                              ("truth.json", "capture.json"))) if out.is_dir() else []
-    if old and not force:
-        shown = ", ".join(p.name for p in old[:4]) + (f" and {len(old) - 4} more" if len(old) > 4 else "")
-        raise InputError(f"{out}: already holds footage ({shown}); pass force=True to overwrite it",
-                         parameter="force")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for p in old:
-            p.unlink()
-    except OSError as e:
-        raise InputError(f"{out}: cannot prepare the output folder ({e.strerror})") from None
-    # what a killed run left, of any clip count and codec: its writers' temporary files, which nobody holds now
+def _is_footage(path: str) -> bool:
+    """Whether ``path`` (in an output folder, relative) is footage: what synth writes, and a new run replaces."""
+    return "/" not in path and (path.startswith("clip_") or path in ("truth.json", "capture.json"))
+
+
+def _prepare_folder(out: Path, *, force: bool) -> None:
+    """Refuse a folder that holds footage unless ``force``, and remove the temporaries that a killed run (of an
+    earlier version, which wrote in place) left beside it."""
+    footage = publish.held(out, ["clip_*", "truth.json", "capture.json"], files_only=True)
+    publish.refuse_filled(out, footage, force=force, what="footage", remedy="pass force=True to overwrite it")
+    if not out.is_dir():
+        return
     stems = {m.group(1) for e in out.iterdir() if (m := re.match(r"\.(clip_\d{3,})\.", e.name))}
     for suffix in {s for _, s in video.CODECS.values()}:
         atomic.remove_stale([out / f"{stem}{suffix}" for stem in stems], suffix=suffix)
     atomic.remove_stale([out / "truth.json", out / "capture.json"])
-    return out
 
 
 def synthesize(
@@ -153,8 +148,10 @@ def synthesize(
 ) -> dict:
     """Write ``clips`` video clips, ``truth.json`` and ``capture.json`` into ``out_dir``.
 
-    A folder that already holds footage (``clip_*`` files, truth.json, capture.json) is refused unless ``force``,
-    which removes that footage first, so no stale clip is left beside a new truth.json.
+    A folder that already holds footage (``clip_*`` files, truth.json, capture.json) is refused unless ``force``.
+    The footage is written into a staging folder and replaces the old footage whole, in one step
+    (:func:`leafusd.files.publish.publishing`): no stale clip is left beside a new truth.json, and a failure or a
+    kill leaves the folder as it was. The folder's other files stay.
 
     Clip ``i`` depends only on ``(seed, i)``: the same seed gives the same clips whatever their count.
 
@@ -179,19 +176,21 @@ def synthesize(
     if seed < 0:
         raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
     _refuse_oversized(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
-    out = _prepare_folder(Path(out_dir), force=force)
+    out = Path(out_dir)
+    _prepare_folder(out, force=force)
     cam = frame_camera(size)
-    work = [ClipJob(out, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
-    results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
-    sequences = [r[0] for r in results]
-    params = [r[1] for r in results]
-    truth = truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")
-    jsonio.write(out / "truth.json", truth, "leafusd.features")
-    capture = {"format": "leafusd.capture", "version": 1, "fps": fps, "frame_size": [cam.width, cam.height],
-               "pixel_size": truth["pixel_size"], "kind": kind, "seed": seed, "codec": codec,
-               "generator": f"leafusd synth {__version__}", "exposure": cond.exposure,
-               "conditions": cond.record(), "clips": params}
-    jsonio.write(out / "capture.json", capture, "leafusd.capture")
+    with publish.publishing(out, replaces=_is_footage) as staging:
+        work = [ClipJob(staging, i, seed, kind, cam, fps, codec, cond) for i in range(clips)]
+        results = list(ordered_map(_make_clip, work, jobs=jobs, progress=progress))
+        sequences = [r[0] for r in results]
+        params = [r[1] for r in results]
+        truth = truth_document(sequences, fps, kind, cam, f"leafusd synth {__version__}")
+        jsonio.write(staging / "truth.json", truth, "leafusd.features")
+        capture = {"format": "leafusd.capture", "version": 1, "fps": fps, "frame_size": [cam.width, cam.height],
+                   "pixel_size": truth["pixel_size"], "kind": kind, "seed": seed, "codec": codec,
+                   "generator": f"leafusd synth {__version__}", "exposure": cond.exposure,
+                   "conditions": cond.record(), "clips": params}
+        jsonio.write(staging / "capture.json", capture, "leafusd.capture")
     return truth
 
 
