@@ -194,3 +194,26 @@ def test_a_full_device_is_a_clear_error_and_leaves_the_target_as_it_was(small_de
 
 EXPECTED_SMALL = ["leaffall.usda", "leaffall.usdc", "leaffall.usdz", "leaffall.glb", "leaffall.gltf", "leaffall.bin",
                   "textures"]
+
+
+def test_a_full_device_fails_a_synth_or_a_render_into_a_folder_cleanly_and_leaves_the_old_set(small_device, tmp_path):
+    """Footage and frames publish whole too (issue 26): a full device is exit 2 naming the mount (not "the
+    device"), and the folder keeps the earlier run's files, with no first clips or frames of the failed one."""
+    footage, frames = small_device / "footage", small_device / "frames"
+    ok = run_cli("synth", "-o", str(footage), "--clips", "1", "--size", "96x96", "--quiet")
+    assert ok.returncode == 0, ok.stderr
+    glb = tmp_path / "out" / "autumn_street.glb"  # its plate (a photograph) makes frames that fill 3 MB at once
+    ok = run_cli(*command(glb.parent, "--format", "glb"))
+    assert ok.returncode == 0, ok.stderr
+    ok = run_cli("render", str(glb), "-o", str(frames), "--frames", "0:2", "--size", "64x36", "--quiet")
+    assert ok.returncode == 0, ok.stderr
+    before = {"footage": digest(footage), "frames": digest(frames)}
+    runs = {"footage": ["synth", "-o", str(footage), "--clips", "8", "--size", "480x420", "--force"],
+            "frames": ["render", str(glb), "-o", str(frames), "--size", "1920x1080", "--force", "--jobs", "2"]}
+    for name, argv in runs.items():
+        r = run_cli(*argv, "--quiet")
+        assert r.returncode == 2, r.stderr
+        assert re.fullmatch(rf"leafusd \w+: error: no space left on {re.escape(str(small_device))} while writing "
+                            rf"{re.escape(str(small_device / name))}/(clip|frame)_\d+\.(mp4|png)\n", r.stderr), r.stderr
+        assert digest(small_device / name) == before[name]
+        assert sorted(p.name for p in small_device.iterdir()) == ["footage", "frames"]  # no staging folder is left

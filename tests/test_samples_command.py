@@ -5,11 +5,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 
 from leafusd import shipped
 from leafusd.exchange.scenefile import load_scene
+from leafusd.files import publish
 from leafusd.resources import resource_dir
 
 from .conftest import run_cli
@@ -80,7 +83,8 @@ def test_force_replaces_the_sample_files_and_keeps_the_rest(tmp_path):
     (out / "scenes" / "mine.toml").write_text("mine")
     (out / "scenes" / "autumn_street.toml").write_text("an old copy")
     (out / "sprites").symlink_to(outside, target_is_directory=True)  # replaced, never written through
-    (out.parent / ".leafusd-samples-abc123").mkdir()  # what a killed copy left
+    killed = Path(tempfile.mkdtemp(prefix=publish.swap_prefix(out), dir=out.parent))  # what a killed copy left
+    (out.parent / ".leafusd-samples-abc123").mkdir()  # a folder of the user's: not mkdtemp's name, so kept
     written = shipped.copy_samples(out.parent, force=True)
     assert len(written) == 24 and out / "scenes" / "mine.toml" not in written
     assert (out / "scenes" / "mine.toml").read_text() == "mine"
@@ -88,7 +92,7 @@ def test_force_replaces_the_sample_files_and_keeps_the_rest(tmp_path):
         (SAMPLES / "scenes" / "autumn_street.toml").read_bytes()
     assert not (out / "sprites").is_symlink() and (out / "sprites" / "maple_00.png").is_file()
     assert list(outside.iterdir()) == []
-    assert not list(out.parent.glob(".*"))
+    assert not killed.exists() and [p.name for p in out.parent.glob(".*")] == [".leafusd-samples-abc123"]
 
 
 @pytest.mark.parametrize(("argv", "message"), [

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from ..errors import InputError
+from ..files import publish
 from .options import add_force, add_jobs, add_json, add_seed
 from .parser import Parser
 from .terminal import announce_compile, print_json, progress_bar
@@ -31,9 +30,10 @@ def add_options(p: Parser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..demo import demo, summary_text
 
-    if Path(args.output).is_dir() and any(Path(args.output).iterdir()) and not args.force:
-        raise InputError(f"-o {args.output}: already holds files (an earlier demo's?); pass --force to replace "
-                         "what the demo writes there")
+    publish.refuse_filled(args.output, publish.held(args.output, ["*"]), force=args.force, option="-o",
+                          what="files", remedy="if they are an earlier demo's, pass force=True to replace what the "
+                          "demo writes there")
+
     def bars(label: str):
         return progress_bar(label, not args.quiet)
 

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     output_file(args.output, "features.json")
     if args.overlay:
-        refuse_filled(args.overlay, "*.mp4", "overlay videos", force=args.force, option="--overlay")
+        refuse_filled(args.overlay, "*.mp4", "overlay video", force=args.force, option="--overlay")
     mask = read_mask(args.mask) if args.mask else None
     with progress_bar("extract", not args.quiet) as bar:
         doc = extract(args.inputs, mask=mask, progress=bar, **args.parser.core_keywords(args))

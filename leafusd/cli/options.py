@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..files import publish
+from ..text import plural
 from .parser import AddsArguments
 
 #: ``--jobs``'s default is every CPU the process may use, at most this many: past it, a command's workers mostly
@@ -167,14 +169,13 @@ def output_file(path: str, example: str, option: str = "-o") -> str:
 
 
 def refuse_filled(folder: str | os.PathLike, pattern: str, what: str, *, force: bool, option: str = "-o") -> None:
-    """The overwrite rule for an output folder: one that holds ``pattern`` files (an earlier run's ``what``) is
-    refused without ``--force``; with it, those files are removed, so that none is left beside the new ones."""
-    old = sorted(Path(folder).glob(pattern)) if Path(folder).is_dir() else []
-    if old and not force:
-        raise InputError(f"{option} {folder}: already holds {len(old)} {what} ({old[0].name}, ...); pass --force "
-                         "to replace them")
-    for f in old:
-        f.unlink()
+    """The overwrite rule (:func:`leafusd.files.publish.refuse_filled`) for an output folder that a command writes
+    file by file: one that holds ``pattern`` files (an earlier run's, each a ``what``) is refused without
+    ``--force``; with it, those files are removed, so that none is left beside the new ones."""
+    old = publish.held(folder, [pattern])
+    publish.refuse_filled(folder, old, force=force, what=plural(len(old), what), option=option)
+    for name in old:
+        (Path(folder) / name).unlink()
 
 
 def add_allow_outside(p: AddsArguments) -> None:

@@ -114,13 +114,16 @@ def held(folder: str | os.PathLike, patterns: Sequence[str], *, files_only: bool
 
 
 def refuse_filled(folder: str | os.PathLike, names: Sequence[str], *, force: bool, what: str | None = None,
-                  remedy: str = "pass force=True to replace them", option: str | None = None, show: int = 4) -> None:
+                  remedy: str | None = None, option: str | None = None, show: int = 4) -> None:
     """The one overwrite rule of every command that writes a folder: a folder that already holds ``names`` (an
     earlier run's files, in the order given) is refused unless ``force``, with an InputError that names the folder
-    (after ``option``, when given), ``what`` it holds and the first ``show`` of the names, then says ``remedy``.
-    Its parameter is ``force``, so that the CLI says ``--force`` for ``force=True``."""
+    (after ``option``, when given), ``what`` it holds and the first ``show`` of the names, then says ``remedy``
+    (by default: pass force=True to replace them). Its parameter is ``force``, so that the CLI says ``--force`` for
+    ``force=True``."""
     if not names or force:
         return
+    if remedy is None:
+        remedy = f"pass force=True to replace {'it' if len(names) == 1 else 'them'}"
     listing = ", ".join(names[:show]) + (f" and {len(names) - show} more" if len(names) > show else "")
     where = f"{option} {folder}" if option else f"{folder}"
     body = f"{what} ({listing})" if what else listing

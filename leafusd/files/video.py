@@ -24,7 +24,7 @@ import numpy as np
 from .. import children
 from ..choices import CODECS
 from ..errors import InputError
-from .atomic import atomic_path, remove_stale
+from .atomic import atomic_path, no_space, remove_stale
 from .image import check_image_size
 from .kind import check_input
 
@@ -384,7 +384,7 @@ class _FFmpeg:
         # the last thing ffmpeg said, without the "[out#0/mp4 @ 0x55e5...]" of the part that said it
         last = re.sub(r"^(\[[^\]]* @ 0x[0-9a-f]+\]\s*)+", "", self.said[-1]) if self.said else ""
         if "No space left on device" in last:
-            return InputError(f"no space left on the device while writing {self.target}")
+            return no_space(self.target)  # naming the mount, as every writer's full device does
         how = f"was killed ({signal.Signals(-code).name})" if code < 0 else "failed"
         return InputError(f"{self.target}: the encoder (ffmpeg) {how} while writing it" + (f": {last}" if last else ""))
 
