@@ -96,7 +96,7 @@ def _libc():
     if not _LIBC:
         try:
             _LIBC.append(ctypes.CDLL(None, use_errno=True))
-        except OSError:  # no C library to load (Windows): no swap
+        except (OSError, TypeError):  # no C library to load (Windows): no swap
             _LIBC.append(None)
     return _LIBC[0]
 
@@ -174,7 +174,8 @@ def publishing(folder: str | os.PathLike, *, replaces: Callable[[str], bool] | N
         if not swapped:  # the set was never swapped in: the staging folder holds it, and links at most
             shutil.rmtree(staging, ignore_errors=True)
         for fd in locks:
-            os.close(fd)
+            if fd is not None:
+                os.close(fd)
 
 
 def _make_staging(real: Path, inner_prefix: str) -> tuple[Path, bool]:
@@ -191,13 +192,15 @@ def _make_staging(real: Path, inner_prefix: str) -> tuple[Path, bool]:
     return Path(tempfile.mkdtemp(prefix=inner_prefix, dir=real)), False
 
 
-def _hold(path: Path) -> int:
+def _hold(path: Path) -> int | None:
     """An open descriptor of the folder ``path`` holding an exclusive ``flock`` on it, which tells
-    :func:`remove_leftovers` that a live run owns it (released when the descriptor is closed, or the run dies)."""
+    :func:`remove_leftovers` that a live run owns it (released when the descriptor is closed, or the run dies);
+    None where folders are not opened so (Windows)."""
+    if fcntl is None:
+        return None
     fd = os.open(path, os.O_RDONLY)
-    if fcntl is not None:
-        with contextlib.suppress(OSError):
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with contextlib.suppress(OSError):
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     return fd
 
 
@@ -214,23 +217,23 @@ def remove_leftovers(real: Path, *, inner_prefix: str) -> list[Path]:
         for entry in entries:
             if not (made_by_tempfile(entry.name, prefix) and entry.is_dir(follow_symlinks=False)):
                 continue
-            try:
-                fd = os.open(entry.path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
-            except OSError:
-                continue
-            try:
-                if fcntl is not None:
+            fd = None
+            if fcntl is not None:
+                try:
+                    fd = os.open(entry.path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:  # a live run's
-                os.close(fd)
-                continue
-            except OSError:
-                pass
+                except BlockingIOError:  # a live run's
+                    os.close(fd)
+                    continue
+                except OSError:
+                    if fd is None:
+                        continue
             try:
                 shutil.rmtree(entry.path, ignore_errors=True)  # links go by name only: the files stay in ``real``
                 removed.append(Path(entry.path))
             finally:
-                os.close(fd)
+                if fd is not None:
+                    os.close(fd)
     return removed
 
 
