@@ -239,7 +239,7 @@ def _locked(out: Path):
     export into it refuses instead of mixing two sets."""
     from filelock import FileLock, Timeout
 
-    lock = FileLock(out / EXPORT_LOCK)
+    lock = FileLock(Path(os.path.abspath(out)) / EXPORT_LOCK)  # "-o .": the path, not the folder swapped out
     try:
         lock.acquire(blocking=False)
     except Timeout:

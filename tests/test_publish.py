@@ -53,7 +53,7 @@ def is_frame(path: str) -> bool:
 
 def publish_new(out: Path) -> None:
     with publish.publishing(out, replaces=is_frame, whole=["pkg"]) as staging:
-        assert staging.parent == out.parent or staging.parent == out
+        assert staging.parent in (out.resolve().parent, out.resolve())  # beside the folder, or inside it
         write_new(staging)
 
 
@@ -188,3 +188,15 @@ def test_held_lists_what_matches_at_the_top_only(tmp_path):
     assert publish.held(tmp_path, ["frame_*.png"]) == ["frame_00001.png"]
     assert publish.held(tmp_path, ["clip_*"], files_only=True) == ["clip_000.mp4"]
     assert publish.held(tmp_path / "missing", ["*"]) == []
+
+
+def test_the_current_folder_is_published_file_by_file_so_that_the_shell_stays_in_it(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    inodes = make_old(out)
+    before = os.stat(out).st_ino
+    monkeypatch.chdir(out)
+    publish_new(Path("."))
+    assert os.stat(out).st_ino == before and Path.cwd() == out  # the same folder: `-o .` leaves the shell in it
+    assert files(out) == NEW and {rel: os.lstat(out / rel).st_ino for rel in inodes} == inodes
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and not list(out.glob(".leafusd-*"))

@@ -127,6 +127,35 @@ def moments(steps: list[str], count: int = 20) -> list[int]:
     return chosen
 
 
+def killed_at_steps(old: Path, args, sets: dict[str, dict], root: Path, *, count: int, users: dict = USERS,
+                    check=None) -> tuple[dict[int, str], list[str]]:
+    """Run ``args(out)`` over a copy of ``old`` with the ``users``' files beside it: once to count its steps (it
+    must end with the new set), then killed before each of ``count`` :func:`moments`. After each kill the folder
+    must hold one of ``sets``, with the user's files untouched, and pass ``check(out)``. Returns the set each kill
+    left, by step, and the steps."""
+    counted = root / "count" / "out"
+    kept = with_users(old, counted, users)
+    r = stepped(args(counted), root, log=root / "steps")
+    assert r.returncode == 0, r.stderr
+    assert digest(counted, leave_out=users) == sets["new"]
+    untouched(counted, kept)
+    steps = (root / "steps").read_text().splitlines()
+    seen = {}
+    for n in moments(steps, count):
+        out = root / f"kill{n}" / "out"
+        kept = with_users(old, out, users)
+        r = stepped(args(out), root, stop=n)
+        assert r.returncode == -signal.SIGKILL, (n, r.returncode, r.stderr)
+        state = digest(out, leave_out=users)
+        seen[n] = next((name for name, files in sets.items() if files == state), None)
+        assert seen[n] is not None, f"killed before step {n} ({steps[n - 1]}): a mix of the two sets"
+        untouched(out, kept)
+        if check:
+            check(out)
+    assert set(seen.values()) == {"old", "new"}, seen
+    return seen, steps
+
+
 def kill_at_time(args: list[str], seconds: float) -> int:
     """Run ``leafusd ARGS`` and SIGKILL it ``seconds`` after it started (unless it ended first); its return code."""
     run = subprocess.Popen([sys.executable, "-m", "leafusd.cli", "--quiet", *args], stdout=subprocess.DEVNULL,
@@ -161,24 +190,7 @@ def test_a_forced_export_killed_at_20_moments_leaves_the_old_set_or_the_new(tmp_
     assert sets["old"] != sets["new"] and sets["old"].keys() == sets["new"].keys()
     for folder in (old, new):  # validated once each; a state equal to one byte for byte validates as it does
         assert all(f.status != "fail" for f in validate.validate(folder)), folder
-    counted = tmp_path / "count"
-    kept = with_users(old, counted / "out")
-    r = stepped(new_export(counted / "out"), tmp_path, log=tmp_path / "steps")
-    assert r.returncode == 0, r.stderr
-    assert digest(counted / "out", leave_out=USERS) == sets["new"]
-    untouched(counted / "out", kept)
-    steps = (tmp_path / "steps").read_text().splitlines()
-    seen = {}
-    for n in moments(steps):
-        out = tmp_path / f"kill{n}" / "out"
-        kept = with_users(old, out)
-        r = stepped(new_export(out), tmp_path, stop=n)
-        assert r.returncode == -signal.SIGKILL, (n, r.returncode, r.stderr)
-        state = digest(out, leave_out=USERS)
-        seen[n] = next((name for name, files in sets.items() if files == state), None)
-        assert seen[n] is not None, f"killed before step {n} ({steps[n - 1]}): a mix of the two sets"
-        assets_load(out)
-        untouched(out, kept)
+    seen, steps = killed_at_steps(old, new_export, sets, tmp_path, count=20, check=assets_load)
     swap = next(k for k, s in enumerate(steps, 1) if s.startswith("exchange "))
     assert all(seen[n] == ("old" if n <= swap else "new") for n in seen), seen
     print("export kills (step: set):", seen)
@@ -214,24 +226,8 @@ def test_a_forced_render_into_a_folder_killed_at_8_moments_leaves_the_old_frames
     cli(render_args(small_glb, old, "--frames", "0:5", "--size", "64x36"))
     cli(render_args(small_glb, new, "--frames", "2:9", "--size", "48x28"))
     sets = {"old": digest(old), "new": digest(new)}
-    counted = tmp_path / "count" / "out"
-    kept = with_users(old, counted)
-    r = stepped(render_args(small_glb, counted, "--frames", "2:9", "--size", "48x28", "--force"), tmp_path,
-                log=tmp_path / "steps")
-    assert r.returncode == 0, r.stderr
-    assert digest(counted, leave_out=USERS) == sets["new"]
-    untouched(counted, kept)
-    steps = (tmp_path / "steps").read_text().splitlines()
-    seen = {}
-    for n in moments(steps, 8):
-        out = tmp_path / f"kill{n}" / "out"
-        kept = with_users(old, out)
-        r = stepped(render_args(small_glb, out, "--frames", "2:9", "--size", "48x28", "--force"), tmp_path, stop=n)
-        assert r.returncode == -signal.SIGKILL, (n, r.stderr)
-        seen[n] = next((k for k, files in sets.items() if files == digest(out, leave_out=USERS)), None)
-        assert seen[n] is not None, f"killed before step {n} ({steps[n - 1]}): a mix of frames"
-        untouched(out, kept)
-    assert set(seen.values()) == {"old", "new"}, seen
+    seen, _ = killed_at_steps(old, lambda out: render_args(small_glb, out, "--frames", "2:9", "--size", "48x28",
+                                                           "--force"), sets, tmp_path, count=8)
     print("render kills (step: set):", seen)
 
 
@@ -245,23 +241,11 @@ def test_a_forced_synth_killed_at_8_moments_leaves_the_old_footage_or_the_new(tm
     cli(synth_args(new, "--clips", "3", "--seed", "1"))
     sets = {"old": digest(old), "new": digest(new)}
     users = {k: v for k, v in USERS.items() if not k.startswith("textures/")}
-    counted = tmp_path / "count" / "out"
-    kept = with_users(old, counted, users)
-    r = stepped(synth_args(counted, "--clips", "3", "--seed", "1", "--force"), tmp_path, log=tmp_path / "steps")
-    assert r.returncode == 0, r.stderr
-    assert digest(counted, leave_out=users) == sets["new"]
-    untouched(counted, kept)
-    steps = (tmp_path / "steps").read_text().splitlines()
-    seen = {}
-    for n in moments(steps, 8):
-        out = tmp_path / f"kill{n}" / "out"
-        kept = with_users(old, out, users)
-        r = stepped(synth_args(out, "--clips", "3", "--seed", "1", "--force"), tmp_path, stop=n)
-        assert r.returncode == -signal.SIGKILL, (n, r.stderr)
-        seen[n] = next((k for k, files in sets.items() if files == digest(out, leave_out=users)), None)
-        assert seen[n] is not None, f"killed before step {n} ({steps[n - 1]}): a mix of footage"
-        truth = jsonio.read(out / "truth.json", "leafusd.features")  # whole: every clip it names is there
+
+    def whole(out: Path) -> None:  # every clip that truth.json names is there
+        truth = jsonio.read(out / "truth.json", "leafusd.features")
         assert all((out / s["source"]).is_file() for s in truth["sequences"])
-        untouched(out, kept)
-    assert set(seen.values()) == {"old", "new"}, seen
+
+    seen, _ = killed_at_steps(old, lambda out: synth_args(out, "--clips", "3", "--seed", "1", "--force"), sets,
+                              tmp_path, count=8, users=users, check=whole)
     print("synth kills (step: set):", seen)

@@ -27,7 +27,9 @@ removed, and has to ``cd`` into it again.
 Where the swap cannot be done the set is published file by file, each an atomic rename (the old behaviour: a kill
 during those renames can leave a mix): where ``renameat2`` is missing (not Linux, a kernel before 3.15) or the file
 system refuses it or hard links; where the output folder is a mount point (its parent is another file system) or
-its parent folder cannot be written (the staging folder is then a hidden folder inside the output folder).
+its parent folder cannot be written; and where the output folder is the current folder, or holds it (``-o .``):
+a swap would leave the user's shell in the removed old folder. (The staging folder is then a hidden folder inside
+the output folder.)
 
 A killed run leaves its staging folder (or, killed during step 3, the old folder) under the hidden sibling name;
 the next run into the same folder removes it. Clean-up removes only names of that form (the prefix and mkdtemp's
@@ -179,9 +181,15 @@ def publishing(folder: str | os.PathLike, *, replaces: Callable[[str], bool] | N
 
 
 def _make_staging(real: Path, inner_prefix: str) -> tuple[Path, bool]:
-    """The staging folder and whether it is beside ``real`` (else inside it: no swap can be done)."""
+    """The staging folder and whether it is beside ``real`` (else inside it: no swap can be done, or the folder is
+    the current one, which the user's shell would be left outside of after a swap)."""
     parent = real.parent
-    if parent != real and os.stat(parent).st_dev == os.stat(real).st_dev:
+    try:
+        here = Path.cwd()
+    except OSError:  # the current folder was removed
+        here = None
+    current = here is not None and (here == real or real in here.parents)
+    if parent != real and not current and os.stat(parent).st_dev == os.stat(real).st_dev:
         try:
             return Path(tempfile.mkdtemp(prefix=swap_prefix(real), dir=parent)), True
         except PermissionError:  # the parent folder is not the user's to write: stage inside the folder
