@@ -48,7 +48,7 @@ def copy_samples(folder: str | os.PathLike, *, force: bool = False) -> list[Path
         if p.exists() and not p.is_dir():
             raise InputError(f"{p}: is a file; give a folder to copy the samples into")
     try:
-        names = publish.held(out, ["*"]) if out.is_dir() and not out.is_symlink() else []
+        names = publish.held(out, ["*", ".*"]) if out.is_dir() and not out.is_symlink() else []
     except OSError as e:
         raise write_error(where, e) from None
     publish.refuse_filled(out, names, force=force, what="files", remedy="copy the samples into another folder, or "

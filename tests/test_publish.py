@@ -181,12 +181,14 @@ def test_the_one_overwrite_rule():
 
 
 def test_held_lists_what_matches_at_the_top_only(tmp_path):
-    for rel in ("frame_00001.png", "frame_x.txt", "sub/frame_00002.png", "clip_000.mp4"):
+    for rel in ("frame_00001.png", "frame_x.txt", "sub/frame_00002.png", "clip_000.mp4", ".x.abcdefgh.mp4"):
         (tmp_path / rel).parent.mkdir(exist_ok=True)
         (tmp_path / rel).write_text("x")
     (tmp_path / "clip_dir").mkdir()
     assert publish.held(tmp_path, ["frame_*.png"]) == ["frame_00001.png"]
     assert publish.held(tmp_path, ["clip_*"], files_only=True) == ["clip_000.mp4"]
+    assert publish.held(tmp_path, ["*.mp4"]) == ["clip_000.mp4"]  # a hidden name only for a pattern with a dot
+    assert publish.held(tmp_path, ["*", ".*"])[0] == ".x.abcdefgh.mp4"
     assert publish.held(tmp_path / "missing", ["*"]) == []
 
 

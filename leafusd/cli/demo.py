@@ -30,7 +30,7 @@ def add_options(p: Parser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..demo import demo, summary_text
 
-    publish.refuse_filled(args.output, publish.held(args.output, ["*"]), force=args.force, option="-o",
+    publish.refuse_filled(args.output, publish.held(args.output, ["*", ".*"]), force=args.force, option="-o",
                           what="files", remedy="if they are an earlier demo's, pass force=True to replace what the "
                           "demo writes there")
 

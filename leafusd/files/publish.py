@@ -105,13 +105,15 @@ def _libc():
 
 # ---------------------------------------------------------------------------------------------- the refusal
 def held(folder: str | os.PathLike, patterns: Sequence[str], *, files_only: bool = False) -> list[str]:
-    """The names in ``folder`` (not below it) that match any of ``patterns`` (``fnmatch``, case-sensitive: ``"*"``
-    for anything), sorted; [] for a folder that does not exist. ``files_only`` leaves folders out."""
+    """The names in ``folder`` (not below it) that match any of ``patterns`` (``fnmatch``, case-sensitive), sorted;
+    [] for a folder that does not exist. As in :mod:`glob`, a hidden name matches only a pattern that starts with a
+    dot (``["*", ".*"]`` for anything). ``files_only`` leaves folders out."""
     try:
         entries = list(os.scandir(folder))
     except (FileNotFoundError, NotADirectoryError):
         return []
-    return sorted(e.name for e in entries if any(fnmatchcase(e.name, p) for p in patterns)
+    return sorted(e.name for e in entries
+                  if any(fnmatchcase(e.name, p) and (p.startswith(".") or not e.name.startswith(".")) for p in patterns)
                   and not (files_only and e.is_dir(follow_symlinks=False)))
 
 
@@ -206,7 +208,10 @@ def _hold(path: Path) -> int | None:
     None where folders are not opened so (Windows)."""
     if fcntl is None:
         return None
-    fd = os.open(path, os.O_RDONLY)
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
     with contextlib.suppress(OSError):
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     return fd
@@ -263,7 +268,7 @@ def _publish(staging: Path, real: Path, replaces: Callable[[str], bool], whole: 
                 os.rmdir(staging)
             return True
     _rename_into(staging, real, "", ours, whole)
-    for name in held(real, ["*"], files_only=True):
+    for name in held(real, ["*", ".*"], files_only=True):
         if name not in ours and replaces(name):
             (real / name).unlink(missing_ok=True)
     return False
