@@ -164,8 +164,11 @@ def test_every_stage_passes_usd_validation(exported):
 
 def test_usdz_is_self_contained_with_a_usdc_root(exported, tmp_path):
     out, _ = exported
-    names = zipfile.ZipFile(out / "autumn_street.usdz").namelist()
+    archive = zipfile.ZipFile(out / "autumn_street.usdz")
+    names = archive.namelist()
     assert names[0] == "autumn_street.usdc" and sum(n.endswith(".png") for n in names) == 7
+    # the packager's clock time is replaced by one date, so the bytes do not depend on when the export ran
+    assert {i.date_time for i in archive.infolist()} == {(1980, 1, 1, 0, 0, 0)} and archive.testzip() is None
     moved = tmp_path / "elsewhere.usdz"
     shutil.copy(out / "autumn_street.usdz", moved)  # no textures beside it
     assert usd_validate.validate(moved) == []
@@ -229,9 +232,9 @@ def test_auto_instancing_switches_above_the_documented_count(tmp_path, monkeypat
 def test_same_scene_same_bytes(tmp_path):
     for name in ("a", "b"):
         r = run_cli("export", str(PATTERNS), "-o", str(tmp_path / name), "--scene", str(SCENE), "--leaves", "6",
-                    "--duration", "1", "--format", "usda,usdc", "--quiet")
+                    "--duration", "1", "--format", "usda,usdc,usdz", "--quiet")
         assert r.returncode == 0, r.stderr
-    for f in ("autumn_street.usda", "autumn_street.usdc", "textures/maple_round_back.png"):
+    for f in ("autumn_street.usda", "autumn_street.usdc", "autumn_street.usdz", "textures/maple_round_back.png"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
 
 

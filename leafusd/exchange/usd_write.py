@@ -46,6 +46,7 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
 from ..files.atomic import atomic_path, no_space
+from ..files.zipdate import fix_zip_dates
 from . import usdtext
 from .layout import ExportLayout
 from .usd_diagnostics import quiet, write_failed
@@ -369,6 +370,7 @@ def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
             if _free_bytes(path.parent) < max(os.path.getsize(source), tmp.stat().st_size if tmp.exists() else 0):
                 raise no_space(path)
             raise InputError(f"{path}: UsdUtils could not package {source}: {held.text.strip()[-300:]}")
+        fix_zip_dates(tmp)  # the packager stamps the clock's time: the same inputs must give the same bytes
 
 
 def _free_bytes(folder: Path) -> int:

@@ -5,7 +5,8 @@ A refactor of the exchange layer must leave these bytes alone. Run it before and
     python tests/reference/export_digests.py --write /tmp/before.json
     python tests/reference/export_digests.py --check /tmp/before.json
 
-A .usdz is a zip whose members carry their write time, so it is digested by its members' names and bytes.
+A .usdz is digested by its members' names and bytes (its members once carried their write time; now each has
+the zip epoch, files.zipdate, and the member digests kept the committed figures valid).
 """
 
 from __future__ import annotations
