@@ -58,6 +58,7 @@ bench: $(STAMP)
 	$(PY) bench/export_usd.py
 	$(PY) bench/export_gltf.py
 	$(PY) bench/render_speed.py
+	$(PY) bench/preview_load.py
 	$(PY) bench/memory_estimates.py
 
 clean:
