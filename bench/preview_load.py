@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import tempfile
@@ -45,10 +44,9 @@ def main() -> None:
     steps = [{"op": "goto", "url": f"{page}?frame=120&paused=1&size=960x540&load={k}", "name": f"load{k}"}
              for k in range(args.repeat)]
     (tmp / "steps.json").write_text(json.dumps(steps))
-    env = {**os.environ, "NODE_PATH": str(ROOT / "tests" / "interop" / "node_modules")}
     try:
         r = subprocess.run(["node", str(DRIVER), str(tmp / "steps.json")], capture_output=True, text=True,
-                           timeout=600, env=env)
+                           timeout=600)
     finally:
         server.shutdown()
         server.server_close()

@@ -275,7 +275,11 @@ class PreviewServer(HTTPServer):
         if full:
             _refuse(request, BUSY_REPLY)
             return
-        self._arrivals.put((request, client_address))
+        request.setblocking(False)
+        head = bytearray()
+        if self._read(request, client_address, head):  # most requests are there whole when accepted: no hop
+            return
+        self._arrivals.put((request, client_address, head))
         self._waker.send(b"\0")
 
     def _closed(self, request: socket.socket) -> None:
@@ -315,24 +319,28 @@ class PreviewServer(HTTPServer):
                 return True
             if item is None:
                 return False
-            request, address = item
-            request.setblocking(False)
-            waiting[request] = (time.monotonic() + self.idle_seconds, address, bytearray())
+            request, address, head = item
+            waiting[request] = (time.monotonic() + self.idle_seconds, address, head)
             sel.register(request, selectors.EVENT_READ)
 
     def _read_head(self, sel: selectors.BaseSelector, waiting: dict, request: socket.socket) -> None:
         _, address, head = waiting[request]
+        if self._read(request, address, head):
+            sel.unregister(request)
+            del waiting[request]
+
+    def _read(self, request: socket.socket, address, head: bytearray) -> bool:
+        """Read what has come of a request's head into ``head``; True when that is the end of its waiting: whole
+        (queued for a thread), too large (431), or closed."""
         try:
             chunk = request.recv(MAX_HEAD + 1 - len(head))
         except BlockingIOError:
-            return
+            return False
         except OSError:
             chunk = b""
         head += chunk
         if chunk and not head_complete(head) and len(head) <= MAX_HEAD:
-            return  # more to come
-        sel.unregister(request)
-        del waiting[request]
+            return False  # more to come
         if not chunk:  # the client closed, or the connection failed
             self._closed(request)
         elif len(head) > MAX_HEAD and not head_complete(head):
@@ -341,6 +349,7 @@ class PreviewServer(HTTPServer):
             _refuse(request, HEAD_TOO_LARGE)
         else:
             self._ready.put((request, address, bytes(head)))
+        return True
 
     def _answer(self) -> None:
         while (job := self._ready.get()) is not None:
