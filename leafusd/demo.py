@@ -18,7 +18,7 @@ from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
-from .errors import InputError
+from .errors import InputError, check_seed
 from .parallel import check_jobs
 from .resources import resource_dir
 from .text import plural
@@ -41,9 +41,10 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     from .files import jsonio
 
     # the seed too: synth and learn refuse a negative one, but only after the folder is made
-    for name, value, least in (("clips", clips, 1), ("networks", networks, 1), ("seed", seed, 0)):
+    for name, value, least in (("clips", clips, 1), ("networks", networks, 1)):
         if value < least:
             raise InputError(f"{name} must be at least {least}, got {value}", parameter=name)
+    check_seed(seed)
     jobs = check_jobs(jobs)
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)

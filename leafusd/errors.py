@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 
 class LeafusdError(Exception):
@@ -45,3 +46,22 @@ def check_choice(name: str, value: str, choices: dict | list | tuple) -> str:
         valid = ", ".join(sorted(choices))
         raise InputError(f"{name} must be one of {valid}; got {value!r}", parameter=name)
     return value
+
+
+def check_range(name: str, value: float | None, low: float, high: float, *, above: bool = False,
+                unit: str = "") -> float | None:
+    """Return ``value`` if it is None or a finite number from ``low`` to ``high`` (above ``low``, not at it, with
+    ``above``), else raise naming ``name`` and the range: ``fps must be above 0 and at most 100,000; got 1e+308``."""
+    if value is not None and not (math.isfinite(value) and (value > low if above else value >= low)
+                                  and value <= high):
+        span = f"above {low:,g} and at most {high:,g}" if above else f"from {low:,g} to {high:,g}"
+        raise InputError(f"{name} must be {span}{unit}; got {value:g}", parameter=name)
+    return value
+
+
+def check_seed(seed: int, name: str = "seed") -> int:
+    """Return ``seed`` if it is a non-negative integer (numpy's seeds are), else raise naming ``name``: every
+    command that draws (synth, learn, demo, export) checks it here, where it enters."""
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, bool) or seed < 0:
+        raise InputError(f"{name} must be a non-negative integer; got {seed!r}", parameter=name)
+    return int(seed)

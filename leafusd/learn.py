@@ -40,7 +40,7 @@ from itertools import chain
 import numpy as np
 
 from . import __version__, som
-from .errors import InputError
+from .errors import InputError, check_range, check_seed
 from .features import FEATURES, PATTERN_FEATURES, recentre_theta
 from .memory import Need, refuse_over_limit
 from .numeric import rounded
@@ -58,13 +58,20 @@ def training_bytes(networks: int, neurons: int, steps: int, set_frames: int) -> 
     return 34 * networks * steps + 8 * networks * set_frames + 170 * networks * neurons * len(DIMS)
 
 
+#: The least start radius: the patterns document records a network's to 6 decimals (a smaller one would read
+#: 0). Any start at or below :data:`leafusd.som.SIGMA_FLOOR` trains at the floor.
+MIN_SIGMA = 1e-6
+#: The largest: as many neurons as a network may have (:data:`MAX_COUNT`); a radius past the map's length
+#: already pulls every neuron alike.
+MAX_SIGMA = 1e15
+
+
 def check_sigma(sigma: float | tuple[float, float]) -> float | tuple[float, float]:
     """``sigma`` as a float, or a (low, high) pair of floats drawn between per network; both ends > 0, low <= high."""
     value: float | tuple[float, float] = (float(sigma[0]), float(sigma[1])) if isinstance(sigma, tuple | list) \
         else float(sigma)
-    ends = value if isinstance(value, tuple) else (value,)
-    if not all(np.isfinite(e) and e > 0 for e in ends):
-        raise InputError(f"sigma must be > 0; got {sigma!r}", parameter="sigma")
+    for end in value if isinstance(value, tuple) else (value,):
+        check_range("sigma", end, MIN_SIGMA, MAX_SIGMA, unit=" neurons")
     if isinstance(value, tuple) and value[0] > value[1]:
         raise InputError(f"sigma A:B needs A <= B; got {sigma!r}", parameter="sigma")
     return value
@@ -302,8 +309,7 @@ def _check_options(*, networks: int, neurons: int, steps: int, subset: int, alph
         if not MIN_ALPHA <= value <= 1:  # a step past the sample (over 1) diverges; below MIN_ALPHA nothing moves
             raise InputError(f"{name} is a learning rate from {MIN_ALPHA:g} to 1; got {value!r}", parameter=name)
     sigma = check_sigma(sigma)
-    if seed < 0:
-        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    check_seed(seed)
     return sigma
 
 

@@ -185,7 +185,8 @@ def test_extract_options_are_refused_before_any_work(footage, tmp_path, option, 
     clip = sorted(footage.glob("clip_*"))[0]
     out, overlay = tmp_path / "f.json", tmp_path / "overlay"
     r = run_cli("extract", str(clip), "-o", str(out), "--overlay", str(overlay), f"{option}={value}")
-    refused(r, f"{option} must be a finite number above 0; got {float(value)}")
+    span = "above 0 and at most 100,000 fps" if option == "--fps" else "from 1e-06 to 1 m"
+    refused(r, f"{option} must be {span}; got {float(value):g}")
     assert str(out) not in r.stderr  # the output is not blamed for an option
     assert not out.exists() and not overlay.exists()  # refused before the overlay folder, the first work
 

@@ -25,7 +25,7 @@ from .. import __version__
 from ..errors import LeafusdError
 from . import compare, demo, export, extract, learn, plot, preview, render, samples, synth, validate
 from .parser import Parser
-from .terminal import quiet_libraries
+from .terminal import quiet_libraries, show
 
 #: The commands, in the order ``leafusd --help`` lists them; each module has ``HELP``, ``EXAMPLE``,
 #: ``add_options(parser)`` and ``run(args)``.
@@ -68,15 +68,13 @@ def as_option(error: LeafusdError, parser: Parser, spelled: dict[str, str] | Non
     text, parameter = str(error), error.parameter
     if not parameter:
         return text
-    flags = [a.option_strings[-1] for a in parser.actions if a.dest == parameter and a.option_strings]
-    if spelled and parameter in spelled:
-        flags = [spelled[parameter]]
-    if not flags:
+    flag = spelled[parameter] if spelled and parameter in spelled else parser.flag(parameter)
+    if flag is None:
         return text
     # the name leads the message, followed by a space or ": " (so a path that starts with it stays), or it is
     # spelled as a keyword argument, name=VALUE
-    text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flags[0], text)
-    return re.sub(rf"\b{re.escape(parameter)}=\w+(?::\w+)?", flags[0], text, count=1)  # frames=A:B too
+    text = re.sub(rf"^{re.escape(parameter)}(?=:? )", flag, text)
+    return re.sub(rf"\b{re.escape(parameter)}=\w+(?::\w+)?", flag, text, count=1)  # frames=A:B too
 
 
 #: Exit code of a bug in leafusd (0 ok, 1 validation failed, 2 bad usage or input).
@@ -112,14 +110,14 @@ def main(argv: list[str] | None = None) -> int:
     except LeafusdError as e:
         if args.debug:
             traceback.print_exc()
-        print(f"leafusd {args.command}: error: {as_option(e, args.parser, getattr(args, 'spelled', None))}",
-              file=sys.stderr)
+        show(f"leafusd {args.command}: error: {as_option(e, args.parser, getattr(args, 'spelled', None))}",
+             stream=sys.stderr)
         return e.exit_code
     except OSError as e:  # e.g. an output folder that cannot be written
         if args.debug:
             traceback.print_exc()
         where = f"{e.filename}: " if e.filename else ""
-        print(f"leafusd {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        show(f"leafusd {args.command}: error: {where}{e.strerror or e}", stream=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -127,9 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:
         if args.debug:
             raise
-        print(f"leafusd {args.command}: internal error: {type(e).__name__}: {e} "
-              "(this is a bug in leafusd: please report it with the command and --debug's traceback)",
-              file=sys.stderr)
+        show(f"leafusd {args.command}: internal error: {type(e).__name__}: {e} "
+             "(this is a bug in leafusd: please report it with the command and --debug's traceback)",
+             stream=sys.stderr)
         return INTERNAL_ERROR
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import InputError
-from .options import add_json
+from .options import add_json, path_type
 from .parser import Parser
 from .terminal import print_json
 
@@ -14,8 +14,8 @@ EXAMPLE = "leafusd compare features.json footage/truth.json"
 
 
 def add_options(p: Parser) -> None:
-    p.add_argument("features")
-    p.add_argument("truth")
+    p.add_argument("features", type=path_type)
+    p.add_argument("truth", type=path_type)
     add_json(p, "print the table as JSON")
 
 

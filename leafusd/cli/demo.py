@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 
 from ..files import publish
-from .options import add_force, add_jobs, add_json, add_seed
+from .options import add_force, add_jobs, add_json, add_seed, path_type
 from .parser import Parser
-from .terminal import announce_compile, print_json, progress_bar
+from .terminal import announce_compile, print_json, progress_bar, show
 
 HELP = ("Run the whole pipeline on the built-in sample: synthesize footage, extract, learn, export the autumn "
         "street in every format, render previews and validate.")
@@ -16,7 +16,8 @@ EXAMPLE = "leafusd demo -o demo-out\n  leafusd demo -o small --clips 6 --leaves 
 
 def add_options(p: Parser) -> None:
     core = p.core_options()  # demo's keyword arguments
-    p.add_argument("-o", "--output", default="demo-out", help="folder for everything (default demo-out)")
+    p.add_argument("-o", "--output", default="demo-out", type=path_type,
+                   help="folder for everything (default demo-out)")
     core.add_argument("--clips", type=int, default=70, help="clips of footage to synthesize (default 70)")
     core.add_argument("--leaves", type=int, help="override the scene's leaf count (default: the scene's)")
     core.add_argument("--duration", type=float, help="override the shot length, seconds (default: the scene's)")
@@ -42,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(args, summary={k: v for k, v in summary.items() if k != "files"}, outputs=summary["files"])
     elif not args.quiet or not summary["valid"]:
-        print(summary_text(summary))
+        show(summary_text(summary))
     return 0 if summary["valid"] else 1

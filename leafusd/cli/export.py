@@ -8,7 +8,17 @@ from pathlib import Path
 from ..choices import AUTO_POINTINSTANCER, INSTANCING, PACKAGES
 from ..errors import InputError
 from ..text import plural
-from .options import add_force, add_json, add_output, add_scene, add_seed, formats_type, scene_or_input, stem_type
+from .options import (
+    add_force,
+    add_json,
+    add_output,
+    add_scene,
+    add_seed,
+    formats_type,
+    path_type,
+    scene_or_input,
+    stem_type,
+)
 from .parser import Parser
 from .terminal import progress_bar, report, warn
 
@@ -22,7 +32,7 @@ def add_options(p: Parser) -> None:
 
     core = p.core_options()  # export's keyword arguments
     scene = p.core_options(call="scene")  # load_scene's overrides
-    p.add_argument("input", metavar="INPUT", nargs="?",
+    p.add_argument("input", metavar="INPUT", nargs="?", type=path_type,
                    help="patterns JSON, features JSON or videos (default: the scene's patterns file); or the scene "
                         "TOML, as plot takes it")
     add_output(p, "output folder")

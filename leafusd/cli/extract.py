@@ -8,9 +8,19 @@ import sys
 from ..choices import BACKGROUNDS, SHADOW_CHROMA
 from ..errors import InputError
 from ..text import plural
-from .options import add_deprecated, add_force, add_jobs, add_json, add_output, output_file, refuse_filled, roi_type
+from .options import (
+    add_deprecated,
+    add_force,
+    add_jobs,
+    add_json,
+    add_output,
+    output_file,
+    path_type,
+    refuse_filled,
+    roi_type,
+)
 from .parser import Parser
-from .terminal import progress_bar, report, say
+from .terminal import progress_bar, report, say, show, warn
 
 HELP = "Extract the per-frame features [theta, L1, L2, dx, dy] from videos or frame folders."
 EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"
@@ -18,7 +28,8 @@ EXAMPLE = "leafusd extract footage/ -o features.json --overlay overlays/"
 
 def add_options(p: Parser) -> None:
     core = p.core_options()  # extract's keyword arguments
-    p.add_argument("inputs", nargs="+", metavar="INPUT", help="video files, folders of videos, frame folders")
+    p.add_argument("inputs", nargs="+", metavar="INPUT", type=path_type,
+                   help="video files, folders of videos, frame folders")
     add_output(p, "features JSON to write")
     fps = core.add_argument("--input-fps", dest="fps", type=float,
                             help="the footage's frame rate, for frame folders (videos carry theirs)")
@@ -36,12 +47,12 @@ def add_options(p: Parser) -> None:
                            "capture.json's, else 0 (no blur taken out)")
     core.add_argument("--roi", type=roi_type, metavar="X,Y,W,H",
                       help="use only this rectangle of the picture (px); features stay in full-frame pixels")
-    p.add_argument("--mask", metavar="IMAGE",
+    p.add_argument("--mask", metavar="IMAGE", type=path_type,
                    help="image of the frame's size, white where the wall is; the rest is ignored")
     core.add_argument("--shadow-chroma", type=float, default=SHADOW_CHROMA, metavar="LOG",
                       help="how far a cast shadow's colour may stray from the wall's, in log units (default "
                            "%(default)s: indoor light; 0.3 for shadows lit by a blue sky)")
-    core.add_argument("--overlay", metavar="DIR",
+    core.add_argument("--overlay", metavar="DIR", type=path_type,
                       help="write an MP4 a clip with the outline, the l1 x l2 box, the axis and the shadow drawn")
     add_jobs(core, "parallel processes: one clip decodes while another is segmented")
     add_force(p, "overlay videos")
@@ -60,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar("extract", not args.quiet) as bar:
         doc = extract(args.inputs, mask=mask, progress=bar, **args.parser.core_keywords(args))
     for r in doc["rejected"]:
-        print(f"{r['source']}: {r['reason']}", file=sys.stderr)
+        show(f"{r['source']}: {r['reason']}", stream=sys.stderr)
     # each clip's frames: in view, tracked, and dropped by reason (the rejected ones' too, when they were read)
     reports = [{"source": c["source"], "report": c["report"]} for c in doc["clips"]] + \
               [{"source": r["source"], "report": r["report"]} for r in doc["rejected"] if "report" in r]
@@ -71,9 +82,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("no input gave a usable sequence; nothing written")
     jsonio.write(args.output, doc, "leafusd.features")
     if not doc.get("pixel_size"):
-        warning = _no_pixel_size(args.output)
-        print(f"leafusd extract: warning: {warning}", file=sys.stderr)
-        args.warnings = [*getattr(args, "warnings", []), warning]  # --json's warnings, as the aliases' are
+        warn(args, _no_pixel_size(args.output))
     frames = sum(len(s["frames"]) for s in doc["sequences"])
     split = sum(1 for c in doc["clips"] if c["gaps"])
     report(args, f"wrote {plural(len(doc['sequences']), 'sequence')} ({plural(frames, 'frame')}) from "

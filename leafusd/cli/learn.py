@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..text import plural
-from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, sigma_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, output_file, path_type, sigma_type
 from .parser import Parser
 from .terminal import announce_compile, report
 
@@ -15,7 +15,7 @@ EXAMPLE = "leafusd learn features.json -o patterns.json --networks 50 --sigma 3:
 
 def add_options(p: Parser) -> None:
     core = p.core_options()  # learn's keyword arguments
-    p.add_argument("features", metavar="FEATURES", help="features JSON (from leafusd extract)")
+    p.add_argument("features", metavar="FEATURES", type=path_type, help="features JSON (from leafusd extract)")
     add_output(p, "patterns JSON to write")
     core.add_argument("--networks", type=int, default=50, help="networks, one pattern each (default 50)")
     core.add_argument("--neurons", type=int, default=70, help="neurons per network (default 70)")

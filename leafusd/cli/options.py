@@ -14,6 +14,7 @@ from ..errors import InputError
 from ..files import publish
 from ..text import plural
 from .parser import AddsArguments
+from .terminal import show
 
 #: ``--jobs``'s default is every CPU the process may use, at most this many: past it, a command's workers mostly
 #: wait on each other and hold memory.
@@ -42,7 +43,7 @@ class DeprecatedAlias(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None) -> None:
         text = (f"{option_string} is deprecated and goes in the next release; it is {self.replacement} now (the "
                 f"same value)")
-        print(f"{parser.prog}: warning: {text}", file=sys.stderr)
+        show(f"{parser.prog}: warning: {text}", stream=sys.stderr)
         namespace.warnings = [*getattr(namespace, "warnings", []), text]
         namespace.spelled = {**getattr(namespace, "spelled", {}), self.dest: option_string}  # for the errors
         setattr(namespace, self.dest, values)
@@ -131,8 +132,16 @@ def stem_type(text: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- shared options
+def path_type(text: str) -> str:
+    """A file or folder as typed. An empty one is refused: the OS takes ``''`` for the current folder, so
+    ``-o ''`` would write there and ``validate ''`` read it."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty path names no file or folder")
+    return text
+
+
 def add_output(p: AddsArguments, helptext: str, *, required: bool = True) -> None:
-    p.add_argument("-o", "--output", required=required, help=helptext)
+    p.add_argument("-o", "--output", type=path_type, required=required, help=helptext)
 
 
 def add_jobs(p: AddsArguments, helptext: str) -> None:
@@ -187,7 +196,7 @@ def add_allow_outside(p: AddsArguments) -> None:
 def add_scene(p: AddsArguments, helptext: str) -> None:
     """``--scene``: a scene TOML. The commands that take one take it as ``--scene`` or as their INPUT alike
     (:func:`scene_or_input`)."""
-    p.add_argument("--scene", metavar="TOML", help=helptext)
+    p.add_argument("--scene", metavar="TOML", type=path_type, help=helptext)
 
 
 def scene_or_input(args: argparse.Namespace) -> None:

@@ -10,6 +10,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn, Protocol
 
+from .terminal import printable
+
 
 class AddsArguments(Protocol):
     """A parser or an argument group: what ``add_argument`` is called on."""
@@ -65,6 +67,19 @@ class Parser(argparse.ArgumentParser):
         """The values of the options added through ``core_options(call=call)``, by dest."""
         return {dest: getattr(args, dest) for dest in self.keywords.get(call, [])}
 
+    def flag(self, dest: str) -> str | None:
+        """The option (its long spelling) that sets ``dest``, or None: the name the CLI shows for the core's
+        parameter of that name."""
+        return next((a.option_strings[-1] for a in self.actions if a.dest == dest and a.option_strings), None)
+
+    def spell_keywords(self, text: str, dests: Sequence[str] | None = None) -> str:
+        """``text`` with the core's keyword arguments spelled as this command's options: ``(allow_outside=True)``
+        becomes ``(--allow-outside)``, ``frames=A:B`` ``--frames``; for ``dests``, or every option's dest."""
+        for dest in dict.fromkeys(a.dest for a in self.actions) if dests is None else dests:
+            if (flag := self.flag(dest)) is not None:
+                text = re.sub(rf"\b{re.escape(dest)}=\w+(?::\w+)?", flag, text)  # frames=A:B too
+        return text
+
     def add_command(self, name: str, helptext: str, example: str, *, parents: Sequence[Parser]) -> Parser:
         """A subcommand's parser, with ``helptext`` as its help and description and ``example`` as its epilog."""
         if self._subcommands is None:
@@ -93,4 +108,4 @@ class Parser(argparse.ArgumentParser):
                 hint = f" (did you mean {close[0]!r}?)"
                 break
         self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}{hint}\n")
+        self.exit(2, printable(f"{self.prog}: error: {message}{hint}") + "\n")  # unrecognized arguments are raw

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import InputError
-from .options import add_force, add_json, add_output, add_scene, output_file, scene_or_input
+from .options import add_force, add_json, add_output, add_scene, output_file, path_type, scene_or_input
 from .parser import Parser
 from .terminal import report
 
@@ -15,7 +15,7 @@ EXAMPLE = ("leafusd plot patterns.json -o patterns.png --samples features.json\n
 
 
 def add_options(p: Parser) -> None:
-    p.add_argument("input", metavar="INPUT", nargs="?",
+    p.add_argument("input", metavar="INPUT", nargs="?", type=path_type,
                    help="features or patterns JSON, or a scene TOML (its leaves' paths)")
     add_scene(p, "scene TOML whose leaves' paths to draw, as export takes it; INPUT is then its patterns")
     p.add_argument("--patterns", help="patterns for a scene TOML that names none")

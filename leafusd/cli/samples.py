@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import add_json
+from .options import add_json, path_type
 from .parser import Parser
 from .terminal import say
 
@@ -18,7 +18,7 @@ EXAMPLE = "leafusd samples copy .\n  leafusd samples"
 def add_options(p: Parser) -> None:
     p.add_argument("action", nargs="?", choices=("list", "copy"), default="list",
                    help="list them (the default), or copy them into DIR")
-    p.add_argument("folder", nargs="?", metavar="DIR",
+    p.add_argument("folder", nargs="?", metavar="DIR", type=path_type,
                    help="with copy: the folder to make samples/ in (created if missing)")
     p.add_argument("--force", action="store_true",
                    help="copy into a DIR/samples that already holds files: the sample files replace those of their "

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..choices import CODECS, CONDITION_PRESETS, KINDS, TEXTURES
 from ..errors import InputError
 from ..text import plural
-from .options import add_force, add_jobs, add_json, add_output, add_seed, size_type
+from .options import add_force, add_jobs, add_json, add_output, add_seed, path_type, size_type
 from .parser import Parser
 from .terminal import progress_bar, report
 
@@ -31,7 +31,7 @@ APPEARANCE = (
 
 def add_options(p: Parser) -> None:
     core = p.core_options()  # synthesize's keyword arguments
-    p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", help="the output folder (the same as -o)")
+    p.add_argument("out_dir", metavar="OUT_DIR", nargs="?", type=path_type, help="the output folder (the same as -o)")
     add_output(p, "output folder for the clips, truth.json and capture.json", required=False)
     core.add_argument("--clips", type=int, default=70, help="number of clips (default 70)")
     add_seed(core)

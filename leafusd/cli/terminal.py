@@ -7,6 +7,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -18,6 +19,31 @@ QUIET_SECONDS = 1.0
 LINE_SECONDS = 5.0
 #: How many spaces the JSON of ``--json`` is indented by, every command alike.
 JSON_INDENT = 2
+#: What a terminal would act on rather than show, in a file name or any text a message quotes: the C0 and C1
+#: controls but newline and tab (ESC starts the sequences that retitle a window or rewrite the screen), DEL, the
+#: bidirectional overrides that reorder a line as it is shown, and lone surrogates (a file name's bytes that are no
+#: UTF-8, as Python decodes them).
+UNPRINTABLE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u061c\u200e\u200f\u202a-\u202e\u2066-\u2069"
+                         "\ud800-\udfff]")
+
+
+def _escaped(match: re.Match) -> str:
+    code = ord(match.group())
+    if 0xDC80 <= code <= 0xDCFF:  # a byte of a name that is no UTF-8 (surrogateescape): the byte
+        return f"\\x{code - 0xDC00:02x}"
+    return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
+
+
+def printable(text: str) -> str:
+    """``text`` with what a terminal would act on written out as escapes (:data:`UNPRINTABLE`): a file named
+    ``a\x1b]0;owned\x07.json`` is shown as those characters, and retitles no window."""
+    return UNPRINTABLE.sub(_escaped, text)
+
+
+def show(text: str, *, stream=None, flush: bool = False) -> None:
+    """Print a message, a warning or a summary line: the one way the commands put text on the terminal, so that
+    every one goes through :func:`printable` (``stream``: stdout by default)."""
+    print(printable(text), file=sys.stdout if stream is None else stream, flush=flush)
 
 
 class ProgressLines:
@@ -65,7 +91,7 @@ def progress_bar(label: str, enabled: bool) -> Iterator[Callable[[int, int], Non
 
 def say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
-        print(text)
+        show(text)
 
 
 def announce_compile(args: argparse.Namespace) -> None:
@@ -80,7 +106,7 @@ def announce_compile(args: argparse.Namespace) -> None:
 
 def warn(args: argparse.Namespace, text: str) -> None:
     """A warning on stderr (also with --quiet and --json), kept for the ``warnings`` of --json's document."""
-    print(f"leafusd {args.command}: warning: {text}", file=sys.stderr)
+    show(f"leafusd {args.command}: warning: {text}", stream=sys.stderr)
     args.warnings = [*getattr(args, "warnings", []), text]
 
 
@@ -104,6 +130,14 @@ def report(args: argparse.Namespace, text: str, *, summary: dict, inputs: Iterab
         say(args, text)
 
 
+class PrintableFormatter(logging.Formatter):
+    """The debug log's lines through :func:`printable`, as every other message: USD's and the encoders' messages
+    quote file names too."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return printable(super().format(record))
+
+
 #: What keeps OpenCV quiet (its own log, and the FFmpeg it decodes with), read when it is first loaded.
 QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "SILENT", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
 
@@ -115,7 +149,7 @@ def quiet_libraries(*, debug: bool) -> None:
     log = logging.getLogger("leafusd")
     if not log.handlers:
         handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        handler.setFormatter(PrintableFormatter("%(name)s: %(message)s"))
         log.addHandler(handler)
     log.setLevel(logging.DEBUG if debug else logging.WARNING)
     log.propagate = False

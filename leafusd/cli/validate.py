@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_allow_outside, add_json
+from .options import add_allow_outside, add_json, path_type
 from .parser import Parser
-from .terminal import print_json
+from .terminal import print_json, show
 
 HELP = ("Validate an export folder: USD and glTF validation, renders of every format against each other, and "
         "against reference renders.")
@@ -15,8 +15,8 @@ EXAMPLE = "leafusd validate out/ --reference ref/ --min-psnr 40"
 
 def add_options(p: Parser) -> None:
     core = p.core_options()  # the keyword arguments of validate and checks
-    p.add_argument("folder", metavar="OUT_DIR", help="a folder that `leafusd export` wrote")
-    core.add_argument("--reference", metavar="REF_DIR",
+    p.add_argument("folder", metavar="OUT_DIR", type=path_type, help="a folder that `leafusd export` wrote")
+    core.add_argument("--reference", metavar="REF_DIR", type=path_type,
                       help="reference renders from `leafusd render --reference-out`")
     core.add_argument("--min-psnr", type=float, default=40.0,
                       help="least PSNR against the reference, dB (default 40)")
@@ -35,5 +35,5 @@ def run(args: argparse.Namespace) -> int:
         print_json(args, summary={"passed": not failed, "rules": rules, "checks": [f.__dict__ for f in findings]},
                    inputs=[args.folder] + ([args.reference] if args.reference else []))
     elif not args.quiet or failed:
-        print(report_text(findings))
+        show(args.parser.spell_keywords(report_text(findings)))
     return 1 if failed else 0

@@ -9,7 +9,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import InputError
+from ..errors import InputError, check_seed
 from ..files.image import read_rgba
 from ..files.kind import check_input, special_kind
 from ..files.schema import first_error
@@ -71,6 +71,22 @@ def validate_scene(doc: dict, source: str) -> None:
     raise InputError(f"{source}: {_where(err)}: {err.message}")
 
 
+def _check_overrides(overrides: dict) -> None:
+    """The command line's overrides against their keys' ranges in the schema, each named as the option it is
+    (``parameter``), not as the scene file: ``fps: 1e+308 is greater than the maximum of 1000``."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if "seed" in given:
+        check_seed(given["seed"])
+    for key, value in given.items():  # JSON Schema's ranges let nan through
+        if isinstance(value, float) and not math.isfinite(value):
+            raise InputError(f"{key}: {value} is not a finite number", parameter=key)
+    probe = {k: {"count": v} if k == "layers" else v for k, v in given.items()}
+    err = first_error(probe, "scene.schema.json")
+    if err is not None and err.absolute_path:
+        key = str(err.absolute_path[0])
+        raise InputError(f"{key}: {err.message}", parameter=key)
+
+
 def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfig:
     """Read a scene file (or none: all defaults) and apply CLI overrides (leaves, layers, fps, duration, seed).
 
@@ -98,6 +114,7 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
             raise InputError(f"{p}: not a valid TOML file ({str(e).split(';')[0]})") from None
         base = p.resolve().parent
     validate_scene(doc, source)
+    _check_overrides(overrides)
     for key, value in overrides.items():
         if value is None:
             continue

@@ -14,12 +14,18 @@ import numpy as np
 
 from .. import __version__
 from ..choices import SHADOW_CHROMA
-from ..errors import InputError, check_choice, check_positive
+from ..errors import InputError, check_choice, check_range
 from ..files import image, jsonio, video
 from ..files.kind import check_input
 from ..parallel import check_jobs, ordered_map
 from .background import BACKGROUNDS
 from .clip import OUT_OF_VIEW, ClipResult, extract_clip
+
+#: The fastest capture a features file records (its schema's ``fps`` maximum): far above any camera used on
+#: falling objects.
+MAX_CAPTURE_FPS = 100_000
+#: Metres per capture pixel that the patterns and scenes take (their schemas' ``pixel_size``): a micron to a metre.
+PIXEL_SIZE_RANGE = (1e-6, 1.0)
 
 
 def clip_names(paths: list[Path]) -> dict[Path, str]:
@@ -150,8 +156,9 @@ def extract(
         on their frame rate.
     """
     check_choice("background", background, BACKGROUNDS)
-    check_positive("fps", fps)
-    check_positive("pixel_size", pixel_size)
+    # the features file's and the patterns' own ranges, checked here, where the options enter (naming them)
+    check_range("fps", fps, 0, MAX_CAPTURE_FPS, above=True, unit=" fps")
+    check_range("pixel_size", pixel_size, *PIXEL_SIZE_RANGE, unit=" m")
     jobs = check_jobs(jobs)
     _check_clip_options(samples=samples, min_area=min_area, exposure=exposure, shadow_chroma=shadow_chroma,
                         roi=roi)

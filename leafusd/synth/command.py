@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, memory
-from ..errors import InputError, check_choice
+from ..errors import InputError, check_choice, check_seed
 from ..files import atomic, jsonio, publish, video
 from ..memory import Need
 from ..parallel import check_jobs, ordered_map
@@ -173,8 +173,7 @@ def synthesize(
         raise InputError(f"clips must be at least 1; got {clips}", parameter="clips")
     jobs = check_jobs(jobs)
     _check_frames(fps, size, codec)
-    if seed < 0:
-        raise InputError(f"seed must be a non-negative integer; got {seed}", parameter="seed")
+    check_seed(seed)
     _refuse_oversized(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
     out = Path(out_dir)
     _prepare_folder(out, force=force)
