@@ -40,11 +40,10 @@ def demo(out_dir: str | Path = "demo-out", *, clips: int = 70, leaves: int | Non
     from .extract import extract
     from .files import jsonio
 
-    # the seed too: synth and learn refuse a negative one, but only after the folder is made
     for name, value, least in (("clips", clips, 1), ("networks", networks, 1)):
         if value < least:
             raise InputError(f"{name} must be at least {least}, got {value}", parameter=name)
-    check_seed(seed)
+    check_seed(seed)  # here: synth and learn refuse a negative one too, but only after the folder is made
     jobs = check_jobs(jobs)
     # the scene first: a bad override is refused before minutes of synthesis
     cfg = scenefile.load_scene(SCENE if SCENE.is_file() else None, leaves=leaves, duration=duration)

@@ -286,7 +286,7 @@ def validate(folder: str | os.PathLike, *, reference: str | os.PathLike | None =
         raise InputError(f"min_psnr must be a finite number of dB, at least 0; got {min_psnr}", parameter="min_psnr")
     folder = check_input(folder, want="folder")
     if not folder.is_dir():
-        raise InputError(f"{folder}: not a folder")
+        raise InputError(f"{folder}: no such folder")
     assets = [check_input(a) for a in assets_in(folder)]
     if not assets:
         raise InputError(f"{folder}: holds no {', '.join(exchange.asset_suffixes())} asset")

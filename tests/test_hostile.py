@@ -344,3 +344,168 @@ def test_the_limits_page_gives_the_codes_ranges():
     assert f"{height['minimum']:,} to {height['maximum']:,} m, the ground below the camera" in page
     aspect = scene["camera"]["properties"]["aspect"]
     assert f"| {aspect['minimum']:g} to {aspect['maximum']:g} |" in page
+
+
+# --- 5. messages name the real problem, the option, and nothing a terminal would act on ---------------------------
+
+def _export_with(*options: str):
+    return lambda t: ["export", PATTERNS, "-o", t / "out", "--leaves", "2", "--duration", "0.2", *options]
+
+
+def _folder(t: Path, name: str) -> Path:
+    (t / name).mkdir()
+    return t / name
+
+
+MESSAGE_CASES = [  # (name, build(tmp) -> argv, exit code, fragment of the message, what it must not say)
+    ("learn --sigma subnormal", _learn("--sigma", "1e-320"), 2,
+     "--sigma must be from 1e-06 to 1e+15 neurons; got 9.99989e-321", "p.json"),
+    ("learn --sigma huge end", _learn("--sigma", "3:1e300"), 2, "--sigma must be from 1e-06 to 1e+15 neurons",
+     "p.json"),
+    ("extract --input-fps huge", lambda t: ["extract", FEATURES, "-o", t / "f.json", "--input-fps", "1e308"], 2,
+     "--input-fps must be above 0 and at most 100,000 fps; got 1e+308", "f.json"),
+    ("extract --fps (its old spelling) huge", lambda t: ["extract", FEATURES, "-o", t / "f.json", "--fps", "1e308"],
+     2, "--fps must be above 0 and at most 100,000 fps; got 1e+308", "f.json:"),
+    ("extract --pixel-size huge", lambda t: ["extract", FEATURES, "-o", t / "f.json", "--pixel-size", "1e308"], 2,
+     "--pixel-size must be from 1e-06 to 1 m; got 1e+308", "f.json"),
+    ("export --fps huge", _export_with("--fps", "1e308"), 2, "--fps: 1e+308 is greater than the maximum of 1000",
+     "command-line overrides"),
+    ("export --duration nan", _export_with("--duration", "nan"), 2, "--duration: nan is not a finite number",
+     "command-line overrides"),
+    ("export --layers 100", _export_with("--layers", "100"), 2, "--layers: 100 is greater than the maximum of 64",
+     "command-line overrides"),
+    ("export --seed -1", _export_with("--seed", "-1"), 2, "--seed must be a non-negative integer; got -1",
+     "command-line overrides"),
+    ("synth --seed -1", lambda t: ["synth", "-o", t / "s", "--clips", "1", "--seed", "-1"], 2,
+     "--seed must be a non-negative integer; got -1", None),
+    ("learn --seed -1", _learn("--seed", "-1"), 2, "--seed must be a non-negative integer; got -1", None),
+    ("demo --seed -1", lambda t: ["demo", "-o", t / "d", "--seed", "-1"], 2,
+     "--seed must be a non-negative integer; got -1", None),
+    ("render -o ''", lambda t: ["render", _export(t) / "s.gltf", "-o", ""], 2,
+     "argument -o/--output: an empty path names no file or folder", None),
+    ("export -o ''", lambda t: ["export", PATTERNS, "-o", ""], 2,
+     "argument -o/--output: an empty path names no file or folder", None),
+    ("validate ''", lambda t: ["validate", ""], 2, "argument OUT_DIR: an empty path names no file or folder", None),
+    ("render a folder named .glb", lambda t: ["render", _folder(t, "d.glb"), "-o", t / "r.gif"], 2,
+     "d.glb: is a folder, not a file", "no such"),
+    ("learn a folder", lambda t: ["learn", _folder(t, "d.json"), "-o", t / "p.json"], 2,
+     "d.json: is a folder, not a file", None),
+    ("plot a folder", lambda t: ["plot", _folder(t, "d.json"), "-o", t / "p.png"], 2,
+     "d.json: is a folder, not a file", "format None"),
+    ("export --scene a folder", lambda t: ["export", PATTERNS, "--scene", _folder(t, "d.toml"), "-o", t / "o"], 2,
+     "d.toml: is a folder, not a file", "Is a directory"),
+    ("extract --mask a folder", lambda t: ["extract", FEATURES, "--mask", _folder(t, "m.png"), "-o", t / "f.json"],
+     2, "m.png: is a folder, not a file", "no such"),
+    ("validate a file", lambda t: ["validate", PATTERNS], 2, "maple.json: is a file, not a folder", None),
+    ("validate a missing folder", lambda t: ["validate", t / "nothing"], 2, "nothing: no such folder", None),
+    ("glTF node past the nodes", _gltf(lambda d, f: d["scenes"][0].update(nodes=[999])), 2,
+     "s.gltf: scene 0: its node 999 is past the file's", "IndexError"),
+    ("glTF node index -1", _gltf(lambda d, f: d["scenes"][0].update(nodes=[-1])), 2,
+     "s.gltf: scene 0: its node -1 is past the file's", None),
+    ("glTF mesh past the meshes", _gltf(lambda d, f: next(n for n in d["nodes"] if "mesh" in n).update(mesh=99)), 2,
+     "its mesh 99 is past the file's 1 mesh", "IndexError"),
+    ("glTF accessor past the accessors",
+     _gltf(lambda d, f: d["meshes"][0]["primitives"][0]["attributes"].update(POSITION=999)), 2,
+     "mesh 0 primitive 0: its attribute POSITION 999 is past the file's", "IndexError"),
+    ("glTF channel sampler past", _gltf(lambda d, f: d["animations"][0]["channels"][0].update(sampler=999)), 2,
+     "animation 0 channel 0: its sampler 999 is past the animation's", "IndexError"),
+    ("glTF translation of 2 numbers", _gltf(lambda d, f: d["nodes"][0].update(translation=[1, 2])), 2,
+     "node 0: its translation must be 3 numbers", "ValueError"),
+    ("glTF accessor type unknown", _gltf(lambda d, f: d["accessors"][0].update(type="VEC9")), 2,
+     "accessor 0: type 'VEC9' is none that leafusd reads", "KeyError"),
+    ("glTF extras.leafusd a list", _gltf(lambda d, f: d["scenes"][0].update(extras={"leafusd": [1]})), 2,
+     "scene 0: extras.leafusd must be an object", "AttributeError"),
+    ("glTF node that is a list", _gltf(lambda d, f: d["nodes"].__setitem__(0, [])), 2,
+     "s.gltf: not a readable glTF file (a value of the wrong type", "AttributeError"),
+]
+
+
+@pytest.mark.parametrize(("build", "code", "fragment", "absent"), [c[1:] for c in MESSAGE_CASES],
+                         ids=[c[0] for c in MESSAGE_CASES])
+def test_a_message_names_the_real_problem(tmp_path, build, code, fragment, absent):
+    work = _folder(tmp_path, "cwd")  # the current folder: nothing may be written there
+    r = cli(*build(tmp_path), cwd=work)
+    assert r.returncode == code, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    assert fragment in r.stderr, (fragment, r.stderr)
+    assert absent is None or absent not in r.stderr, (absent, r.stderr)
+    assert list(work.iterdir()) == []
+
+
+def test_validate_spells_the_option_as_the_command_line_does(tmp_path):
+    (tmp_path / "elsewhere.usda").write_text('#usda 1.0\ndef Xform "World"\n{\n}\n')
+    folder = _usd_folder(tmp_path, "../elsewhere.usda")
+    r = cli("validate", folder)
+    assert r.returncode == 1, r.stderr
+    assert "unless allowed (--allow-outside)" in r.stdout and "allow_outside=" not in r.stdout + r.stderr, r.stdout
+    link = _folder(tmp_path, "link")
+    (link / "a.usda").symlink_to(tmp_path / "elsewhere.usda")
+    refused(cli("validate", link), "unless allowed (--allow-outside)")
+
+
+#: A file name that retitles the terminal's window (OSC 0) and clears its screen (CSI 2J), printed raw.
+EVIL = "evil\x1b]0;owned\x07\x1b[2J"
+
+
+def test_control_characters_in_a_name_are_escaped_in_every_message(tmp_path):
+    bad = tmp_path / f"{EVIL}.json"
+    bad.write_text("x")
+    r = cli("learn", bad, "-o", tmp_path / "p.json")  # an error
+    refused(r, "evil\\x1b]0;owned\\x07\\x1b[2J.json: not valid JSON")
+    r2 = cli("learn", FEATURES, "-o", tmp_path / "p.json", f"extra{EVIL}")  # the parser's own error
+    refused(r2, "unrecognized arguments: extraevil\\x1b]0;owned\\x07")
+    frames = _folder(tmp_path, EVIL)  # a frame folder that gives nothing: its rejection names it
+    plate = (ROOT / "samples" / "backgrounds" / "autumn_forest.png").read_bytes()
+    for k in range(3):
+        (frames / f"frame_{k:04d}.png").write_bytes(plate)
+    r3 = cli("extract", frames, "-o", tmp_path / "f.json", "--input-fps", "30")
+    for out in (r, r2, r3):
+        assert "\x1b" not in out.stderr + out.stdout and "\x07" not in out.stderr + out.stdout
+    assert "\\x1b]0;owned" in r3.stderr, r3.stderr  # the escaped name is there, shown
+
+
+def test_printable_escapes_what_a_terminal_acts_on():
+    from leafusd.cli.terminal import printable
+
+    assert printable("a\x1b[31mb\x07c\x9bd\x7f") == "a\\x1b[31mb\\x07c\\x9bd\\x7f"
+    assert printable("bidi \u202eevil\u2066") == "bidi \\u202eevil\\u2066"
+    assert printable("bytes \udcff\udc80") == "bytes \\xff\\x80"  # a name that is no UTF-8 (surrogateescape)
+    assert printable("line 1\n\tline 2 é 日本") == "line 1\n\tline 2 é 日本"  # newlines, tabs and text stay
+
+
+def _sprite_with_a_bad_icc_profile(t: Path) -> Path:
+    """A sprite whose iCCP chunk libpng warns of ("libpng warning: iCCP: too short") on its stderr."""
+    src = (ROOT / "samples" / "sprites" / "maple_00.png").read_bytes()
+    data = b"ICC\x00\x00" + zlib.compress(b"x" * 200)
+    chunk = struct.pack(">I", len(data)) + b"iCCP" + data + struct.pack(">I", zlib.crc32(b"iCCP" + data))
+    end_of_ihdr = 8 + 8 + 13 + 4
+    (t / "sprite.png").write_bytes(src[:end_of_ihdr] + chunk + src[end_of_ihdr:])
+    (t / "s.toml").write_text(f"leaves = 2\nduration = 0.2\n{SPECIES}".replace("SPRITE", str(t / "sprite.png")))
+    return t / "s.toml"
+
+
+def test_library_lines_go_to_the_debug_log(tmp_path):
+    scene = _sprite_with_a_bad_icc_profile(tmp_path)
+    r = cli("export", PATTERNS, "--scene", scene, "-o", tmp_path / "a", "--format", "glb")
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == ""  # libpng's line is not on the terminal
+    r = cli("--debug", "export", PATTERNS, "--scene", scene, "-o", tmp_path / "b", "--format", "glb")
+    assert r.returncode == 0 and "leafusd.image: " in r.stderr and "libpng warning: iCCP" in r.stderr, r.stderr
+
+
+#: The CLI in a child whose ``compare`` command is replaced by one that makes numpy warn, then succeeds.
+NOISY = ("import sys\nimport numpy as np\nfrom leafusd import cli\nfrom leafusd.cli import compare\n"
+         "compare.run = lambda args: (np.log(np.zeros(1)), 0)[1]  # RuntimeWarning: divide by zero\n"
+         "sys.exit(cli.main(sys.argv[1:]))\n")
+
+
+def test_python_warnings_go_to_the_debug_log():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for debug in ([], ["--debug"]):
+        r = subprocess.run([sys.executable, "-c", NOISY, *debug, "compare", "a.json", "b.json"], capture_output=True,
+                           text=True, timeout=10, env=env)
+        assert r.returncode == 0, r.stderr
+        if debug:
+            assert "py.warnings: " in r.stderr and "RuntimeWarning: divide by zero" in r.stderr, r.stderr
+        else:
+            assert r.stderr == ""

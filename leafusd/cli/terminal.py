@@ -143,8 +143,9 @@ QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "SILENT", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
 
 
 def quiet_libraries(*, debug: bool) -> None:
-    """Keep the libraries' own log lines (USD's warnings, OpenCV's and ffmpeg's complaints) off the terminal unless
-    ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and leafusd's debug log
+    """Keep the libraries' own log lines (USD's warnings, OpenCV's and ffmpeg's complaints, Python warnings such as
+    numpy's RuntimeWarning, libpng's lines through :func:`leafusd.files.image.decoder_lines_to_log`) off the
+    terminal unless ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and leafusd's debug log
     (the ``leafusd.*`` loggers, where USD's diagnostics and the encoder's messages go) too."""
     log = logging.getLogger("leafusd")
     if not log.handlers:
@@ -153,6 +154,13 @@ def quiet_libraries(*, debug: bool) -> None:
         log.addHandler(handler)
     log.setLevel(logging.DEBUG if debug else logging.WARNING)
     log.propagate = False
+    # the libraries' Python warnings (numpy's RuntimeWarning on a degenerate input, ...) are for the debug log:
+    # leafusd's own message or result says what matters, on success and failure alike
+    logging.captureWarnings(True)
+    said = logging.getLogger("py.warnings")
+    said.handlers = log.handlers[:]
+    said.setLevel(logging.DEBUG if debug else logging.CRITICAL + 1)
+    said.propagate = False
     for name, quiet in QUIET_OPENCV.items():
         if not debug:
             os.environ.setdefault(name, quiet)

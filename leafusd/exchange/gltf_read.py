@@ -5,6 +5,7 @@ first camera. pygltflib parses the container.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import warnings
@@ -32,6 +33,7 @@ from ..renderscene import (
     camera_at,
     flat_texture,
 )
+from .gltf_check import check_structure
 
 log = logging.getLogger("leafusd.gltf")
 
@@ -53,8 +55,13 @@ class _Reader:
             with warnings.catch_warnings(record=True) as said:  # pygltflib's asides on a damaged file
                 warnings.simplefilter("always")
                 self.doc = gl.GLTF2.load(str(path))
-        except Exception as e:  # pygltflib raises whatever its parser meets
-            raise InputError(f"{path}: not a readable glTF file ({type(e).__name__}: {e})") from None
+        except json.JSONDecodeError as e:
+            raise InputError(f"{path}: not a readable glTF file (its JSON is not valid: {e.msg} at line {e.lineno}, "
+                             f"column {e.colno})") from None
+        except Exception as e:  # pygltflib raises whatever its parser meets: its text is for --debug's log
+            log.debug("%s: pygltflib: %s: %s", path, type(e).__name__, e)
+            raise InputError(f"{path}: not a readable glTF file (a value of the wrong type where glTF wants an "
+                             "object, a list or a number, or a GLB whose chunks are cut short)") from None
         finally:
             for w in said:  # leafusd's own message says what matters; --debug shows these too
                 log.debug("%s: %s", path, w.message)
@@ -216,6 +223,7 @@ def read_render_scene(path: str | os.PathLike, *, allow_outside: bool = False) -
 def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
     r = _Reader(path, allow_outside=allow_outside)
     doc = r.doc
+    check_structure(doc, path, types=_WIDTH, components=_COMPONENTS)  # before any index is followed
     scene_index = doc.scene or 0
     if not doc.scenes:
         raise InputError(f"{path}: the glTF file has no scene")

@@ -96,7 +96,7 @@ def read_mask(path: str | Path) -> np.ndarray:
     if not p.is_file():
         raise InputError(f"{p}: no such mask image")
     image.check_image_size(p)
-    im = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    im = image.imread(p)
     if im is None:
         raise InputError(f"{p}: not a readable mask image")
     if im.ndim == 3:

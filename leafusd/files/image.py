@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import io
+import logging
 import os
+import sys
+import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
@@ -12,6 +18,57 @@ import numpy as np
 from ..errors import InputError
 from .atomic import atomic_write_bytes
 from .kind import check_input
+
+log = logging.getLogger("leafusd.image")
+#: One redirection of the process's stderr at a time (a second one inside it would restore the first's file).
+_REDIRECT = threading.Lock()
+#: The file that libpng's lines go to while an image is decoded (its descriptor, an unnamed temporary file), one a
+#: process: a forked worker makes its own.
+_SINK: dict[int, int] = {}
+#: The most of a decoder's lines kept for the log, per image.
+_SINK_BYTES = 65536
+
+
+def _sink() -> int:
+    fd = _SINK.get(os.getpid())
+    if fd is None:
+        with tempfile.TemporaryFile() as f:  # a bare descriptor outlives the file object: no unclosed file at exit
+            fd = _SINK[os.getpid()] = os.dup(f.fileno())
+    return fd
+
+
+@contextmanager
+def decoder_lines_to_log(where: str) -> Iterator[None]:
+    """What the C decoders print on the process's stderr meanwhile (libpng's ``libpng warning: iCCP: ...``),
+    sent to the debug log (``--debug`` shows it) instead of the terminal: leafusd's own message says what matters.
+    """
+    with _REDIRECT:
+        try:
+            saved = os.dup(2)
+        except OSError:  # no stderr to redirect
+            yield
+            return
+        sink = _sink()
+        sys.stderr.flush()
+        os.ftruncate(sink, 0)
+        os.lseek(sink, 0, os.SEEK_SET)
+        os.dup2(sink, 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.lseek(sink, 0, os.SEEK_SET)
+            said = os.read(sink, _SINK_BYTES)
+    for line in said.decode("utf-8", "replace").splitlines():
+        log.debug("%s: %s", where, line)
+
+
+def imread(path: str | os.PathLike, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray | None:
+    """``cv2.imread``, its decoder's lines to the debug log (:func:`decoder_lines_to_log`)."""
+    with decoder_lines_to_log(str(path)):
+        return cv2.imread(str(path), flags)
+
 
 
 def _to_rgba(im: np.ndarray | None, where: str) -> np.ndarray:
@@ -66,7 +123,7 @@ def read_rgba(path: str | os.PathLike) -> np.ndarray:
     if not p.is_file():
         raise InputError(f"{p}: no such image file")
     _check_size(p, str(p))
-    return _to_rgba(cv2.imread(str(p), cv2.IMREAD_UNCHANGED), str(p))
+    return _to_rgba(imread(p), str(p))
 
 
 def decode_rgba(data: bytes, where: str) -> np.ndarray:
@@ -74,7 +131,9 @@ def decode_rgba(data: bytes, where: str) -> np.ndarray:
     if not data:
         raise InputError(f"{where}: no image data")
     _check_size(io.BytesIO(data), where)
-    return _to_rgba(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), where)
+    with decoder_lines_to_log(where):
+        decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    return _to_rgba(decoded, where)
 
 
 def read_rgb(path: str | os.PathLike) -> np.ndarray:

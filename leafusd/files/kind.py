@@ -28,11 +28,16 @@ def special_kind(path: str | os.PathLike) -> str | None:
 
 def check_input(path: str | os.PathLike, *, want: str = "file", named_by: str | os.PathLike | None = None,
                 what: str | None = None) -> Path:
-    """``path``, refused (InputError) when it is a FIFO, socket or device: "<path>: is a FIFO, not a file".
+    """``path``, refused (InputError) when it is a FIFO, socket or device: "<path>: is a FIFO, not a file"; and
+    when it is a folder where a file is wanted, or a file where a folder is ("is a folder, not a file"), so that
+    neither is reported as missing. A path that names nothing is the caller's to report ("no such ...").
 
     ``want`` says what was expected ("file", "folder", "file or folder"); ``named_by`` and ``what`` name the file
     that refers to ``path`` and what for (a sublayer, a frame), for the message."""
     kind = special_kind(path)
+    if kind is None and want in ("file", "folder") and os.path.exists(path):
+        folder = os.path.isdir(path)
+        kind = "a folder" if folder and want == "file" else "a file" if not folder and want == "folder" else None
     if kind is not None:
         where = f"{named_by}: {what} {path}" if named_by is not None else f"{path}"
         raise InputError(f"{where}: is {kind}, not a {want}")

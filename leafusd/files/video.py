@@ -25,7 +25,7 @@ from .. import children
 from ..choices import CODECS
 from ..errors import InputError
 from .atomic import atomic_path, no_space, remove_stale
-from .image import check_image_size
+from .image import check_image_size, imread
 from .kind import check_input
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
@@ -102,7 +102,7 @@ def _read_frame_folder(folder: Path) -> Clip:
     frames = []
     for _, f in numbered:
         check_image_size(check_input(f))
-        im = cv2.imread(str(f), cv2.IMREAD_COLOR)
+        im = imread(f, cv2.IMREAD_COLOR)
         if im is None:
             raise InputError(f"{f}: not a readable image")
         frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2RGB))

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..features import polygon_moments
+from ..files import image
 
 SPRITE_DIR = Path(__file__).resolve().parents[1] / "data" / "sprites"
 
@@ -49,7 +50,7 @@ def apply_h(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
 def leaf_model(index: int) -> ObjectModel:
     """A CC0 maple-leaf sprite: its outline without the petiole (opened away), its colours as the texture."""
     path = SPRITE_DIR / f"leaf_{index:02d}.png"
-    rgba = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    rgba = image.imread(path)
     if rgba is None or rgba.ndim != 3 or rgba.shape[2] != 4:
         raise InputError(f"{path}: not an RGBA sprite")
     alpha = rgba[..., 3]
