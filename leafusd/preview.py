@@ -85,7 +85,8 @@ def target(path: str | Path) -> Target:
     """The export a preview of ``path`` (an export folder, or a .glb or .gltf) serves."""
     p = check_input(path, want="file or folder")
     if p.is_dir():
-        models = sorted(f for f in p.iterdir() if f.suffix.lower() in viewer.MODEL_SUFFIXES and f.is_file())
+        models = sorted(f for f in p.iterdir()  # not a hidden one: a writer's temporary is none of the export's
+                        if f.suffix.lower() in viewer.MODEL_SUFFIXES and not hidden([f.name]) and f.is_file())
         if not models:
             raise InputError(f"{p}: holds no .glb or .gltf to preview", parameter="path")
         best = next((m for m in models if m.suffix.lower() == ".glb"), models[0])  # the self-contained one

@@ -509,3 +509,20 @@ def test_python_warnings_go_to_the_debug_log():
             assert "py.warnings: " in r.stderr and "RuntimeWarning: divide by zero" in r.stderr, r.stderr
         else:
             assert r.stderr == ""
+
+
+def test_the_limits_page_gives_the_options_ranges_and_they_are_the_files():
+    from leafusd import learn
+    from leafusd.extraction import command
+
+    page = (ROOT / "docs" / "limits.md").read_text()
+    assert (f"| `learn --sigma`, each end of `A:B` | {learn.MIN_SIGMA:g} to {learn.MAX_SIGMA:g} neurons "
+            "(`learn.MIN_SIGMA`, `learn.MAX_SIGMA`)") in page
+    low, high = command.PIXEL_SIZE_RANGE
+    assert (f"above 0 and at most {command.MAX_CAPTURE_FPS:,} fps (`extraction.command.MAX_CAPTURE_FPS`" in page
+            and f"{low:g} to {high:g} m a pixel (`extraction.command.PIXEL_SIZE_RANGE`" in page)
+    features = json.loads((ROOT / "schemas" / "features.schema.json").read_text())["properties"]
+    patterns = json.loads((ROOT / "schemas" / "patterns.schema.json").read_text())["properties"]
+    assert features["fps"]["maximum"] == command.MAX_CAPTURE_FPS
+    assert (patterns["pixel_size"]["minimum"], patterns["pixel_size"]["maximum"]) == command.PIXEL_SIZE_RANGE
+    assert round(learn.MIN_SIGMA, 6) > 0  # what the patterns file records of it is not 0

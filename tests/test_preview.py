@@ -678,6 +678,15 @@ def test_hidden_files_staging_and_temporaries_are_404(serving, raw_path):
     assert get(server, "/textures/leaf.png") == (200, b"\x89PNG")  # the published file beside it is served
 
 
+def test_a_folder_plays_its_published_model_not_a_temporary(published):
+    (published / ".scene.a1b2c3d4.glb").write_bytes(b"half-written")  # sorts before scene.glb
+    assert preview.target(published).model == "scene.glb"
+    for name in ("scene.glb", "big.bin"):
+        (published / name).unlink()
+    with pytest.raises(InputError, match="holds no .glb or .gltf"):
+        preview.target(published)
+
+
 def test_200_idle_connections_hold_no_thread_and_a_get_is_answered_at_once(serving):
     server = serving()
     before = threading.active_count()
@@ -721,7 +730,9 @@ def test_past_the_connection_cap_a_new_one_gets_503_at_once(serving):
         while server.server.open_connections < 3 and time.monotonic() < deadline:
             time.sleep(0.01)
         start = time.monotonic()
-        assert exchange(server, b"GET /scene.glb HTTP/1.0\r\n\r\n").startswith(b"HTTP/1.0 503 ")
+        # the reply comes before the request is sent (a request sent after it would meet a closed socket, a reset)
+        with connect(server) as s:
+            assert s.recv(100).startswith(b"HTTP/1.0 503 ") and s.recv(100) == b""
         assert time.monotonic() - start < 1.0
     finally:
         for s in held:

@@ -109,13 +109,13 @@ def main(argv: list[str] | None = None) -> int:
         return closed_pipe()
     except LeafusdError as e:
         if args.debug:
-            traceback.print_exc()
+            show(traceback.format_exc().rstrip("\n"), stream=sys.stderr)  # a name in it is escaped too
         show(f"leafusd {args.command}: error: {as_option(e, args.parser, getattr(args, 'spelled', None))}",
              stream=sys.stderr)
         return e.exit_code
     except OSError as e:  # e.g. an output folder that cannot be written
         if args.debug:
-            traceback.print_exc()
+            show(traceback.format_exc().rstrip("\n"), stream=sys.stderr)  # a name in it is escaped too
         where = f"{e.filename}: " if e.filename else ""
         show(f"leafusd {args.command}: error: {where}{e.strerror or e}", stream=sys.stderr)
         return 2

@@ -145,8 +145,8 @@ QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "SILENT", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
 def quiet_libraries(*, debug: bool) -> None:
     """Keep the libraries' own log lines (USD's warnings, OpenCV's and ffmpeg's complaints, Python warnings such as
     numpy's RuntimeWarning, libpng's lines through :func:`leafusd.files.image.decoder_lines_to_log`) off the
-    terminal unless ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and leafusd's debug log
-    (the ``leafusd.*`` loggers, where USD's diagnostics and the encoder's messages go) too."""
+    terminal unless ``--debug``: leafusd's message says what went wrong. With ``--debug`` they are shown, and
+    leafusd's debug log (the ``leafusd.*`` loggers, where USD's diagnostics and the encoder's messages go) too."""
     log = logging.getLogger("leafusd")
     if not log.handlers:
         handler = logging.StreamHandler(sys.stderr)
