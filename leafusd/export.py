@@ -45,11 +45,8 @@ def _load_input(p: Path, *, seed: int) -> tuple[dict, bool]:
 
     check_input(p, want="file or folder")
     if p.is_file() and p.suffix.lower() == ".json":
-        try:
-            text = p.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise InputError(f"{p}: not a leafusd patterns or features file (not a text file)") from None
-        fmt = jsonio.parse(text, source=p, what="a leafusd patterns or features file").get("format")
+        fmt = jsonio.read_document(p, what="a leafusd patterns or features file",
+                                   expected="leafusd patterns or features JSON").get("format")
         if fmt == "leafusd.patterns":
             return check_patterns(jsonio.read(p, "leafusd.patterns"), p), False
         if fmt == "leafusd.features":

@@ -13,6 +13,7 @@ from ..errors import InputError, check_seed
 from ..files.image import read_rgba
 from ..files.kind import check_input, special_kind
 from ..files.schema import first_error
+from ..memory import Need, refuse_over_limit
 from ..scene.model import LayerSpacing, SceneConfig, Species
 from ..sprites import aspect
 
@@ -34,6 +35,9 @@ KEYS: dict[tuple[str, ...], str] = {
     ("wind", "velocity"): "wind", ("wind", "gusts"): "gusts", ("wind", "gust_velocity"): "gust_velocity",
     ("wind", "gust_duration"): "gust_duration", ("layers", "mode"): "layer_mode",
 }
+#: What Python's TOML parser holds a byte of the text at its peak, at the worst measured (a file of short ``[tN]``
+#: tables takes 94 B a byte; numbers 2-5): a scene file of more than 16 MiB is refused by its size before it is read.
+TOML_BYTES_PER_BYTE = 128
 #: The Species fields a ``[[species]]`` entry may set besides its name and sprites.
 SPECIES_KEYS = ("size", "speed", "weight")
 
@@ -87,6 +91,15 @@ def _check_overrides(overrides: dict) -> None:
         raise InputError(f"{key}: {err.message}", parameter=key)
 
 
+def _refuse_over_reading(path: Path) -> None:
+    """Refuse, by its size and before it is read, a scene file whose parse would pass the memory limit."""
+    if path.is_file():  # a missing file or a folder is the reader's to name
+        size = path.stat().st_size
+        what = f"{path}: reading its {size:,} bytes of TOML"
+        refuse_over_limit([Need(what, TOML_BYTES_PER_BYTE * size)], what=what,
+                          remedy=("the file is larger than leafusd reads as a scene", None))
+
+
 def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfig:
     """Read a scene file (or none: all defaults) and apply CLI overrides (leaves, layers, fps, duration, seed).
 
@@ -103,7 +116,8 @@ def load_scene(path: str | os.PathLike | None = None, **overrides) -> SceneConfi
         p = Path(path)
         source = str(p)
         try:
-            doc = tomllib.loads(check_input(p).read_text(encoding="utf-8"))
+            _refuse_over_reading(check_input(p))
+            doc = tomllib.loads(p.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise InputError(f"{p}: no such scene file") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:

@@ -22,6 +22,7 @@ import numpy as np
 import orjson
 
 from ..errors import InputError
+from ..memory import Need, refuse_over_limit
 from . import schema
 from .atomic import atomic_write_bytes
 from .kind import check_input
@@ -41,19 +42,53 @@ def _reject_nonfinite(obj: Any, path: str = "") -> None:
 
 def read(path: str | os.PathLike, fmt: str) -> dict:
     """Read and validate a leafusd JSON file. Errors name the file and the problem."""
+    doc = read_document(path, what=f"a {fmt} file", expected=f"{fmt} JSON")
+    schema.validate(doc, fmt, source=str(path))
+    return doc
+
+
+def read_document(path: str | os.PathLike, *, what: str = "a leafusd file", expected: str = "JSON") -> dict:
+    """A JSON file as a dict, not yet validated against a schema (see :func:`loads` for ``what`` and ``expected``).
+    A file whose reading would pass the memory limit is refused with the figure, by its size before it is read."""
     path = check_input(path)
     try:
+        if path.is_dir():
+            raise IsADirectoryError
+        refuse_over_reading(path, path.stat().st_size)  # before a byte is read: a 3 GB file is refused by its size
         data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:
-        raise InputError(f"{path}: is a folder, expected a {fmt} JSON file") from None
+        raise InputError(f"{path}: is a folder, expected a {expected} file") from None
+    refuse_over_reading(path, len(data), values=data.count(b",") + 1, containers=data.count(b"[") + data.count(b"{"))
     try:
-        doc = loads(data, source=path, what=f"a {fmt} file", expected=f"{fmt} JSON")
+        return loads(data, source=path, what=what, expected=expected)
     finally:
         del data  # as large as the document's numbers: not kept while they are checked and used
-    schema.validate(doc, fmt, source=str(path))
-    return doc
+
+
+#: What reading a JSON document holds at its peak (measured, rounded up; ``bench/memory_estimates.py`` checks them):
+#: 4 B a byte of the file (its bytes, the text the strict parser decodes, and the strings' characters), 48 B a value
+#: (a float and its slot in a list; a comma counts one, also inside a string), 224 B an array or object (a small
+#: dict), and the screen's blocks before orjson (:data:`_BLOCK`, :data:`_MARKS_BLOCK`).
+READ_BYTES_PER_BYTE, READ_BYTES_PER_VALUE, READ_BYTES_PER_CONTAINER = 4, 48, 224
+READ_BASE_BYTES = 128 * 2**20
+
+
+def reading_memory(size: int, *, values: int = 0, containers: int = 0) -> int:
+    """Bytes that reading a JSON file of ``size`` bytes holds at its peak, for ``values`` values (commas + 1) in
+    ``containers`` arrays and objects (0 when not yet counted: the least a file of that size takes)."""
+    return (READ_BASE_BYTES + READ_BYTES_PER_BYTE * size + READ_BYTES_PER_VALUE * values
+            + READ_BYTES_PER_CONTAINER * containers)
+
+
+def refuse_over_reading(path: str | os.PathLike, size: int, *, values: int = 0, containers: int = 0) -> None:
+    """Refuse (InputError, with the figure) a JSON file whose reading (:func:`reading_memory`) would pass the memory
+    limit: by its size before it is read, by its values and containers once its bytes are in."""
+    counted = f", {values:,} values in {containers:,} arrays and objects" if values else ""
+    what = f"{path}: reading its {size:,} bytes{counted}"
+    refuse_over_limit([Need(what, reading_memory(size, values=values, containers=containers))], what=what,
+                      remedy=("the file is larger than leafusd reads", None))
 
 
 #: Deeper than this, :func:`parse` decides: far below where it stops (Python's recursion limit, 1000 frames, less

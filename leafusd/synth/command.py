@@ -21,7 +21,7 @@ from .conditions import CLEAN, Conditions, condition_rng, make_conditions
 from .design import design_clip
 from .draw import draw_clip
 from .models import object_model
-from .params import KINDS, MIN_FPS
+from .params import KINDS, MAX_FPS, MIN_FPS
 from .truth import truth_document, truth_sequence
 
 #: The smallest frame side: a clip's margins and a leaf of the smallest size must fit.
@@ -48,11 +48,21 @@ def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -
             Need(f"{jobs} {codec} encoder{'s' if jobs > 1 else ''}", jobs * video.encoder_memory(size, codec), grows)]
 
 
-def _refuse_oversized(size: tuple[int, int], *, codec: str, jobs: int, where: str | Path) -> int:
-    """Bytes :func:`synth_memory` adds up to, or an InputError naming ``where`` with the figure and the option that
-    brings it under the limit (:func:`leafusd.memory.advice_to_fit`: fewer ``jobs``, else a smaller ``size``)."""
+#: What the run keeps of each clip until truth.json and capture.json are written: its truth sequence and its
+#: parameters (23 KB measured for a clip of 90 frames, the most a clip has), its job, and their JSON text.
+CLIP_RECORD_BYTES = 64 * 2**10
+
+
+def _refuse_oversized(size: tuple[int, int], *, codec: str, jobs: int, where: str | Path, clips: int = 1) -> int:
+    """Bytes :func:`synth_memory` and the ``clips``' records add up to, or an InputError naming ``where`` with the
+    figure and the option that brings it under the limit: fewer ``clips`` when their records alone pass it, else
+    :func:`leafusd.memory.advice_to_fit`'s fewer ``jobs`` or a smaller ``size``."""
+    records = Need(f"{clips} clips' truth and parameters", clips * CLIP_RECORD_BYTES, "clips")
+    memory.refuse_over_limit([records], what=f"{where}: {clips} clips", remedy=(
+        f"use fewer clips=N (at most {memory.MEMORY_LIMIT // CLIP_RECORD_BYTES:,})", "clips"))
+
     def needs(j: int, _frames: int, wh: tuple[int, int]) -> list[Need]:
-        return synth_memory(wh, codec=codec, jobs=j)
+        return [*synth_memory(wh, codec=codec, jobs=j), records]
 
     return memory.refuse_over_limit(
         needs(jobs, 0, size), what=f"{where}: clips of {size[0]}x{size[1]}, {jobs} at a time,",
@@ -174,7 +184,7 @@ def synthesize(
     jobs = check_jobs(jobs)
     _check_frames(fps, size, codec)
     check_seed(seed)
-    _refuse_oversized(size, codec=codec, jobs=min(jobs, clips), where=out_dir)
+    _refuse_oversized(size, codec=codec, jobs=min(jobs, clips), where=out_dir, clips=clips)
     out = Path(out_dir)
     _prepare_folder(out, force=force)
     cam = frame_camera(size)
@@ -198,6 +208,9 @@ def _check_frames(fps: float, size: tuple[int, int], codec: str) -> None:
     if not (np.isfinite(fps) and fps >= MIN_FPS):
         raise InputError(f"fps must be a number of at least {MIN_FPS:g} (the shortest clip then gets the two frames "
                          f"its truth needs); got {fps}", parameter="fps")
+    if fps > MAX_FPS:  # refused at once: past it, each clip's design tries its 320 views for about 25 s in vain
+        raise InputError(f"fps must be at most {MAX_FPS:g}, a scene's highest frame rate; got {fps:g}",
+                         parameter="fps")
     width, height = size
     if width < MIN_SIDE or height < MIN_SIDE:
         raise InputError(f"size must be at least {MIN_SIDE}x{MIN_SIDE} px; got {width}x{height}", parameter="size")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .. import renderscene
+
 EXPOSURE = 0.2  # fraction of the frame interval the shutter is open (1/625 s at 125 fps)
 EXPOSURE_SAMPLES = 5
 MIN_FACING = 0.15
@@ -16,6 +18,9 @@ CLIP_FRAMES = (50, 90)
 #: The slowest camera: the shortest clip gets round(50 fps / 125) frames, and its truth needs two (dx and dy are
 #: differences between frames), which takes 3.75 fps.
 MIN_FPS = 125.0 * 1.5 / CLIP_FRAMES[0]
+#: The fastest camera: a scene's own highest frame rate. A clip keeps its frames above 125 fps and lasts less, so at
+#: 2000 fps no view of 40 falls travels far enough; 1000 fps still draws.
+MAX_FPS = float(renderscene.MAX_FPS)
 T_SETTLE = (60.0, 100.0)  # dimensionless start times: past the release transient, in periodic flutter
 
 
