@@ -29,6 +29,15 @@ MAX_FRAMES = 3600 * 1000
 MAX_FPS = 1000
 #: Bytes a card holds per frame: its world matrix (16 float64) and its visibility.
 CARD_BYTES_PER_FRAME = 16 * 8 + 1
+#: Bytes a card's object holds besides its matrices: the Card, its arrays' headers, its name (700 B measured).
+CARD_OBJECT_BYTES = 1024
+#: The most cards a file may hold (meshes, PointInstancer instances times their prototype's meshes, glTF mesh
+#: nodes), and the most nodes a glTF file may have: 100,000 two-sided leaves. Each card is built in Python (45 us)
+#: and each glTF node parsed by pygltflib (1-2 ms), so this bounds the time to read a file as well as its memory.
+MAX_CARDS = 200_000
+#: The most triangles a file's cards may hold, all together (an instance's count as often as it is drawn): the
+#: compositor draws every face that is not a quad triangle by triangle, in Python, every frame.
+MAX_TRIANGLES = 100_000
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.
 BLEND_CUTOFF = 0.5
 
@@ -137,6 +146,7 @@ class SceneBuilder:
         self.cards: list[Card] = []
         self.camera: Camera | None = None
         self._textures: dict[object, np.ndarray] = {}
+        self.triangles = 0  # of the cards so far (see add_triangles)
 
     def check_frames(self, frames: int) -> int:
         """``frames``, refused when the file claims an animation longer than ``MAX_FRAMES``."""
@@ -144,11 +154,25 @@ class SceneBuilder:
             raise InputError(f"{self.path}: the {self.kind} claims {frames} frames; leafusd reads 1 to {MAX_FRAMES}")
         return frames
 
-    def refuse_oversized_matrices(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME) -> None:
-        """Refuse, with the figure, a file whose ``cards`` matrices over ``frames`` would pass the memory limit."""
-        what = f"{self.path}: {cards} cards over {frames} frames"
-        refuse_over_limit([Need(what, frames * cards * per_card)], what=what,
-                          remedy=("the file asks for more than leafusd reads", None))
+    def refuse_oversized_matrices(self, frames: int, *, cards: int, per_card: int = CARD_BYTES_PER_FRAME,
+                                  per_frame: int = 0) -> None:
+        """Refuse, with the figure, a file whose ``cards`` (at most ``MAX_CARDS``) with their matrices over
+        ``frames`` (``per_card`` bytes a card and frame, and ``per_frame`` bytes a frame that the reader holds
+        besides) would pass the memory limit."""
+        if cards > MAX_CARDS:
+            raise InputError(f"{self.path}: the {self.kind} holds {cards:,} cards; leafusd reads at most "
+                             f"{MAX_CARDS:,} (each is built and drawn one by one)")
+        what = f"{self.path}: {f'{cards:,} cards over ' if cards else ''}{frames:,} frames"
+        refuse_over_limit([Need(what, frames * (cards * per_card + per_frame) + cards * CARD_OBJECT_BYTES)],
+                          what=what, remedy=("the file asks for more than leafusd reads", None))
+
+    def add_triangles(self, count: int, *, where: str) -> None:
+        """Count ``count`` more triangles to draw (``where`` names them), refused past ``MAX_TRIANGLES`` in all,
+        before the faces are read."""
+        self.triangles += count
+        if self.triangles > MAX_TRIANGLES:
+            raise InputError(f"{where}: the {self.kind}'s cards hold {self.triangles:,} triangles so far; leafusd "
+                             f"draws at most {MAX_TRIANGLES:,} (triangle by triangle, every frame)")
 
     def texture(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
         """The texture known by ``key`` (a resolved path, an image index), loaded on first use."""

@@ -234,7 +234,7 @@ def _read_render_scene(path: Path, *, allow_outside: bool) -> RenderScene:
     builder = SceneBuilder(path, kind="glTF file")
     frames = _frame_count(r, anim, meta, fps=fps, builder=builder)
     # every node's local and world matrix
-    builder.refuse_oversized_matrices(frames, cards=2 * len(doc.nodes), per_card=16 * 8)
+    builder.refuse_oversized_matrices(frames, cards=len(doc.nodes), per_card=2 * 16 * 8)
     local = _local_matrices(r, anim, np.arange(frames) / fps)
     world = _world_matrices(path, doc, scene.nodes, local)
     builder.cards += _cards(r, builder, world)

@@ -23,6 +23,13 @@ from .usd_diagnostics import problem, quiet
 
 _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]{1,}:")  # a URI (not a drive letter): not a file to look at
 
+#: Bytes the reader holds a time code of the stage: its Usd.TimeCode and the UsdGeom.XformCache at it (1.9 KB
+#: measured), for every card's matrices.
+FRAME_BYTES = 2048
+#: Bytes an instance of a PointInstancer takes a frame while its cards are built (besides its cards' own): pxr's
+#: transform, the same after the parent's, its prototype index and whether it is shown.
+INSTANCE_BYTES_PER_FRAME = 2 * 16 * 8 + 8 + 1
+
 #: Suffixes of the files a stage composes as layers.
 LAYERS = (".usd", ".usda", ".usdc", ".usdz")
 
@@ -150,11 +157,16 @@ def _texture_of(prim: Usd.Prim) -> tuple[str | None, float | None, tuple | None]
     return file, threshold, colour
 
 
-def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _mesh_card_geometry(mesh: UsdGeom.Mesh, time, scene: SceneBuilder | None = None,
+                        copies: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """points (n, 3), uv (n, 2) in image space (v down) and triangles (t, 3) of a mesh; face-varying UVs are
-    split per corner."""
-    points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+    split per corner. Its triangles, drawn ``copies`` times, are counted in ``scene`` (refused past its bound)
+    before its points and indices are read."""
     counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
+    if scene is not None:  # every face is a triangle at least, a face of n corners n - 2: before more is read
+        where = f"{mesh.GetPrim().GetStage().GetRootLayer().realPath}: {mesh.GetPath()}"
+        scene.add_triangles(max(len(counts), int(np.maximum(counts - 2, 1).sum())) * copies, where=where)
+    points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
     indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64)
     _check_faces(mesh, counts, indices, len(points))
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
@@ -166,11 +178,17 @@ def _mesh_card_geometry(mesh: UsdGeom.Mesh, time) -> tuple[np.ndarray, np.ndarra
         elif len(values) == len(points):
             uv = values
     uv = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])  # USD's v runs up the image
-    faces, start = [], 0
-    for c in counts:  # fans
-        faces += [[indices[start], indices[start + j], indices[start + j + 1]] for j in range(1, c - 1)]
-        start += c
-    return points, uv, np.array(faces, dtype=np.int64).reshape(-1, 3)
+    return points, uv, _fans(counts, indices)
+
+
+def _fans(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """The triangles (t, 3) int64 of faces of ``counts`` corners whose corners are ``indices`` in turn: each face
+    a fan from its first corner (0-1-2, 0-2-3, ...)."""
+    starts = np.cumsum(counts) - counts
+    per_face = np.maximum(counts - 2, 0)
+    first = np.repeat(starts, per_face)  # the fan's first corner, once for each of its triangles
+    j = np.arange(int(per_face.sum())) - np.repeat(np.cumsum(per_face) - per_face, per_face) + 1
+    return np.stack([indices[first], indices[first + j], indices[first + j + 1]], axis=1).reshape(-1, 3)
 
 
 def _check_faces(mesh: UsdGeom.Mesh, counts: np.ndarray, indices: np.ndarray, points: int) -> None:
@@ -230,12 +248,16 @@ def _time_codes(stage: Usd.Stage, scene: SceneBuilder) -> list[Usd.TimeCode]:
         raise InputError(f"{scene.path}: timeCodesPerSecond is {rate:g}; it must be above 0 and at most {MAX_FPS} "
                          "(a frame rate)")
     frames = scene.check_frames(int(round(end - start)) + 1)
+    scene.refuse_oversized_matrices(frames, cards=0, per_frame=FRAME_BYTES)  # before a time code is made
     return [Usd.TimeCode(start + f) for f in range(frames)]
 
 
 def _world_matrices(caches: list[UsdGeom.XformCache], prim: Usd.Prim) -> np.ndarray:
     """A prim's world matrix at each cache's time, as column-vector matrices: (F, 4, 4)."""
-    return np.array([np.array(c.GetLocalToWorldTransform(prim)).T for c in caches])
+    world = np.empty((len(caches), 4, 4))
+    for f, c in enumerate(caches):  # into place: a list of the frames' arrays took 8 times their bytes
+        world[f] = c.GetLocalToWorldTransform(prim)
+    return world.transpose(0, 2, 1)
 
 
 def _material(scene: SceneBuilder, prim: Usd.Prim) -> tuple[np.ndarray, float | None]:
@@ -260,12 +282,12 @@ def _add_meshes(stage: Usd.Stage, scene: SceneBuilder, times: list[Usd.TimeCode]
             continue
         if not prim.IsA(UsdGeom.Mesh):
             continue
-        points, uv, faces = _mesh_card_geometry(UsdGeom.Mesh(prim), Usd.TimeCode.Default())
+        points, uv, faces = _mesh_card_geometry(UsdGeom.Mesh(prim), Usd.TimeCode.Default(), scene)
         if not len(faces):
             continue
         tex, threshold = _material(scene, prim)
         img = UsdGeom.Imageable(prim)
-        scene.refuse_oversized_matrices(len(times), cards=len(scene.cards) + 1)
+        scene.refuse_oversized_matrices(len(times), cards=len(scene.cards) + 1, per_frame=FRAME_BYTES)
         world = _world_matrices(caches, prim)
         visible = np.array([img.ComputeVisibility(t) != UsdGeom.Tokens.invisible for t in times])
         scene.cards.append(Card(name=prim.GetName(), points=points, uv=uv, faces=faces, texture=tex,
@@ -273,9 +295,10 @@ def _add_meshes(stage: Usd.Stage, scene: SceneBuilder, times: list[Usd.TimeCode]
     return instancers
 
 
-def _prototypes(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointInstancer) -> list[list[tuple]]:
+def _prototypes(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointInstancer,
+                count: int) -> list[list[tuple]]:
     """Per prototype of ``inst``: its meshes, each as (name, local-to-prototype matrix, card geometry, (texture,
-    threshold))."""
+    threshold)). Each mesh's triangles are counted ``count`` times (the instances) before they are read."""
     protos = []
     for target in inst.GetPrototypesRel().GetTargets():
         root = stage.GetPrimAtPath(target)
@@ -284,7 +307,8 @@ def _prototypes(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointInstan
             if p.IsA(UsdGeom.Mesh):
                 rel = np.array(UsdGeom.XformCache().ComputeRelativeTransform(p, root)[0]).T if p != root \
                     else np.eye(4)
-                meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default()),
+                meshes.append((p.GetName(), rel, _mesh_card_geometry(UsdGeom.Mesh(p), Usd.TimeCode.Default(),
+                                                                     scene, count),
                                _material(scene, p)))
         protos.append(meshes)
     return protos
@@ -307,7 +331,14 @@ def _add_instances(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointIns
     """A card for every mesh of every instance of a PointInstancer, with its world matrix at each time, visible
     while the instance shows that prototype."""
     frames = len(times)
-    protos = _prototypes(stage, scene, inst)
+    # the instances, counted before any transform is: the most at any time, with the meshes of a prototype
+    indices = inst.GetProtoIndicesAttr()
+    count = max(len(indices.Get(t) or []) for t in [Usd.TimeCode.Default(), *indices.GetTimeSamples()])
+    meshes = max([sum(1 for p in Usd.PrimRange(stage.GetPrimAtPath(target)) if p.IsA(UsdGeom.Mesh))
+                  for target in inst.GetPrototypesRel().GetTargets()] + [1])
+    scene.refuse_oversized_matrices(frames, cards=len(scene.cards) + count * meshes, per_frame=FRAME_BYTES
+                                    + count * INSTANCE_BYTES_PER_FRAME)
+    protos = _prototypes(stage, scene, inst, count)
     parent = _world_matrices(caches, inst.GetPrim())  # (F, 4, 4)
     # every instance's transform at every frame, as column-vector matrices: (F, I, 4, 4)
     xforms = np.array([np.array(inst.ComputeInstanceTransformsAtTime(
@@ -316,8 +347,6 @@ def _add_instances(stage: Usd.Stage, scene: SceneBuilder, inst: UsdGeom.PointIns
     proto_index = np.array([np.array(inst.GetProtoIndicesAttr().Get(t)) for t in times])  # (F, I)
     count = proto_index.shape[1] if frames else 0
     shown = _instances_shown(inst, times, count)
-    per_instance = max(1, max(len(p) for p in protos) if protos else 1)
-    scene.refuse_oversized_matrices(frames, cards=len(scene.cards) + count * per_instance)
     for i in range(count):
         for pidx in np.unique(proto_index[:, i]).tolist():
             visible = (proto_index[:, i] == pidx) & shown[:, i]
