@@ -72,6 +72,9 @@ def validate_scene(doc: dict, source: str) -> None:
         key = f"{where}.{extra[0]}" if where != "(top level)" else extra[0]
         valid = ", ".join(sorted(err.schema.get("properties", {})))
         raise InputError(f"{source}: unknown key {key!r} (valid keys here: {valid})")
+    if err.validator == "maxItems":  # jsonschema's message quotes the whole array
+        raise InputError(f"{source}: {_where(err)}: {len(err.instance):,} entries; a scene has at most "
+                         f"{err.validator_value}")
     raise InputError(f"{source}: {_where(err)}: {err.message}")
 
 

@@ -17,6 +17,7 @@ from ..choices import SHADOW_CHROMA
 from ..errors import InputError, check_choice, check_range
 from ..files import image, jsonio, video
 from ..files.kind import check_input
+from ..memory import Need
 from ..parallel import check_jobs, ordered_map
 from .background import BACKGROUNDS
 from .clip import OUT_OF_VIEW, ClipResult, extract_clip
@@ -43,6 +44,23 @@ def _capture_sidecar(paths: list[Path]) -> dict | None:
     return None
 
 
+#: What extracting a clip holds, besides its decoded frames' 3 bytes a frame pixel: peak RSS over the interpreter's
+#: 60 MB, measured on synth's clips of 85 frames at 480x420 to 1920x1680 (median and mog2: 3.7-6.1 B a frame pixel
+#: in all) and on 2 frames of 8000x8000 (37 B a pixel: the per-pixel models and their float copies).
+EXTRACT_BYTES_PER_FRAME_PIXEL = 1
+EXTRACT_BYTES_PER_PIXEL = 40
+EXTRACT_BASE_BYTES = 40 * 2**20
+
+
+def clip_memory(frames: int, size: tuple[int, int]) -> list[Need]:
+    """What extracting a clip of ``frames`` frames of ``size`` (width, height) holds at its peak: the decoded
+    frames and their per-frame work, and the per-pixel models (background, segmentation) of one frame size."""
+    pixels = size[0] * size[1]
+    return [*video.frames_memory(frames, size),
+            Need("the frames' work", frames * pixels * EXTRACT_BYTES_PER_FRAME_PIXEL, "frames"),
+            Need("the per-pixel models", EXTRACT_BASE_BYTES + pixels * EXTRACT_BYTES_PER_PIXEL, "size")]
+
+
 _BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
 
 
@@ -64,7 +82,7 @@ def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
                                                       job.overlay_dir, job.fps)
     try:
         # channel order does not matter to the features, so the frames stay as the decoder gives them
-        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads)
+        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads, needs=clip_memory)
     except InputError as e:
         # the reason is listed under the input's name: what follows it (a frame file's name, then the problem)
         return str(e).removeprefix(f"{path}: ").removeprefix(f"{path}{os.sep}"), None

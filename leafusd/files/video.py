@@ -13,7 +13,7 @@ import signal
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -24,8 +24,9 @@ import numpy as np
 from .. import children
 from ..choices import CODECS
 from ..errors import InputError
+from ..memory import MEMORY_LIMIT, Need, fits, largest, refuse_over_limit
 from .atomic import atomic_path, no_space, remove_stale
-from .image import check_image_size, imread
+from .image import MAX_SIDE, check_image_size, imread
 from .kind import check_input
 
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv"}
@@ -88,7 +89,37 @@ def list_inputs(inputs: list[str | os.PathLike], *, missing: list[Path] | None =
     return out
 
 
-def _read_frame_folder(folder: Path) -> Clip:
+#: What a clip of ``frames`` frames of ``size`` (width, height) holds while it is used, as its reader's caller says
+#: (:func:`read_clip`'s ``needs``); by default its decoded frames alone.
+ClipNeeds = Callable[[int, tuple[int, int]], list[Need]]
+
+
+def frames_memory(frames: int, size: tuple[int, int]) -> list[Need]:
+    """The decoded frames of a clip: (frames, height, width, 3) uint8."""
+    return [Need("the decoded frames", frames * size[0] * size[1] * 3, "frames")]
+
+
+def refuse_oversized_clip(where: str | os.PathLike, frames: int, size: tuple[int, int],
+                          needs: ClipNeeds = frames_memory) -> None:
+    """Refuse (InputError naming ``where``, with the figure) a clip of ``frames`` frames of ``size`` (width,
+    height) whose frames are over ``MAX_SIDE`` px a side, or whose ``needs(frames, size)`` would pass the memory
+    limit: before its frames are decoded."""
+    width, height = size
+    if max(width, height) > MAX_SIDE:
+        raise InputError(f"{where}: the frames are {width}x{height} px; leafusd reads frames up to {MAX_SIDE} px a "
+                         "side")
+    most = _most_frames(size, needs)
+    advice = (f"at {width}x{height} leafusd holds at most {most:,} frames at once; cut the clip into shorter ones"
+              if most else f"leafusd cannot hold a frame of {width}x{height}")
+    refuse_over_limit(needs(frames, size), what=f"{where}: {frames:,} frames of {width}x{height}",
+                      remedy=(advice, None))
+
+
+def _most_frames(size: tuple[int, int], needs: ClipNeeds) -> int:
+    return largest(lambda n: fits(needs(n, size)), 1, MEMORY_LIMIT) or 0
+
+
+def _read_frame_folder(folder: Path, needs: ClipNeeds) -> Clip:
     files = [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")]
     numbered = [(n, e) for e in files if (n := _frame_number(e.name)) is not None]
     if len(numbered) != len(files):
@@ -105,6 +136,8 @@ def _read_frame_folder(folder: Path) -> Clip:
         im = imread(f, cv2.IMREAD_COLOR)
         if im is None:
             raise InputError(f"{f}: not a readable image")
+        if not frames:  # the first frame's size stands for every frame's (they must agree)
+            refuse_oversized_clip(folder, len(numbered), (im.shape[1], im.shape[0]), needs)
         frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2RGB))
     if frames and any(fr.shape != frames[0].shape for fr in frames):
         raise InputError(f"{folder}: frames differ in size")
@@ -121,7 +154,8 @@ def quiet_opencv_ffmpeg() -> None:
         os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 
-def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads: int) -> Clip | None:
+def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads: int,
+                      needs: ClipNeeds = frames_memory) -> Clip | None:
     quiet_opencv_ffmpeg()
     params = [cv2.CAP_PROP_N_THREADS, threads] if threads > 0 else []
     cap = cv2.VideoCapture(str(path), cv2.CAP_ANY, params)
@@ -130,6 +164,11 @@ def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads:
     fps = cap.get(cv2.CAP_PROP_FPS) or None
     declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    try:  # from the header, before a frame is decoded: the frames it claims, or one when it claims none
+        refuse_oversized_clip(path, max(declared, 1), (w, h), needs)
+    except InputError:
+        cap.release()
+        raise
     # Decode straight into one array, converting in place; reusing the caller's array spares the page faults
     # of fresh memory, which cost more than the decoding of a small frame.
     if buffer is not None and buffer.shape[1:] == (h, w, 3) and buffer.dtype == np.uint8:
@@ -145,8 +184,14 @@ def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads:
         if bgr.shape != (h, w, 3):
             cap.release()
             raise InputError(f"{path}: frame {n} is {bgr.shape[1]}x{bgr.shape[0]}, not {w}x{h}")
-        if n == len(frames):  # the header under-counted
-            frames = np.concatenate([frames, np.empty_like(frames)])
+        if n == len(frames):  # the header under-counted: twice the frames, or as many as the limit lets
+            grown = max(n + 1, min(2 * n, _most_frames((w, h), needs)))
+            try:
+                refuse_oversized_clip(path, grown, (w, h), needs)
+            except InputError:
+                cap.release()
+                raise
+            frames = np.concatenate([frames, np.empty((grown - n, h, w, 3), np.uint8)])
             frames[n] = bgr
         if rgb:
             cv2.cvtColor(frames[n], cv2.COLOR_BGR2RGB, dst=frames[n])
@@ -174,7 +219,8 @@ def _read_with_imageio(path: Path) -> Clip | None:
 
 
 def read_clip(
-    path: str | os.PathLike, *, buffer: np.ndarray | None = None, rgb: bool = True, threads: int = 0
+    path: str | os.PathLike, *, buffer: np.ndarray | None = None, rgb: bool = True, threads: int = 0,
+    needs: ClipNeeds = frames_memory,
 ) -> Clip:
     """Decode a video file or a folder of numbered frames.
 
@@ -185,6 +231,12 @@ def read_clip(
     ``buffer`` ((n, h, w, 3) uint8), when given and of the frame size, receives the frames (the returned
     ``frames`` is then a view of it); it is outgrown into a new array if the clip is longer.
 
+    ``needs(frames, size)`` is what the caller holds in all while it uses a clip of that many frames of that size
+    (width, height), its decoded frames included (:func:`frames_memory`, the default: the frames alone). A clip
+    whose needs would pass the memory limit is refused with the figure, from the header's size and frame count
+    before a frame is decoded (and again if the header under-counted, or from a frame folder's first frame), as
+    are frames over ``MAX_SIDE`` px a side.
+
     Raises
     ------
     InputError
@@ -194,10 +246,10 @@ def read_clip(
     if not p.exists():
         raise InputError(f"{p}: no such file or folder")
     if p.is_dir():
-        return _read_frame_folder(p)
+        return _read_frame_folder(p, needs)
     if p.stat().st_size == 0:
         raise InputError(f"{p}: the file is empty")
-    clip = _read_with_opencv(p, buffer, rgb, threads)
+    clip = _read_with_opencv(p, buffer, rgb, threads, needs)
     if clip is None or len(clip.frames) == 0:
         clip2 = _read_with_imageio(p)
         if clip2 is not None and len(clip2.frames):

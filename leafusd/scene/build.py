@@ -24,6 +24,9 @@ SPRITE_TURN_FRAMES = 1.25
 #: What building the tracks holds at its peak, per leaf and output frame (measured with tracemalloc: 280 B), and
 #: the most it may hold: a scene over the budget is refused before any work, with the figure.
 BYTES_PER_LEAF_FRAME = 300
+#: And per output frame whatever the leaves' number (the wind, the chains' timelines: peak RSS 490 B a frame
+#: measured at 1 and 8 leaves over 60,000 frames): a 3.6M-frame shot of one leaf is refused, not built for minutes.
+BYTES_PER_FRAME = 512
 #: Flat layers: how far (m) each layer's plane stands behind the one before. Under the orthographic camera depth
 #: changes no size, so the gap only orders the drawing; 1 cm keeps it far above depth-buffer precision at d_0.
 FLAT_LAYER_GAP = 0.01
@@ -353,7 +356,7 @@ PIXEL_SIZE_HOWTO = ("give it when extracting, leafusd extract --pixel-size M, or
 def _checked(patterns: dict, cfg: SceneConfig) -> tuple[float, np.ndarray, np.ndarray]:
     """The scene's pixel size, layer depths and coefficients, once its options are known to make sense."""
     what = f"leaves: {cfg.leaves} leaves over {cfg.frames} frames"
-    refuse_over_limit([Need(what, cfg.leaves * cfg.frames * BYTES_PER_LEAF_FRAME)], what=what,
+    refuse_over_limit([Need(what, cfg.frames * (cfg.leaves * BYTES_PER_LEAF_FRAME + BYTES_PER_FRAME))], what=what,
                       remedy=("use fewer leaves, a shorter duration or a lower fps", "leaves"))
     pixel_size = cfg.pixel_size or patterns.get("pixel_size")
     if not pixel_size:
