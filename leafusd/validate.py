@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,7 +175,8 @@ class _Renders:
             if isinstance(scene, str):
                 self._done[key] = scene
             elif bad := [f for f in frames if not 0 <= f < scene.frames]:
-                self._done[key] = f"{asset.name}: frames {bad} are outside its {scene.frames} frames"
+                more = f" and {len(bad) - 5:,} more" if len(bad) > 5 else ""
+                self._done[key] = f"{asset.name}: frames {bad[:5]}{more} are outside its {scene.frames} frames"
             else:
                 try:
                     self._done[key] = render.render_frames(scene, frames, size)
@@ -248,6 +250,10 @@ class MatchesReference(AssetCheck):
         if len(m["files"]) != len(m["frames"]):
             return [Finding(self.name, asset.name, "fail", f"{self.ref_dir / 'manifest.json'} lists {len(m['files'])} "
                             f"files for {len(m['frames'])} frames")]
+        if len(set(m["frames"])) != len(m["frames"]):  # each once: the renders then stay within the asset's frames
+            twice = next(f for f, n in Counter(m["frames"]).items() if n > 1)
+            return [Finding(self.name, asset.name, "fail", f"{self.ref_dir / 'manifest.json'} lists frame {twice} "
+                            f"more than once, of {len(m['frames']):,} frames; a reference renders each frame once")]
         got = self.renders.get(asset, m["frames"], size)
         if isinstance(got, str):
             return [Finding(self.name, asset.name, "fail", got)]

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parents[1]
 PATTERNS = ROOT / "samples" / "patterns" / "maple.json"
@@ -526,3 +528,270 @@ def test_the_limits_page_gives_the_options_ranges_and_they_are_the_files():
     assert features["fps"]["maximum"] == command.MAX_CAPTURE_FPS
     assert (patterns["pixel_size"]["minimum"], patterns["pixel_size"]["maximum"]) == command.PIXEL_SIZE_RANGE
     assert round(learn.MIN_SIGMA, 6) > 0  # what the patterns file records of it is not 0
+
+
+def test_the_limits_page_gives_the_codes_bounds():
+    """Each bound of section 6, as docs/limits.md gives it, is the code's."""
+    from leafusd import renderscene, scene, synth
+    from leafusd.exchange import scenefile, usd_read
+    from leafusd.extraction import command
+    from leafusd.files import image, jsonio
+    from leafusd.memory import MEMORY_LIMIT
+    from leafusd.synth import params
+
+    page = (ROOT / "docs" / "limits.md").read_text()
+    species = json.loads((ROOT / "schemas" / "scene.schema.json").read_text())["properties"]["species"]
+    assert f"| a scene's `species` | {species['maxItems']} " in page
+    assert "512 B a frame: `scene.BYTES_PER_FRAME`" in page and scene.BYTES_PER_FRAME == 512
+    assert f"| `synth --fps` | {params.MIN_FPS:g} to {params.MAX_FPS:g} (`synth.params.MAX_FPS`" in page
+    clip = synth.command.CLIP_RECORD_BYTES
+    assert f"{clip // 2**10} KiB a clip (`CLIP_RECORD_BYTES`" in page and f"at most {MEMORY_LIMIT // clip:,} |" in page
+    assert (f"{jsonio.READ_BASE_BYTES // 2**20} MiB + {jsonio.READ_BYTES_PER_BYTE} B a byte + "
+            f"{jsonio.READ_BYTES_PER_VALUE} B a value + {jsonio.READ_BYTES_PER_CONTAINER} B an array or object") in page
+    toml = scenefile.TOML_BYTES_PER_BYTE
+    assert f"{toml} B a byte (`scenefile.TOML_BYTES_PER_BYTE`" in page
+    assert f"at most {MEMORY_LIMIT // toml // 2**20} MiB, refused by its size" in page
+    assert "1 KiB a card (`renderscene.CARD_OBJECT_BYTES`)" in page and renderscene.CARD_OBJECT_BYTES == 1024
+    assert f"{usd_read.FRAME_BYTES // 1024} KiB a time code (`usd_read.FRAME_BYTES`" in page
+    assert f"{usd_read.INSTANCE_BYTES_PER_FRAME} B a PointInstancer instance and frame" in page
+    assert f"| {renderscene.MAX_CARDS:,} (`renderscene.MAX_CARDS`" in page
+    assert f"| {renderscene.MAX_TRIANGLES:,} (`renderscene.MAX_TRIANGLES`)" in page
+    per_frame_pixel = 3 + command.EXTRACT_BYTES_PER_FRAME_PIXEL
+    assert (f"{image.MAX_SIDE} px a side, and what extracting them holds against the 2 GB "
+            f"(`extraction.command.clip_memory`: {per_frame_pixel} B a frame pixel, the decoded frames' 3 included, "
+            f"{command.EXTRACT_BYTES_PER_PIXEL} B a pixel of one frame and {command.EXTRACT_BASE_BYTES // 2**20} MiB"
+            ) in page
+
+
+# --- 6. memory and time bounded by what is asked: refused with the figure before the work ------------------------
+
+#: Runs the CLI given as its arguments in a child of its own, ends it after 10 s, and prints what it did as JSON,
+#: with the peak RSS of the child (RUSAGE_CHILDREN: this wrapper has no other child). The child's data segment is
+#: capped (RLIMIT_DATA) above the limit, so that a runaway fails with MemoryError instead of taking the machine.
+MEASURED = r"""
+import json, resource, subprocess, sys
+def cap():
+    resource.setrlimit(resource.RLIMIT_DATA, (4 * 2**30, 4 * 2**30))
+try:
+    r = subprocess.run(sys.argv[1:], capture_output=True, text=True, timeout=10, preexec_fn=cap)
+    code, out, err = r.returncode, r.stdout, r.stderr
+except subprocess.TimeoutExpired:
+    code, out, err = "timeout", "", ""
+print(json.dumps({"code": code, "stdout": out, "stderr": err,
+                  "peak": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024}))
+"""
+
+
+def measured(*args: str | os.PathLike) -> dict:
+    """The CLI's exit code, output and peak memory (bytes), run in a child that must end within 10 s."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-c", MEASURED, sys.executable, "-m", "leafusd.cli", *map(str, args)],
+                       capture_output=True, text=True, timeout=60, env=env)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def _snapshot(folder: Path, output: Path) -> dict:
+    """Every path under ``folder`` but ``output`` and what is in it: its size and modification time."""
+    return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")
+            if p != output and output not in p.parents}
+
+
+def _sparse(path: Path, size: int = 3 * 2**30) -> Path:
+    with open(path, "wb") as f:  # a regular file of 3 GB that takes no disk
+        f.truncate(size)
+    return path
+
+
+CARD = ('def Mesh "card"\n{{\n    point3f[] points = [(0,0,0), (1,0,0), (1,1,0), (0,1,0)]\n'
+        '    int[] faceVertexCounts = [4]\n    int[] faceVertexIndices = [0, 1, 2, 3]\n}}\n')
+
+
+def _long_stage(t: Path) -> Path:
+    (t / "x").mkdir()
+    (t / "x" / "s.usda").write_text("#usda 1.0\n(\n    startTimeCode = 0\n    endTimeCode = 3599999\n)\n"
+                                    + CARD.format())
+    return t / "x" / "s.usda"
+
+
+def _usdc(t: Path, build) -> Path:
+    from pxr import Usd
+
+    (t / "x").mkdir()
+    stage = Usd.Stage.CreateNew(str(t / "x" / "s.usdc"))
+    build(stage)
+    stage.GetRootLayer().Save()
+    return t / "x" / "s.usdc"
+
+
+def _instancer(stage, count: int = 250_000) -> None:
+    from pxr import UsdGeom, Vt
+
+    inst = UsdGeom.PointInstancer.Define(stage, "/World/leaves")
+    card = UsdGeom.Mesh.Define(stage, "/World/leaves/proto/card")
+    card.GetPointsAttr().Set([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
+    card.GetFaceVertexCountsAttr().Set([4])
+    card.GetFaceVertexIndicesAttr().Set([0, 1, 2, 3])
+    inst.GetPrototypesRel().SetTargets(["/World/leaves/proto"])
+    inst.GetPositionsAttr().Set(Vt.Vec3fArray.FromNumpy(np.zeros((count, 3), np.float32)))
+    inst.GetProtoIndicesAttr().Set(Vt.IntArray.FromNumpy(np.zeros(count, np.int32)))
+
+
+def _mesh(stage, *, triangles: int = 0, polygon: int = 0) -> None:
+    """A mesh of ``triangles`` triangles over 4 points (79 KB for 10M in a .usdc), or one face of ``polygon``
+    corners."""
+    from pxr import UsdGeom, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, "/World/card")
+    corners = polygon or 3 * triangles
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.zeros((max(4, polygon), 3), np.float32)))
+    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.array([polygon], np.int32) if polygon
+                                                             else np.full(triangles, 3, np.int32)))
+    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(np.arange(corners, dtype=np.int32) % max(4, polygon)))
+
+
+def _frames_folder(t: Path, count: int = 40, side: int = 4096) -> Path:
+    import cv2
+
+    (t / "frames").mkdir()
+    cv2.imwrite(str(t / "frames" / "frame_0001.png"), np.zeros((side, side, 3), np.uint8))
+    data = (t / "frames" / "frame_0001.png").read_bytes()
+    for k in range(2, count + 1):
+        (t / "frames" / f"frame_{k:04d}.png").write_bytes(data)
+    return t / "frames"
+
+
+def _mjpeg(t: Path, width: int, height: int, frames: int = 2) -> Path:
+    import cv2
+
+    writer = cv2.VideoWriter(str(t / "v.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 30, (width, height))
+    for k in range(frames):
+        writer.write(np.full((height, width, 3), 40 * k, np.uint8))
+    writer.release()
+    return t / "v.avi"
+
+
+def _nodes(t: Path, count: int = 250_000) -> Path:
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(count))}], "nodes": [{}] * count}
+    (t / "n.gltf").write_text(json.dumps(doc))
+    return t / "n.gltf"
+
+
+def _manifest(t: Path, frames: int = 100_000) -> Path:
+    (t / "x").mkdir()
+    (t / "x" / "s.usda").write_text("#usda 1.0\n(\n    startTimeCode = 0\n    endTimeCode = 5\n)\n" + CARD.format())
+    (t / "ref").mkdir()
+    (t / "ref" / "manifest.json").write_text(json.dumps({
+        "format": "leafusd.reference", "version": 1, "name": "s", "source": "s.usda", "size": [16, 16],
+        "frames": [k % 6 for k in range(frames)], "files": [f"f{k}.png" for k in range(frames)]}))
+    return t / "x"
+
+
+def _features_of_empty_arrays(t: Path) -> Path:
+    """30 MB of JSON that the parser would make 10 million lists of (560 MB, and the checks after)."""
+    (t / "f.json").write_bytes(b'{"format": "leafusd.features", "sequences": [' + b"[]," * 10_000_000 + b"[]]}")
+    return t / "f.json"
+
+
+SPECIES_MANY = "".join(f'[[species]]\nname = "s{k}"\nsprite = "{ROOT}/samples/sprites/maple_00.png"\n'
+                       for k in range(10_000))
+GB = "would take about"  # with the figure, and "more than the 2 GB leafusd allows"
+BOUND_CASES = [  # (name, build(tmp) -> (argv, the output), exit code, fragment of the message)
+    ("learn a 3 GB regular file", lambda t: (["learn", _sparse(t / "f.json"), "-o", t / "p.json"], t / "p.json"), 2,
+     "f.json: reading its 3,221,225,472 bytes would take about 12.1 GB, more than the 2 GB leafusd allows"),
+    ("export a 3 GB patterns file", lambda t: (["export", _sparse(t / "p.json"), "-o", t / "out"], t / "out"), 2,
+     "p.json: reading its 3,221,225,472 bytes " + GB),
+    ("export --scene a 3 GB scene", lambda t: (["export", PATTERNS, "--scene", _sparse(t / "s.toml"), "-o",
+                                                t / "out"], t / "out"), 2, "s.toml: reading its 3,221,225,472 bytes"),
+    ("learn 10 million empty arrays", lambda t: (["learn", _features_of_empty_arrays(t), "-o", t / "p.json"],
+                                                 t / "p.json"), 2,
+     "10,000,002 values in 10,000,003 arrays and objects would take about 2.8 GB"),
+    ("synth --clips 1e9", lambda t: (["synth", "-o", t / "s", "--clips", "1000000000"], t / "s"), 2,
+     "1000000000 clips would take about 61035.2 GB"),
+    ("synth --fps 1e308", lambda t: (["synth", "-o", t / "s", "--fps", "1e308"], t / "s"), 2,
+     "--fps must be at most 1000"),
+    ("extract frames over 8192 px a side", lambda t: (["extract", _mjpeg(t, 8200, 16), "-o", t / "f.json"],
+                                                      t / "f.json"), 2, "the frames are 8200x16 px"),
+    ("extract 40 frames of 4096x4096", lambda t: (["extract", _frames_folder(t), "-o", t / "f.json"], t / "f.json"),
+     2, "frames: 40 frames of 4096x4096 would take about 3.2 GB"),
+    ("render endTimeCode 3599999", lambda t: (["render", _long_stage(t), "-o", t / "r.mp4"], t / "r.mp4"), 2,
+     "s.usda: 3,600,000 frames would take about 6.9 GB"),
+    ("validate endTimeCode 3599999", lambda t: (["validate", _long_stage(t).parent], t / "none"), 1,
+     "s.usda: 3,600,000 frames would take about 6.9 GB"),
+    ("render 250,000 instances", lambda t: (["render", _usdc(t, _instancer), "-o", t / "r.mp4"], t / "r.mp4"), 2,
+     "the stage holds 250,000 cards; leafusd reads at most 200,000"),
+    ("validate 250,000 instances", lambda t: (["validate", _usdc(t, _instancer).parent], t / "none"), 1,
+     "the stage holds 250,000 cards"),
+    ("render a mesh of 1M triangles", lambda t: (["render", _usdc(t, lambda s: _mesh(s, triangles=1_000_000)),
+                                                  "-o", t / "r.mp4"], t / "r.mp4"), 2,
+     "/World/card: the stage's cards hold 1,000,000 triangles so far; leafusd draws at most 100,000"),
+    ("render a 500,000-vertex polygon", lambda t: (["render", _usdc(t, lambda s: _mesh(s, polygon=500_000)), "-o",
+                                                    t / "r.mp4"], t / "r.mp4"), 2, "hold 499,998 triangles so far"),
+    ("render 250,000 glTF nodes", lambda t: (["render", _nodes(t), "-o", t / "r.mp4"], t / "r.mp4"), 2,
+     "n.gltf: the glTF file holds 250,000 nodes; leafusd reads at most 200,000"),
+    ("export 10,000 species", lambda t: (["export", PATTERNS, "--scene", _scene_file(t, SPECIES_MANY), "-o",
+                                          t / "out"], t / "out"), 2,
+     "species: 10,000 entries; a scene has at most 100"),
+    ("export a 3.6M-frame scene", lambda t: (["export", PATTERNS, "-o", t / "out", "--leaves", "1", "--fps", "1000",
+                                              "--duration", "3600"], t / "out"), 2,
+     "--leaves: 1 leaves over 3600000 frames would take about 2.7 GB"),
+    ("validate a 100,000-frame reference", lambda t: (["validate", _manifest(t), "--reference", t / "ref"],
+                                                      t / "none"), 1, "lists frame 0 more than once, of 100,000"),
+]
+
+
+def _scene_file(t: Path, text: str) -> Path:
+    (t / "s.toml").write_text(text)
+    return t / "s.toml"
+
+
+SLOW_BOUNDS = {"export a 3 GB patterns file", "export 10,000 species", "export a 3.6M-frame scene"}  # 3-5 s each
+
+
+@pytest.mark.parametrize(("build", "code", "fragment"), [
+    pytest.param(*c[1:], id=c[0], marks=[pytest.mark.slow] if c[0] in SLOW_BOUNDS else []) for c in BOUND_CASES])
+def test_a_hostile_size_is_refused_with_the_figure_within_the_memory_limit(tmp_path, build, code, fragment):
+    from leafusd.memory import MEMORY_LIMIT
+
+    args, output = build(tmp_path)
+    before = _snapshot(tmp_path, output)
+    r = measured(*args)
+    assert r["code"] == code, (r["code"], r["stderr"])  # "timeout" past 10 s
+    said = r["stderr"] + r["stdout"]
+    assert "Traceback" not in said and "internal error" not in said, said
+    assert fragment in said, (fragment, said)
+    assert r["peak"] < MEMORY_LIMIT, r["peak"]
+    assert _snapshot(tmp_path, output) == before  # nothing changed beside the output
+    assert not output.exists() or not any(output.iterdir())
+
+
+TEXT = st.text(st.characters(blacklist_categories=("Cs",)))  # no lone surrogate: leafusd refuses those
+
+
+def _json_values():
+    leaves = (st.none() | st.booleans() | st.integers(-2**63, 2**63 - 1)
+              | st.floats(allow_nan=False, allow_infinity=False) | TEXT)
+    return st.recursive(leaves, lambda inner: st.lists(inner, max_size=5) | st.dictionaries(TEXT, inner, max_size=5),
+                        max_leaves=40)
+
+
+def _census(doc) -> tuple[int, int]:
+    """The values that are no array or object, and the arrays and objects, of a parsed document."""
+    if isinstance(doc, list | dict):
+        inner = [_census(v) for v in (doc.values() if isinstance(doc, dict) else doc)]
+        return sum(v for v, _ in inner), 1 + sum(c for _, c in inner)
+    return 1, 0
+
+
+@settings(derandomize=True, database=None, max_examples=100, deadline=None)
+@given(doc=st.dictionaries(TEXT, _json_values(), max_size=5))
+def test_the_reading_estimate_counts_at_least_what_the_parser_builds(doc):
+    """What :func:`jsonio.refuse_over_reading` counts in the bytes (commas, brackets) bounds the values and the
+    arrays and objects that the parser then builds, whatever the document, so the estimate holds for each."""
+    from leafusd.files import jsonio
+
+    data = jsonio.dumps(doc).encode()
+    values, containers = _census(jsonio.loads(data, source="doc.json"))
+    assert data.count(b",") + 1 >= values and data.count(b"[") + data.count(b"{") >= containers
+    assert jsonio.reading_memory(len(data), values=values, containers=containers) <= jsonio.reading_memory(
+        len(data), values=data.count(b",") + 1, containers=data.count(b"[") + data.count(b"{"))

@@ -8,10 +8,12 @@ from __future__ import annotations
 import json
 import logging
 import os
+import struct
 import warnings
 from pathlib import Path
 
 import numpy as np
+import orjson
 
 try:
     import pygltflib as gl
@@ -19,11 +21,12 @@ except ImportError:  # pragma: no cover - pygltflib is a dependency
     raise ImportError("reading glTF needs pygltflib: pip install pygltflib") from None
 
 from ..errors import InputError
-from ..files import image
+from ..files import image, jsonio
 from ..files.confine import outside, read_inside
 from ..renderscene import (
     BLEND_CUTOFF,
     DEFAULT_ASPECT,
+    MAX_CARDS,
     MAX_FPS,
     MAX_FRAMES,
     Camera,
@@ -46,11 +49,36 @@ _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
+def _refuse_too_many_nodes(path: Path) -> None:
+    """Refuse a glTF file whose JSON (a .gltf, or a GLB's JSON chunk) holds more than ``MAX_CARDS`` nodes, before
+    pygltflib parses it (1-2 ms a node); the JSON's own reading is bounded as a leafusd JSON file's is. A file that
+    is not JSON is left to pygltflib, whose error names the problem."""
+    if not path.is_file():  # a FIFO or a device is refused by name before, and a missing file after
+        return
+    try:
+        with open(path, "rb") as f:
+            head = f.read(20)
+            size = os.fstat(f.fileno()).st_size
+            if head[:4] == b"glTF" and len(head) == 20 and head[16:20] == b"JSON":
+                size = min(struct.unpack_from("<I", head, 12)[0], size)
+            else:
+                f.seek(0)
+            jsonio.refuse_over_reading(path, size)
+            doc = orjson.loads(f.read(size))
+    except (OSError, orjson.JSONDecodeError):
+        return
+    nodes = doc.get("nodes") if isinstance(doc, dict) else None
+    if isinstance(nodes, list) and len(nodes) > MAX_CARDS:
+        raise InputError(f"{path}: the glTF file holds {len(nodes):,} nodes; leafusd reads at most {MAX_CARDS:,} "
+                         "(pygltflib parses each in about a millisecond)")
+
+
 class _Reader:
     """The arrays of a glTF file: accessors as (count, n) float64, images as RGBA uint8."""
 
     def __init__(self, path: Path, *, allow_outside: bool = False):
         self.path, self.allow_outside = path, allow_outside
+        _refuse_too_many_nodes(path)
         try:
             with warnings.catch_warnings(record=True) as said:  # pygltflib's asides on a damaged file
                 warnings.simplefilter("always")
@@ -352,6 +380,9 @@ def _cards(r: _Reader, builder: SceneBuilder, world: np.ndarray) -> list[Card]:
         for p, prim in enumerate(doc.meshes[node.mesh].primitives):
             if (prim.mode if prim.mode is not None else 4) != 4 or prim.attributes.POSITION is None:
                 continue
+            # counted from the accessor's count before a vertex is read (the accessor itself is checked then)
+            corners = _declared_count(doc, prim.indices if prim.indices is not None else prim.attributes.POSITION)
+            builder.add_triangles(max(1, corners // 3), where=f"{r.path}: mesh {node.mesh} primitive {p}")
             points = r.accessor(prim.attributes.POSITION)
             uv = (r.accessor(prim.attributes.TEXCOORD_0) if prim.attributes.TEXCOORD_0 is not None
                   else np.zeros((len(points), 2)))
@@ -362,6 +393,13 @@ def _cards(r: _Reader, builder: SceneBuilder, world: np.ndarray) -> list[Card]:
                 name=name if len(doc.meshes[node.mesh].primitives) == 1 else f"{name}/{p}", points=points, uv=uv,
                 faces=faces, texture=texture, cutoff=cutoff, world=world[k], visible=np.ones(frames, bool)))
     return cards
+
+
+def _declared_count(doc: gl.GLTF2, index: int) -> int:
+    """The element count accessor ``index`` claims (0 when there is no such accessor or it claims no number)."""
+    accessors = doc.accessors or []
+    count = accessors[index].count if isinstance(index, int) and 0 <= index < len(accessors) else 0
+    return count if isinstance(count, int) and count > 0 else 0
 
 
 def _triangles(r: _Reader, prim, points: int, uvs: int, what: str) -> np.ndarray:
