@@ -31,11 +31,12 @@ MAX_SIDE = 4096
 
 
 #: What drawing a clip holds at its peak, bytes a frame pixel (the plate, the light, the frame being drawn in
-#: float32, the noise) over ``DRAW_BASE_BYTES`` (the clip's design, its polygons), besides its encoder: peak RSS
-#: measured at 480x420 to 2048x1792, 96 a pixel with no condition and 134-144 with every one, and 9 MiB over that
-#: at 480x420 (`bench/memory_estimates.py` measures it again).
+#: float32, the noise) over ``DRAW_BASE_BYTES`` (the clip's design, its polygons, and what the first clip of a
+#: process loads: the physics' and the conditions' modules), besides its encoder: peak RSS measured at 480x420 to
+#: 2048x1792, 90-96 a pixel with no condition and 134-144 with every one, and 54-65 MiB over that at 480x420 (72-95
+#: MB in all: `bench/memory_estimates.py` measures it again).
 DRAW_BYTES_PER_PIXEL = 160
-DRAW_BASE_BYTES = 16 * 2**20
+DRAW_BASE_BYTES = 80 * 2**20
 
 
 def synth_memory(size: tuple[int, int], *, codec: str = "h264", jobs: int = 1) -> list[Need]:
