@@ -795,3 +795,19 @@ def test_the_reading_estimate_counts_at_least_what_the_parser_builds(doc):
     assert data.count(b",") + 1 >= values and data.count(b"[") + data.count(b"{") >= containers
     assert jsonio.reading_memory(len(data), values=values, containers=containers) <= jsonio.reading_memory(
         len(data), values=data.count(b",") + 1, containers=data.count(b"[") + data.count(b"{"))
+
+
+def test_extraction_counts_each_worker_that_holds_a_clip(tmp_path):
+    """Each of extract's worker processes may hold a clip as large at once: two take twice one's memory, and a
+    clip that one process may hold is refused to two, naming them."""
+    from leafusd.errors import InputError
+    from leafusd.extraction.command import clip_memory
+    from leafusd.files import video
+    from leafusd.memory import total
+
+    one, two = total(clip_memory(85, (1920, 1680))), total(clip_memory(85, (1920, 1680), processes=2))
+    assert two == 2 * one and one < 2**31 < two
+    video.refuse_oversized_clip("a.avi", 85, (1920, 1680), clip_memory)
+    with pytest.raises(InputError, match=r"^b\.avi: 85 frames of 1920x1680 would take about 2\.4 GB \(the decoded "
+                                         r"frames on 2 processes 1\.5 GB"):
+        video.refuse_oversized_clip("b.avi", 85, (1920, 1680), lambda f, s: clip_memory(f, s, processes=2))

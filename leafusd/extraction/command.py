@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -52,13 +53,16 @@ EXTRACT_BYTES_PER_PIXEL = 40
 EXTRACT_BASE_BYTES = 40 * 2**20
 
 
-def clip_memory(frames: int, size: tuple[int, int]) -> list[Need]:
+def clip_memory(frames: int, size: tuple[int, int], *, processes: int = 1) -> list[Need]:
     """What extracting a clip of ``frames`` frames of ``size`` (width, height) holds at its peak: the decoded
-    frames and their per-frame work, and the per-pixel models (background, segmentation) of one frame size."""
+    frames and their per-frame work, and the per-pixel models (background, segmentation) of one frame size; on
+    each of ``processes`` worker processes, as each may hold a clip as large at once."""
     pixels = size[0] * size[1]
-    return [*video.frames_memory(frames, size),
-            Need("the frames' work", frames * pixels * EXTRACT_BYTES_PER_FRAME_PIXEL, "frames"),
-            Need("the per-pixel models", EXTRACT_BASE_BYTES + pixels * EXTRACT_BYTES_PER_PIXEL, "size")]
+    on = f" on {processes} processes" if processes > 1 else ""
+    return [Need(f"{n.what}{on}", n.bytes * processes, n.grows_with) for n in [
+        *video.frames_memory(frames, size),
+        Need("the frames' work", frames * pixels * EXTRACT_BYTES_PER_FRAME_PIXEL, "frames"),
+        Need("the per-pixel models", EXTRACT_BASE_BYTES + pixels * EXTRACT_BYTES_PER_PIXEL, "size")]]
 
 
 _BUFFER: list[np.ndarray | None] = [None]  # this process's frame buffer, reused clip after clip
@@ -74,6 +78,7 @@ class _Job:
     threads: int  # the decoder's threads (0: its own choice)
     overlay_dir: Path | None
     fps: float | None  # the frame rate given, for the overlay of a frame folder
+    processes: int = 1  # how many workers hold a clip at once, each within its share of the memory limit
 
 
 def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
@@ -82,7 +87,8 @@ def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
                                                       job.overlay_dir, job.fps)
     try:
         # channel order does not matter to the features, so the frames stay as the decoder gives them
-        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads, needs=clip_memory)
+        clip = video.read_clip(path, buffer=_BUFFER[0], rgb=False, threads=threads,
+                               needs=partial(clip_memory, processes=job.processes))
     except InputError as e:
         # the reason is listed under the input's name: what follows it (a frame file's name, then the problem)
         return str(e).removeprefix(f"{path}: ").removeprefix(f"{path}{os.sep}"), None
@@ -193,7 +199,7 @@ def extract(
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
                "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
-    work = [_Job(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps) for p in paths]
+    work = [_Job(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps, min(jobs, len(paths))) for p in paths]
     # results come in input order as they are done, so one clip's decoding overlaps another's segmentation on
     # the other core, and a clip's result is folded in here and let go before the last clip is done
     results = ordered_map(_extract_path, work, jobs=jobs, progress=progress)
