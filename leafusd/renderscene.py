@@ -35,8 +35,9 @@ CARD_OBJECT_BYTES = 1024
 #: nodes), and the most nodes a glTF file may have: 100,000 two-sided leaves. Each card is built in Python (45 us)
 #: and each glTF node parsed by pygltflib (1-2 ms), so this bounds the time to read a file as well as its memory.
 MAX_CARDS = 200_000
-#: The most triangles a file's cards may hold, all together (an instance's count as often as it is drawn): the
-#: compositor draws every face that is not a quad triangle by triangle, in Python, every frame.
+#: The most triangles a file's cards other than quads may hold, all together (an instance's count as often as it
+#: is drawn): the compositor warps a quad whole but draws every other face triangle by triangle, in Python, every
+#: frame.
 MAX_TRIANGLES = 100_000
 #: How a material that blends (glTF BLEND, USD opacity without a threshold) is drawn: as a cut-out at this alpha.
 BLEND_CUTOFF = 0.5

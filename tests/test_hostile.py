@@ -617,7 +617,7 @@ def _long_stage(t: Path) -> Path:
 def _usdc(t: Path, build) -> Path:
     from pxr import Usd
 
-    (t / "x").mkdir()
+    (t / "x").mkdir(parents=True)
     stage = Usd.Stage.CreateNew(str(t / "x" / "s.usdc"))
     build(stage)
     stage.GetRootLayer().Save()
@@ -811,3 +811,15 @@ def test_extraction_counts_each_worker_that_holds_a_clip(tmp_path):
     with pytest.raises(InputError, match=r"^b\.avi: 85 frames of 1920x1680 would take about 2\.4 GB \(the decoded "
                                          r"frames on 2 processes 1\.5 GB"):
         video.refuse_oversized_clip("b.avi", 85, (1920, 1680), lambda f, s: clip_memory(f, s, processes=2))
+
+
+def test_quads_are_not_counted_as_triangles(tmp_path):
+    """The compositor warps a quad whole: 51,000 quad instances (102,000 triangles, were each drawn by triangle)
+    read, while a mesh of as many triangles is refused."""
+    from leafusd import render
+    from leafusd.errors import InputError
+
+    scene = render.read_scene(_usdc(tmp_path / "q", lambda s: _instancer(s, 51_000)))
+    assert len(scene.cards) == 51_000 and all(c.quad for c in scene.cards[:10])
+    with pytest.raises(InputError, match="the stage's cards hold 102,000 triangles so far; leafusd draws at most"):
+        render.read_scene(_usdc(tmp_path / "t", lambda s: _mesh(s, triangles=102_000)))

@@ -382,7 +382,8 @@ def _cards(r: _Reader, builder: SceneBuilder, world: np.ndarray) -> list[Card]:
                 continue
             # counted from the accessor's count before a vertex is read (the accessor itself is checked then)
             corners = _declared_count(doc, prim.indices if prim.indices is not None else prim.attributes.POSITION)
-            builder.add_triangles(max(1, corners // 3), where=f"{r.path}: mesh {node.mesh} primitive {p}")
+            if corners > 6:  # more than a quad's two triangles, which the compositor warps whole
+                builder.add_triangles(corners // 3, where=f"{r.path}: mesh {node.mesh} primitive {p}")
             points = r.accessor(prim.attributes.POSITION)
             uv = (r.accessor(prim.attributes.TEXCOORD_0) if prim.attributes.TEXCOORD_0 is not None
                   else np.zeros((len(points), 2)))

@@ -163,7 +163,8 @@ def _mesh_card_geometry(mesh: UsdGeom.Mesh, time, scene: SceneBuilder | None = N
     split per corner. Its triangles, drawn ``copies`` times, are counted in ``scene`` (refused past its bound)
     before its points and indices are read."""
     counts = np.array(mesh.GetFaceVertexCountsAttr().Get(time) or [], dtype=np.int64)
-    if scene is not None:  # every face is a triangle at least, a face of n corners n - 2: before more is read
+    if scene is not None and not (len(counts) == 1 and counts[0] == 4):  # a quad is warped whole, not by triangle
+        # every face is a triangle at least, a face of n corners n - 2: counted before more is read
         where = f"{mesh.GetPrim().GetStage().GetRootLayer().realPath}: {mesh.GetPath()}"
         scene.add_triangles(max(len(counts), int(np.maximum(counts - 2, 1).sum())) * copies, where=where)
     points = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
