@@ -4,6 +4,8 @@ Each case runs in a fresh process and measures its peak RSS: ffmpeg's (libx264, 
 frames of noise: the most it holds) through the children's rusage, and leafusd's own as the growth of its peak
 over the RSS it had before the work (/proc/self/clear_refs resets the peak). It prints the estimate, the measured
 peak and their ratio, which must stay at most 1 (the estimate bounds the run) and should not fall far below it.
+The cases: x264, drawing a scene, a GIF, drawing a synth clip, reading JSON (floats, empty arrays, strings) and a
+USD stage of many time codes, and extracting a synth clip.
 
     python bench/memory_estimates.py            # about a minute, most of it x264 at 3840x2160
     python bench/memory_estimates.py --quick    # without 3840x2160
@@ -68,6 +70,69 @@ for _ in synth.clip_drawing(0, 3, "leaf", cam, 125.0, c, ".mp4")[0]: pass
 print(rss("VmHWM") - base)
 """
 
+READING = """
+from leafusd.files import jsonio
+reset(); base = rss("VmRSS")
+doc = jsonio.read_document({path!r})
+print(rss("VmHWM") - base)
+"""
+
+EXTRACTING = """
+from leafusd.extraction.command import extract
+reset(); base = rss("VmRSS")
+extract([{path!r}], background={background!r}, jobs=1)
+print(rss("VmHWM") - base)
+"""
+
+STAGE = """
+from leafusd import render
+reset(); base = rss("VmRSS")
+scene = render.read_scene({path!r})
+print(rss("VmHWM") - base)
+"""
+
+
+def reading_rows(tmp: Path) -> list[tuple[str, int, int]]:
+    """Reading JSON of many floats and of many empty arrays (the most per byte), and a USD stage of many time
+    codes, against their estimates (``jsonio.reading_memory``, the stage's ``refuse_oversized_matrices``)."""
+    from leafusd.exchange import usd_read
+    from leafusd.files import jsonio
+    from leafusd.renderscene import CARD_BYTES_PER_FRAME, CARD_OBJECT_BYTES
+
+    rows = []
+    for name, body in (("2M floats", b"0.123456789012345,"), ("2M empty arrays", b"[],"), ("2M strings", b'"ab",')):
+        data = b'{"a": [' + body * 2_000_000 + b'0]}'
+        (tmp / "r.json").write_bytes(data)
+        want = jsonio.reading_memory(len(data), values=data.count(b",") + 1,
+                                     containers=data.count(b"[") + data.count(b"{"))
+        rows.append((f"reading JSON of {name}", want, run(READING.format(path=str(tmp / "r.json")), tmp)))
+    frames = 200_000
+    (tmp / "s.usda").write_text(f"#usda 1.0\n(\n    startTimeCode = 0\n    endTimeCode = {frames - 1}\n)\n"
+                                'def Mesh "card"\n{\n    point3f[] points = [(0,0,0), (1,0,0), (1,1,0), (0,1,0)]\n'
+                                "    int[] faceVertexCounts = [4]\n    int[] faceVertexIndices = [0, 1, 2, 3]\n}\n")
+    want = frames * (usd_read.FRAME_BYTES + CARD_BYTES_PER_FRAME) + CARD_OBJECT_BYTES
+    rows.append((f"reading a stage of {frames} time codes", want, run(STAGE.format(path=str(tmp / "s.usda")), tmp)))
+    return rows
+
+
+def extracting_rows(tmp: Path) -> list[tuple[str, int, int]]:
+    """Extracting a synth clip (median and mog2) against ``extraction.command.clip_memory``."""
+    import cv2
+
+    from leafusd import synth
+    from leafusd.extraction.command import clip_memory
+    from leafusd.memory import total
+
+    rows = []
+    for w, h in [(480, 420), (960, 840)]:
+        synth.synthesize(tmp / f"clips_{w}", clips=1, size=(w, h), codec="mjpg", force=True)
+        path = tmp / f"clips_{w}" / "clip_000.avi"
+        frames = int(cv2.VideoCapture(str(path)).get(cv2.CAP_PROP_FRAME_COUNT))
+        for background in ("median", "mog2"):
+            rows.append((f"extracting {frames} frames of {w}x{h}, {background}", total(clip_memory(frames, (w, h))),
+                         run(EXTRACTING.format(path=str(path), background=background), tmp)))
+    return rows
+
 
 def run(code: str, cwd: Path) -> int:
     r = subprocess.run([sys.executable, "-c", PEAK.format(root=str(ROOT)) + code], capture_output=True, text=True,
@@ -109,10 +174,11 @@ def main() -> None:
             rows.append((f"drawing a {conditions} clip at {w}x{h}",
                          synth.DRAW_BASE_BYTES + synth.DRAW_BYTES_PER_PIXEL * w * h,
                          run(CLIP.format(w=w, h=h, conditions=conditions), tmp)))
+    rows += reading_rows(tmp) + extracting_rows(tmp)
     print(f"memory estimates against peak RSS (limit {memory.gb(memory.MEMORY_LIMIT)})")
-    print(f"  {'case':38} {'estimate':>10} {'measured':>10} {'ratio':>6}")
+    print(f"  {'case':42} {'estimate':>10} {'measured':>10} {'ratio':>6}")
     for name, want, got in rows:
-        print(f"  {name:38} {want / 2**20:8.0f} MB {got / 2**20:8.0f} MB {got / want:6.2f}"
+        print(f"  {name:42} {want / 2**20:8.0f} MB {got / 2**20:8.0f} MB {got / want:6.2f}"
               + ("" if got <= want else "  OVER THE ESTIMATE"))
 
 

@@ -24,8 +24,9 @@ from .usd_diagnostics import problem, quiet
 _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]{1,}:")  # a URI (not a drive letter): not a file to look at
 
 #: Bytes the reader holds a time code of the stage: its Usd.TimeCode and the UsdGeom.XformCache at it (1.9 KB
-#: measured), for every card's matrices.
-FRAME_BYTES = 2048
+#: measured), kept for every card's matrices, and a card's visibility and checks at it: 2.8 KB in all, measured
+#: on a stage of 200,000 time codes (`bench/memory_estimates.py`).
+FRAME_BYTES = 3 * 1024
 #: Bytes an instance of a PointInstancer takes a frame while its cards are built (besides its cards' own): pxr's
 #: transform, the same after the parent's, its prototype index and whether it is shown.
 INSTANCE_BYTES_PER_FRAME = 2 * 16 * 8 + 8 + 1
