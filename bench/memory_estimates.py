@@ -5,7 +5,7 @@ frames of noise: the most it holds) through the children's rusage, and leafusd's
 over the RSS it had before the work (/proc/self/clear_refs resets the peak). It prints the estimate, the measured
 peak and their ratio, which must stay at most 1 (the estimate bounds the run) and should not fall far below it.
 The cases: x264, drawing a scene, a GIF, drawing a synth clip, reading JSON (floats, empty arrays, strings) and a
-USD stage of many time codes, and extracting a synth clip.
+USD stage of many time codes or of many instances, and extracting a synth clip.
 
     python bench/memory_estimates.py            # about a minute, most of it x264 at 3840x2160
     python bench/memory_estimates.py --quick    # without 3840x2160
@@ -86,6 +86,7 @@ print(rss("VmHWM") - base)
 
 STAGE = """
 from leafusd import render
+from leafusd.exchange import usd_read  # pxr's libraries are loaded before: the limit is on what the reading holds
 reset(); base = rss("VmRSS")
 scene = render.read_scene({path!r})
 print(rss("VmHWM") - base)
@@ -112,7 +113,34 @@ def reading_rows(tmp: Path) -> list[tuple[str, int, int]]:
                                 "    int[] faceVertexCounts = [4]\n    int[] faceVertexIndices = [0, 1, 2, 3]\n}\n")
     want = frames * (usd_read.FRAME_BYTES + CARD_BYTES_PER_FRAME) + CARD_OBJECT_BYTES
     rows.append((f"reading a stage of {frames} time codes", want, run(STAGE.format(path=str(tmp / "s.usda")), tmp)))
+    count, frames = 100_000, 2
+    _instancer(tmp / "i.usdc", count, frames)
+    want = (frames * (count * CARD_BYTES_PER_FRAME + usd_read.FRAME_BYTES + count * usd_read.INSTANCE_BYTES_PER_FRAME)
+            + count * CARD_OBJECT_BYTES)
+    rows.append((f"reading {count} instances over {frames} frames", want, run(STAGE.format(path=str(tmp / "i.usdc")),
+                                                                              tmp)))
     return rows
+
+
+def _instancer(path: Path, count: int, frames: int) -> None:
+    """A stage of a PointInstancer of ``count`` quads whose positions change at each of ``frames`` time codes."""
+    import numpy as np
+    from pxr import Usd, UsdGeom, Vt
+
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(frames - 1)
+    inst = UsdGeom.PointInstancer.Define(stage, "/World/leaves")
+    card = UsdGeom.Mesh.Define(stage, "/World/leaves/proto/card")
+    card.GetPointsAttr().Set([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
+    card.GetFaceVertexCountsAttr().Set([4])
+    card.GetFaceVertexIndicesAttr().Set([0, 1, 2, 3])
+    inst.GetPrototypesRel().SetTargets(["/World/leaves/proto"])
+    rng = np.random.default_rng(0)
+    for f in range(frames):
+        inst.GetPositionsAttr().Set(Vt.Vec3fArray.FromNumpy(rng.random((count, 3)).astype(np.float32)), f)
+    inst.GetProtoIndicesAttr().Set(Vt.IntArray.FromNumpy(np.zeros(count, np.int32)))
+    stage.GetRootLayer().Save()
 
 
 def extracting_rows(tmp: Path) -> list[tuple[str, int, int]]:
