@@ -96,6 +96,8 @@ print(rss("VmHWM") - base)
 def reading_rows(tmp: Path) -> list[tuple[str, int, int]]:
     """Reading JSON of many floats and of many empty arrays (the most per byte), and a USD stage of many time
     codes, against their estimates (``jsonio.reading_memory``, the stage's ``refuse_oversized_matrices``)."""
+    import stages
+
     from leafusd.exchange import usd_read
     from leafusd.files import jsonio
     from leafusd.renderscene import CARD_BYTES_PER_FRAME, CARD_OBJECT_BYTES
@@ -114,33 +116,12 @@ def reading_rows(tmp: Path) -> list[tuple[str, int, int]]:
     want = frames * (usd_read.FRAME_BYTES + CARD_BYTES_PER_FRAME) + CARD_OBJECT_BYTES
     rows.append((f"reading a stage of {frames} time codes", want, run(STAGE.format(path=str(tmp / "s.usda")), tmp)))
     count, frames = 100_000, 2
-    _instancer(tmp / "i.usdc", count, frames)
+    stages.saved(tmp / "i.usdc", lambda stage: stages.instancer(stage, count, frames))
     want = (frames * (count * CARD_BYTES_PER_FRAME + usd_read.FRAME_BYTES + count * usd_read.INSTANCE_BYTES_PER_FRAME)
             + count * CARD_OBJECT_BYTES)
     rows.append((f"reading {count} instances over {frames} frames", want, run(STAGE.format(path=str(tmp / "i.usdc")),
                                                                               tmp)))
     return rows
-
-
-def _instancer(path: Path, count: int, frames: int) -> None:
-    """A stage of a PointInstancer of ``count`` quads whose positions change at each of ``frames`` time codes."""
-    import numpy as np
-    from pxr import Usd, UsdGeom, Vt
-
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetStartTimeCode(0)
-    stage.SetEndTimeCode(frames - 1)
-    inst = UsdGeom.PointInstancer.Define(stage, "/World/leaves")
-    card = UsdGeom.Mesh.Define(stage, "/World/leaves/proto/card")
-    card.GetPointsAttr().Set([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
-    card.GetFaceVertexCountsAttr().Set([4])
-    card.GetFaceVertexIndicesAttr().Set([0, 1, 2, 3])
-    inst.GetPrototypesRel().SetTargets(["/World/leaves/proto"])
-    rng = np.random.default_rng(0)
-    for f in range(frames):
-        inst.GetPositionsAttr().Set(Vt.Vec3fArray.FromNumpy(rng.random((count, 3)).astype(np.float32)), f)
-    inst.GetProtoIndicesAttr().Set(Vt.IntArray.FromNumpy(np.zeros(count, np.int32)))
-    stage.GetRootLayer().Save()
 
 
 def extracting_rows(tmp: Path) -> list[tuple[str, int, int]]:
@@ -176,6 +157,7 @@ def main() -> None:
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "tests" / "reference"))
+    sys.path.insert(0, str(ROOT / "tests"))  # stages
     import regenerate
 
     from leafusd import compositor, memory, render, synth

@@ -17,6 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from .stages import instancer, saved
+
 ROOT = Path(__file__).resolve().parents[1]
 PATTERNS = ROOT / "samples" / "patterns" / "maple.json"
 FEATURES = ROOT / "samples" / "features" / "maple_small.json"
@@ -615,26 +617,12 @@ def _long_stage(t: Path) -> Path:
 
 
 def _usdc(t: Path, build) -> Path:
-    from pxr import Usd
-
     (t / "x").mkdir(parents=True)
-    stage = Usd.Stage.CreateNew(str(t / "x" / "s.usdc"))
-    build(stage)
-    stage.GetRootLayer().Save()
-    return t / "x" / "s.usdc"
+    return saved(t / "x" / "s.usdc", build)
 
 
 def _instancer(stage, count: int = 250_000) -> None:
-    from pxr import UsdGeom, Vt
-
-    inst = UsdGeom.PointInstancer.Define(stage, "/World/leaves")
-    card = UsdGeom.Mesh.Define(stage, "/World/leaves/proto/card")
-    card.GetPointsAttr().Set([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
-    card.GetFaceVertexCountsAttr().Set([4])
-    card.GetFaceVertexIndicesAttr().Set([0, 1, 2, 3])
-    inst.GetPrototypesRel().SetTargets(["/World/leaves/proto"])
-    inst.GetPositionsAttr().Set(Vt.Vec3fArray.FromNumpy(np.zeros((count, 3), np.float32)))
-    inst.GetProtoIndicesAttr().Set(Vt.IntArray.FromNumpy(np.zeros(count, np.int32)))
+    instancer(stage, count)
 
 
 def _mesh(stage, *, triangles: int = 0, polygon: int = 0) -> None:
