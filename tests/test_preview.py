@@ -689,7 +689,7 @@ def test_a_folder_plays_its_published_model_not_a_temporary(published):
 
 def test_200_idle_connections_hold_no_thread_and_a_get_is_answered_at_once(serving):
     server = serving()
-    before = threading.active_count()
+    before = {t.ident for t in threading.enumerate()}
     idle = [connect(server) for _ in range(200)]
     try:
         deadline = time.monotonic() + 5
@@ -701,7 +701,8 @@ def test_200_idle_connections_hold_no_thread_and_a_get_is_answered_at_once(servi
         took = time.monotonic() - start
         assert (status, body) == (200, b"glTF-ish")
         assert took < 1.0, took
-        assert threading.active_count() == before  # the server's threads were all there before: no new one
+        # the server's threads were all there before: no new one (earlier tests' threads may end meanwhile)
+        assert {t.ident for t in threading.enumerate()} - before == set()
     finally:
         for s in idle:
             s.close()
