@@ -10,11 +10,16 @@ same clips written losslessly (FFV1). Last, the committed clips that Blender's C
 a real leaf scan tumbling in front of a textured wall, a soft shadow that is detached in some clips).
 
     python bench/extract_accuracy.py [--clips 24] [--seed 20261215] [--subset 12] [--cycles-only]
+                                     [--hide-capture] [--only TEXT ...] [--no-comparisons]
+
+``--hide-capture`` extracts every set without its capture.json (as a phone's or a webcam's footage comes), so each
+clip's exposure is estimated from its frames' smear; the estimates are printed per set.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -67,11 +72,27 @@ def table(title: str, summary: dict, targets: dict, tracked: float) -> None:
     print(f"  tracked  {100 * t['fraction']:.2f}% of {t['frames']} frames (target {100 * tracked:.0f}%)  {ok}")
 
 
-def cycles_clips(jobs: int) -> None:
+def extract_set(folder: Path, *, fps: float, jobs: int, hide_capture: bool) -> dict:
+    """``extract`` of a footage folder; with ``hide_capture``, of its clips without the capture.json beside them
+    (the exposure is then estimated, and its per-clip values printed)."""
+    if not hide_capture:
+        return extract.extract([folder], jobs=jobs)
+    with tempfile.TemporaryDirectory() as tmp:
+        for clip in sorted(folder.glob("clip_*")):
+            (Path(tmp) / clip.name).symlink_to(clip.resolve())
+        doc = extract.extract([Path(tmp)], fps=fps, jobs=jobs)
+    values = [c["exposure"]["value"] for c in doc["clips"] if c.get("exposure")]
+    if values:
+        print(f"  exposure estimated: median {statistics.median(values):.3f}, per clip "
+              + " ".join(f"{v:.2f}" for v in values))
+    return doc
+
+
+def cycles_clips(jobs: int, hide_capture: bool = False) -> None:
     """The committed Cycles clips against their truth.json, with the REAL targets."""
     truth = jsonio.read(CYCLES / "truth.json", "leafusd.features")
     t0 = time.perf_counter()
-    doc = extract.extract([CYCLES], jobs=jobs)
+    doc = extract_set(CYCLES, fps=truth["fps"], jobs=jobs, hide_capture=hide_capture)
     table(f"Blender Cycles clips ({len(truth['sequences'])} in {CYCLES.name}/, extracted in "
           f"{time.perf_counter() - t0:.1f} s)", evaluate.summary(doc, truth), REAL, 0.95)
     for r in doc["rejected"]:
@@ -85,14 +106,23 @@ def main() -> None:
     ap.add_argument("--subset", type=int, default=12, help="clips for the background and codec comparisons")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cycles-only", action="store_true", help="only the committed Cycles clips")
+    ap.add_argument("--hide-capture", action="store_true",
+                    help="extract without capture.json: each clip's exposure is estimated from its frames")
+    ap.add_argument("--only", nargs="+", metavar="TEXT",
+                    help="only the sets whose name holds one of these texts (and the Cycles clips if one is 'cycles')")
+    ap.add_argument("--no-comparisons", action="store_true",
+                    help="skip the background-model and codec comparisons")
     args = ap.parse_args()
     print(f"units: theta in degrees, the rest in px (dx, dy in px per frame); ELONGATED = {evaluate.ELONGATED}")
     if args.cycles_only:
-        cycles_clips(args.jobs)
+        cycles_clips(args.jobs, args.hide_capture)
         return
+    chosen = [name for name in CONDITIONS if not args.only or any(t.lower() in name.lower() for t in args.only)]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         for n, (name, (options, targets, tracked)) in enumerate(CONDITIONS.items()):
+            if name not in chosen:
+                continue
             folder = root / f"c{n}"
             t0 = time.perf_counter()
             looks = {k: v for k, v in options.items() if k not in ("fps", "conditions")}
@@ -100,12 +130,16 @@ def main() -> None:
                                      fps=options.get("fps", 125.0),
                                      conditions=synth.make_conditions(options.get("conditions", "clean"), **looks))
             t1 = time.perf_counter()
-            doc = extract.extract([folder], jobs=args.jobs)
+            doc = extract_set(folder, fps=truth["fps"], jobs=args.jobs, hide_capture=args.hide_capture)
             t2 = time.perf_counter()
             table(f"{name}: {args.clips} clips, seed {args.seed} (synthesized in {t1 - t0:.0f} s, extracted in "
                   f"{t2 - t1:.1f} s)", evaluate.summary(doc, truth), targets, tracked)
             if doc["rejected"]:
                 print("  rejected:", doc["rejected"])
+        if args.no_comparisons or args.only:
+            if not args.only or any(t.lower() == "cycles" for t in args.only):
+                cycles_clips(args.jobs, args.hide_capture)
+            return
 
         clean = root / "c0"
         truth = synth.truth_features(clips=args.clips, seed=args.seed)
