@@ -6,9 +6,11 @@ cores, where one clip decodes while another is segmented; and the naive approach
 every frame, for context. Ratios are against one-core decoding; each figure is the median of --repeat runs.
 Targets: extraction at least 0.5x decode speed on one core, at least 0.9x with decoding overlapped, on tripod
 footage. Then the same clips shaken by the camera (1.5 px), which are registered frame by frame: their
-extraction should take at most twice as long as the tripod clips'.
+extraction should take at most twice as long as the tripod clips'. Last, with the texture cues at work (issue 22):
+a veined leaf casting its shadow on a textured wall, where the shadow test judges the changed pixels by the wall's
+texture seen through them; its extraction on one core against its own decoding on one core, target 0.5x.
 
-    python bench/extract_speed.py [--clips 24] [--codec ffv1|h264|both] [--repeat 3]
+    python bench/extract_speed.py [--clips 24] [--codec ffv1|h264|both] [--repeat 3] [--no-textured]
 """
 
 from __future__ import annotations
@@ -93,12 +95,33 @@ def bench_shaken(folder: Path, repeat: int, tripod_seconds: float) -> None:
           "(target at most 2x)")
 
 
+#: The textured set: a veined leaf (contrast 0.7) and its shadow cast by geometry (light 50 degrees off the axis,
+#: the leaf 0.22 m from the wall) on a wall of texture 0.25, as bench/extract_accuracy.py's detached-shadow set.
+TEXTURED = {"texture": "veins", "texture_contrast": 0.7, "wall_texture": 0.25, "light_angle": 50.0,
+            "wall_distance": 0.22}
+
+
+def bench_textured(folder: Path, repeat: int) -> float:
+    """Extraction on one core against decoding on one core, the texture cues at work; returns the ratio."""
+    paths = sorted(p for p in folder.iterdir() if p.suffix in (".avi", ".mp4"))
+    frames = sum(len(video.read_clip(p).frames) for p in paths)  # also warms the file cache
+    decode = on_cores({0}, lambda: timing.median_seconds(lambda: decode_only(paths), repeat))
+    one = on_cores({0}, lambda: timing.median_seconds(lambda: extract.extract(paths, jobs=1), repeat))
+    ratio = decode / one
+    print(f"\n{folder.name}: {len(paths)} clips, {frames} frames: a veined leaf and its shadow on a textured wall "
+          "(the texture cues at work)")
+    print(f"  decode only, one core       {frames / decode:8.1f} fps")
+    print(f"  extract, one core           {frames / one:8.1f} fps  {ratio:.2f}x decode (target 0.5x)")
+    return ratio
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--clips", type=int, default=24)
     ap.add_argument("--codec", default="both", choices=["ffv1", "h264", "both"])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=777)
+    ap.add_argument("--no-textured", action="store_true", help="skip the textured set (the texture cues at work)")
     args = ap.parse_args()
     codecs = ["ffv1", "h264"] if args.codec == "both" else [args.codec]
     with tempfile.TemporaryDirectory() as tmp:
@@ -110,6 +133,11 @@ def main() -> None:
             synth.synthesize(shaken, clips=args.clips, seed=args.seed, codec=codec, jobs=2,
                              conditions=synth.make_conditions(shake=1.5))
             bench_shaken(shaken, args.repeat, tripod)
+            if not args.no_textured:
+                textured = Path(tmp) / f"{codec}-textured"
+                synth.synthesize(textured, clips=args.clips, seed=args.seed, codec=codec, jobs=2,
+                                 conditions=synth.make_conditions(**TEXTURED))
+                bench_textured(textured, args.repeat)
 
 
 if __name__ == "__main__":

@@ -149,13 +149,25 @@ def test_a_cast_shadow_touching_the_leaf_is_not_measured(tmp_path):
 
 @pytest.mark.slow
 def test_a_second_object_crossing_costs_only_the_frames_where_they_meet(tmp_path):
-    def shapes(k):  # a second leaf comes in from the right, crosses the first and leaves on the left
-        return [falling(k)[0], ellipse(290 - 7.0 * k, 30 + 2.5 * k + 10, 14, 7, -30)]
+    def shapes(k, n=48):  # a second leaf comes in from the right, crosses the first and leaves on the left
+        return [ellipse(120 + 15 * np.sin(k / 6), 30 + 2.5 * k, 18, 8, 20 + 2 * k, n=n),  # falling(k)
+                ellipse(290 - 7.0 * k, 30 + 2.5 * k + 10, 14, 7, -30, n=n)]
+
+    def apart(k):  # how far apart the two outlines are (px, < 0 where they overlap), by geometry
+        a, b = (p.astype(np.float32).reshape(-1, 1, 2) for p in shapes(k, n=400))
+        return -max(max(cv2.pointPolygonTest(q, (float(x), float(y)), True) for x, y in p.reshape(-1, 2))
+                    for p, q in ((a, b), (b, a)))
 
     doc = extract.extract([write(tmp_path / "cross.avi", make_frames(50, shapes))])
     (clip,) = doc["clips"]
-    lost = sum(g["end"] - g["start"] + 1 for g in clip["gaps"])
-    assert 0 < lost <= 12  # where they touch or merge
+    dropped = {k for g in clip["gaps"] for k in range(g["start"], g["end"] + 1)}
+    separation = {k: apart(k) for k in range(50)}
+    # every frame where they overlap is dropped, and only those and frames where they come within the 3x3
+    # grouping's reach (2 px) and the soft rims' (a pixel either side), a frame either side of those at most
+    touching = {k for k, d in separation.items() if d <= 0}
+    near = {k for k, d in separation.items() if d <= 3.0}
+    assert touching and touching <= dropped, (sorted(touching), sorted(dropped))
+    assert dropped <= {j for k in near for j in (k - 1, k, k + 1)}, (sorted(near), sorted(dropped))
     assert {g["reason"] for g in clip["gaps"]} <= {"merged", "ambiguous", "short"}
     for seq in doc["sequences"]:  # every tracked frame measures the first leaf, never the other
         want = np.array([synth.polygon_features(falling(k)[0])["cx"] for k in seq["frames"]])
@@ -227,6 +239,26 @@ def test_bad_roi_and_mask_are_clear(tmp_path):
     cv2.imwrite(str(tmp_path / "small.png"), np.full((10, 10), 255, np.uint8))
     doc = extract.extract([path], mask=extract.read_mask(tmp_path / "small.png"))
     assert "the mask is 10x10, the video 240x200" in doc["rejected"][0]["reason"]
+
+
+@pytest.mark.parametrize("option, problem", [
+    (("--mask", "{tmp}/small.png"), "c.avi: the mask is 10x10, the video 240x200"),
+    (("--roi", "100,0,200,200"), "c.avi: the ROI 200x200+100+0 does not fit in the 240x200 video"),
+    (("--roi", "300,300,20,20"), "c.avi: the ROI 20x20+300+300 does not fit in the 240x200 video"),
+    ((), "still.avi: no moving object found in 20 of 20 frames; no sequence left"),
+], ids=["mask-size", "roi-past-the-edge", "roi-outside", "no-object"])
+def test_bad_input_at_the_command_line_is_named_and_writes_nothing(tmp_path, option, problem):
+    # a mask of the wrong size, an ROI outside the frame, a clip with no object at all: exit 2, the clip and the
+    # problem named on stderr, no traceback, and no features file
+    clip = write(tmp_path / ("still.avi" if not option else "c.avi"),
+                 make_frames(20, (lambda k: []) if not option else falling))
+    cv2.imwrite(str(tmp_path / "small.png"), np.full((10, 10), 255, np.uint8))
+    out = tmp_path / "f.json"
+    r = run_cli("extract", str(clip), "-o", str(out), *(o.format(tmp=tmp_path) for o in option))
+    assert r.returncode == 2
+    assert problem in r.stderr.replace(str(tmp_path) + "/", "")
+    assert "no input gave a usable sequence; nothing written" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
 
 
 # ------------------------------------------------------------------------------------------- the overlay
