@@ -155,3 +155,8 @@ def test_report_in_the_document_and_json(fast_footage, tmp_path):
     r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--exposure", "0.25", "--json", "--quiet")
     (rep_given,) = json.loads(r.stdout)["summary"]["exposure"]
     assert rep_given == {"source": rep["source"], "value": 0.25, "estimated": False}
+    # and the printed report says it on the clip's line
+    r = run_cli("extract", str(folder), "-o", str(out), "--fps", "60", "--force")
+    assert r.returncode == 0, r.stderr
+    (line,) = [x for x in r.stdout.splitlines() if x.startswith(rep["source"] + ":")]
+    assert line.endswith(f"; exposure {rep['value']:g} estimated from {rep['frames']} frames"), line

@@ -195,6 +195,12 @@ def test_report_line_lists_the_frames_in_view_dropped_by_reason():
         "clip_003.mp4: 78 of 82 frames in view, 74 tracked; dropped: 3 ambiguous, 1 merged"
     clean = {"frames": 5, "in_view": 5, "tracked": 5, "dropped": dict.fromkeys(extract.GAP_REASONS, 0)}
     assert report_line("a.mp4", clean) == "a.mp4: 5 of 5 frames in view, 5 tracked"
+    # an exposure estimated from the frames is said, with how many frames it came from; a given one is not
+    assert report_line("a.mp4", clean, {"value": 0.34, "estimated": True, "frames": 43}) == \
+        "a.mp4: 5 of 5 frames in view, 5 tracked; exposure 0.34 estimated from 43 frames"
+    assert report_line("a.mp4", clean, {"value": 0.0, "estimated": True, "frames": 0}) == \
+        "a.mp4: 5 of 5 frames in view, 5 tracked; exposure 0: no measurable motion blur (--exposure to give it)"
+    assert report_line("a.mp4", clean, {"value": 0.5, "estimated": False}) == report_line("a.mp4", clean)
 
 
 @pytest.mark.slow

@@ -65,8 +65,9 @@ def run(args: argparse.Namespace) -> int:
     reports = [{"source": c["source"], "report": c["report"]} for c in doc["clips"]] + \
               [{"source": r["source"], "report": r["report"]} for r in doc["rejected"] if "report" in r]
     if not args.json:
+        exposures = {c["source"]: c["exposure"] for c in doc["clips"]}
         for c in reports:
-            say(args, report_line(c["source"], c["report"]))
+            say(args, report_line(c["source"], c["report"], exposures.get(c["source"])))
     if not doc["sequences"]:
         raise InputError("no input gave a usable sequence; nothing written")
     jsonio.write(args.output, doc, "leafusd.features")

@@ -18,6 +18,7 @@ from ..errors import InputError, check_choice, check_positive
 from ..files import image, jsonio, video
 from ..files.kind import check_input
 from ..parallel import check_jobs, ordered_map
+from ..text import plural
 from .background import BACKGROUNDS
 from .clip import OUT_OF_VIEW, ClipResult, extract_clip
 
@@ -73,13 +74,19 @@ def _extract_path(job: _Job) -> tuple[ClipResult | str, float | None]:
     return res, clip.fps
 
 
-def report_line(source: str, report: dict) -> str:
+def report_line(source: str, report: dict, exposure: dict | None = None) -> str:
     """One line of a clip's report (:func:`.clip.clip_report`): the frames in view, tracked, and those in view
     that were dropped, by reason, e.g. ``"clip.mp4: 78 of 82 frames in view, 74 tracked; dropped: 3 ambiguous,
-    1 merged"``; the frames out of view are those that ``in view`` leaves out."""
+    1 merged"``; the frames out of view are those that ``in view`` leaves out. An ``exposure`` estimated from the
+    frames (``clips[].exposure``) is said too: ``"; exposure 0.34 estimated from 43 frames"``, or that the
+    frames showed no measurable blur; a given one is not (the user knows it)."""
     dropped = [f"{n} {reason}" for reason, n in report["dropped"].items() if n and reason not in OUT_OF_VIEW]
-    return (f"{source}: {report['in_view']} of {report['frames']} frames in view, {report['tracked']} tracked"
+    line = (f"{source}: {report['in_view']} of {report['frames']} frames in view, {report['tracked']} tracked"
             + (f"; dropped: {', '.join(dropped)}" if dropped else ""))
+    if exposure and exposure.get("estimated"):
+        line += (f"; exposure {exposure['value']:g} estimated from {plural(exposure['frames'], 'frame')}"
+                 if exposure["frames"] else "; exposure 0: no measurable motion blur (--exposure to give it)")
+    return line
 
 
 def read_mask(path: str | Path) -> np.ndarray:
