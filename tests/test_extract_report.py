@@ -199,7 +199,7 @@ def test_report_line_lists_the_frames_in_view_dropped_by_reason():
     assert report_line("a.mp4", clean, {"value": 0.34, "estimated": True, "frames": 43}) == \
         "a.mp4: 5 of 5 frames in view, 5 tracked; exposure 0.34 estimated from 43 frames"
     assert report_line("a.mp4", clean, {"value": 0.0, "estimated": True, "frames": 0}) == \
-        "a.mp4: 5 of 5 frames in view, 5 tracked; exposure 0: no measurable motion blur (--exposure to give it)"
+        "a.mp4: 5 of 5 frames in view, 5 tracked; exposure 0 estimated (no measurable motion blur)"
     assert report_line("a.mp4", clean, {"value": 0.5, "estimated": False}) == report_line("a.mp4", clean)
 
 
@@ -211,7 +211,9 @@ def test_cli_prints_a_line_per_clip_and_json_carries_the_reports(tmp_path):
     r = run_cli("extract", str(gap), str(still), "-o", str(out))
     assert r.returncode == 2, r.stderr
     lines = r.stdout.splitlines()
-    assert "gap.avi: 60 of 60 frames in view, 55 tracked; dropped: 5 missing" in lines
+    # the clip has no capture.json and no blur to measure: its estimate is 0, and the line says so
+    assert ("gap.avi: 60 of 60 frames in view, 55 tracked; dropped: 5 missing; exposure 0 estimated (no measurable "
+            "motion blur)") in lines
     assert f"{still}: 40 of 40 frames in view, 0 tracked; dropped: 40 missing" in lines
     assert f"{still}: no moving object found in 40 of 40 frames; no sequence left" in r.stderr
     doc = jsonio.read(out, "leafusd.features")  # the report validates against the schema on read

@@ -85,7 +85,7 @@ def report_line(source: str, report: dict, exposure: dict | None = None) -> str:
             + (f"; dropped: {', '.join(dropped)}" if dropped else ""))
     if exposure and exposure.get("estimated"):
         line += (f"; exposure {exposure['value']:g} estimated from {plural(exposure['frames'], 'frame')}"
-                 if exposure["frames"] else "; exposure 0: no measurable motion blur (--exposure to give it)")
+                 if exposure["frames"] else "; exposure 0 estimated (no measurable motion blur)")
     return line
 
 
