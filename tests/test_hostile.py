@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import struct
 import subprocess
@@ -799,6 +800,26 @@ def test_extraction_counts_each_worker_that_holds_a_clip(tmp_path):
     with pytest.raises(InputError, match=r"^b\.avi: 85 frames of 1920x1680 would take about 2\.4 GB \(the decoded "
                                          r"frames on 2 processes 1\.5 GB"):
         video.refuse_oversized_clip("b.avi", 85, (1920, 1680), lambda f, s: clip_memory(f, s, processes=2))
+
+
+def test_a_4k_clip_too_long_to_hold_is_told_how_many_frames_fit_at_half_its_size():
+    """A phone's 4K clip of a whole fall is refused with the two remedies and their figures: the frames that fit
+    at its size, and at half its size with the ffmpeg filter that halves it (each figure the largest that fits)."""
+    from leafusd.errors import InputError
+    from leafusd.extraction.command import clip_memory
+    from leafusd.files import video
+    from leafusd.memory import fits
+
+    with pytest.raises(InputError) as e:
+        video.refuse_oversized_clip("k4.mp4", 90, (3840, 2160), clip_memory)
+    found = re.search(r"at 3840x2160 leafusd holds at most (\d+) frames at once; cut the clip into shorter ones, "
+                      r"or scale it down \(ffmpeg -i IN -vf scale=iw/2:-2 OUT\): at 1920x1080, ([\d,]+) frames fit$",
+                      str(e.value))
+    assert found, str(e.value)
+    most, at_half = int(found[1]), int(found[2].replace(",", ""))
+    assert fits(clip_memory(most, (3840, 2160))) and not fits(clip_memory(most + 1, (3840, 2160)))
+    assert fits(clip_memory(at_half, (1920, 1080))) and not fits(clip_memory(at_half + 1, (1920, 1080)))
+    assert at_half >= 90 > most  # the clip fits once halved
 
 
 def test_quads_are_not_counted_as_triangles(tmp_path):

@@ -109,10 +109,19 @@ def refuse_oversized_clip(where: str | os.PathLike, frames: int, size: tuple[int
         raise InputError(f"{where}: the frames are {width}x{height} px; leafusd reads frames up to {MAX_SIDE} px a "
                          "side")
     most = _most_frames(size, needs)
+    # a phone's 4K clip of a whole fall is the common case: half its size keeps the motion and holds 4x the frames
+    half = (max(1, width // 2), max(1, height // 2))
+    at_half = _most_frames(half, needs)
+    scale = (f", or scale it down ({_SCALE_HALF}): at {half[0]}x{half[1]}, {at_half:,} frames fit"
+             if at_half > most else "")
     advice = (f"at {width}x{height} leafusd holds at most {most:,} frames at once; cut the clip into shorter ones"
-              if most else f"leafusd cannot hold a frame of {width}x{height}")
+              f"{scale}" if most else f"leafusd cannot hold a frame of {width}x{height}{scale}")
     refuse_over_limit(needs(frames, size), what=f"{where}: {frames:,} frames of {width}x{height}",
                       remedy=(advice, None))
+
+
+#: The ffmpeg filter that halves a video's width and height (an even height, as H.264 needs).
+_SCALE_HALF = "ffmpeg -i IN -vf scale=iw/2:-2 OUT"
 
 
 def _most_frames(size: tuple[int, int], needs: ClipNeeds) -> int:
