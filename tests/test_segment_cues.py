@@ -151,10 +151,7 @@ def test_the_texture_cue_fails_shadows_no_more_often_than_its_derivation_says():
 
 
 # ---------------------------------------------------------------------------------------------- clips
-LIMIT = "known limit of this branch (see the report): "
-@pytest.mark.parametrize("textured", [False, pytest.param(True, marks=pytest.mark.xfail(
-    strict=True, reason=LIMIT + "some frames lose an edge piece that texture could not judge"))],
-    ids=["flat-wall", "textured-wall"])
+@pytest.mark.parametrize("textured", [False, True], ids=["flat-wall", "textured-wall"])
 @pytest.mark.slow
 def test_a_dark_object_on_a_grey_wall_is_found_in_every_frame(textured):
     err, seq, areas = measured(textured=textured, dark=0.45)
@@ -191,8 +188,7 @@ def test_a_touching_shadow_on_a_textured_wall_is_not_the_object(colour):
     assert abs(np.median(seq["l2"]) - 20.0) <= 1.5
 
 
-@pytest.mark.parametrize("colour", [False, pytest.param(True, marks=pytest.mark.xfail(
-    strict=True, reason=LIMIT + "frame 0 is left out as merged"))], ids=["grey", "colour"])
+@pytest.mark.parametrize("colour", [False, True], ids=["grey", "colour"])
 @pytest.mark.slow
 def test_a_detached_shadow_lit_by_the_room_is_not_a_second_object(colour):
     # the shadow's ratio is not the same in every channel (the room's other light fills it)

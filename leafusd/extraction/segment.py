@@ -151,7 +151,7 @@ class Segmenter:
             shadow = self._shadow(img, bg, changed, texture) & moving
             judged = moving & texture[0] & ~texture[1]
             ratio = self.grey_of(img) / (self.grey_of(bg) + 0.5)
-            shadow = unjudged_pieces(shadow, judged, ratio)
+            shadow = unjudged_pieces(shadow, judged, ratio, texture=texture)
             if np.count_nonzero(shadow) < self.min_area:
                 out.append(self._region(c, img, bg, (x0, y0, x1, y1), None))
                 continue
@@ -182,10 +182,19 @@ class Segmenter:
                 elif shadows is not None:
                     shadows.append(c)
                 continue
-            # an object's smaller pieces (a tip cut off by a blotch) count for its hull once a piece is an object
-            # in colour, what passed the hue test beside a single piece is its shadow; in grey, a blotch may have
-            # cut the piece's thin rim open, and what the cues did not confirm within its hull is the object
-            whole = parts[0] if len(parts) == 1 and not self.grey else one_object(parts, moving, confirmed)
+            # an object's smaller pieces (a tip cut off by a stripe or a blotch) count for its hull once a piece is
+            # an object, where they are brighter than the wall beyond the noise (they are moving), which no shadow
+            # is: an edge-on tip's lit stripes, a pixel or two wide and under min_area, that the opening took.
+            # (Small pieces that are merely not shadow-like may be a textured shadow's misjudged windows.) In
+            # colour, what passed the hue test beside the pieces is their shadow; in grey, a blotch may have cut a
+            # piece's thin rim open, and what the cues did not confirm within the hull is the object
+            bright = (moving & (ratio > 1.0)).astype(np.uint8)
+            small = [] if not bright.any() else list(cv2.findContours(
+                cv2.dilate(bright, self._square3), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0])
+            if len(parts) == 1 and not small and not self.grey:
+                whole = parts[0]
+            else:
+                whole = one_object(parts + small, moving, confirmed if self.grey else shadow)
             out.append(self._region(whole + [x0, y0], img, bg, (x0, y0, x1, y1), shadow))
         return out
 
@@ -245,8 +254,12 @@ class Segmenter:
             if parts:
                 cv2.drawContours(filled, [max(parts, key=cv2.contourArea)], -1, 1, thickness=cv2.FILLED)
         reach = 7 + 2 * int(np.ceil(smear))
-        contrast = np.maximum(cv2.dilate(cv2.blur(d, (3, 3)), np.ones((reach, reach), np.uint8)),
-                              self.threshold - self.d0)
+        square = np.ones((reach, reach), np.uint8)
+        if shadow is None:
+            nearby = cv2.dilate(cv2.blur(d, (3, 3)), square)
+        else:
+            nearby = self._own_contrast(img, bg, filled > 0, square)
+        contrast = np.maximum(nearby, self.threshold - self.d0)
         coverage = np.clip(d / contrast, 0.0, 1.0)
         # hysteresis: what joins the region with a quarter of the object's contrast (and beyond the noise) is
         # the object too: a thin tip, smeared by the motion, falls under the threshold in places, and a quarter
@@ -273,6 +286,21 @@ class Segmenter:
         if self._invalid is not None:
             alpha[self._invalid[y0:y1, x0:x1]] = 0.0
         return alpha, (x0, y0)
+
+    def _own_contrast(self, img: np.ndarray, bg: np.ndarray, inside: np.ndarray, square: np.ndarray) -> np.ndarray:
+        """The object's contrast at each pixel against that pixel's own (shadowed) wall: the largest difference of
+        the object's colours within ``square`` (its pixels ``inside``, 3x3-smoothed against the noise) from
+        ``bg`` there, per channel, in grey less the floor, (h, w) float32.
+
+        Where the wall's light changes across the object (its shadow on one side), the object's interior is
+        measured against a wall brighter or darker than its edge's: the largest difference nearby (as without a
+        shadow) would take the contrast from the wrong wall, and the shadow side's edge would read thin.
+        """
+        smooth = cv2.blur(img, (3, 3))
+        far = np.float32(1e6)
+        hi = cv2.dilate(np.where(inside[..., None], smooth, -far).astype(np.float32), square)
+        lo = cv2.erode(np.where(inside[..., None], smooth, far).astype(np.float32), square)
+        return self.grey_of(np.maximum(np.maximum(hi - bg, bg - lo), 0.0)) - self.d0
 
 
 def _pixel_area(contour: np.ndarray) -> float:

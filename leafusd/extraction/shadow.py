@@ -161,20 +161,25 @@ def _shadow_gain(img: np.ndarray, bg: np.ndarray, shadow: np.ndarray, *, wall: n
     return np.where(known[..., None] > 0, value, gain).astype(np.float32)
 
 
-def unjudged_pieces(shadow: np.ndarray, judged_object: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+def unjudged_pieces(shadow: np.ndarray, judged_object: np.ndarray, ratio: np.ndarray, *,
+                    texture: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """``shadow`` less its pieces that texture could not judge and that continue the object beside them.
 
     Where the wall under a dark object has no texture to go by (a smooth patch), that part of the object passes
     the ratio test; next to it, the texture said "object" (``judged_object``). A piece of ``shadow`` that texture
     did not confirm, touches the judged object, and whose median ratio to the wall lies within the 5th-95th
     percentiles of the judged object's ratio beside it (its pixels a window clear of its edge, within two windows
-    of the piece), is the object: a shadow beside an object is lit by another ratio than the object's own.
+    of the piece), is the object: a shadow beside an object is lit by another ratio than the object's own. A
+    piece that texture confirmed (:func:`wall_seen` with a window's pixels: most of the judged pixels half a
+    window inside it show the wall's texture) stays a shadow: a blotched object's ratios span a shadow's.
 
     Parameters
     ----------
     shadow, judged_object : (h, w) bool
     ratio : (h, w) float
         The grey frame over the grey background.
+    texture : (informative, wall) of :func:`texture_cue`, optional
+        Without it, no piece counts as confirmed.
 
     Returns
     -------
@@ -182,8 +187,12 @@ def unjudged_pieces(shadow: np.ndarray, judged_object: np.ndarray, ratio: np.nda
     """
     if not judged_object.any() or not shadow.any():
         return shadow
-    # the judged object's own pixels, clear of the windows that straddle its edge (a thin shadow's are among them)
-    core = cv2.erode(judged_object.astype(np.uint8), np.ones((TEXTURE_WINDOW, TEXTURE_WINDOW), np.uint8)) > 0
+    # the judged object's own pixels, clear of the windows that straddle its edge (a thin shadow's are among them);
+    # the edge is that of the judged object with its holes narrower than a window closed: the texture leaves one
+    # wherever the wall under the object is smooth over a window, and those are no edge
+    square = np.ones((TEXTURE_WINDOW, TEXTURE_WINDOW), np.uint8)
+    closed = cv2.morphologyEx(judged_object.astype(np.uint8), cv2.MORPH_CLOSE, square)
+    core = (cv2.erode(closed, square) > 0) & judged_object
     n, labels = cv2.connectedComponents(shadow.astype(np.uint8), connectivity=8)
     out = shadow.copy()
     ring = np.ones((3 + 2 * TEXTURE_WINDOW, 3 + 2 * TEXTURE_WINDOW), np.uint8)
@@ -194,6 +203,10 @@ def unjudged_pieces(shadow: np.ndarray, judged_object: np.ndarray, ratio: np.nda
         if not (cv2.dilate(piece.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0)[judged_object].any():
             continue
         if np.count_nonzero(near) < 9:
+            continue
+        # its pixels half a window inside it: the windows on the unchanged wall beside the object mark its rim
+        inner = cv2.erode(piece.astype(np.uint8), square) > 0
+        if texture is not None and wall_seen(inner, texture, min_area=TEXTURE_WINDOW * TEXTURE_WINDOW):
             continue
         lo, hi = np.percentile(ratio[near], [5, 95])
         if lo <= float(np.median(ratio[piece])) <= hi:
