@@ -28,10 +28,14 @@ USDA = '#usda 1.0\n(\n    subLayers = [@{}@]\n)\n\ndef Xform "World"\n{{\n}}\n'
 
 
 def cli(*args: str | os.PathLike, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """The CLI in a child process that must end within 10 s (a hang fails the test rather than holding the suite)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "leafusd.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=10, env=env, cwd=cwd)
+    """The CLI in a child process that must end within 10 s (a hang fails the test rather than holding the suite)
+    and stay under the memory limit at its peak (:func:`measured`), whatever it answers."""
+    from leafusd.memory import MEMORY_LIMIT
+
+    r = measured(*args, cwd=cwd)
+    assert r["code"] != "timeout", f"no answer within 10 s: {args}"
+    assert r["peak"] < MEMORY_LIMIT, (r["peak"], args)
+    return subprocess.CompletedProcess(args, r["code"], r["stdout"], r["stderr"])
 
 
 def refused(r: subprocess.CompletedProcess, *fragments: str) -> None:
@@ -585,11 +589,11 @@ print(json.dumps({"code": code, "stdout": out, "stderr": err,
 """
 
 
-def measured(*args: str | os.PathLike) -> dict:
+def measured(*args: str | os.PathLike, cwd: Path | None = None) -> dict:
     """The CLI's exit code, output and peak memory (bytes), run in a child that must end within 10 s."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     r = subprocess.run([sys.executable, "-c", MEASURED, sys.executable, "-m", "leafusd.cli", *map(str, args)],
-                       capture_output=True, text=True, timeout=60, env=env)
+                       capture_output=True, text=True, timeout=60, env=env, cwd=cwd)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 
