@@ -806,6 +806,37 @@ def test_extraction_counts_each_worker_that_holds_a_clip(tmp_path):
         video.refuse_oversized_clip("b.avi", 85, (1920, 1680), lambda f, s: clip_memory(f, s, processes=2))
 
 
+def test_extract_runs_as_many_workers_as_the_largest_clip_lets(monkeypatch):
+    """Two clips that one process holds but two do not are extracted one at a time, not refused: the default
+    --jobs is a wish for speed, and the features do not depend on it."""
+    from leafusd.extraction import command
+    from leafusd.files import video
+
+    paths = [Path("a.mp4"), Path("b.mp4"), Path("c.mp4")]
+    sizes = {"a.mp4": (85, (1920, 1680)), "b.mp4": (10, (480, 420)), "c.mp4": None}
+    monkeypatch.setattr(video, "declared_clip", lambda p: sizes[Path(p).name])
+    assert command._processes_that_fit(paths, 2) == 1  # 1.2 GB on one, 2.4 GB on two
+    sizes["a.mp4"] = (85, (480, 420))
+    assert command._processes_that_fit(paths, 8) == 3  # as many as there are clips
+    assert command._processes_that_fit(paths[:1], 8) == 1
+
+
+def test_a_clip_declares_its_frames_and_size_without_decoding(tmp_path):
+    from leafusd.files import image, video
+
+    clip = sorted((ROOT / "tests" / "data" / "cycles").rglob("*.mp4"))[0]
+    frames, size = video.declared_clip(clip)
+    decoded = video.read_clip(clip)
+    assert (frames, size) == (len(decoded.frames), decoded.frames.shape[2:0:-1])
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(3):
+        image.write_png(folder / f"f_{k:03d}.png", np.zeros((6, 10, 3), np.uint8))
+    assert video.declared_clip(folder) == (3, (10, 6))
+    (tmp_path / "x.mp4").write_bytes(b"not a video")
+    assert video.declared_clip(tmp_path / "x.mp4") is None and video.declared_clip(tmp_path / "none") is None
+
+
 def test_a_4k_clip_too_long_to_hold_is_told_how_many_frames_fit_at_half_its_size():
     """A phone's 4K clip of a whole fall is refused with the two remedies and their figures: the frames that fit
     at its size, and at half its size with the ffmpeg filter that halves it (each figure the largest that fits)."""

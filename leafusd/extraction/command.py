@@ -18,7 +18,7 @@ from ..choices import SHADOW_CHROMA
 from ..errors import InputError, check_choice, check_range
 from ..files import image, jsonio, video
 from ..files.kind import check_input
-from ..memory import Need
+from ..memory import Need, fits, total
 from ..parallel import check_jobs, ordered_map
 from ..text import plural
 from .background import BACKGROUNDS
@@ -205,6 +205,7 @@ def extract(
     names = clip_names(paths)
     options = {"background": background, "samples": samples, "min_area": min_area, "exposure": exposure,
                "roi": roi, "mask": mask, "shadow_chroma": shadow_chroma}
+    jobs = _processes_that_fit(paths, jobs)
     # With several processes the cores are taken; a decoder's own threads would only contend for them.
     work = [_Job(p, names[p], options, 1 if jobs > 1 else 0, overlay_dir, fps, min(jobs, len(paths))) for p in paths]
     # results come in input order as they are done, so one clip's decoding overlaps another's segmentation on
@@ -217,6 +218,21 @@ def extract(
     if pixel_size is not None:
         doc["pixel_size"] = float(pixel_size)
     return doc
+
+
+def _processes_that_fit(paths: list[Path], jobs: int) -> int:
+    """The most worker processes, up to ``jobs``, that may each hold the largest clip (as its header declares) at
+    once within the memory limit, and at least one. The features do not depend on how many run; a clip that one
+    process cannot hold is refused by its reader, with the figure."""
+    jobs = min(jobs, len(paths))
+    if jobs <= 1:
+        return max(jobs, 1)
+    declared = [d for p in paths if (d := video.declared_clip(p)) is not None]
+    if not declared:
+        return jobs
+    largest = max(declared, key=lambda d: total(clip_memory(*d)))
+    fitting = [k for k in range(jobs, 0, -1) if fits(clip_memory(*largest, processes=k))]
+    return fitting[0] if fitting else 1
 
 
 def _overlay_folder(overlay: str | Path | None) -> Path | None:

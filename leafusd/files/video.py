@@ -154,6 +154,37 @@ def _read_frame_folder(folder: Path, needs: ClipNeeds) -> Clip:
     return Clip(folder.name, arr, None, len(frames))
 
 
+def declared_clip(path: str | os.PathLike) -> tuple[int, tuple[int, int]] | None:
+    """The frame count and size (width, height) that a video's header or a frame folder declares, read without
+    decoding a frame (a folder: its numbered image files and the first one's header); None when they cannot be
+    told so (the reader then checks as it decodes)."""
+    p = Path(path)
+    try:
+        if p.is_dir():
+            from PIL import Image
+
+            files = sorted(e for e in p.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")
+                           and e.is_file())
+            if not files:
+                return None
+            with Image.open(files[0]) as im:
+                return len(files), im.size
+        if not p.is_file():
+            return None
+        quiet_opencv_ffmpeg()
+        cap = cv2.VideoCapture(str(p))
+        try:
+            if not cap.isOpened():
+                return None
+            frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            size = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        finally:
+            cap.release()
+    except (OSError, ValueError):
+        return None
+    return (max(frames, 1), size) if min(size) > 0 else None
+
+
 def quiet_opencv_ffmpeg() -> None:
     """Keep the messages of OpenCV's own FFmpeg ("moov atom not found") off the terminal, where they would come
     before leafusd's message about the same file: FFmpeg takes its level from this variable when OpenCV first opens
