@@ -837,6 +837,35 @@ def test_a_clip_declares_its_frames_and_size_without_decoding(tmp_path):
     assert video.declared_clip(tmp_path / "x.mp4") is None and video.declared_clip(tmp_path / "none") is None
 
 
+def test_the_imageio_fallback_reads_frame_by_frame_within_the_estimate(tmp_path, monkeypatch):
+    """What OpenCV cannot decode goes to imageio, which gets the same estimate as it reads (its header may declare
+    no frame count): a clip under it is read whole, one over it refused with the figure, a single image is no clip."""
+    import imageio.v3 as iio
+
+    from leafusd.errors import InputError
+    from leafusd.files import image, video
+    from leafusd.memory import Need
+
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 255, (5, 8, 12, 3), dtype=np.uint8)
+    iio.imwrite(tmp_path / "a.gif", frames, loop=0)
+    clip = video._read_with_imageio(tmp_path / "a.gif")
+    assert clip.frames.shape == (5, 8, 12, 3)
+    decoded = []
+    imiter = iio.imiter
+    monkeypatch.setattr(iio, "imiter", lambda p: (decoded.append(f) or f for f in imiter(p)))
+
+    def needs(n, size):
+        return [Need("the frames", n * 3 * 2**29, "frames")]  # 1.5 GiB a frame: 2 already pass the limit
+
+    with pytest.raises(InputError, match=r"a\.gif: 2 frames of 12x8 would take about 3\.0 GB.*"
+                                         r"holds at most 1 frame at once;"):
+        video._read_with_imageio(tmp_path / "a.gif", needs)
+    assert len(decoded) == 1  # refused at the first frame, before the rest were decoded
+    image.write_png(tmp_path / "one.png", frames[0])
+    assert video._read_with_imageio(tmp_path / "one.png") is None
+
+
 def test_a_4k_clip_too_long_to_hold_is_told_how_many_frames_fit_at_half_its_size():
     """A phone's 4K clip of a whole fall is refused with the two remedies and their figures: the frames that fit
     at its size, and at half its size with the ffmpeg filter that halves it (each figure the largest that fits)."""

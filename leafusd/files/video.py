@@ -112,12 +112,16 @@ def refuse_oversized_clip(where: str | os.PathLike, frames: int, size: tuple[int
     # a phone's 4K clip of a whole fall is the common case: half its size keeps the motion and holds 4x the frames
     half = (max(1, width // 2), max(1, height // 2))
     at_half = _most_frames(half, needs)
-    scale = (f", or scale it down ({_SCALE_HALF}): at {half[0]}x{half[1]}, {at_half:,} frames fit"
+    scale = (f", or scale it down ({_SCALE_HALF}): at {half[0]}x{half[1]}, {_frames(at_half)} fit"
              if at_half > most else "")
-    advice = (f"at {width}x{height} leafusd holds at most {most:,} frames at once; cut the clip into shorter ones"
+    advice = (f"at {width}x{height} leafusd holds at most {_frames(most)} at once; cut the clip into shorter ones"
               f"{scale}" if most else f"leafusd cannot hold a frame of {width}x{height}{scale}")
     refuse_over_limit(needs(frames, size), what=f"{where}: {frames:,} frames of {width}x{height}",
                       remedy=(advice, None))
+
+
+def _frames(count: int) -> str:
+    return f"{count:,} frame" + ("" if count == 1 else "s")
 
 
 #: The ffmpeg filter that halves a video's width and height (an even height, as H.264 needs).
@@ -240,22 +244,31 @@ def _read_with_opencv(path: Path, buffer: np.ndarray | None, rgb: bool, threads:
     return Clip(path.name, frames[:n], fps, declared if declared > 0 else None, "rgb" if rgb else "bgr")
 
 
-def _read_with_imageio(path: Path) -> Clip | None:
+def _read_with_imageio(path: Path, needs: ClipNeeds = frames_memory) -> Clip | None:
+    """A clip that OpenCV cannot decode, read frame by frame through imageio, checked against ``needs`` as it
+    grows (its header may declare nothing): at the 1st, 2nd, 4th, ... frame, for twice the frames held, as they
+    are held once in the list and once stacked. None when imageio cannot read it or it is a single image."""
+    frames: list[np.ndarray] = []
     try:
         import imageio.v3 as iio
 
-        arr = iio.imread(path)
-        meta = iio.immeta(path)
+        fps = iio.immeta(path).get("fps")
+        for k, frame in enumerate(iio.imiter(path)):
+            frame = np.asarray(frame)
+            if frame.ndim != 3 or frame.shape[-1] not in (3, 4):
+                return None
+            if k & (k - 1) == 0:  # k is 0 or a power of two
+                refuse_oversized_clip(path, 2 * max(k, 1), (frame.shape[1], frame.shape[0]), needs)
+            if frames and frame.shape != frames[0].shape:
+                return None
+            frames.append(frame[..., :3].astype(np.uint8, copy=False))
+    except InputError:
+        raise
     except Exception:
         return None
-    arr = np.asarray(arr)
-    if arr.ndim == 3:  # a single image is not a clip
+    if len(frames) < 2:  # a single image is not a clip
         return None
-    if arr.ndim != 4:
-        return None
-    if arr.shape[-1] == 4:
-        arr = arr[..., :3]
-    return Clip(path.name, np.ascontiguousarray(arr.astype(np.uint8)), meta.get("fps"), None)
+    return Clip(path.name, np.stack(frames), fps, None)
 
 
 def read_clip(
@@ -291,7 +304,7 @@ def read_clip(
         raise InputError(f"{p}: the file is empty")
     clip = _read_with_opencv(p, buffer, rgb, threads, needs)
     if clip is None or len(clip.frames) == 0:
-        clip2 = _read_with_imageio(p)
+        clip2 = _read_with_imageio(p, needs)
         if clip2 is not None and len(clip2.frames):
             return clip2
     if clip is None:
