@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ import pytest
 from leafusd import memory, parallel, render, synth
 from leafusd.cli.options import default_jobs
 from leafusd.errors import InputError
-from leafusd.files import atomic, gif, video
+from leafusd.files import atomic, gif, publish, video
 
 from .conftest import run_cli
 
@@ -150,7 +151,7 @@ def alive(pid: int, start: str) -> bool:
 
 
 def kill_while_encoding(command: list[str], after: float | None, *, encoders: int = 1,
-                        writing: Path | None = None) -> dict[int, tuple[str, str]]:
+                        writing: Path | Callable[[], Path] | None = None) -> dict[int, tuple[str, str]]:
     """Start ``command``, wait until ``encoders`` ffmpeg processes of it have run (None: do not wait) and ``after``
     more seconds, then until a hidden file is in ``writing`` while an ffmpeg of it runs, if given, and kill -9 it.
     Returns every process it had started, its workers and encoders."""
@@ -165,7 +166,7 @@ def kill_while_encoding(command: list[str], after: float | None, *, encoders: in
     while time.monotonic() < end:
         seen |= descendants(run.pid)
         time.sleep(0.02)
-    while writing is not None and not (list(writing.glob(".*")) and any(
+    while writing is not None and not (hidden_sizes(writing() if callable(writing) else writing) and any(
             n.startswith("ffmpeg") for _, n in descendants(run.pid).values())):
         assert run.poll() is None and time.monotonic() < deadline + 60, run.stderr.read()
         time.sleep(0.01)
@@ -216,18 +217,25 @@ def test_a_killed_render_takes_its_encoder_along_and_a_rerun_cleans_up(long_stre
 @pytest.mark.slow
 def test_a_killed_synth_takes_its_workers_and_encoders_along_and_a_rerun_cleans_up(tmp_path, after, monkeypatch):
     out = tmp_path / "footage"
+
+    def staging() -> Path:  # synth writes into a hidden sibling, swapped in whole at the end (files.publish)
+        found = sorted(tmp_path.glob(f".footage{publish.SWAP_MARK}*"))
+        return found[0] if found else tmp_path / "none yet"
+
     seen = kill_while_encoding(cli("synth", "-o", str(out), "--clips", "40", "--jobs", "2", "--quiet"), after,
-                               encoders=2, writing=out)  # between two clips a worker designs the next, unwritten
+                               encoders=2, writing=staging)  # between two clips a worker designs the next, unwritten
     assert sum(name.startswith("ffmpeg") for _, name in seen.values()) >= 2
     assert_all_ended(seen)
-    before = hidden_sizes(out)
+    assert sorted(p.name for p in out.iterdir()) == [], list(out.iterdir())  # nothing of the killed run shows
+    before = hidden_sizes(staging())
     assert before and all(re.fullmatch(r"\.clip_\d{3}\.[a-z0-9_]{8}\.mp4(\.lock)?", n) for n in before), before
     time.sleep(1.0)
-    assert hidden_sizes(out) == before  # no orphaned encoder finishes a clip
-    assert not [n for n in before if b"moov" in (out / n).read_bytes()]
+    assert hidden_sizes(staging()) == before  # no orphaned encoder finishes a clip
+    assert not [n for n in before if b"moov" in (staging() / n).read_bytes()]
     r = run_cli("synth", "-o", str(out), "--clips", "2", "--force", "--quiet")
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["capture.json", "clip_000.mp4", "clip_001.mp4", "truth.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["footage"]  # the killed run's staging folder removed
 
 
 def test_remove_stale_removes_only_what_nobody_holds(tmp_path):
