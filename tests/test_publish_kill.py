@@ -65,6 +65,22 @@ USERS = {"notes.txt": "my notes", ".small.notes": "hidden notes", ".viewer.bak":
          "mine/deep/x.txt": "deep", "textures/mine.png": "not a png of leafusd's"}
 
 
+@pytest.fixture(autouse=True)
+def _the_file_system_swaps_folders(tmp_path):
+    """The guarantee is the swap's: where the file system cannot exchange two folders (renameat2's
+    RENAME_EXCHANGE), leafusd falls back to file by file, as docs/cli.md says, and these kills would mix sets."""
+    a, b = tmp_path / ".probe-a", tmp_path / ".probe-b"
+    a.mkdir()
+    b.mkdir()
+    try:
+        publish.exchange(a, b)
+    except OSError as e:
+        pytest.skip(f"this file system cannot swap two folders in one step ({e.strerror})")
+    finally:
+        a.rmdir()
+        b.rmdir()
+
+
 def stepped(args: list[str], root: Path, *, stop: int = 0, log: Path | None = None) -> subprocess.CompletedProcess:
     env = {**os.environ, "STEP_ROOT": str(root), "STOP_AT": str(stop), "PYTHONPATH": str(ROOT)}
     if log is not None:
