@@ -188,6 +188,39 @@ def edge_width(alpha: np.ndarray) -> float:
     return float(band / length / RISE_10_90)
 
 
+def smear_variance(alpha: np.ndarray, blur: tuple[float, float], *, turn: float = 0.0,
+                   centre: tuple[float, float] = (0.0, 0.0)) -> float:
+    """The variance (px²) that a box of displacement ``blur`` adds across the edges of a mask, on average over
+    its outline: ``(b·n)²/12`` at each half-coverage crossing of unit normal n, weighted by the length it stands
+    for (as in :func:`outline_length`), so that it is what the motion adds to the mean rise that
+    :func:`edge_width` measures. An edge along the motion is not smeared across at all, one across it by the
+    whole box; the average over all directions, L²/24, holds only for an outline whose normals are spread evenly.
+    With ``turn`` (radians during the exposure, from x towards y) about ``centre`` (x, y in the mask's pixel
+    coordinates, centres at j + 0.5), the box at a point p is ``blur + turn·(−(p_y − c_y), p_x − c_x)``.
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    bx, by = float(blur[0]), float(blur[1])
+    gy, gx = np.gradient(a)
+    total, weight = 0.0, 0.0
+    for axis in (1, 0):
+        a0 = a[:, :-1] if axis == 1 else a[:-1, :]
+        a1 = a[:, 1:] if axis == 1 else a[1:, :]
+        i, j = np.nonzero((a0 >= 0.5) != (a1 >= 0.5))
+        i1, j1 = (i, j + 1) if axis == 1 else (i + 1, j)
+        nx, ny = gx[i, j] + gx[i1, j1], gy[i, j] + gy[i1, j1]
+        norm = np.hypot(nx, ny)
+        ok = norm > 0
+        nx, ny, norm = nx[ok] / norm[ok], ny[ok] / norm[ok], norm[ok]
+        w = 1.0 / np.maximum(np.abs(nx) + np.abs(ny), 1e-12)
+        px = np.where(axis == 1, j + 1.0, j + 0.5)[ok] - centre[0]  # the crossing, between the pair's centres
+        py = np.where(axis == 1, i + 0.5, i + 1.0)[ok] - centre[1]
+        total += float((w * ((bx - turn * py) * nx + (by + turn * px) * ny) ** 2).sum())
+        weight += float(w.sum())
+    if weight <= 0:
+        return (bx * bx + by * by) / 24.0
+    return total / weight / 12.0
+
+
 #: Variance of a pixel's own box (1/12 px²): the blur that every sampled edge has.
 PIXEL_VARIANCE = 1.0 / 12.0
 #: Iterations of the edge restoration. After k of them a spatial frequency whose blur passes a share G of it is
@@ -391,8 +424,10 @@ def alpha_features(
     theta = principal_angle(mu20, mu11, mu02)
     raw = edge_points(a, EXTENT_LEVEL)
     sigma = edge_width(a)
-    # the motion's box adds (L·cos)²/12 to the variance across an edge: L²/24 on average over directions
-    sigma = float(np.sqrt(max(sigma * sigma - (bx * bx + by * by) / 24.0, PIXEL_VARIANCE)))
+    # the motion's box adds (b·n)²/12 to the variance across an edge of normal n: as much as this outline has
+    # (L²/24 only for normals spread evenly; a leaf moving across its axis is smeared across most of its outline)
+    smear = smear_variance(a, (bx, by)) if bx or by else 0.0
+    sigma = float(np.sqrt(max(sigma * sigma - smear, PIXEL_VARIANCE)))
     sharp = restore_edges(a, sigma=sigma, blur=(bx, by))
     pts = raw if sharp is a else edge_points(_without_specks(sharp), EXTENT_LEVEL)
     # what is left is the pixel's own box, at the sharpest ends

@@ -178,3 +178,24 @@ def test_the_features_load_no_other_part_of_leafusd():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["leafusd", "leafusd.features"]
+
+
+@pytest.mark.parametrize("deg", [0.0, 30.0])
+def test_the_smear_across_the_edges_is_the_motion_along_their_normals(deg):
+    import cv2
+
+    # a 70x14 rectangle: of its outline 2x14 px are normal to the long axis, 2x70 px along it (normal across)
+    poly = rect(60.3, 57.8, 70.0, 14.0, deg)
+    mask = cv2.GaussianBlur(coverage(poly[None], 0, 0, 120, 116), (0, 0), 0.8)
+    t = np.radians(deg)
+    along, across = 8.0 * np.array([np.cos(t), -np.sin(t)]), 8.0 * np.array([np.sin(t), np.cos(t)])
+    # moving along its long axis only the two ends (28 of 168 px) are smeared across, by the whole box
+    assert F.smear_variance(mask, tuple(along)) == pytest.approx(64.0 / 12.0 * 28.0 / 168.0, rel=0.12)
+    assert F.smear_variance(mask, tuple(across)) == pytest.approx(64.0 / 12.0 * 140.0 / 168.0, rel=0.06)
+    # an even spread of normals (a disc) gives the average over directions, L²/24
+    disc = np.c_[40.2 + 15 * np.cos(np.linspace(0, 2 * np.pi, 400)), 39.7 + 15 * np.sin(np.linspace(0, 2 * np.pi, 400))]
+    assert F.smear_variance(coverage(disc[None], 0, 0, 80, 80), (8.0, 0.0)) == pytest.approx(64.0 / 24.0, rel=0.05)
+    # a turn by φ about the centre moves a point of the long sides at u along the axis by φ·u across them, and
+    # a point of the ends at w across it by φ·w along: (φ²·35²/3 over 140 px, φ²·7²/3 over 28 px) / 168 / 12
+    want = 0.01 * (35.0**2 / 3 * 140.0 + 7.0**2 / 3 * 28.0) / 168.0 / 12.0
+    assert F.smear_variance(mask, (0.0, 0.0), turn=0.1, centre=(60.3, 57.8)) == pytest.approx(want, rel=0.08)
