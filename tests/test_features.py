@@ -199,3 +199,18 @@ def test_the_smear_across_the_edges_is_the_motion_along_their_normals(deg):
     # a point of the ends at w across it by φ·w along: (φ²·35²/3 over 140 px, φ²·7²/3 over 28 px) / 168 / 12
     want = 0.01 * (35.0**2 / 3 * 140.0 + 7.0**2 / 3 * 28.0) / 168.0 / 12.0
     assert F.smear_variance(mask, (0.0, 0.0), turn=0.1, centre=(60.3, 57.8)) == pytest.approx(want, rel=0.08)
+
+
+def test_the_edge_blur_left_after_a_motion_along_the_axis_is_the_lens():
+    import cv2
+
+    # an ellipse (40 x 12 px, long axis along x) smeared by an 8-px box along its axis, then a Gaussian of 0.8 px:
+    # its long sides are not smeared across, so the edge blur left once the box is taken out is that Gaussian
+    # and the pixel's box (L²/24 taken off the whole outline left 0.29, the pixel's alone)
+    motion = (8.0, 0.0)
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    steps = (np.arange(33) + 0.5) / 33 - 0.5
+    outlines = [np.c_[60.2 + s * motion[0] + 20 * np.cos(t), 40.7 + s * motion[1] + 6 * np.sin(t)] for s in steps]
+    smeared = np.mean([coverage(p[None], 0, 0, 120, 80) for p in outlines], axis=0)
+    mask = cv2.GaussianBlur(smeared.astype(np.float32), (0, 0), 0.8)
+    assert F.alpha_features(mask, blur=motion)["edge_sigma"] == pytest.approx(np.hypot(0.8, 0.29), abs=0.2)
