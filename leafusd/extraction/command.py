@@ -18,7 +18,7 @@ from ..choices import SHADOW_CHROMA
 from ..errors import InputError, check_choice, check_range
 from ..files import image, jsonio, video
 from ..files.kind import check_input
-from ..memory import Need, fits, total
+from ..memory import Need, fits, largest, total
 from ..parallel import check_jobs, ordered_map
 from ..text import plural
 from .background import BACKGROUNDS
@@ -230,9 +230,8 @@ def _processes_that_fit(paths: list[Path], jobs: int) -> int:
     declared = [d for p in paths if (d := video.declared_clip(p)) is not None]
     if not declared:
         return jobs
-    largest = max(declared, key=lambda d: total(clip_memory(*d)))
-    fitting = [k for k in range(jobs, 0, -1) if fits(clip_memory(*largest, processes=k))]
-    return fitting[0] if fitting else 1
+    biggest = max(declared, key=lambda d: total(clip_memory(*d)))
+    return largest(lambda k: fits(clip_memory(*biggest, processes=k)), 1, jobs) or 1
 
 
 def _overlay_folder(overlay: str | Path | None) -> Path | None:

@@ -132,8 +132,13 @@ def _most_frames(size: tuple[int, int], needs: ClipNeeds) -> int:
     return largest(lambda n: fits(needs(n, size)), 1, MEMORY_LIMIT) or 0
 
 
+def _frame_files(folder: Path) -> list[Path]:
+    """The image files of a frame folder, hidden ones (a writer's temporaries) left out."""
+    return [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")]
+
+
 def _read_frame_folder(folder: Path, needs: ClipNeeds) -> Clip:
-    files = [e for e in folder.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")]
+    files = _frame_files(folder)
     numbered = [(n, e) for e in files if (n := _frame_number(e.name)) is not None]
     if len(numbered) != len(files):
         raise InputError(f"{folder}: every frame file needs a number in its name (e.g. frame_0001.png)")
@@ -167,8 +172,7 @@ def declared_clip(path: str | os.PathLike) -> tuple[int, tuple[int, int]] | None
         if p.is_dir():
             from PIL import Image
 
-            files = sorted(e for e in p.iterdir() if e.suffix.lower() in IMAGE_SUFFIXES and not e.name.startswith(".")
-                           and e.is_file())
+            files = sorted(_frame_files(p))
             if not files:
                 return None
             with Image.open(files[0]) as im:
