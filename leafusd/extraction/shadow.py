@@ -29,11 +29,49 @@ SHADOW_DARKEST = 0.4
 #: it.
 TEXTURE_WINDOW = 5
 
+#: Wider windows that judge where the texture window cannot (:func:`texture_cue`): 49, 81 and 121 pixels, whose
+#: correlations' sampling sigmas are 0.15, 0.11 and 0.09.
+TEXTURE_WIDER = (7, 9, 11)
+
 #: A correlation this many of its sampling sigmas from what a hypothesis predicts rejects it: one pixel in 740.
 TEXTURE_SIGMAS = 3.0
 
 #: Rec. 601 luma weights, in the channel order of the images given (reverse them for BGR).
 LUMA = (0.299, 0.587, 0.114)
+
+
+def _window_correlation(i: np.ndarray, b: np.ndarray, mean_level: float, *, sigma: float, window: int,
+                        own_noise: float = 0.0) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Per pixel, over the ``window`` x ``window`` neighbourhood centred on it: Fisher's z of the detrended
+    correlation of frame ``i`` and background ``b`` (grey, their ``mean_level`` taken off), the z that a shadow
+    over the wall's texture predicts (:func:`texture_cue`), the z's sampling sigma and the Bonferroni factor k'
+    for the n windows a pixel lies in. ``own_noise`` (a variance, DN²) is taken off the background's variance
+    before the prediction: the share of it that is the background's own noise, which the frame does not share."""
+    n, half = window * window, window // 2
+    ramp, ones = np.arange(-half, half + 1, dtype=np.float64), np.ones(window)
+    sxx = window * float(ramp @ ramp)
+
+    def box(a: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(a, -1, (window, window), normalize=False, borderType=cv2.BORDER_REFLECT)
+
+    def trends(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (cv2.sepFilter2D(a, -1, ramp, ones, borderType=cv2.BORDER_REFLECT),
+                cv2.sepFilter2D(a, -1, ones, ramp, borderType=cv2.BORDER_REFLECT))
+
+    si, sb = box(i), box(b)
+    (ix, iy), (bx, by) = trends(i), trends(b)
+    cii = box(i * i) - si * si / n - (ix * ix + iy * iy) / sxx
+    cbb = box(b * b) - sb * sb / n - (bx * bx + by * by) / sxx
+    cib = box(i * b) - si * sb / n - (ix * bx + iy * by) / sxx
+    s2 = np.maximum(cbb / (n - 3) - own_noise, 0.0)
+    r = np.clip((si / n + mean_level) / np.maximum(sb / n + mean_level, 1.0), 0.0, 1.0)
+    rho = r * np.sqrt(s2) / np.sqrt(r * r * s2 + sigma * sigma)
+    se = 1.0 / np.sqrt(n - 5)
+    # a pixel lies in n windows: each must reject an object n times as surely for the pixel to (Bonferroni)
+    strict = NormalDist().inv_cdf(1.0 - NormalDist().cdf(-TEXTURE_SIGMAS) / n)
+    z0 = np.arctanh(np.minimum(rho, 0.9999))
+    z = np.arctanh(np.clip(cib / np.sqrt(np.maximum(cii * cbb, 1e-12)), -0.9999, 0.9999))
+    return z, z0, se, strict
 
 
 def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weights: tuple[float, float, float] = LUMA,
@@ -59,6 +97,14 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
     least ``TEXTURE_SIGMAS + k'`` apart: where the wall's texture is not well above the noise, texture says
     nothing, and the pixel is not judged by it.
 
+    A faint texture (a grain a little above the noise) is too weak for the window to judge, but not for a wider
+    one: the sampling sigma falls as 1/sqrt(n). Where ``window`` cannot judge, the next wider windows
+    (:data:`TEXTURE_WIDER`) can say *object*, for their centre pixel only: the predictions lie far enough apart
+    there (predicted from the background's variance less the half of the noise's that may be its own) and the
+    correlation is within ``k'`` of 0, the object's. They never say *wall*: a wide window rarely
+    fits inside a shadow's crescent, and a wall's correlation over many pixels falls short of the prediction
+    (the codec softens the grain), so a wide window that sees the wall says neither, and the ratio decides.
+
     Parameters
     ----------
     image, background : (h, w, 3) float32
@@ -75,34 +121,23 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
     mean_level = float(np.mean(background))  # taken off first: the sums of squares keep their precision
     i = (image.astype(np.float64) @ w) - mean_level
     b = (background.astype(np.float64) @ w) - mean_level
-    n, half = window * window, window // 2
-    ramp, ones = np.arange(-half, half + 1, dtype=np.float64), np.ones(window)
-    sxx = window * float(ramp @ ramp)
-
-    def box(a: np.ndarray) -> np.ndarray:
-        return cv2.boxFilter(a, -1, (window, window), normalize=False, borderType=cv2.BORDER_REFLECT)
-
-    def trends(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return (cv2.sepFilter2D(a, -1, ramp, ones, borderType=cv2.BORDER_REFLECT),
-                cv2.sepFilter2D(a, -1, ones, ramp, borderType=cv2.BORDER_REFLECT))
-
-    si, sb = box(i), box(b)
-    (ix, iy), (bx, by) = trends(i), trends(b)
-    cii = box(i * i) - si * si / n - (ix * ix + iy * iy) / sxx
-    cbb = box(b * b) - sb * sb / n - (bx * bx + by * by) / sxx
-    cib = box(i * b) - si * sb / n - (ix * bx + iy * by) / sxx
-    s2 = np.maximum(cbb, 0.0) / (n - 3)
-    r = np.clip((si / n + mean_level) / np.maximum(sb / n + mean_level, 1.0), 0.0, 1.0)
-    rho = r * np.sqrt(s2) / np.sqrt(r * r * s2 + sigma * sigma)
-    se = 1.0 / np.sqrt(n - 5)
-    # a pixel lies in n windows: each must reject an object n times as surely for the pixel to (Bonferroni)
-    strict = NormalDist().inv_cdf(1.0 - NormalDist().cdf(-TEXTURE_SIGMAS) / n)
-    z0 = np.arctanh(np.minimum(rho, 0.9999))
+    z, z0, se, strict = _window_correlation(i, b, mean_level, sigma=sigma, window=window)
     informative = z0 >= (TEXTURE_SIGMAS + strict) * se
-    z = np.arctanh(np.clip(cib / np.sqrt(np.maximum(cii * cbb, 1e-12)), -0.9999, 0.9999))
     seen = informative & (z >= z0 - TEXTURE_SIGMAS * se) & (z >= strict * se)
     wall = cv2.dilate(seen.astype(np.uint8), np.ones((window, window), np.uint8)) > 0
+    undecided = ~(informative | wall)
+    # a background no noisier than a frame holds at most half of the difference's noise variance: taken off, the
+    # prediction is a lower bound that the background's own noise (uncorrelated with the frame) cannot inflate
+    bg_noise = 0.5 * sigma * sigma
+    for wide in TEXTURE_WIDER:
+        if not undecided.any() or min(i.shape) < wide:
+            break
+        z, z0, se, strict = _window_correlation(i, b, mean_level, sigma=sigma, window=wide, own_noise=bg_noise)
+        an_object = undecided & (z0 >= (TEXTURE_SIGMAS + strict) * se) & (np.abs(z) <= strict * se)
+        informative |= an_object
+        undecided &= ~an_object
     return informative | wall, wall
+
 
 def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray, *, grey: bool,
                   sigma: float, chroma: float = SHADOW_CHROMA, texture: tuple[np.ndarray, np.ndarray] | None = None,
