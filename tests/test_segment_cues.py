@@ -19,14 +19,15 @@ N = 30  # 4.6 px a frame: any pixel is the object's in fewer than half of the fr
 SS = 4  # supersampling of the object's coverage, per axis
 
 
-def wall(*, textured, colour, seed, level=150.0):
-    """(H, W, 3) float64: a lit wall, flat or with grain (Gaussian-blurred seeded noise, 8% rms) and mortar lines."""
+def wall(*, textured, colour, seed, level=150.0, grain_rms=0.08):
+    """(H, W, 3) float64: a lit wall, flat or with grain (Gaussian-blurred seeded noise, ``grain_rms``) and mortar
+    lines."""
     tint = np.array([1.0, 0.93, 0.8]) if colour else np.ones(3)
     img = np.full((H, W), level)
     if textured:
         rng = np.random.default_rng(seed)
         grain = cv2.GaussianBlur(rng.normal(0.0, 1.0, (H, W)), (0, 0), 1.0)
-        img = img * (1.0 + 0.08 * grain / grain.std())
+        img = img * (1.0 + grain_rms * grain / grain.std())
         for y in (37, 83, 129, 171):  # mortar: darker lines, 2 px wide
             img[y:y + 2] *= 0.8
         for x in (61, 143, 203):
@@ -53,7 +54,7 @@ def down(a):
 
 
 def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, shadow=None, seed=0,
-          noise=2.0, dark=0.45):
+          noise=2.0, dark=0.45, grain_rms=0.08):
     """One frame (H, W, 3) uint8 RGB and the object's truth: centroid (2,), area px, half-lengths (a, b).
 
     ``pattern``: "plain" (the wall's grey times ``dark``), "stripes" (across the length, alternately 0.55 and 1.5
@@ -63,7 +64,7 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
     """
     rng = np.random.default_rng(1000 * seed + k)
     cx, cy, a, b, deg = 120 + 12 * np.sin(k / 5), 26 + 4.6 * k, 24.0, 10.0, 20 + 3 * k
-    base = wall(textured=textured, colour=colour, seed=seed)
+    base = wall(textured=textured, colour=colour, seed=seed, grain_rms=grain_rms)
     img = base.copy()
     if shadow is not None:
         ox, oy, ratio, soft = shadow
@@ -134,6 +135,40 @@ def test_texture_tells_a_shadow_from_a_dark_object_on_a_textured_wall():
     assert shadow[13:47, 13:67].mean() > 0.98 and shadow[14:46, 94:146][informative[14:46, 94:146]].mean() < 0.05
 
 
+def test_a_faint_grain_is_judged_by_wider_windows_and_only_says_object():
+    # a grain of 4% (6 DN) under noise of 2 DN: the 5x5 window cannot tell a shadow of 0.55 from an object, the
+    # wider ones can, and the dark object is judged by them; the shadow keeps the wall's texture and is never
+    # called an object (the wide windows cannot say "wall", so it is left to the ratio, which says shadow)
+    bg0 = wall(textured=True, colour=False, seed=3, grain_rms=0.04)[40:100, 40:200]
+    rng = np.random.default_rng(3)
+    img = bg0.copy()
+    img[10:50, 10:70] *= 0.55
+    img[10:50, 90:150] = 0.55 * bg0.mean()
+    img = (img + rng.normal(0, 2.0, img.shape[:2])[..., None]).astype(np.float32)
+    bg = np.round(bg0).astype(np.float32)
+    obj, shade = (slice(14, 46), slice(94, 146)), (slice(10, 50), slice(10, 70))
+    changed = np.abs(img - bg).mean(axis=2) > 10
+    informative, _ = shadows.texture_cue(img, bg, sigma=2.0)  # without the changed pixels: the 5x5 window alone
+    assert informative[obj].mean() < 0.3
+    informative, wall_ = shadows.texture_cue(img, bg, sigma=2.0, changed=changed)
+    assert informative[obj].mean() > 0.9 and not wall_[obj].any()
+    shadow = shadows.shadow_pixels(img, bg, changed, grey=True, sigma=2.0)
+    # the whole shadow, its sharp rim too (a wide window there would reach the lit wall across the step)
+    assert shadow[obj].mean() < 0.05 and shadow[shade].mean() > 0.99
+
+
+def test_wider_windows_call_a_shadow_over_a_faint_grain_an_object_no_more_often_than_their_bound():
+    # a shadow everywhere over a faint grain, and over a wall whose only texture is the background's own noise
+    # (a median of few frames): what the wide windows call an object is rarer than 1 pixel in 740
+    rng = np.random.default_rng(7)
+    for grain in (0.04, 0.0):
+        bg0 = wall(textured=grain > 0, colour=False, seed=7, grain_rms=grain)
+        bg = (bg0 + rng.normal(0, 2.0 / np.sqrt(2), bg0.shape[:2])[..., None]).astype(np.float32)
+        img = (bg0 * 0.6 + rng.normal(0, 2.0 / np.sqrt(2), bg0.shape[:2])[..., None]).astype(np.float32)
+        informative, wall_ = shadows.texture_cue(img, bg, sigma=2.0, changed=np.ones(img.shape[:2], bool))
+        assert (informative & ~wall_).mean() < 1 / 740, grain
+
+
 def test_a_flat_wall_is_not_judged_by_texture():
     img, bg = _patches(textured=False)
     informative, wall_ = shadows.texture_cue(img, bg, sigma=2.0)
@@ -151,6 +186,16 @@ def test_the_texture_cue_fails_shadows_no_more_often_than_its_derivation_says():
 
 
 # ---------------------------------------------------------------------------------------------- clips
+@pytest.mark.parametrize("pattern", ["plain", "dark blotches"])
+@pytest.mark.slow
+def test_a_dark_object_on_a_faintly_grained_wall_is_whole(pattern):
+    # the grain (4%, 6 DN under 2 DN of noise) is too faint for the 5x5 texture window and the object's ratio
+    # (0.45) a shadow's: only the wider windows see that the wall's grain is gone under it
+    err, seq, _ = measured(textured=True, grain_rms=0.04, pattern=pattern, dark=0.45, seed=4)
+    assert np.median(err) <= 0.3 and err.max() <= 1.0
+    assert abs(np.median(seq["l1"]) - 48.0) <= 1.5 and abs(np.median(seq["l2"]) - 20.0) <= 1.5
+
+
 @pytest.mark.parametrize("textured", [False, True], ids=["flat-wall", "textured-wall"])
 @pytest.mark.slow
 def test_a_dark_object_on_a_grey_wall_is_found_in_every_frame(textured):

@@ -96,13 +96,14 @@ class Segmenter:
         signed = self.grey_of(frame.astype(np.float32) - background.astype(np.float32))
         return noise_floor(self.difference(frame, background), signed, self.valid)
 
-    def _texture(self, image: np.ndarray, background: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return texture_cue(image, background, sigma=self.sigma, weights=self._weights)
+    def _texture(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        return texture_cue(image, background, sigma=self.sigma, weights=self._weights, changed=changed)
 
     def _shadow(self, image: np.ndarray, background: np.ndarray, changed: np.ndarray,
                 texture: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         return shadow_pixels(image, background, changed, grey=self.grey, sigma=self.sigma, chroma=self.shadow_chroma,
-                             texture=self._texture(image, background) if texture is None else texture,
+                             texture=self._texture(image, background, changed) if texture is None else texture,
                              weights=self._weights)
 
     def grey_of(self, image: np.ndarray) -> np.ndarray:
@@ -147,7 +148,7 @@ class Segmenter:
             cv2.drawContours(inside, [c - [x0, y0]], -1, 1, thickness=cv2.FILLED)
             moving = (binary[y0:y1, x0:x1] > 0) & (inside > 0)
             changed = (inside > 0) & (self.grey_of(cv2.absdiff(img, bg)) > self.d0 + 3.0 * self.sigma)
-            texture = self._texture(img, bg)
+            texture = self._texture(img, bg, changed)
             shadow = self._shadow(img, bg, changed, texture) & moving
             judged = moving & texture[0] & ~texture[1]
             ratio = self.grey_of(img) / (self.grey_of(bg) + 0.5)

@@ -29,9 +29,9 @@ SHADOW_DARKEST = 0.4
 #: it.
 TEXTURE_WINDOW = 5
 
-#: Wider windows that judge where the texture window cannot (:func:`texture_cue`): 49, 81 and 121 pixels, whose
-#: correlations' sampling sigmas are 0.15, 0.11 and 0.09.
-TEXTURE_WIDER = (7, 9, 11)
+#: Wider windows that judge where the texture window cannot (:func:`texture_cue`): 49 and 81 pixels, whose
+#: correlations' sampling sigmas are 0.15 and 0.11.
+TEXTURE_WIDER = (7, 9)
 
 #: A correlation this many of its sampling sigmas from what a hypothesis predicts rejects it: one pixel in 740.
 TEXTURE_SIGMAS = 3.0
@@ -75,7 +75,7 @@ def _window_correlation(i: np.ndarray, b: np.ndarray, mean_level: float, *, sigm
 
 
 def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weights: tuple[float, float, float] = LUMA,
-                window: int = TEXTURE_WINDOW) -> tuple[np.ndarray, np.ndarray]:
+                window: int = TEXTURE_WINDOW, changed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the wall's own texture is seen through a change, and where it can be judged at all.
 
     A cast shadow divides the wall's light, ``frame ≈ r(x)·B(x)`` with ``r`` smooth, so the wall's grain,
@@ -98,10 +98,12 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
     nothing, and the pixel is not judged by it.
 
     A faint texture (a grain a little above the noise) is too weak for the window to judge, but not for a wider
-    one: the sampling sigma falls as 1/sqrt(n). Where ``window`` cannot judge, the next wider windows
+    one: the sampling sigma falls as 1/sqrt(n). Given the ``changed`` pixels, where ``window`` cannot judge, the
+    next wider windows wholly among them
     (:data:`TEXTURE_WIDER`) can say *object*, for their centre pixel only: the predictions lie far enough apart
-    there (predicted from the background's variance less the half of the noise's that may be its own) and the
-    correlation is within ``k'`` of 0, the object's. They never say *wall*: a wide window rarely
+    there (predicted from the background's variance less the half of the noise's that may be its own), the
+    correlation is within ``k'`` of 0, the object's (one that reaches the unchanged wall across a shadow's sharp
+    edge is decorrelated by the step in the light: it is not asked). They never say *wall*: a wide window rarely
     fits inside a shadow's crescent, and a wall's correlation over many pixels falls short of the prediction
     (the codec softens the grain), so a wide window that sees the wall says neither, and the ratio decides.
 
@@ -112,6 +114,8 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
         Noise of the grey difference, DN.
     weights : 3 floats
         The grey's weights, in the images' channel order (those of ``sigma``).
+    changed : (h, w) bool, optional
+        The pixels that differ from the background beyond the noise; without them, no wider window is asked.
 
     Returns
     -------
@@ -125,7 +129,7 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
     informative = z0 >= (TEXTURE_SIGMAS + strict) * se
     seen = informative & (z >= z0 - TEXTURE_SIGMAS * se) & (z >= strict * se)
     wall = cv2.dilate(seen.astype(np.uint8), np.ones((window, window), np.uint8)) > 0
-    undecided = ~(informative | wall)
+    undecided = ~(informative | wall) if changed is not None else np.zeros_like(informative)
     # a background no noisier than a frame holds at most half of the difference's noise variance: taken off, the
     # prediction is a lower bound that the background's own noise (uncorrelated with the frame) cannot inflate
     bg_noise = 0.5 * sigma * sigma
@@ -133,7 +137,10 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
         if not undecided.any() or min(i.shape) < wide:
             break
         z, z0, se, strict = _window_correlation(i, b, mean_level, sigma=sigma, window=wide, own_noise=bg_noise)
-        an_object = undecided & (z0 >= (TEXTURE_SIGMAS + strict) * se) & (np.abs(z) <= strict * se)
+        # only windows wholly among the changed pixels: one that reaches the lit wall across a shadow's sharp edge
+        # is decorrelated by the step in the light
+        inside = cv2.erode(changed.astype(np.uint8), np.ones((wide, wide), np.uint8), borderType=cv2.BORDER_REPLICATE)
+        an_object = undecided & (inside > 0) & (z0 >= (TEXTURE_SIGMAS + strict) * se) & (np.abs(z) <= strict * se)
         informative |= an_object
         undecided &= ~an_object
     return informative | wall, wall
@@ -172,7 +179,8 @@ def shadow_pixels(image: np.ndarray, background: np.ndarray, changed: np.ndarray
     ratio = (image + 0.5) / (background + 0.5)
     mean = ratio.mean(axis=2)
     shadow = changed & (mean >= SHADOW_DARKEST) & (mean < 1.0)
-    informative, wall = texture_cue(image, background, sigma=sigma, weights=weights) if texture is None else texture
+    informative, wall = texture_cue(image, background, sigma=sigma, weights=weights, changed=changed) \
+        if texture is None else texture
     shadow &= wall | ~informative
     if not grey:
         log = np.log(np.maximum(ratio, 1e-3))
