@@ -99,13 +99,13 @@ def texture_cue(image: np.ndarray, background: np.ndarray, *, sigma: float, weig
 
     A faint texture (a grain a little above the noise) is too weak for the window to judge, but not for a wider
     one: the sampling sigma falls as 1/sqrt(n). Given the ``changed`` pixels, where ``window`` cannot judge, the
-    next wider windows wholly among them
-    (:data:`TEXTURE_WIDER`) can say *object*, for their centre pixel only: the predictions lie far enough apart
-    there (predicted from the background's variance less the half of the noise's that may be its own), the
-    correlation is within ``k'`` of 0, the object's (one that reaches the unchanged wall across a shadow's sharp
-    edge is decorrelated by the step in the light: it is not asked). They never say *wall*: a wide window rarely
-    fits inside a shadow's crescent, and a wall's correlation over many pixels falls short of the prediction
-    (the codec softens the grain), so a wide window that sees the wall says neither, and the ratio decides.
+    wider windows of :data:`TEXTURE_WIDER` that lie wholly among them can say *object*, for their centre pixel
+    only: where the predictions lie far enough apart (the shadow's from the background's variance less the half
+    of the noise that may be the background's own) and the correlation is within ``k'`` of 0, the object's. A
+    window that reaches the unchanged wall across a shadow's sharp edge is decorrelated by the step in the light,
+    so it is not asked. They never say *wall*: a wide window rarely fits inside a shadow's crescent, and a wall's
+    correlation over many pixels falls short of the prediction (the codec softens the grain), so a wide window
+    that sees the wall says neither, and the ratio decides.
 
     Parameters
     ----------
