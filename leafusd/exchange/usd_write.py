@@ -46,6 +46,7 @@ except ImportError:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from None
 
 from ..files.atomic import atomic_path, no_space
+from ..files.stderr import held_stderr
 from ..files.zipdate import fix_zip_dates
 from . import usdtext
 from .layout import ExportLayout
@@ -336,31 +337,12 @@ def _write_stage(path: Path, layout: ExportLayout) -> None:
         del stage
 
 
-class _QuietStderr:
-    """Hold back what USD's C++ code prints on stderr (the ARKit packager warns about its own remapped paths);
-    ``text`` keeps it for an error message."""
-
-    def __enter__(self):
-        self._file = tempfile.TemporaryFile(mode="w+b")
-        self._saved = os.dup(2)
-        os.dup2(self._file.fileno(), 2)
-        return self
-
-    def __exit__(self, *exc):
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
-        self._file.seek(0)
-        self.text = self._file.read().decode(errors="replace")
-        self._file.close()
-        return False
-
-
 @quiet
 def write_usdz(source: str | os.PathLike, path: str | os.PathLike) -> None:
     """Package a stage and its textures as an ARKit-compatible .usdz (root layer .usdc), atomically."""
     path = Path(path)
     with atomic_path(path, suffix=".usdz") as tmp:
-        with _QuietStderr() as held:
+        with held_stderr() as held:  # the ARKit packager warns about its own remapped paths: kept for a message
             try:
                 ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(source)), str(tmp))
             except Tf.ErrorException as e:

@@ -5,9 +5,6 @@ from __future__ import annotations
 import io
 import logging
 import os
-import sys
-import tempfile
-import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -18,23 +15,9 @@ import numpy as np
 from ..errors import InputError
 from .atomic import atomic_write_bytes
 from .kind import check_input
+from .stderr import held_stderr
 
 log = logging.getLogger("leafusd.image")
-#: One redirection of the process's stderr at a time (a second one inside it would restore the first's file).
-_REDIRECT = threading.Lock()
-#: The file that libpng's lines go to while an image is decoded (its descriptor, an unnamed temporary file), one a
-#: process: a forked worker makes its own.
-_SINK: dict[int, int] = {}
-#: The most of a decoder's lines kept for the log, per image.
-_SINK_BYTES = 65536
-
-
-def _sink() -> int:
-    fd = _SINK.get(os.getpid())
-    if fd is None:
-        with tempfile.TemporaryFile() as f:  # a bare descriptor outlives the file object: no unclosed file at exit
-            fd = _SINK[os.getpid()] = os.dup(f.fileno())
-    return fd
 
 
 @contextmanager
@@ -42,25 +25,9 @@ def decoder_lines_to_log(where: str) -> Iterator[None]:
     """What the C decoders print on the process's stderr meanwhile (libpng's ``libpng warning: iCCP: ...``),
     sent to the debug log (``--debug`` shows it) instead of the terminal: leafusd's own message says what matters.
     """
-    with _REDIRECT:
-        try:
-            saved = os.dup(2)
-        except OSError:  # no stderr to redirect
-            yield
-            return
-        sink = _sink()
-        sys.stderr.flush()
-        os.ftruncate(sink, 0)
-        os.lseek(sink, 0, os.SEEK_SET)
-        os.dup2(sink, 2)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            os.lseek(sink, 0, os.SEEK_SET)
-            said = os.read(sink, _SINK_BYTES)
-    for line in said.decode("utf-8", "replace").splitlines():
+    with held_stderr() as held:
+        yield
+    for line in held.text.splitlines():
         log.debug("%s: %s", where, line)
 
 
