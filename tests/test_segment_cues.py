@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from leafusd import extract
+from leafusd import extract, features
 from leafusd.extraction import shadow as shadows
 from leafusd.files import video
 
@@ -57,7 +57,8 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
           noise=2.0, dark=0.45, grain_rms=0.08):
     """One frame (H, W, 3) uint8 RGB and the object's truth: centroid (2,), area px, half-lengths (a, b).
 
-    ``pattern``: "plain" (the wall's grey times ``dark``), "stripes" (across the length, alternately 0.55 and 1.5
+    ``pattern``: "plain" (the wall's grey times ``dark``), "margin" (1.5 times the wall, its margin on one side
+    darker, 1.25, over its outer 1.5 px across), "stripes" (across the length, alternately 0.55 and 1.5
     times the wall), "blotches" (a light object with dark blotches at 0.6 of the wall), "dark blotches" (the
     wall's grey times ``dark``, blotches at 0.3 of it). ``shadow``: None, or
     (offset x, offset y, ratio per channel (3,), penumbra sigma px).
@@ -77,6 +78,9 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
         tone = np.full(inside.shape, dark)
     elif pattern == "stripes":
         tone = np.where(np.floor(u / 6.0) % 2 == 0, 0.55, 1.5)
+    elif pattern == "margin":  # a light object whose margin is darker on one side, as a leaf's often is
+        rim = np.hypot(u / a, v / b) > 1.0 - 1.5 / b
+        tone = np.where(rim & (v > 0), 1.25, 1.5)
     else:  # "blotches", or "dark blotches": a dark object (``dark``) with darker ones (0.3 of the wall)
         tone = np.full(inside.shape, 1.45 if pattern == "blotches" else dark)
         for bu, bv, br in ((-9, 2, 4.5), (6, -3, 3.5), (14, 3, 3.0)):
@@ -186,6 +190,26 @@ def test_the_texture_cue_fails_shadows_no_more_often_than_its_derivation_says():
 
 
 # ---------------------------------------------------------------------------------------------- clips
+def _true_theta(k):
+    """The principal angle (degrees, as the features give it) of frame k's object, from its exact coverage."""
+    cx, cy, a, b, deg = 120 + 12 * np.sin(k / 5), 26 + 4.6 * k, 24.0, 10.0, 20 + 3 * k
+    cov = down(shape("ellipse", cx, cy, a, b, deg)[0].astype(float))
+    return features.alpha_features(cov)["theta"]
+
+
+@pytest.mark.slow
+def test_a_margin_darker_on_one_side_does_not_turn_the_axis():
+    # the margin is wholly the object's, but it is measured against the blade's contrast nearby: it reads as
+    # partly covered along the whole of that side alike, which moves the centroid (0.4 px) and leaves the axis.
+    # A coverage that took the margin's own colour in some places and the blade's in others (where the pixel grid
+    # leaves no wholly covered margin pixel) would turn it (0.4 degrees)
+    _, seq, _ = measured(pattern="margin", noise=1.0)
+    turn = np.array([(t - _true_theta(k) + 90.0) % 180.0 - 90.0 for k, t in
+                     zip(seq["frames"], seq["theta"], strict=True)])
+    assert np.median(np.abs(turn)) <= 0.15 and np.abs(turn).max() <= 0.4
+    assert abs(np.median(seq["l2"]) - 20.0) <= 0.5 and abs(np.median(seq["l1"]) - 48.0) <= 0.5
+
+
 @pytest.mark.parametrize("pattern", ["plain", "dark blotches"])
 @pytest.mark.slow
 def test_a_dark_object_on_a_faintly_grained_wall_is_whole(pattern):
