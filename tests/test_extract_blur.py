@@ -75,6 +75,35 @@ def test_line_width_is_the_smeared_gaussian_edge(length):
         assert widths[0] == pytest.approx(expected, abs=0.2 if plateau is None else 1.0), (plateau is None, widths)
 
 
+def test_narrower_side_only_beyond_the_noise():
+    # the two sides' widths from one distribution: alike, but for about 3 sets in 1000 (3 standard errors)
+    weights = np.ones(40)
+    alike = 0
+    for seed in range(400):
+        rng = np.random.default_rng(seed)
+        rise, fall = 3.0 + 0.4 * rng.standard_normal((2, 40))
+        alike += blur.narrower_side(rise, fall, weights) is None
+    assert alike >= 392
+    # one side widened by a margin shaded on that side (1 px, 9 standard errors of the medians' difference) is
+    # the object's own: the other side is the narrower; with one line, or no weight, neither is
+    rng = np.random.default_rng(7)
+    rise, fall = 3.0 + 0.4 * rng.standard_normal((2, 40))
+    assert blur.narrower_side(rise, fall + 1.0, weights) == "rise"
+    assert blur.narrower_side(rise + 1.0, fall, weights) == "fall"
+    assert blur.narrower_side(rise[:1], fall[:1] + 5.0, weights[:1]) is None
+    assert blur.narrower_side(rise, fall + 1.0, np.zeros(40)) is None
+
+
+def test_line_widths_take_the_side_a_shaded_margin_leaves_alone():
+    # lines whose fall runs through a margin 2-4 px wide at half the object's level: their width is their
+    # rise's, the smeared edge's own, not the mean of the two, which the margin widens
+    lines = np.stack([gaussian_edge_line(5.0, 2.0, plateau=np.where(np.arange(180) >= 96 + (i % 3), 0.5, 1.0))
+                      for i in range(12)])
+    widths, _, sec, _ = blur.line_widths(lines, sigma=0.5)
+    assert np.median(widths) == pytest.approx(float(blur.smeared_width(5.0, 2.0)), abs=0.3)
+    assert np.allclose(sec, 1.0, atol=0.2)
+
+
 def test_still_object_gives_no_blur():
     disc = smeared_disc(0.0)
     assert np.isnan(blur.frame_smear(disc, velocity=(0.0, 0.0), sigma=0.5)).all()

@@ -54,11 +54,11 @@ def down(a):
 
 
 def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, shadow=None, seed=0,
-          noise=2.0, dark=0.45, grain_rms=0.08):
+          noise=2.0, dark=0.45, grain_rms=0.08, margin_px=1.5):
     """One frame (H, W, 3) uint8 RGB and the object's truth: centroid (2,), area px, half-lengths (a, b).
 
     ``pattern``: "plain" (the wall's grey times ``dark``), "margin" (1.5 times the wall, its margin on one side
-    darker, 1.25, over its outer 1.5 px across), "stripes" (across the length, alternately 0.55 and 1.5
+    darker, 1.25, over its outer ``margin_px`` across), "stripes" (across the length, alternately 0.55 and 1.5
     times the wall), "blotches" (a light object with dark blotches at 0.6 of the wall), "dark blotches" (the
     wall's grey times ``dark``, blotches at 0.3 of it). ``shadow``: None, or
     (offset x, offset y, ratio per channel (3,), penumbra sigma px).
@@ -79,7 +79,7 @@ def frame(k, *, kind="ellipse", pattern="plain", textured=False, colour=False, s
     elif pattern == "stripes":
         tone = np.where(np.floor(u / 6.0) % 2 == 0, 0.55, 1.5)
     elif pattern == "margin":  # a light object whose margin is darker on one side, as a leaf's often is
-        rim = np.hypot(u / a, v / b) > 1.0 - 1.5 / b
+        rim = np.hypot(u / a, v / b) > 1.0 - margin_px / b
         tone = np.where(rim & (v > 0), 1.25, 1.5)
     else:  # "blotches", or "dark blotches": a dark object (``dark``) with darker ones (0.3 of the wall)
         tone = np.full(inside.shape, 1.45 if pattern == "blotches" else dark)
@@ -208,6 +208,14 @@ def test_a_margin_darker_on_one_side_does_not_turn_the_axis():
                      zip(seq["frames"], seq["theta"], strict=True)])
     assert np.median(np.abs(turn)) <= 0.15 and np.abs(turn).max() <= 0.4
     assert abs(np.median(seq["l2"]) - 20.0) <= 0.5 and abs(np.median(seq["l1"]) - 48.0) <= 0.5
+
+
+@pytest.mark.parametrize("margin_px", [1.0, 2.0, 3.0])
+def test_a_margin_shaded_on_one_side_is_not_taken_for_motion_blur(margin_px):
+    # the frames are not blurred; a margin shaded on one side widens the edges there, which passed for smear as
+    # long as the frame's whole motion (exposures 0.55, 0.95 and 1 were estimated)
+    c, _, _ = clip(pattern="margin", noise=1.0, margin_px=margin_px)
+    assert extract.extract_clip(c).exposure == {"value": 0.0, "estimated": True, "frames": 0}
 
 
 @pytest.mark.parametrize("pattern", ["plain", "dark blotches"])

@@ -88,6 +88,9 @@ def aligned(diff: np.ndarray, direction: tuple[float, float]) -> np.ndarray:
 RISE_LEVELS = (0.25, 0.75)
 #: Steps towards a line's level (:func:`line_widths`): each takes a quarter of the way from the peak less.
 HEIGHT_STEPS = 4
+#: How many standard errors apart a set of lines' rise and fall widths must be for one side to be the object's
+#: own shading (:func:`narrower_side`): beyond it a difference as large happens by chance 3 times in 1000.
+SIDES_APART = 3.0
 
 
 def _crossings(lines: np.ndarray, level: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -136,10 +139,12 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
     A line's rise (its first from the left) and fall (its last) are each as wide as twice the span between
     their quartile levels (:data:`RISE_LEVELS`): exactly W for a ramp of width W, and for a box of length L
     convolved with an edge of its own width, L once L is more than twice that width. The line's width is the
-    mean of its rise's and fall's. A line that meets an edge at an angle φ to its normal sees the edge's own
-    width stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px
-    apart; the smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is
-    the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line meets). Lines whose peak is
+    mean of its rise's and fall's, or the narrower side's where the lines' rises and falls differ
+    (:func:`narrower_side`). A line that meets an edge at an angle φ to its normal sees the edge's own width
+    stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px apart; the
+    smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is that of the
+    side its width is taken from, or the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line
+    meets). Lines whose peak is
     within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's. The span is
     the distance from the rise's middle to the fall's: an object's chord c smeared by a box L is a trapezoid whose
     ramps are min(c, L) wide and whose span is max(c, L), so a chord shorter than the smear shows L as its span.
@@ -171,12 +176,56 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
     low, high = RISE_LEVELS
     rise_lo, fall_lo = _crossings(r.astype(np.float64), low * height)
     rise_hi, fall_hi = _crossings(r.astype(np.float64), high * height)
-    width = ((rise_hi - rise_lo) + (fall_lo - fall_hi)) / (high - low) / 2.0
-    ok = keep & np.isfinite(width) & (width > 0)
+    rise, fall = (rise_hi - rise_lo) / (high - low), (fall_lo - fall_hi) / (high - low)
+    ok = keep & np.isfinite(rise) & np.isfinite(fall) & (rise > 0) & (fall > 0)
     # the edges' shifts from line to line, over the lines kept (a line of noise has no edge to follow)
     rise_mid, fall_mid = (np.where(ok, 0.5 * (a + b), np.nan) for a, b in ((rise_lo, rise_hi), (fall_lo, fall_hi)))
-    sec = 0.5 * sum(np.nan_to_num(np.sqrt(1.0 + _slope(m) ** 2), nan=1.0) for m in (rise_mid, fall_mid))
-    return width[ok], peak[ok].astype(np.float64), sec[ok], (fall_mid - rise_mid)[ok]
+    rise_sec, fall_sec = (np.nan_to_num(np.sqrt(1.0 + _slope(m) ** 2), nan=1.0)[ok] for m in (rise_mid, fall_mid))
+    rise, fall, peak = rise[ok], fall[ok], peak[ok].astype(np.float64)
+    side = narrower_side(rise, fall, peak * peak)
+    if side == "rise":
+        width, sec = rise, rise_sec
+    elif side == "fall":
+        width, sec = fall, fall_sec
+    else:
+        width, sec = 0.5 * (rise + fall), 0.5 * (rise_sec + fall_sec)
+    return width, peak, sec, (fall_mid - rise_mid)[ok]
+
+
+def _median_and_error(x: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """The weighted median of ``x`` (n,) with weights ``w`` (n,) and its standard error: the normal's
+    ``√(π/2)·σ/√n``, σ as 1.4826 weighted MADs and n the weights' effective count ``(Σw)² / Σw²``."""
+    m = weighted_median(x, w)
+    spread = 1.4826 * weighted_median(np.abs(x - m), w)
+    count = float(w.sum()) ** 2 / float((w * w).sum())
+    return m, float(np.sqrt(np.pi / 2.0) * spread / np.sqrt(count))
+
+
+def narrower_side(rise: np.ndarray, fall: np.ndarray, weights: np.ndarray) -> str | None:
+    """Which of a set of lines' sides has edges narrower than the other's beyond the noise: "rise", "fall", or
+    None when the two are alike.
+
+    The smear's box is centred on the object, so it widens every line's rise and fall alike; the object's own
+    shading near its rim (a leaf's margin darker on one side, a shadowed fold) widens the edges of one side,
+    which would pass for smear. The sides differ when their weighted medians do by more than
+    :data:`SIDES_APART` standard errors.
+
+    Parameters
+    ----------
+    rise, fall : (n,) float
+        Each line's rise and fall widths, px.
+    weights : (n,) float ≥ 0
+
+    Returns
+    -------
+    "rise", "fall" or None
+    """
+    if len(rise) < 2 or weights.sum() <= 0:
+        return None
+    (m_rise, e_rise), (m_fall, e_fall) = _median_and_error(rise, weights), _median_and_error(fall, weights)
+    if abs(m_rise - m_fall) <= SIDES_APART * np.hypot(e_rise, e_fall):
+        return None
+    return "rise" if m_rise < m_fall else "fall"
 
 
 def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
