@@ -214,3 +214,41 @@ def test_the_edge_blur_left_after_a_motion_along_the_axis_is_the_lens():
     smeared = np.mean([coverage(p[None], 0, 0, 120, 80) for p in outlines], axis=0)
     mask = cv2.GaussianBlur(smeared.astype(np.float32), (0, 0), 0.8)
     assert F.alpha_features(mask, blur=motion)["edge_sigma"] == pytest.approx(np.hypot(0.8, 0.29), abs=0.2)
+
+
+def _smeared_ellipse(motion, deg=44.0, a=24.0, b=10.0):
+    """An ellipse (2a x 2b px, its long axis at ``deg``) smeared by a box of ``motion`` px, as a coverage."""
+    t, r = np.linspace(0, 2 * np.pi, 400, endpoint=False), np.radians(deg)
+    u, v = a * np.cos(t), b * np.sin(t)
+    x, y = 60.2 + u * np.cos(r) - v * np.sin(r), 50.7 - u * np.sin(r) - v * np.cos(r)
+    steps = (np.arange(33) + 0.5) / 33 - 0.5
+    return np.mean([coverage(np.c_[x + s * motion[0], y + s * motion[1]][None], 0, 0, 120, 100) for s in steps],
+                   axis=0)
+
+
+
+def _noisy_widths(mask, motion, noise):
+    """l2 of ``mask`` with ``noise`` (coverage units) added where it covers anything, five draws."""
+    rng = np.random.default_rng(1)
+    return [F.alpha_features(np.clip(mask + rng.normal(0.0, noise, mask.shape) * (mask > 0.02), 0.0, 1.0),
+                             blur=motion)["l2"] for _ in range(5)]
+
+
+def test_a_smeared_ellipse_is_restored_to_its_size():
+    motion = (0.0, 4.6)
+    got = F.alpha_features(_smeared_ellipse(motion), blur=motion)
+    assert got["l1"] == pytest.approx(48.0, abs=0.25) and got["l2"] == pytest.approx(20.0, abs=0.25)
+    # unsmeared, the coverage's noise (2 DN on 70 DN of contrast) leaves the width alone
+    widths = _noisy_widths(_smeared_ellipse((0.0, 0.0)), (0.0, 0.0), 2.0 / 70.0)
+    assert abs(np.median(widths) - 20.0) <= 0.1, widths
+
+
+@pytest.mark.xfail(strict=True, reason="known (issue 22): under a smear the restoration amplifies the coverage's "
+                                       "noise and the extents, the outermost edge points, grow with it: l2 +0.9 to "
+                                       "+1.5 px at 2 DN of noise on 70 DN of contrast, the likely cause of the "
+                                       "extractor's l2 excess on a smeared plain ellipse (+0.74 px, against +0.23 "
+                                       "from its exact coverage)")
+def test_a_smeared_ellipse_keeps_its_size_under_the_noise():
+    motion = (0.0, 4.6)
+    widths = _noisy_widths(_smeared_ellipse(motion), motion, 2.0 / 70.0)
+    assert abs(np.median(widths) - 20.0) <= 0.25, widths
