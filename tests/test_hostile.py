@@ -833,6 +833,8 @@ def test_a_clip_declares_its_frames_and_size_without_decoding(tmp_path):
     for k in range(3):
         image.write_png(folder / f"f_{k:03d}.png", np.zeros((6, 10, 3), np.uint8))
     assert video.declared_clip(folder) == (3, (10, 6))
+    (folder / "a.png").mkdir()  # a folder named like a frame is not one: the first file's header still tells
+    assert video.declared_clip(folder) == (3, (10, 6))
     (tmp_path / "x.mp4").write_bytes(b"not a video")
     assert video.declared_clip(tmp_path / "x.mp4") is None and video.declared_clip(tmp_path / "none") is None
 

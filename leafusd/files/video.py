@@ -172,7 +172,7 @@ def declared_clip(path: str | os.PathLike) -> tuple[int, tuple[int, int]] | None
         if p.is_dir():
             from PIL import Image
 
-            files = sorted(_frame_files(p))
+            files = sorted(e for e in _frame_files(p) if e.is_file())
             if not files:
                 return None
             with Image.open(files[0]) as im:
