@@ -144,10 +144,10 @@ def line_widths(lines: np.ndarray, *, sigma: float) -> tuple[np.ndarray, np.ndar
     stretched by ``sec φ = √(1 + t²)``, t the edge's shift from this line to the next (lines are 1 px apart; the
     smear along the lines shifts every line alike, so t is the edge's own); the line's obliquity is that of the
     side its width is taken from, or the mean of its rise's and fall's sec φ (1 for an edge no neighbouring line
-    meets). Lines whose peak is
-    within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be the noise's. The span is
-    the distance from the rise's middle to the fall's: an object's chord c smeared by a box L is a trapezoid whose
-    ramps are min(c, L) wide and whose span is max(c, L), so a chord shorter than the smear shows L as its span.
+    meets). Lines whose peak is within 8 σ of the noise (a false peak in 10¹⁵) are left out: their width would be
+    the noise's. The span is the distance from the rise's middle to the fall's: an object's chord c smeared by a
+    box L is a trapezoid whose ramps are min(c, L) wide and whose span is max(c, L), so a chord shorter than the
+    smear shows L as its span.
 
     Parameters
     ----------
